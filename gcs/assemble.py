@@ -1,0 +1,137 @@
+"""Turn a validated mission into the control objects of ``gcs.control``.
+
+This is where the file's units meet the code's: degrees become radians and
+``null`` limits become infinities.  It also runs the checks that need the
+ground station's own math: the spanning tree (Assumption 2) and the IDO
+design (Metzler and Hurwitz H).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission import Mission, MissionError, Problem
+
+from .control import model
+from .control.apf import APFConfig, PotentialFieldFilter
+from .control.cbf import CBFConfig, CBFSafetyFilter
+from .control.controller import FormationController
+from .control.eso import ExtendedStateObserver
+from .control.formation import FormationLaw
+from .control.graph import GraphError, build_graph
+from .control.ido import IDODesignError, IntervalObserver, design_ido
+from .control.reference import MinimumJerkReference, PolynomialReference, StraightReference, travel_direction
+
+AVOIDANCE = ("cbf", "apf")
+
+
+def input_limits(mission: Mission) -> list[model.InputLimits]:
+    """Per-vehicle limits in SI and radians; the paper's idealised model has none."""
+    out = []
+    for v in mission.vehicles:
+        lim = mission.limits(v)
+        if lim is None:
+            out.append(model.InputLimits())
+            continue
+        out.append(model.InputLimits(
+            thrust_max_n=lim.thrust_max_n if lim.thrust_max_n is not None else math.inf,
+            reverse_thrust=lim.reverse_thrust,
+            bank_max_rad=lim.bank_max_rad,
+            load_factor_min=lim.load_factor_min if lim.load_factor_min is not None else -math.inf,
+            load_factor_max=lim.load_factor_max if lim.load_factor_max is not None else math.inf,
+            stall_speed_mps=lim.stall_speed_mps,
+        ))
+    return out
+
+
+def reference(mission: Mission):
+    """The virtual leader's reference l_d(t)."""
+    ref = mission.leader.reference
+    if ref.kind == "polynomial":
+        return PolynomialReference(ref.coefficients)
+    if ref.kind == "straight":
+        return StraightReference(ref.start_m, ref.velocity_mps)
+    return MinimumJerkReference(ref.start_m, ref.goal_m, ref.duration_s)
+
+
+def graph(mission: Mission):
+    index = {vid: k for k, vid in enumerate(mission.ids)}
+    edges = [(index[a], index[b]) for a, b in mission.formation.edges]
+    return build_graph(len(index), edges, [index[v] for v in mission.formation.pinned])
+
+
+def ido_design(mission: Mission):
+    d, spec = mission.disturbance, mission.observer.ido
+    return design_ido(d.A, d.B, d.C, spec.Q, d.input_bound, W=spec.W, H=spec.H)
+
+
+def check(mission: Mission, file: str) -> None:
+    """Raise MissionError for what the schema cannot see: the graph and the IDO design."""
+    problems = []
+    try:
+        g = graph(mission)
+        g.check_spanning_tree([v.label for v in mission.vehicles])
+    except GraphError as exc:
+        problems.append(Problem(file, "formation.edges", str(exc)))
+    try:
+        ido_design(mission)
+    except IDODesignError as exc:
+        problems.append(Problem(file, "observer.ido", f"invalid IDO design: {exc}"))
+    if problems:
+        raise MissionError(problems)
+
+
+def initial_state(mission: Mission) -> tuple[np.ndarray, np.ndarray]:
+    pos = np.array([v.position_m for v in mission.vehicles], dtype=float)
+    vel = np.array([v.velocity_mps for v in mission.vehicles], dtype=float)
+    return pos, vel
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One way of flying a mission: the safety layer and the observer."""
+
+    avoidance: str = "cbf"
+    observer: str = "ido"
+
+    @property
+    def name(self) -> str:
+        return f"{self.avoidance}_{self.observer}"
+
+
+def controller(mission: Mission, config: Configuration) -> FormationController:
+    """The controller (43) for a mission and configuration.
+
+    Both observers are always built, so each run can evaluate the IDO and
+    the ESO on the same flight; ``config.observer`` chooses which one feeds
+    (43).
+    """
+    law = FormationLaw(graph(mission), np.array([v.offset_m for v in mission.vehicles]), mission.formation.position_gain)
+    centers = np.array([o.center_m for o in mission.obstacles], dtype=float).reshape(-1, 3)
+    radii = np.array([o.radius_m for o in mission.obstacles], dtype=float)
+    s = mission.safety
+    if config.avoidance == "cbf":
+        safety = CBFSafetyFilter(centers, radii, CBFConfig(
+            class_k_gain=s.cbf.class_k_gain_per_s, margin_m=s.margin_m, min_separation_m=s.min_separation_m,
+            activation_range_m=s.cbf.activation_range_m))
+    elif config.avoidance == "apf":
+        safety = PotentialFieldFilter(centers, radii, APFConfig(
+            obstacle_gain=s.apf.obstacle_gain, influence_m=s.apf.influence_m, vehicle_gain=s.apf.vehicle_gain,
+            margin_m=s.margin_m, min_separation_m=s.min_separation_m, max_push_mps=s.apf.max_push_mps))
+    else:
+        raise ValueError(f"avoidance must be one of {AVOIDANCE}, got {config.avoidance!r}")
+    return FormationController(
+        law, mission.formation.velocity_gain, safety, reference(mission),
+        [mission.mass(v) for v in mission.vehicles], input_limits(mission), observer=config.observer,
+        ido=IntervalObserver(ido_design(mission)), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
+        command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
+        g=mission.gravity_mps2,
+    )
+
+
+def start_heading(mission: Mission) -> tuple[float, float]:
+    """Direction of the leader's travel at t = 0, used by vehicles at rest."""
+    return travel_direction(reference(mission), 0.0)

@@ -1,0 +1,221 @@
+"""The obstacle-avoidance formation controller (43), composed from the parts.
+
+One call of :meth:`FormationController.step` is one control period on the
+data path of ARCHITECTURE.md::
+
+    vehicle state -> observer (IDO/ESO) -> formation law (33) -> safety filter
+    (CBF-QP or APF) -> command filter -> acceleration law (43) -> allocation
+    (47) with limits
+
+Acceleration law (43), with s_f the command-filtered safe velocity::
+
+    a = ds_f/dt + L_l^-1 (-z_l - lambda_z z_z) - d_hat,   z_z = L_l (v - s_f)
+    u = G^-1 (a - F)
+
+Derivative of the safe velocity.  s_c of (41) is the solution of a QP and
+has no analytic derivative.  It passes through a first-order command filter
+``tau ds_f/dt = s_c - s_f`` (discretised exactly at the control period);
+``ds_f/dt = (s_c - s_f) / tau`` is then exact for the signal being tracked.
+The filter starts at s_c, so it adds no start-up transient.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import model
+from .apf import PotentialFieldFilter
+from .cbf import CBFSafetyFilter, SafetyResult
+from .eso import ExtendedStateObserver
+from .formation import FormationLaw
+from .ido import IntervalObserver
+from .model import Allocation, InputLimits
+
+OBSERVERS = ("ido", "eso", "none")
+
+
+@dataclass
+class ControlOutput:
+    """Everything one control step decided, per vehicle (leading axis N)."""
+
+    command: Allocation
+    """(T, L, mu) after the limits: what is sent."""
+    frame_chi: np.ndarray
+    """Course of the wind axes the command was computed in, rad (N,)."""
+    frame_gamma: np.ndarray
+    """Flight-path angle of those axes, rad (N,)."""
+    requested_input: np.ndarray
+    """Equivalent input u of (43) before the limits, (N, 3)."""
+    saturation: model.Saturation
+    virtual_velocity: np.ndarray
+    """Virtual formation velocity s'_d of (33), (N, 3)."""
+    safe_velocity: np.ndarray
+    """Safe virtual velocity s_c of (41), (N, 3)."""
+    filtered_velocity: np.ndarray
+    """Command-filtered safe velocity s_f that the vehicles track, (N, 3)."""
+    disturbance_estimate: np.ndarray
+    """d_hat used by (43), (N, 3); zero without an observer."""
+    ido_bounds: tuple[np.ndarray, np.ndarray] | None
+    """IDO lower and upper bounds, each (N, 3), if an IDO is run."""
+    eso_estimate: np.ndarray | None
+    """ESO estimate (N, 3), if an ESO is run."""
+    safety: SafetyResult | None
+    """CBF-QP diagnostics (None with APF)."""
+
+
+class FormationController:
+    """Controller (43) for N followers.
+
+    Parameters
+    ----------
+    law : FormationLaw
+        Graph, offsets and the position gain lambda_l.
+    velocity_gain : array_like, shape (3,) or (N, 3)
+        Diagonal of lambda_z, 1/s.
+    safety : CBFSafetyFilter or PotentialFieldFilter
+    reference : callable
+        ``reference(t)`` -> ReferenceSample of the virtual leader.
+    mass : array_like, shape (N,)
+    limits : list of InputLimits
+    observer : {'ido', 'eso', 'none'}
+        Which estimate feeds (43).  Every observer that is given is run, so
+        the others can be evaluated on the same flight.
+    ido, eso : IntervalObserver, ExtendedStateObserver, optional
+    command_filter_s : float
+        Time constant tau of the command filter, s.
+    v_floor : float
+        Below this speed the wind axes follow the commanded direction, m/s.
+    """
+
+    def __init__(self, law: FormationLaw, velocity_gain, safety, reference, mass, limits: list[InputLimits],
+                 observer: str = "ido", ido: IntervalObserver | None = None,
+                 eso: ExtendedStateObserver | None = None, command_filter_s: float = 0.05,
+                 v_floor: float = 1.0, g: float = model.GRAVITY):
+        if observer not in OBSERVERS:
+            raise ValueError(f"observer must be one of {OBSERVERS}, got {observer!r}")
+        if observer == "ido" and ido is None or observer == "eso" and eso is None:
+            raise ValueError(f"observer {observer!r} selected but not given")
+        n = law.graph.size
+        self.law = law
+        self.velocity_gain = np.broadcast_to(np.asarray(velocity_gain, float), (n, 3)).copy()
+        self.safety = safety
+        self.reference = reference
+        self.mass = np.asarray(mass, dtype=float)
+        self.limits = list(limits)
+        self.negative_lift = np.array([lim.load_factor_min < 0 for lim in limits])
+        self.observer = observer
+        self.ido, self.eso = ido, eso
+        self.tau = float(command_filter_s)
+        self.v_floor = float(v_floor)
+        self.g = float(g)
+        self.uniform = law.uniform and bool(np.all(self.velocity_gain == self.velocity_gain[0]))
+
+    def reset(self, t: float, velocity: np.ndarray, delta_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+              heading: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Start the observers and filters at time t from the measured velocity."""
+        n = len(velocity)
+        if self.ido is not None:
+            if delta_bounds is None:
+                raise ValueError("the IDO needs the bound on the exosystem's initial state")
+            self.ido.reset(velocity, *delta_bounds)
+        if self.eso is not None:
+            self.eso.reset(velocity)
+        self._t = t
+        self._velocity = np.array(velocity, dtype=float)
+        self._filtered = None
+        self._frame = (np.full(n, heading[0]), np.full(n, heading[1]))
+        self._applied_u = None
+
+    # -- observers ------------------------------------------------------------
+    def _control_accel(self, u: np.ndarray, chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+        return model.acceleration(u, chi, gamma, self.g)
+
+    def _update_observers(self, t: float, velocity: np.ndarray) -> None:
+        dt = t - self._t
+        if self._applied_u is None or dt <= 0:
+            return
+        chi0, gamma0 = self._frame
+        _, chi1, gamma1 = model.flight_path(velocity, chi0, gamma0, self.v_floor)
+        accel = (self._control_accel(self._applied_u, chi0, gamma0), self._control_accel(self._applied_u, chi1, gamma1))
+        speeds = (self._velocity, velocity)
+        for obs in (self.ido, self.eso):
+            if obs is not None:
+                obs.update(dt, speeds, accel)
+
+    def _estimate(self, velocity: np.ndarray) -> np.ndarray:
+        if self.observer == "ido":
+            return self.ido.estimate(velocity)
+        if self.observer == "eso":
+            return self.eso.estimate(velocity)
+        return np.zeros_like(velocity)
+
+    # -- the law ----------------------------------------------------------------
+    def _command_filter(self, safe: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Filtered safe velocity s_f at this tick and its derivative."""
+        if self._filtered is None:
+            self._filtered = safe.copy()
+        elif dt > 0:
+            self._filtered = self._filtered + (1.0 - np.exp(-dt / self.tau)) * (self._target - self._filtered)
+        self._target = safe
+        return self._filtered, (safe - self._filtered) / self.tau
+
+    def _feedback(self, position: np.ndarray, velocity: np.ndarray, leader_position: np.ndarray,
+                  filtered: np.ndarray) -> np.ndarray:
+        """``L_l^-1 (-z_l - lambda_z z_z)`` of (43)."""
+        if self.uniform:
+            slot_error = self.law.slot_error(position, leader_position)
+            return -slot_error - self.velocity_gain * (velocity - filtered)
+        z_l = self.law.formation_error(position, leader_position)
+        z_z = self.law.velocity_error(velocity, filtered)
+        return self.law.pinned.solve(-z_l - self.velocity_gain * z_z)
+
+    def _frame_for(self, velocity: np.ndarray, safe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Wind axes of the command: the velocity's, or at low speed the safe velocity's direction."""
+        prev_chi, prev_gamma = self._frame
+        moving = np.linalg.norm(safe, axis=1) > 1e-3
+        _, s_chi, s_gamma = model.flight_path(safe, prev_chi, prev_gamma, v_floor=0.0)
+        fb_chi = np.where(moving, s_chi, prev_chi)
+        fb_gamma = np.where(moving, s_gamma, prev_gamma)
+        _, chi, gamma = model.flight_path(velocity, fb_chi, fb_gamma, self.v_floor)
+        return chi, gamma
+
+    def step(self, t: float, position: np.ndarray, velocity: np.ndarray) -> ControlOutput:
+        """One control period at time t from the measured ENU position and velocity, (N, 3) each."""
+        position = np.asarray(position, dtype=float)
+        velocity = np.asarray(velocity, dtype=float)
+        dt = t - self._t
+        self._update_observers(t, velocity)
+        d_hat = self._estimate(velocity)
+        ref = self.reference(t)
+        virtual = self.law.virtual_velocity(position, ref.position, ref.velocity)
+        if isinstance(self.safety, PotentialFieldFilter):
+            safe, diag = self.safety.filter(position, virtual), None
+        else:
+            diag = self.safety.filter(position, virtual)
+            safe = diag.velocity
+        filtered, filtered_rate = self._command_filter(safe, dt)
+        accel = filtered_rate + self._feedback(position, velocity, ref.position, filtered) - d_hat
+        chi, gamma = self._frame_for(velocity, safe)
+        u = model.equivalent_input(accel, chi, gamma, self.g)
+        command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
+                                      self.mass, self.limits, self.g)
+        self._t, self._velocity, self._frame = t, velocity, (chi, gamma)
+        self._applied_u = model.deallocate(command, self.mass, self.g)
+        return ControlOutput(
+            command=command, frame_chi=chi, frame_gamma=gamma, requested_input=u, saturation=sat,
+            virtual_velocity=virtual, safe_velocity=safe, filtered_velocity=filtered.copy(),
+            disturbance_estimate=d_hat,
+            ido_bounds=self.ido.disturbance_bounds(velocity) if self.ido is not None else None,
+            eso_estimate=self.eso.estimate().copy() if self.eso is not None else None,
+            safety=diag,
+        )
+
+    def commit(self, applied: Allocation) -> None:
+        """Record the input the vehicle will actually apply (after the wire's quantisation).
+
+        The observers must see this, not the request: otherwise a clipped or
+        rounded command looks like a disturbance.
+        """
+        self._applied_u = model.deallocate(applied, self.mass, self.g)

@@ -1,0 +1,61 @@
+"""Linear extended state observer (ESO), the baseline the IDO is compared against.
+
+Per follower and per axis, the ESO treats the disturbance as an extra state
+of ``dv/dt = a + d`` (with ``a = F + G u`` the known acceleration) and
+places both observer poles at ``-omega`` (the bandwidth)::
+
+    dv_hat/dt = a + d_hat + 2 omega (v - v_hat)
+    dd_hat/dt = omega^2 (v - v_hat)
+
+Unlike the IDO it knows nothing of the exosystem matrix A, so it lags a
+time-varying disturbance by about ``2 / omega`` rad at low frequency, and it
+gives no bound before it has converged.  It is discretised exactly for
+inputs held at their mid-period values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+
+class ExtendedStateObserver:
+    """Second-order linear ESO with bandwidth ``omega`` (rad/s), vectorised over (N, 3)."""
+
+    def __init__(self, bandwidth_radps: float):
+        if not bandwidth_radps > 0:
+            raise ValueError("the ESO bandwidth must be positive")
+        self.bandwidth = float(bandwidth_radps)
+        w = self.bandwidth
+        self._a = np.array([[-2 * w, 1.0], [-w * w, 0.0]])
+        self._b = np.array([[2 * w, 1.0], [w * w, 0.0]])  # inputs (v, a)
+        self._dt = None
+        self.velocity = self.disturbance = None
+
+    def reset(self, velocity: np.ndarray) -> None:
+        """Start at the measured velocity with a zero disturbance estimate."""
+        self.velocity = np.array(velocity, dtype=float)
+        self.disturbance = np.zeros_like(self.velocity)
+
+    def _discretise(self, dt: float) -> None:
+        aug = np.zeros((4, 4))
+        aug[:2, :2], aug[:2, 2:] = self._a, self._b
+        big = sla.expm(aug * dt)
+        self._ad, self._bd = big[:2, :2], big[:2, 2:]
+        self._dt = dt
+
+    def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
+               control_accel: tuple[np.ndarray, np.ndarray]) -> None:
+        """Advance one period, with the same arguments as the IDO's update."""
+        if self._dt is None or abs(dt - self._dt) > 1e-12:
+            self._discretise(dt)
+        v_in = 0.5 * (velocity[0] + velocity[1])
+        a_in = 0.5 * (control_accel[0] + control_accel[1])
+        ad, bd = self._ad, self._bd
+        v_hat, d_hat = self.velocity, self.disturbance
+        self.velocity = ad[0, 0] * v_hat + ad[0, 1] * d_hat + bd[0, 0] * v_in + bd[0, 1] * a_in
+        self.disturbance = ad[1, 0] * v_hat + ad[1, 1] * d_hat + bd[1, 0] * v_in + bd[1, 1] * a_in
+
+    def estimate(self, velocity: np.ndarray | None = None) -> np.ndarray:
+        """Disturbance estimate, shape (N, 3)."""
+        return self.disturbance

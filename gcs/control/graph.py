@@ -1,0 +1,136 @@
+"""Directed communication graph of the formation, eq. (1), with leader pinning.
+
+Convention: an edge ``(j, i)`` means information flows from vehicle j to
+vehicle i, so follower i uses j's state and ``a_ij = 1``.  Row i of the
+adjacency matrix lists whom i listens to, which is how (28) sums over
+``a_ij``.  (The paper's sentence "a_ij = 1 if node j receives information
+from node i" has the roles the other way round; its own A_r is symmetric, so
+the scenario is unaffected.)
+
+Followers are indexed 0..N-1 here.  The leader is not a node of A_r; it
+reaches follower i through the pinning weight ``s_i``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+class GraphError(ValueError):
+    """The graph does not satisfy Assumption 2 or is malformed."""
+
+
+@dataclass(frozen=True)
+class FormationGraph:
+    """Adjacency A_r, degree D_r, Laplacian L_r and pinning S of N followers."""
+
+    adjacency: sp.csr_matrix
+    """A_r, shape (N, N): ``a_ij`` is the weight of the edge j -> i."""
+    pinning: np.ndarray
+    """Diagonal of S, shape (N,): ``s_i > 0`` if follower i hears the leader."""
+
+    @property
+    def size(self) -> int:
+        return self.adjacency.shape[0]
+
+    @property
+    def degree(self) -> np.ndarray:
+        """Diagonal of D_r: ``d_i = sum_j a_ij`` (in-degree), shape (N,)."""
+        return np.asarray(self.adjacency.sum(axis=1)).ravel()
+
+    @property
+    def laplacian(self) -> sp.csr_matrix:
+        """L_r = D_r - A_r."""
+        return (sp.diags(self.degree) - self.adjacency).tocsr()
+
+    @property
+    def pinned_laplacian(self) -> sp.csc_matrix:
+        """L_r + S, the matrix behind L_l = (L_r + S) kron I_3 of (30)."""
+        return (self.laplacian + sp.diags(self.pinning)).tocsc()
+
+    def unreachable(self) -> list[int]:
+        """Followers with no directed path from the leader (Assumption 2)."""
+        n = self.size
+        listeners = self.adjacency.T.tocsr()  # row j: who listens to j
+        seen = np.zeros(n, dtype=bool)
+        queue = deque(int(i) for i in np.flatnonzero(self.pinning > 0))
+        seen[list(queue)] = True
+        while queue:
+            j = queue.popleft()
+            for i in listeners.indices[listeners.indptr[j] : listeners.indptr[j + 1]]:
+                if not seen[i]:
+                    seen[i] = True
+                    queue.append(int(i))
+        return [int(i) for i in np.flatnonzero(~seen)]
+
+    def check_spanning_tree(self, names: list[str] | None = None) -> None:
+        """Raise :class:`GraphError` naming the followers the leader cannot reach."""
+        missing = self.unreachable()
+        if missing:
+            label = [names[i] if names else str(i) for i in missing]
+            raise GraphError(
+                "no directed spanning tree from the leader: no path reaches " + ", ".join(label)
+            )
+
+    def factorized(self) -> "PinnedSolver":
+        """A sparse LU factorisation of ``L_r + S``, computed once per topology."""
+        return PinnedSolver(self.pinned_laplacian)
+
+
+class PinnedSolver:
+    """Applies ``L_l`` and ``L_l^-1`` axis by axis through a sparse LU of ``L_r + S``."""
+
+    def __init__(self, matrix: sp.csc_matrix):
+        self.matrix = matrix.tocsr()
+        self._lu = spla.splu(matrix.tocsc())
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """``L_l x`` for x of shape (N, 3)."""
+        return self.matrix @ x
+
+    def solve(self, x: np.ndarray) -> np.ndarray:
+        """``L_l^-1 x`` for x of shape (N, 3)."""
+        return self._lu.solve(np.ascontiguousarray(x, dtype=float))
+
+
+def build_graph(n: int, edges: list[tuple[int, int]], pinned: list[int], weights: list[float] | None = None,
+                pin_weights: list[float] | None = None) -> FormationGraph:
+    """Build the graph from an edge list.
+
+    Parameters
+    ----------
+    n : int
+        Number of followers.
+    edges : list of (j, i)
+        Information flows from j to i (0-based follower indices).
+    pinned : list of int
+        Followers that receive the leader's state.
+    weights, pin_weights : list of float, optional
+        Edge and pinning weights (default 1).
+    """
+    if n <= 0:
+        raise GraphError("the formation has no followers")
+    weights = [1.0] * len(edges) if weights is None else list(weights)
+    pin_weights = [1.0] * len(pinned) if pin_weights is None else list(pin_weights)
+    rows, cols = [], []
+    for j, i in edges:
+        if not (0 <= i < n and 0 <= j < n):
+            raise GraphError(f"edge ({j}, {i}) names a follower outside 0..{n - 1}")
+        if i == j:
+            raise GraphError(f"edge ({j}, {i}) is a self-loop, which (1) excludes")
+        rows.append(i)
+        cols.append(j)
+    if len(set(zip(rows, cols))) != len(rows):
+        raise GraphError("an edge is listed twice")
+    adjacency = sp.csr_matrix((np.asarray(weights, float), (rows, cols)), shape=(n, n))
+    pinning = np.zeros(n)
+    for i, w in zip(pinned, pin_weights):
+        if not 0 <= i < n:
+            raise GraphError(f"pinned follower {i} is outside 0..{n - 1}")
+        pinning[i] = w
+    return FormationGraph(adjacency=adjacency, pinning=pinning)

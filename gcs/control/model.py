@@ -1,0 +1,234 @@
+"""Point-mass fixed-wing model (5)-(7), the allocation (47) and input limits.
+
+Frames and conventions (ARCHITECTURE.md): local ENU, x east, y north, z up.
+The course angle chi is measured from +x towards +y, the flight-path angle
+gamma is positive up, and the bank angle mu is positive for a turn that
+increases chi.  Everything is SI and radians.
+
+Equivalent input, as in the paper::
+
+    u_x = T / (m g),   u_y = L sin(mu) / (m g),   u_z = L cos(mu) / (m g)
+
+Differentiating the velocity vector ``V e_V`` of (5) gives the corrected
+form of (6)/(7) (see ``../shared/paper/NOTES.md``)::
+
+    dv/dt = F + G u + d,    F = [0, 0, -g],    G = g [e_V, e_chi, e_gamma]
+
+G is ``g`` times a rotation matrix: ``det G = g**3`` and ``G^-1 = G^T / g**2``.
+The printed (7) is wrong in four entries and singular at chi - gamma = +-90 deg.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GRAVITY = 9.81
+"""Standard gravitational acceleration used by default, m/s^2."""
+
+
+def gravity_vector(g: float = GRAVITY) -> np.ndarray:
+    """Drift term F of (6): ``[0, 0, -g]``."""
+    return np.array([0.0, 0.0, -g])
+
+
+def wind_axes(chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+    """Rotation ``R = [e_V, e_chi, e_gamma]`` (columns) for each vehicle.
+
+    Parameters
+    ----------
+    chi, gamma : array_like, shape (N,)
+        Course and flight-path angles, rad.
+
+    Returns
+    -------
+    ndarray, shape (N, 3, 3)
+        ``R[i] @ [1, 0, 0]`` is the velocity direction e_V; the second column
+        e_chi = d e_V / d chi / cos(gamma) points left in level flight, the
+        third column e_gamma = d e_V / d gamma points "up" in the wind frame.
+    """
+    chi = np.asarray(chi, dtype=float)
+    gamma = np.asarray(gamma, dtype=float)
+    cc, sc = np.cos(chi), np.sin(chi)
+    cg, sg = np.cos(gamma), np.sin(gamma)
+    zero = np.zeros_like(chi)
+    e_v = np.stack([cg * cc, cg * sc, sg], axis=-1)
+    e_chi = np.stack([-sc, cc, zero], axis=-1)
+    e_gamma = np.stack([-sg * cc, -sg * sc, cg], axis=-1)
+    return np.stack([e_v, e_chi, e_gamma], axis=-1)
+
+
+def input_matrix(chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
+    """Input matrix G of (6), corrected form ``g [e_V, e_chi, e_gamma]``, shape (N, 3, 3)."""
+    return g * wind_axes(chi, gamma)
+
+
+def input_matrix_inverse(chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
+    """``G^-1 = G^T / g^2``, shape (N, 3, 3); G is never singular."""
+    return np.swapaxes(wind_axes(chi, gamma), -1, -2) / g
+
+
+def flight_path(
+    velocity: np.ndarray,
+    fallback_chi: np.ndarray | float = 0.0,
+    fallback_gamma: np.ndarray | float = 0.0,
+    v_floor: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Speed V, course chi and flight-path angle gamma from velocity vectors.
+
+    (5) is singular at V = 0.  Below ``v_floor`` the direction of the velocity
+    is meaningless, so the given fallback direction (the reference or the
+    commanded direction) is returned instead.  The plant uses the same rule
+    with the direction the ground station sent, so both sides agree on G.
+
+    Parameters
+    ----------
+    velocity : array_like, shape (N, 3)
+        ENU velocity, m/s.
+    fallback_chi, fallback_gamma : float or array_like, shape (N,)
+        Direction used where the speed is below ``v_floor``, rad.
+    v_floor : float
+        Speed below which the fallback direction is used, m/s.
+
+    Returns
+    -------
+    speed, chi, gamma : ndarray, shape (N,)
+    """
+    v = np.asarray(velocity, dtype=float)
+    speed = np.linalg.norm(v, axis=-1)
+    chi = np.arctan2(v[..., 1], v[..., 0])
+    gamma = np.arctan2(v[..., 2], np.hypot(v[..., 0], v[..., 1]))
+    slow = speed < v_floor
+    chi = np.where(slow, fallback_chi, chi)
+    gamma = np.where(slow, fallback_gamma, gamma)
+    return speed, chi, gamma
+
+
+def acceleration(u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
+    """Acceleration ``F + G u`` without disturbance, shape (N, 3)."""
+    return np.einsum("nij,nj->ni", input_matrix(chi, gamma, g), u) + gravity_vector(g)
+
+
+def equivalent_input(accel: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
+    """Equivalent input u that produces ``accel = F + G u``: ``u = G^-1 (accel - F)``."""
+    return np.einsum("nij,nj->ni", input_matrix_inverse(chi, gamma, g), accel - gravity_vector(g))
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """Physical input limits of one fixed-wing vehicle; ``inf`` means unlimited.
+
+    Attributes are in SI units and radians.
+    """
+
+    thrust_max_n: float = np.inf
+    """Maximum thrust T_max, N."""
+    reverse_thrust: bool = True
+    """Whether thrust may be negative, down to ``-thrust_max_n``."""
+    bank_max_rad: float = np.inf
+    """Largest bank angle |mu|, rad."""
+    load_factor_min: float = -np.inf
+    """Smallest load factor n = L / (m g); negative means negative lift is allowed."""
+    load_factor_max: float = np.inf
+    """Largest load factor n = L / (m g)."""
+    stall_speed_mps: float = 0.0
+    """Speed below which the vehicle is reported as stalled, m/s (0: never)."""
+
+    @property
+    def unlimited(self) -> bool:
+        return (
+            np.isinf(self.thrust_max_n)
+            and self.reverse_thrust
+            and np.isinf(self.bank_max_rad)
+            and np.isinf(self.load_factor_min)
+            and np.isinf(self.load_factor_max)
+        )
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """Actual inputs from (47): thrust T (N), lift L (N) and bank mu (rad), each shape (N,)."""
+
+    thrust: np.ndarray
+    lift: np.ndarray
+    bank: np.ndarray
+
+
+def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift: np.ndarray | bool = True) -> Allocation:
+    """Allocation (47) in its robust form: ``mu = atan2(u_y, u_z)``, ``L = m g sqrt(u_y^2 + u_z^2)``.
+
+    The printed ``L = u_y m g / sin(mu)`` is 0/0 in wings-level flight.  Where
+    the vehicle may fly negative lift (``negative_lift``) and ``u_z < 0``, the
+    same point of the (u_y, u_z) plane is reached with ``L < 0`` and
+    ``|mu| <= 90 deg``, which is how a real aircraft pushes over; otherwise
+    ``L >= 0`` and the bank may exceed 90 deg.
+
+    Parameters
+    ----------
+    u : array_like, shape (N, 3)
+        Equivalent input.
+    mass : array_like, shape (N,)
+        Vehicle masses, kg.
+    negative_lift : bool or array_like of bool, shape (N,)
+        Per vehicle: whether negative lift is allowed.
+    """
+    u = np.asarray(u, dtype=float)
+    mg = np.asarray(mass, dtype=float) * g
+    flip = np.where(np.asarray(negative_lift) & (u[:, 2] < 0.0), -1.0, 1.0)
+    bank = np.arctan2(flip * u[:, 1], flip * u[:, 2])
+    lift = flip * mg * np.hypot(u[:, 1], u[:, 2])
+    return Allocation(thrust=mg * u[:, 0], lift=lift, bank=bank)
+
+
+def deallocate(alloc: Allocation, mass: np.ndarray, g: float = GRAVITY) -> np.ndarray:
+    """Inverse of (47): the equivalent input u from (T, L, mu), shape (N, 3)."""
+    mg = np.asarray(mass, dtype=float) * g
+    return np.stack(
+        [alloc.thrust / mg, alloc.lift * np.sin(alloc.bank) / mg, alloc.lift * np.cos(alloc.bank) / mg], axis=-1
+    )
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """Per-vehicle flags of which limit clipped the command, each shape (N,) bool."""
+
+    thrust: np.ndarray
+    bank: np.ndarray
+    load_factor: np.ndarray
+
+    @property
+    def any(self) -> np.ndarray:
+        return self.thrust | self.bank | self.load_factor
+
+
+def saturate(
+    alloc: Allocation,
+    mass: np.ndarray,
+    limits: list[InputLimits],
+    g: float = GRAVITY,
+) -> tuple[Allocation, Saturation]:
+    """Clip (T, L, mu) to each vehicle's limits and say which limits were hit.
+
+    The bank angle is clipped first and the load factor afterwards, so a
+    saturated turn keeps its load and loses bank.  Thrust is clipped to
+    ``[0, T_max]`` or ``[-T_max, T_max]`` with reverse thrust.
+    """
+    t_max = np.array([lim.thrust_max_n for lim in limits])
+    t_min = np.array([-lim.thrust_max_n if lim.reverse_thrust else 0.0 for lim in limits])
+    mu_max = np.array([lim.bank_max_rad for lim in limits])
+    n_min = np.array([lim.load_factor_min for lim in limits])
+    n_max = np.array([lim.load_factor_max for lim in limits])
+    mg = np.asarray(mass, dtype=float) * g
+    thrust = np.clip(alloc.thrust, t_min, t_max)
+    bank = np.clip(alloc.bank, -mu_max, mu_max)
+    n = alloc.lift / mg
+    lift = np.clip(n, n_min, n_max) * mg
+    # Tolerances keep values that are on a limit after float32 rounding from
+    # being reported as saturated.
+    sat = Saturation(
+        thrust=np.abs(thrust - alloc.thrust) > 1e-6 * np.maximum(1.0, np.abs(alloc.thrust)),
+        bank=np.abs(bank - alloc.bank) > 1e-6,
+        load_factor=np.abs(lift - alloc.lift) > 1e-6 * np.maximum(1.0, np.abs(alloc.lift)),
+    )
+    return Allocation(thrust=thrust, lift=lift, bank=bank), sat

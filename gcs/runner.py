@@ -1,0 +1,158 @@
+"""The control loop and what it records.
+
+At each control period the loop reads the vehicle states, computes the
+commands, sends them (the vehicles hold them for the period) and, in
+lockstep, advances the plant by one period.  Given a seed it is
+deterministic.  The loop sees only the :class:`~gcs.transport.Transport`
+interface, so the same code flies the embedded emulator and real links.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mission import Mission
+
+from . import assemble
+from .control import model
+from .control.controller import ControlOutput
+from .transport import Telemetry, Transport
+
+QP_STATUS = {"inactive": 0, "solved": 1, "relaxed": 2, "fallback": 3, "apf": 4}
+
+
+@dataclass
+class Record:
+    """Time series of one flight, arrays with the sample index first (K samples, N vehicles)."""
+
+    mission: Mission
+    config: assemble.Configuration
+    time: np.ndarray
+    leader: np.ndarray
+    slot: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    disturbance: np.ndarray
+    ido_lower: np.ndarray
+    ido_upper: np.ndarray
+    eso: np.ndarray
+    estimate: np.ndarray
+    requested_input: np.ndarray
+    thrust: np.ndarray
+    lift: np.ndarray
+    bank: np.ndarray
+    speed: np.ndarray
+    course: np.ndarray
+    flight_path_angle: np.ndarray
+    virtual_velocity: np.ndarray
+    safe_velocity: np.ndarray
+    saturated: np.ndarray
+    qp_rows: np.ndarray
+    qp_status: np.ndarray
+    qp_time: np.ndarray
+    qp_active: np.ndarray
+    complete: bool = True
+    events: list[str] = field(default_factory=list)
+
+    @property
+    def names(self) -> list[str]:
+        return [v.label for v in self.mission.vehicles]
+
+    @property
+    def load_factor(self) -> np.ndarray:
+        mass = np.array([self.mission.mass(v) for v in self.mission.vehicles])
+        return self.lift / (mass * self.mission.gravity_mps2)
+
+    @property
+    def slot_error(self) -> np.ndarray:
+        return self.position - self.slot
+
+
+class _Recorder:
+    def __init__(self, mission: Mission, steps: int):
+        n, k = len(mission.vehicles), steps
+        self.k = 0
+        vec = lambda: np.full((k, n, 3), np.nan)  # noqa: E731
+        sca = lambda: np.full((k, n), np.nan)  # noqa: E731
+        self.arrays = dict(
+            time=np.full(k, np.nan), leader=np.full((k, 3), np.nan), slot=vec(), position=vec(), velocity=vec(),
+            disturbance=vec(), ido_lower=vec(), ido_upper=vec(), eso=vec(), estimate=vec(), requested_input=vec(),
+            thrust=sca(), lift=sca(), bank=sca(), speed=sca(), course=sca(), flight_path_angle=sca(),
+            virtual_velocity=vec(), safe_velocity=vec(), saturated=np.zeros((k, n), bool),
+            qp_rows=np.zeros(k, int), qp_status=np.zeros(k, int), qp_time=np.zeros(k), qp_active=np.zeros((k, n), int),
+        )
+        self.offsets = np.array([v.offset_m for v in mission.vehicles])
+
+    def add(self, tel: Telemetry, out: ControlOutput, leader: np.ndarray, v_floor: float) -> None:
+        a, k = self.arrays, self.k
+        a["time"][k] = tel.time
+        a["leader"][k] = leader
+        a["slot"][k] = leader + self.offsets
+        a["position"][k] = tel.position
+        a["velocity"][k] = tel.velocity
+        if tel.disturbance is not None:
+            a["disturbance"][k] = tel.disturbance
+        if out.ido_bounds is not None:
+            a["ido_lower"][k], a["ido_upper"][k] = out.ido_bounds
+        if out.eso_estimate is not None:
+            a["eso"][k] = out.eso_estimate
+        a["estimate"][k] = out.disturbance_estimate
+        a["requested_input"][k] = out.requested_input
+        a["thrust"][k], a["lift"][k], a["bank"][k] = out.command.thrust, out.command.lift, out.command.bank
+        a["speed"][k], a["course"][k], a["flight_path_angle"][k] = model.flight_path(
+            tel.velocity, out.frame_chi, out.frame_gamma, v_floor)
+        a["virtual_velocity"][k] = out.virtual_velocity
+        a["safe_velocity"][k] = out.safe_velocity
+        a["saturated"][k] = out.saturation.any
+        if out.safety is None:
+            a["qp_status"][k] = QP_STATUS["apf"]
+        else:
+            s = out.safety
+            a["qp_rows"][k], a["qp_status"][k] = s.rows, QP_STATUS[s.status]
+            a["qp_time"][k], a["qp_active"][k] = s.solve_time_s, s.active
+        self.k += 1
+
+    def record(self, mission: Mission, config, complete: bool, events: list[str]) -> Record:
+        arrays = {key: val[: self.k] for key, val in self.arrays.items()}
+        return Record(mission=mission, config=config, complete=complete, events=events, **arrays)
+
+
+def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
+        progress: Callable[[float], None] | None = None) -> Record:
+    """Fly a mission through a transport and return what happened.
+
+    Parameters
+    ----------
+    progress : callable, optional
+        Called with the flown fraction (0..1) every few ticks.
+    """
+    ctrl = assemble.controller(mission, config)
+    dt = 1.0 / mission.run.control_rate_hz
+    steps = int(round(mission.run.duration_s * mission.run.control_rate_hz))
+    bound = mission.disturbance.initial_state_bound
+    reference = assemble.reference(mission)
+    v_floor = mission.vehicle_defaults.v_floor_mps
+    rec = _Recorder(mission, steps + 1)
+    events: list[str] = []
+    tel = transport.read_states()
+    ctrl.reset(tel.time, tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
+               heading=assemble.start_heading(mission))
+    for k in range(steps + 1):
+        if k:
+            tel = transport.read_states()
+        out = ctrl.step(tel.time, tel.position, tel.velocity)
+        applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma)
+        ctrl.commit(applied)
+        rec.add(tel, out, reference(tel.time).position, v_floor)
+        if out.safety is not None and out.safety.status in ("relaxed", "fallback"):
+            events.append(f"t={tel.time:.2f}s: safety QP {out.safety.status} (max slack {out.safety.max_slack:.3g})")
+        if progress is not None and k % 50 == 0:
+            progress(k / steps)
+        if k < steps and not transport.realtime:
+            transport.advance(dt)
+    if progress is not None:
+        progress(1.0)
+    return rec.record(mission, config, True, events)

@@ -1,0 +1,151 @@
+"""Read a mission YAML file into a :class:`~mission.schema.Mission`, with clear errors.
+
+Every problem is reported as ``FILE:LINE: KEY.PATH: what is wrong``; the line
+is where the key stands in the file, when it can be found.  Nothing here
+prints or exits; callers format :class:`MissionError` for their users.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+from pydantic import ValidationError
+
+from .schema import Mission
+
+MAX_BYTES = 4 * 1024 * 1024
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a mission file."""
+
+    file: str
+    key: str
+    message: str
+    line: int | None = None
+
+    def __str__(self) -> str:
+        where = f"{self.file}:{self.line}" if self.line else self.file
+        return f"{where}: {self.key}: {self.message}" if self.key else f"{where}: {self.message}"
+
+
+class MissionError(Exception):
+    """A mission file could not be used; ``problems`` lists every reason found."""
+
+    def __init__(self, problems: list[Problem]):
+        self.problems = problems
+        super().__init__("\n".join(str(p) for p in problems))
+
+
+def format_loc(loc: tuple) -> str:
+    """Pydantic location tuple -> ``vehicles[2].mass_kg``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _line_of(node, loc: tuple) -> int | None:
+    """Line (1-based) of the YAML node at a pydantic location, or of its nearest parent."""
+    line = node.start_mark.line + 1 if node is not None else None
+    for part in loc:
+        if isinstance(node, yaml.MappingNode) and isinstance(part, str):
+            match = next((v for k, v in node.value if getattr(k, "value", None) == part), None)
+            if match is None:
+                key = next((k for k, _ in node.value if getattr(k, "value", None) == part), None)
+                return key.start_mark.line + 1 if key is not None else line
+            node = match
+        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and part < len(node.value):
+            node = node.value[part]
+        else:
+            # pydantic adds tags for unions ("polynomial") and validators; skip them
+            continue
+        line = node.start_mark.line + 1
+    return line
+
+
+def _clean_loc(loc: tuple) -> tuple:
+    """Drop pydantic's union tags and validator names so the path is the file's own keys."""
+    return tuple(p for p in loc if isinstance(p, int) or not (p.startswith("function-") or p in {
+        "polynomial", "straight", "min_jerk", "sine", "random", "constant"}))
+
+
+def _message(err: dict) -> str:
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if err["type"] == "extra_forbidden":
+        return "unknown key"
+    if err["type"] == "finite_number":
+        return f"must be a finite number, got {err.get('input')!r}"
+    if err["type"] == "missing":
+        return "required key is missing"
+    if "input" in err and err["type"] not in ("model_type",) and not isinstance(err["input"], (dict, list)):
+        msg += f" (got {err['input']!r})"
+    return msg
+
+
+def read_text(path: Path) -> str:
+    """The file's text; raises MissionError if it is missing, too large or not UTF-8 text."""
+    name = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise MissionError([Problem(name, "", "no such file")]) from None
+    except IsADirectoryError:
+        raise MissionError([Problem(name, "", "is a directory, not a mission file")]) from None
+    except OSError as exc:
+        raise MissionError([Problem(name, "", f"cannot be read: {exc.strerror}")]) from None
+    if len(raw) > MAX_BYTES:
+        raise MissionError([Problem(name, "", f"is {len(raw)} bytes; a mission file is at most {MAX_BYTES}")])
+    if b"\x00" in raw:
+        raise MissionError([Problem(name, "", "is a binary file, not YAML text")])
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MissionError([Problem(name, "", f"is not UTF-8 text (bad byte at offset {exc.start})")]) from None
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Parse and validate a mission file; raise :class:`MissionError` listing every problem."""
+    path = Path(path)
+    name = str(path)
+    text = read_text(path)
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        what = getattr(exc, "problem", None) or str(exc)
+        raise MissionError([Problem(name, "", f"YAML syntax error: {what}", mark.line + 1 if mark else None)]) from None
+    if data is None:
+        raise MissionError([Problem(name, "", "the file is empty; a mission is a YAML mapping")])
+    if not isinstance(data, dict):
+        raise MissionError([Problem(name, "", f"the top level must be a mapping of keys, got {type(data).__name__}")])
+    try:
+        mission = Mission.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            loc = _clean_loc(err["loc"])
+            problems.append(Problem(name, format_loc(loc), _message(err), _line_of(node, loc)))
+        raise MissionError(problems) from None
+    problems = [Problem(name, key, msg, _line_of(node, _parse_key(key))) for key, msg in mission.problems()]
+    if problems:
+        raise MissionError(problems)
+    return mission
+
+
+def _parse_key(key: str) -> tuple:
+    out: list = []
+    for part in key.replace("]", "").split("."):
+        head, *idx = part.split("[")
+        out.append(head)
+        out.extend(int(i) for i in idx)
+    return tuple(out)

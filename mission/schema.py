@@ -1,0 +1,364 @@
+"""Pydantic schema of a mission file.
+
+Units are in the key names: ``_m``, ``_mps``, ``_s``, ``_hz``, ``_kg``, ``_n``
+(newtons), ``_deg``.  Angles are degrees in the file and radians in the
+code; the conversion happens in the ``*_rad`` properties here, at the edge.
+Positions are in the local ENU frame (x east, y north, z up) in metres.
+Every number must be finite and unknown keys are errors.
+
+This module checks what a file says.  Whether the ground station can fly it
+(spanning tree, IDO design) is checked by ``gcs check``, which owns that math.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Matrix = list[list[float]]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+# -- vehicles --------------------------------------------------------------------
+class Limits(Strict):
+    """Input limits of a real fixed-wing aircraft.  Omit a key for 'no limit'."""
+
+    thrust_max_n: Positive | None = None
+    reverse_thrust: bool = False
+    bank_max_deg: Annotated[float, Field(gt=0, le=180)] | None = None
+    load_factor_min: float | None = None
+    load_factor_max: Positive | None = None
+    stall_speed_mps: NonNegative = 0.0
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.load_factor_min is not None and self.load_factor_max is not None:
+            if self.load_factor_min >= self.load_factor_max:
+                raise ValueError("load_factor_min must be below load_factor_max")
+        return self
+
+    @property
+    def bank_max_rad(self) -> float:
+        return math.inf if self.bank_max_deg is None else math.radians(self.bank_max_deg)
+
+
+class Vehicle(Strict):
+    """One follower aircraft."""
+
+    id: Annotated[int, Field(ge=1, le=255)]
+    """MAVLink system id; also how edges name the vehicle."""
+    name: str | None = None
+    mass_kg: Positive | None = None
+    """Defaults to ``vehicle_defaults.mass_kg``."""
+    limits: Limits | None = None
+    """Defaults to ``vehicle_defaults.limits``; ``null`` there means the paper's idealised model."""
+    position_m: Vec3
+    """Initial ENU position."""
+    velocity_mps: Vec3 = [0.0, 0.0, 0.0]
+    """Initial ENU velocity."""
+    offset_m: Vec3
+    """Desired offset kappa_i from the leader (Table 1)."""
+    disturbance_initial_state: list[float] | None = None
+    """True delta_i(0); defaults to ``disturbance.initial_state``."""
+
+    @property
+    def label(self) -> str:
+        return self.name or f"UAV{self.id}"
+
+
+class VehicleDefaults(Strict):
+    mass_kg: Positive = 1.0
+    limits: Limits | None = None
+    v_floor_mps: Positive = 1.0
+    """Below this speed the velocity direction is replaced by the commanded one."""
+
+
+# -- leader reference ------------------------------------------------------------------
+class PolynomialRef(Strict):
+    kind: Literal["polynomial"]
+    coefficients: Annotated[list[list[float]], Field(min_length=3, max_length=3)]
+    """Per axis (x, y, z), the coefficients c0, c1, c2, ... of l_d(t) = sum c_k t^k, m/s^k."""
+
+
+class StraightRef(Strict):
+    kind: Literal["straight"]
+    start_m: Vec3
+    velocity_mps: Vec3
+
+
+class MinimumJerkRef(Strict):
+    kind: Literal["min_jerk"]
+    start_m: Vec3
+    goal_m: Vec3
+    duration_s: Positive
+
+
+class Leader(Strict):
+    reference: Annotated[PolynomialRef | StraightRef | MinimumJerkRef, Field(discriminator="kind")]
+
+
+# -- formation ------------------------------------------------------------------------
+class Formation(Strict):
+    edges: list[Annotated[list[int], Field(min_length=2, max_length=2)]]
+    """Directed edges [from, to] by vehicle id: 'to' uses the state of 'from'."""
+    pinned: Annotated[list[int], Field(min_length=1)]
+    """Ids of the followers that receive the leader's state (S)."""
+    position_gain: Annotated[list[Positive], Field(min_length=3, max_length=3)]
+    """Diagonal of lambda_l, per axis, 1/s."""
+    velocity_gain: Annotated[list[Positive], Field(min_length=3, max_length=3)]
+    """Diagonal of lambda_zeta, per axis, 1/s."""
+    command_filter_s: Positive = 0.05
+    """Time constant of the first-order filter that differentiates s_c."""
+
+
+# -- disturbance and observers ----------------------------------------------------------
+class SineInputSpec(Strict):
+    kind: Literal["sine"]
+    amplitude: list[float]
+    frequency_hz: NonNegative
+    phase_deg: float = 0.0
+
+
+class RandomInputSpec(Strict):
+    kind: Literal["random"]
+    hold_s: Positive
+    """Each draw, uniform within the bound, is held this long."""
+    seed: int | None = None
+    """Defaults to ``run.seed``."""
+
+
+class ConstantInputSpec(Strict):
+    kind: Literal["constant"]
+    value: list[float]
+
+
+class StateBound(Strict):
+    lower: list[float]
+    upper: list[float]
+
+
+class Disturbance(Strict):
+    """Exosystem (8): d(delta)/dt = A delta + B w, d = C delta, |w| <= input_bound."""
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    input: Annotated[SineInputSpec | RandomInputSpec | ConstantInputSpec, Field(discriminator="kind")]
+    input_bound: list[NonNegative]
+    """w*, known to the ground station."""
+    initial_state: list[float]
+    """True delta(0) of every vehicle that does not set its own; unknown to the ground station."""
+    initial_state_bound: StateBound
+    """What the ground station knows of delta(0)."""
+
+    @model_validator(mode="after")
+    def _shapes(self):
+        p = len(self.A)
+        if p == 0 or any(len(row) != p for row in self.A):
+            raise ValueError("A must be a non-empty square matrix")
+        if len(self.B) != p or len({len(r) for r in self.B}) != 1 or len(self.B[0]) == 0:
+            raise ValueError(f"B must have {p} rows of equal, non-zero length")
+        q = len(self.B[0])
+        if len(self.C) != 3 or any(len(row) != p for row in self.C):
+            raise ValueError(f"C must be 3 rows of {p}")
+        if len(self.input_bound) != q:
+            raise ValueError(f"input_bound must have {q} entries, one per column of B")
+        for key, vec in (("initial_state", self.initial_state), ("initial_state_bound.lower", self.initial_state_bound.lower),
+                         ("initial_state_bound.upper", self.initial_state_bound.upper)):
+            if len(vec) != p:
+                raise ValueError(f"{key} must have {p} entries, one per row of A")
+        if any(lo > hi for lo, hi in zip(self.initial_state_bound.lower, self.initial_state_bound.upper)):
+            raise ValueError("initial_state_bound.lower must not exceed initial_state_bound.upper")
+        spec = self.input
+        sizes = {"sine": lambda: spec.amplitude, "constant": lambda: spec.value}
+        if spec.kind in sizes:
+            values = sizes[spec.kind]()
+            if len(values) != q:
+                raise ValueError(f"input has {len(values)} entries, B has {q} columns")
+            if any(abs(x) > b for x, b in zip(values, self.input_bound)):
+                raise ValueError("the input exceeds input_bound, so no observer bound can hold")
+        return self
+
+    def check_state(self, state: list[float]) -> str | None:
+        """Why a true delta(0) is unusable, or None."""
+        if len(state) != len(self.A):
+            return f"must have {len(self.A)} entries, one per row of A"
+        lo, hi = self.initial_state_bound.lower, self.initial_state_bound.upper
+        if any(not (a <= x <= b) for x, a, b in zip(state, lo, hi)):
+            return "lies outside disturbance.initial_state_bound, so no observer bound can hold"
+        return None
+
+
+class IDOSpec(Strict):
+    Q: Matrix
+    """Observer gain of (13), p x 3."""
+    W: Matrix | None = None
+    """Coordinate change of (9); omit it to compute W by Lemma 2 with H = diag(eig(A - Q C))."""
+    H: Matrix | None = None
+    """Target Metzler Hurwitz H for Lemma 2 (with W omitted)."""
+
+
+class ESOSpec(Strict):
+    bandwidth_radps: Positive
+    """Both ESO poles sit at -bandwidth."""
+
+
+class Observer(Strict):
+    ido: IDOSpec
+    eso: ESOSpec
+
+
+# -- safety ---------------------------------------------------------------------------
+class CBFSpec(Strict):
+    class_k_gain_per_s: Positive = 1.0
+    activation_range_m: Positive = 20.0
+
+
+class APFSpec(Strict):
+    obstacle_gain: NonNegative = 50.0
+    vehicle_gain: NonNegative = 5.0
+    influence_m: Positive = 10.0
+    max_push_mps: Positive = 30.0
+
+
+class Safety(Strict):
+    margin_m: NonNegative = 1.0
+    """Added to every obstacle radius and to the separation to give the barrier surface."""
+    min_separation_m: Positive = 2.0
+    """Vehicles closer than this count as a collision."""
+    cbf: CBFSpec = CBFSpec()
+    apf: APFSpec = APFSpec()
+
+
+class Obstacle(Strict):
+    name: str | None = None
+    center_m: Vec3
+    radius_m: Positive
+
+
+# -- run and metrics -------------------------------------------------------------------
+class Run(Strict):
+    duration_s: Positive
+    control_rate_hz: Positive
+    plant_substep_s: Positive
+    seed: int = 0
+
+    @model_validator(mode="after")
+    def _substep(self):
+        if self.plant_substep_s > 1.0 / self.control_rate_hz + 1e-12:
+            raise ValueError("plant_substep_s must not exceed the control period 1/control_rate_hz")
+        return self
+
+
+class Metrics(Strict):
+    convergence_tolerance_m: Positive = 0.5
+    """A follower has converged once its slot error stays below this."""
+    convergence_hold_s: Positive = 1.0
+    """... for at least this long."""
+    avoidance_window_s: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    """Window of Tables 3/4; omitted: every time a slot comes within avoidance_range_m of an obstacle's barrier."""
+    avoidance_range_m: Positive = 5.0
+    trapped_vehicle: int | None = None
+    """Id of a follower whose slot sits next to an obstacle (APF goal non-reachability)."""
+
+
+class Home(Strict):
+    latitude_deg: Annotated[float, Field(ge=-90, le=90)] = 47.397742
+    longitude_deg: Annotated[float, Field(ge=-180, le=180)] = 8.545594
+    altitude_m: float = 488.0
+
+
+class Mission(Strict):
+    name: str
+    description: str = ""
+    gravity_mps2: Positive = 9.81
+    home: Home = Home()
+    run: Run
+    leader: Leader
+    vehicle_defaults: VehicleDefaults = VehicleDefaults()
+    vehicles: Annotated[list[Vehicle], Field(min_length=1)]
+    formation: Formation
+    disturbance: Disturbance
+    observer: Observer
+    safety: Safety = Safety()
+    obstacles: list[Obstacle] = []
+    metrics: Metrics = Metrics()
+
+    @field_validator("vehicles")
+    @classmethod
+    def _unique_ids(cls, vehicles):
+        ids = [v.id for v in vehicles]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"vehicle ids must be unique; repeated: {dup}")
+        return vehicles
+
+    @property
+    def ids(self) -> list[int]:
+        return [v.id for v in self.vehicles]
+
+    def index_of(self, vehicle_id: int) -> int:
+        return self.ids.index(vehicle_id)
+
+    def mass(self, v: Vehicle) -> float:
+        return v.mass_kg if v.mass_kg is not None else self.vehicle_defaults.mass_kg
+
+    def limits(self, v: Vehicle) -> Limits | None:
+        return v.limits if v.limits is not None else self.vehicle_defaults.limits
+
+    def delta0(self, v: Vehicle) -> list[float]:
+        return v.disturbance_initial_state or self.disturbance.initial_state
+
+    def problems(self) -> list[tuple[str, str]]:
+        """Cross-field problems as (key path, message); empty when the file is consistent."""
+        out: list[tuple[str, str]] = []
+        ids = set(self.ids)
+        for k, (a, b) in enumerate(self.formation.edges):
+            for which, vid in (("from", a), ("to", b)):
+                if vid not in ids:
+                    out.append((f"formation.edges[{k}]", f"{which} vehicle {vid} is not in vehicles"))
+            if a == b:
+                out.append((f"formation.edges[{k}]", f"self-loop on vehicle {a}"))
+        for k, vid in enumerate(self.formation.pinned):
+            if vid not in ids:
+                out.append((f"formation.pinned[{k}]", f"vehicle {vid} is not in vehicles"))
+        for k, v in enumerate(self.vehicles):
+            if v.disturbance_initial_state is not None:
+                why = self.disturbance.check_state(v.disturbance_initial_state)
+                if why:
+                    out.append((f"vehicles[{k}].disturbance_initial_state", why))
+            margin = self.safety.margin_m
+            for j, ob in enumerate(self.obstacles):
+                dist = math.dist(v.position_m, ob.center_m)
+                if dist < ob.radius_m + margin:
+                    out.append((f"vehicles[{k}].position_m",
+                                f"{v.label} starts {dist:.2f} m from the centre of obstacles[{j}], inside its "
+                                f"safety radius {ob.radius_m + margin:.2f} m (radius + safety.margin_m)"))
+            lim = self.limits(v)
+            if lim is not None and lim.reverse_thrust and lim.thrust_max_n is None:
+                out.append((f"vehicles[{k}].limits", "reverse_thrust needs thrust_max_n"))
+        why = self.disturbance.check_state(self.disturbance.initial_state)
+        if why:
+            out.append(("disturbance.initial_state", why))
+        ido = self.observer.ido
+        p = len(self.disturbance.A)
+        if len(ido.Q) != p or any(len(r) != 3 for r in ido.Q):
+            out.append(("observer.ido.Q", f"must be {p} rows of 3"))
+        for key, m in (("W", ido.W), ("H", ido.H)):
+            if m is not None and (len(m) != p or any(len(r) != p for r in m)):
+                out.append((f"observer.ido.{key}", f"must be {p} x {p}"))
+        tv = self.metrics.trapped_vehicle
+        if tv is not None and tv not in ids:
+            out.append(("metrics.trapped_vehicle", f"vehicle {tv} is not in vehicles"))
+        win = self.metrics.avoidance_window_s
+        if win is not None and not 0 <= win[0] < win[1]:
+            out.append(("metrics.avoidance_window_s", "must be [start, end] with 0 <= start < end"))
+        return out

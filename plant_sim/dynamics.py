@@ -1,0 +1,209 @@
+"""Point-mass fixed-wing dynamics (5) for N vehicles, with the disturbance exosystem (8).
+
+The aircraft is integrated in Cartesian form, which is regular at V = 0 and
+identical to (5) for V > 0 (NOTES.md)::
+
+    dl/dt = v
+    dv/dt = [0, 0, -g] + g (u_x e_V + u_y e_chi + u_z e_gamma) + C delta
+    d(delta)/dt = A delta + B w(t)
+
+with ``u = (T, L sin mu, L cos mu) / (m g)`` and the wind axes e_V, e_chi,
+e_gamma of the velocity direction (ENU, chi from +x towards +y, gamma up).
+Below ``v_floor`` the velocity direction is undefined, and the vehicle uses
+the direction it was commanded (the attitude of its set-point) instead.
+
+Inputs (T, L, mu) are held between commands, as a zero-order hold, and are
+saturated to the vehicle's limits before use.  RK4 advances every vehicle at
+once with a fixed substep.  This module knows nothing of the ground station.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """Actuator limits of one aircraft; ``inf`` means unlimited (SI, radians)."""
+
+    thrust_max_n: float = np.inf
+    reverse_thrust: bool = True
+    bank_max_rad: float = np.inf
+    load_factor_min: float = -np.inf
+    load_factor_max: float = np.inf
+    stall_speed_mps: float = 0.0
+
+
+class SineInput:
+    """``w(t) = amplitude sin(rate t + phase)``, the same for every vehicle; the paper's w."""
+
+    def __init__(self, n: int, amplitude, angular_rate_radps: float, phase_rad: float = 0.0):
+        self.n = n
+        self.amplitude = np.atleast_1d(np.asarray(amplitude, dtype=float))
+        self.rate = float(angular_rate_radps)
+        self.phase = float(phase_rad)
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.broadcast_to(self.amplitude * np.sin(self.rate * t + self.phase), (self.n, len(self.amplitude)))
+
+
+class ConstantInput:
+    """A constant w for every vehicle."""
+
+    def __init__(self, n: int, value):
+        self.value = np.broadcast_to(np.atleast_1d(np.asarray(value, dtype=float)), (n, np.size(value)))
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.value
+
+
+class RandomInput:
+    """Seeded random w, uniform in [-bound, bound], held for ``hold_s``; a different draw per vehicle.
+
+    It is a deterministic function of t (the same t gives the same value),
+    so RK4's stages see a consistent signal.  It repeats after ``period_s``.
+    """
+
+    def __init__(self, n: int, bound, hold_s: float, seed: int, period_s: float = 600.0):
+        bound = np.atleast_1d(np.asarray(bound, dtype=float))
+        self.hold = float(hold_s)
+        count = max(1, int(np.ceil(period_s / hold_s)))
+        rng = np.random.default_rng(seed)
+        self.values = rng.uniform(-1.0, 1.0, size=(count, n, len(bound))) * bound
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.values[int(np.floor(t / self.hold + 1e-9)) % len(self.values)]
+
+
+class FixedWingFleet:
+    """N point-mass fixed-wing aircraft under disturbance.
+
+    Parameters
+    ----------
+    mass : array_like, shape (N,)
+    limits : list of VehicleLimits
+    position, velocity : array_like, shape (N, 3)
+        Initial ENU state.
+    A, B, C : array_like
+        Exosystem (8), shared by all vehicles: (p, p), (p, q), (3, p).
+    delta0 : array_like, shape (N, p)
+        True initial exosystem state.
+    disturbance_input : callable
+        ``w(t)`` -> array (N, q).
+    heading : (chi, gamma)
+        Direction the aircraft point at rest before the first command, rad.
+    """
+
+    def __init__(self, mass, limits: list[VehicleLimits], position, velocity, A, B, C, delta0,
+                 disturbance_input, g: float = GRAVITY, v_floor: float = 1.0, heading=(0.0, 0.0)):
+        self.mass = np.asarray(mass, dtype=float)
+        n = len(self.mass)
+        self.limits = list(limits)
+        self.g = float(g)
+        self.v_floor = float(v_floor)
+        self.A, self.B, self.C = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (A, B, C))
+        self.w = disturbance_input
+        self.time = 0.0
+        self.position = np.array(position, dtype=float).reshape(n, 3)
+        self.velocity = np.array(velocity, dtype=float).reshape(n, 3)
+        self.delta = np.array(delta0, dtype=float).reshape(n, self.A.shape[0])
+        self._t_max = np.array([lim.thrust_max_n for lim in limits])
+        self._t_min = np.array([-lim.thrust_max_n if lim.reverse_thrust else 0.0 for lim in limits])
+        self._mu_max = np.array([lim.bank_max_rad for lim in limits])
+        self._n_min = np.array([lim.load_factor_min for lim in limits])
+        self._n_max = np.array([lim.load_factor_max for lim in limits])
+        self._stall = np.array([lim.stall_speed_mps for lim in limits])
+        self.thrust = np.zeros(n)
+        self.lift = self.mass * self.g  # wings level, 1 g until commanded
+        self.bank = np.zeros(n)
+        self.command_chi = np.full(n, float(heading[0]))
+        self.command_gamma = np.full(n, float(heading[1]))
+        self.saturated = np.zeros(n, dtype=bool)
+        """Whether the last command was clipped by a limit, per vehicle."""
+
+    @property
+    def size(self) -> int:
+        return len(self.mass)
+
+    def set_command(self, thrust, lift, bank, chi=None, gamma=None) -> np.ndarray:
+        """Hold (T, L, mu) from now on, after the limits; returns the per-vehicle saturation flags.
+
+        ``chi``/``gamma`` are the commanded direction, used while V < v_floor.
+        Non-finite entries keep that vehicle's previous command.
+        """
+        thrust, lift, bank = (np.asarray(x, dtype=float) for x in (thrust, lift, bank))
+        ok = np.isfinite(thrust) & np.isfinite(lift) & np.isfinite(bank)
+        mg = self.mass * self.g
+        t_sat = np.clip(thrust, self._t_min, self._t_max)
+        mu_sat = np.clip(bank, -self._mu_max, self._mu_max)
+        l_sat = np.clip(lift / mg, self._n_min, self._n_max) * mg
+        clipped = (np.abs(t_sat - thrust) > 1e-5 * np.maximum(1.0, np.abs(thrust)))
+        clipped |= np.abs(mu_sat - bank) > 1e-5
+        clipped |= np.abs(l_sat - lift) > 1e-5 * np.maximum(1.0, np.abs(lift))
+        self.thrust = np.where(ok, t_sat, self.thrust)
+        self.lift = np.where(ok, l_sat, self.lift)
+        self.bank = np.where(ok, mu_sat, self.bank)
+        if chi is not None:
+            good = ok & np.isfinite(chi) & np.isfinite(gamma)
+            self.command_chi = np.where(good, chi, self.command_chi)
+            self.command_gamma = np.where(good, gamma, self.command_gamma)
+        self.saturated = clipped & ok
+        return self.saturated
+
+    def disturbance(self) -> np.ndarray:
+        """True disturbance ``d = C delta``, shape (N, 3); for evaluation only."""
+        return self.delta @ self.C.T
+
+    def flight_path(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Speed, course and flight-path angle of each aircraft (commanded direction below v_floor)."""
+        return self._angles(self.velocity)
+
+    def stalled(self) -> np.ndarray:
+        """Per vehicle: is the speed below the stall speed?"""
+        return np.linalg.norm(self.velocity, axis=1) < self._stall
+
+    def _angles(self, velocity):
+        speed = np.linalg.norm(velocity, axis=1)
+        slow = speed < self.v_floor
+        chi = np.where(slow, self.command_chi, np.arctan2(velocity[:, 1], velocity[:, 0]))
+        gamma = np.where(slow, self.command_gamma, np.arctan2(velocity[:, 2], np.hypot(velocity[:, 0], velocity[:, 1])))
+        return speed, chi, gamma
+
+    def _derivative(self, t, velocity, delta):
+        _, chi, gamma = self._angles(velocity)
+        cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gamma), np.sin(gamma)
+        mg = self.mass * self.g
+        ux, uy, uz = self.thrust / mg, self.lift * np.sin(self.bank) / mg, self.lift * np.cos(self.bank) / mg
+        accel = self.g * np.stack([
+            ux * cg * cc - uy * sc - uz * sg * cc,
+            ux * cg * sc + uy * cc - uz * sg * sc,
+            ux * sg + uz * cg - 1.0,
+        ], axis=1)
+        accel += delta @ self.C.T
+        delta_rate = delta @ self.A.T + self.w(t) @ self.B.T
+        return accel, delta_rate
+
+    def advance(self, duration: float, substep: float) -> None:
+        """Integrate for ``duration`` seconds with RK4 steps no longer than ``substep``."""
+        steps = max(1, int(np.ceil(duration / substep - 1e-9)))
+        h = duration / steps
+        for _ in range(steps):
+            self._rk4(h)
+
+    def _rk4(self, h: float) -> None:
+        t, p, v, dl = self.time, self.position, self.velocity, self.delta
+        a1, r1 = self._derivative(t, v, dl)
+        v2, d2 = v + 0.5 * h * a1, dl + 0.5 * h * r1
+        a2, r2 = self._derivative(t + 0.5 * h, v2, d2)
+        v3, d3 = v + 0.5 * h * a2, dl + 0.5 * h * r2
+        a3, r3 = self._derivative(t + 0.5 * h, v3, d3)
+        v4, d4 = v + h * a3, dl + h * r3
+        a4, r4 = self._derivative(t + h, v4, d4)
+        self.position = p + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+        self.velocity = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        self.delta = dl + h / 6.0 * (r1 + 2 * r2 + 2 * r3 + r4)
+        self.time = t + h

@@ -1,0 +1,74 @@
+"""Build the emulated fleet from a mission file: the plant's side of the mission."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mission import Mission
+
+from .dynamics import ConstantInput, FixedWingFleet, RandomInput, SineInput, VehicleLimits
+
+
+def vehicle_limits(mission: Mission) -> list[VehicleLimits]:
+    out = []
+    for v in mission.vehicles:
+        lim = mission.limits(v)
+        if lim is None:
+            out.append(VehicleLimits())
+            continue
+        out.append(VehicleLimits(
+            thrust_max_n=lim.thrust_max_n if lim.thrust_max_n is not None else math.inf,
+            reverse_thrust=lim.reverse_thrust,
+            bank_max_rad=lim.bank_max_rad,
+            load_factor_min=lim.load_factor_min if lim.load_factor_min is not None else -math.inf,
+            load_factor_max=lim.load_factor_max if lim.load_factor_max is not None else math.inf,
+            stall_speed_mps=lim.stall_speed_mps,
+        ))
+    return out
+
+
+def disturbance_input(mission: Mission):
+    """The true w(t) of the exosystem, which only the plant knows."""
+    n = len(mission.vehicles)
+    d = mission.disturbance
+    spec = d.input
+    if spec.kind == "sine":
+        return SineInput(n, spec.amplitude, 2 * math.pi * spec.frequency_hz, math.radians(spec.phase_deg))
+    if spec.kind == "constant":
+        return ConstantInput(n, spec.value)
+    seed = mission.run.seed if spec.seed is None else spec.seed
+    return RandomInput(n, d.input_bound, spec.hold_s, seed, period_s=mission.run.duration_s + 60.0)
+
+
+def initial_heading(mission: Mission) -> tuple[float, float]:
+    """Point at-rest aircraft along the first leg of the leader's path."""
+    ref = mission.leader.reference
+    if ref.kind == "straight":
+        direction = np.asarray(ref.velocity_mps, float)
+    elif ref.kind == "min_jerk":
+        direction = np.asarray(ref.goal_m, float) - np.asarray(ref.start_m, float)
+    else:
+        coeffs = np.asarray(ref.coefficients, float)
+        nonzero = [k for k in range(1, coeffs.shape[1]) if np.any(coeffs[:, k])]
+        direction = coeffs[:, nonzero[0]] if nonzero else np.zeros(3)
+    if np.linalg.norm(direction) < 1e-12:
+        return 0.0, 0.0
+    return math.atan2(direction[1], direction[0]), math.atan2(direction[2], math.hypot(direction[0], direction[1]))
+
+
+def fleet_from_mission(mission: Mission) -> FixedWingFleet:
+    d = mission.disturbance
+    return FixedWingFleet(
+        mass=[mission.mass(v) for v in mission.vehicles],
+        limits=vehicle_limits(mission),
+        position=[v.position_m for v in mission.vehicles],
+        velocity=[v.velocity_mps for v in mission.vehicles],
+        A=d.A, B=d.B, C=d.C,
+        delta0=[mission.delta0(v) for v in mission.vehicles],
+        disturbance_input=disturbance_input(mission),
+        g=mission.gravity_mps2,
+        v_floor=mission.vehicle_defaults.v_floor_mps,
+        heading=initial_heading(mission),
+    )
