@@ -12,7 +12,7 @@ gravity_mps2: 9.81
 run:
   duration_s: 31.6          # the reference reaches (100, 100, 100) at t = sqrt(1000) = 31.6 s
   control_rate_hz: 50       # choice: a 20 ms ground-station period, as over a real link
-  plant_substep_s: 0.005    # choice: RK4 at 5 ms, four substeps per period
+  plant_substep_s: 0.01     # choice: RK4 at 10 ms, two substeps per period (agrees with 1 ms to 0.5 mm)
   seed: 0
 
 leader:

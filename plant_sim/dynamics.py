@@ -48,7 +48,7 @@ class SineInput:
         self.phase = float(phase_rad)
 
     def __call__(self, t: float) -> np.ndarray:
-        return np.broadcast_to(self.amplitude * np.sin(self.rate * t + self.phase), (self.n, len(self.amplitude)))
+        return self.amplitude * np.sin(self.rate * t + self.phase)  # broadcasts over vehicles
 
 
 class ConstantInput:
@@ -93,7 +93,7 @@ class FixedWingFleet:
     delta0 : array_like, shape (N, p)
         True initial exosystem state.
     disturbance_input : callable
-        ``w(t)`` -> array (N, q).
+        ``w(t)`` -> array broadcastable to (N, q).
     heading : (chi, gamma)
         Direction the aircraft point at rest before the first command, rad.
     """
@@ -124,6 +124,7 @@ class FixedWingFleet:
         self.command_gamma = np.full(n, float(heading[1]))
         self.saturated = np.zeros(n, dtype=bool)
         """Whether the last command was clipped by a limit, per vehicle."""
+        self._hold()
 
     @property
     def size(self) -> int:
@@ -152,6 +153,7 @@ class FixedWingFleet:
             self.command_chi = np.where(good, chi, self.command_chi)
             self.command_gamma = np.where(good, gamma, self.command_gamma)
         self.saturated = clipped & ok
+        self._hold()
         return self.saturated
 
     def disturbance(self) -> np.ndarray:
@@ -174,18 +176,35 @@ class FixedWingFleet:
         return speed, chi, gamma
 
     def _derivative(self, t, velocity, delta):
-        _, chi, gamma = self._angles(velocity)
-        cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gamma), np.sin(gamma)
-        mg = self.mass * self.g
-        ux, uy, uz = self.thrust / mg, self.lift * np.sin(self.bank) / mg, self.lift * np.cos(self.bank) / mg
-        accel = self.g * np.stack([
-            ux * cg * cc - uy * sc - uz * sg * cc,
-            ux * cg * sc + uy * cc - uz * sg * sc,
-            ux * sg + uz * cg - 1.0,
-        ], axis=1)
-        accel += delta @ self.C.T
+        """Acceleration and exosystem rate; the wind axes come from direction cosines, not angles."""
+        vx, vy, vz = velocity[:, 0], velocity[:, 1], velocity[:, 2]
+        vh = np.sqrt(vx * vx + vy * vy)
+        speed = np.sqrt(vh * vh + vz * vz)
+        if speed.min() >= self.v_floor and vh.min() > 1e-12:
+            cc, sc, cg, sg = vx / vh, vy / vh, vh / speed, vz / speed
+        else:
+            moving = speed >= self.v_floor
+            level = vh > 1e-12
+            safe_vh, safe_v = np.where(level, vh, 1.0), np.where(moving, speed, 1.0)
+            cc = np.where(moving, np.where(level, vx / safe_vh, 1.0), self._cmd_cos_chi)
+            sc = np.where(moving, np.where(level, vy / safe_vh, 0.0), self._cmd_sin_chi)
+            cg = np.where(moving, vh / safe_v, self._cmd_cos_gamma)
+            sg = np.where(moving, vz / safe_v, self._cmd_sin_gamma)
+        ux, uy, uz = self._u
+        g = self.g
+        accel = delta @ self.C.T
+        accel[:, 0] += g * (ux * cg * cc - uy * sc - uz * sg * cc)
+        accel[:, 1] += g * (ux * cg * sc + uy * cc - uz * sg * sc)
+        accel[:, 2] += g * (ux * sg + uz * cg - 1.0)
         delta_rate = delta @ self.A.T + self.w(t) @ self.B.T
         return accel, delta_rate
+
+    def _hold(self) -> None:
+        """Cache what the held command means for the derivative: u and the commanded direction."""
+        mg = self.mass * self.g
+        self._u = (self.thrust / mg, self.lift * np.sin(self.bank) / mg, self.lift * np.cos(self.bank) / mg)
+        self._cmd_cos_chi, self._cmd_sin_chi = np.cos(self.command_chi), np.sin(self.command_chi)
+        self._cmd_cos_gamma, self._cmd_sin_gamma = np.cos(self.command_gamma), np.sin(self.command_gamma)
 
     def advance(self, duration: float, substep: float) -> None:
         """Integrate for ``duration`` seconds with RK4 steps no longer than ``substep``."""

@@ -36,6 +36,8 @@ OBSTACLE_SLACK_WEIGHT = 1e6
 """Penalty on an obstacle row's slack in the relaxed problem."""
 PAIR_SLACK_WEIGHT = 1e4
 """Penalty on a vehicle-pair row's slack: pairs give way before obstacles."""
+BRUTE_FORCE_PAIRS = 4096
+"""Below this many candidate pairs, distances are computed directly; above, a k-d tree culls them."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,60 @@ class SafetyResult:
     """Wall time of the OSQP call(s)."""
 
 
+@dataclass
+class Rows:
+    """Constraint rows of one step: obstacle rows first, then pair rows, in CSC form."""
+
+    n: int
+    vehicles: np.ndarray
+    """Vehicle of each obstacle row."""
+    obstacles: np.ndarray
+    """Obstacle of each obstacle row."""
+    pairs: np.ndarray
+    """(i, j) of each pair row, shape (K, 2)."""
+    diff_obstacle: np.ndarray
+    diff_pair: np.ndarray
+    lower: np.ndarray
+    """l of ``A s >= l``: ``-alpha h``."""
+    data: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+    key: tuple
+    """Identifies the sparsity pattern: equal keys, equal patterns."""
+
+    @property
+    def count(self) -> int:
+        return len(self.lower)
+
+    @property
+    def is_obstacle(self) -> np.ndarray:
+        return np.arange(self.count) < len(self.vehicles)
+
+    def matrix(self) -> sp.csc_matrix:
+        return sp.csc_matrix((self.data, self.indices, self.indptr), shape=(self.count, 3 * self.n))
+
+    def values(self, velocity: np.ndarray) -> np.ndarray:
+        """``A s`` for s of shape (N, 3), without forming A."""
+        s = velocity.reshape(self.n, 3)
+        obs = 2 * np.einsum("ij,ij->i", self.diff_obstacle, s[self.vehicles])
+        rel = s[self.pairs[:, 0]] - s[self.pairs[:, 1]]
+        return np.concatenate([obs, 2 * np.einsum("ij,ij->i", self.diff_pair, rel)])
+
+
+def _csc_structure(n: int, veh: np.ndarray, pairs: np.ndarray):
+    """CSC indices of the rows and the permutation from row-major data order to CSC order."""
+    three = np.arange(3)
+    k_obs, k_pair = len(veh), len(pairs)
+    indices = np.concatenate([
+        (3 * veh[:, None] + three).ravel(),
+        np.hstack([3 * pairs[:, :1] + three, 3 * pairs[:, 1:] + three]).ravel(),
+    ])
+    indptr = np.concatenate([[0], 3 * np.arange(1, k_obs + 1), 3 * k_obs + 6 * np.arange(1, k_pair + 1)])
+    order = sp.csr_matrix((np.arange(1, len(indices) + 1, dtype=float), indices, indptr),
+                          shape=(k_obs + k_pair, 3 * n)).tocsc()
+    return order.data.astype(int) - 1, order.indices, order.indptr
+
+
 class CBFSafetyFilter:
     """Whole-fleet CBF-QP.
 
@@ -93,52 +149,60 @@ class CBFSafetyFilter:
         self._tree = cKDTree(self.centers) if len(self.centers) else None
         self._reach = config.activation_range_m + (self.barrier_radii.max() if len(self.centers) else 0.0)
         self._solver = None
-        self._pattern = None
+        self._solver_key = None
+        self._structure_key = None
+        self._triu = None
         self._last = None
 
     # -- constraint rows -------------------------------------------------
     def _obstacle_rows(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(vehicle, obstacle) index pairs within activation range."""
-        if self._tree is None:
+        """(vehicle, obstacle) index pairs within activation range, sorted by vehicle."""
+        m = len(self.centers)
+        if m == 0:
             return np.zeros(0, int), np.zeros(0, int)
+        if len(position) * m <= BRUTE_FORCE_PAIRS:
+            dist = np.linalg.norm(position[:, None, :] - self.centers[None, :, :], axis=2)
+            veh, obs = np.nonzero(dist - self.barrier_radii <= self.config.activation_range_m)
+            return veh, obs
         hits = self._tree.query_ball_point(position, self._reach)
         veh = np.repeat(np.arange(len(position)), [len(h) for h in hits])
-        obs = np.fromiter((o for h in hits for o in h), dtype=int, count=len(veh))
+        obs = np.fromiter((o for h in hits for o in sorted(h)), dtype=int, count=len(veh))
         gap = np.linalg.norm(position[veh] - self.centers[obs], axis=1) - self.barrier_radii[obs]
         keep = gap <= self.config.activation_range_m
         return veh[keep], obs[keep]
 
     def _pair_rows(self, position: np.ndarray) -> np.ndarray:
-        """Vehicle pairs (i < j) within activation range, shape (K, 2)."""
-        if len(position) < 2:
-            return np.zeros((0, 2), int)
-        pairs = cKDTree(position).query_pairs(self.pair_distance + self.config.activation_range_m,
-                                              output_type="ndarray")
-        return pairs.reshape(-1, 2)
-
-    def constraints(self, position: np.ndarray):
-        """Rows ``A s >= l`` as (matrix, lower bound, is_obstacle_row, vehicles per row)."""
+        """Vehicle pairs (i < j) within activation range, shape (K, 2), sorted."""
         n = len(position)
-        alpha = self.config.class_k_gain
+        reach = self.pair_distance + self.config.activation_range_m
+        if n < 2:
+            return np.zeros((0, 2), int)
+        if n * n <= BRUTE_FORCE_PAIRS:
+            if self._triu is None or self._triu[0] != n:
+                self._triu = (n, *np.triu_indices(n, 1))
+            _, i, j = self._triu
+            near = np.linalg.norm(position[i] - position[j], axis=1) <= reach
+            return np.stack([i[near], j[near]], axis=1)
+        pairs = cKDTree(position).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+    def constraints(self, position: np.ndarray) -> "Rows":
+        """The QP's rows ``A s >= l`` at these positions."""
+        n = len(position)
         veh, obs = self._obstacle_rows(position)
         pairs = self._pair_rows(position)
-        k_obs, k_pair = len(veh), len(pairs)
         diff_o = position[veh] - self.centers[obs]
-        h_o = np.einsum("ij,ij->i", diff_o, diff_o) - self.barrier_radii[obs] ** 2
         diff_p = position[pairs[:, 0]] - position[pairs[:, 1]]
-        h_p = np.einsum("ij,ij->i", diff_p, diff_p) - self.pair_distance**2
-        rows = np.concatenate([np.repeat(np.arange(k_obs), 3),
-                               np.repeat(np.arange(k_obs, k_obs + k_pair), 6)])
-        cols = np.concatenate([
-            (3 * veh[:, None] + np.arange(3)).ravel(),
-            np.hstack([3 * pairs[:, :1] + np.arange(3), 3 * pairs[:, 1:] + np.arange(3)]).ravel(),
-        ]).astype(int)
-        vals = np.concatenate([(2 * diff_o).ravel(), np.hstack([2 * diff_p, -2 * diff_p]).ravel()])
-        a = sp.csc_matrix((vals, (rows, cols)), shape=(k_obs + k_pair, 3 * n))
-        lower = -alpha * np.concatenate([h_o, h_p])
-        is_obstacle = np.concatenate([np.ones(k_obs, bool), np.zeros(k_pair, bool)])
-        members = [veh, pairs]
-        return a, lower, is_obstacle, members
+        h = np.concatenate([np.einsum("ij,ij->i", diff_o, diff_o) - self.barrier_radii[obs] ** 2,
+                            np.einsum("ij,ij->i", diff_p, diff_p) - self.pair_distance**2])
+        key = (n, veh.tobytes(), obs.tobytes(), pairs.tobytes())
+        if key != self._structure_key:
+            self._structure = _csc_structure(n, veh, pairs)
+            self._structure_key = key
+        perm, indices, indptr = self._structure
+        data = np.concatenate([(2 * diff_o).ravel(), np.hstack([2 * diff_p, -2 * diff_p]).ravel()])[perm]
+        return Rows(n=n, vehicles=veh, obstacles=obs, pairs=pairs, diff_obstacle=diff_o, diff_pair=diff_p,
+                    lower=-self.config.class_k_gain * h, data=data, indices=indices, indptr=indptr, key=key)
 
     # -- solving -----------------------------------------------------------
     def _settings(self) -> dict:
@@ -146,60 +210,57 @@ class CBFSafetyFilter:
         return dict(verbose=False, eps_abs=tol, eps_rel=tol, polishing=False, warm_starting=True,
                     max_iter=20000)
 
-    def _solve_plain(self, a, lower, nominal):
-        n = a.shape[1]
-        pattern = (a.shape, a.indices.tobytes(), a.indptr.tobytes())
-        upper = np.full(len(lower), np.inf)
-        if self._solver is not None and pattern == self._pattern:
-            self._solver.update(q=-nominal, Ax=a.data, l=lower, u=upper)
+    def _solve_plain(self, rows: Rows, nominal: np.ndarray):
+        upper = np.full(rows.count, np.inf)
+        if self._solver is not None and rows.key == self._solver_key:
+            self._solver.update(q=-nominal, Ax=rows.data, l=rows.lower, u=upper)
         else:
             self._solver = osqp.OSQP()
-            self._solver.setup(sp.eye(n, format="csc"), -nominal, a, lower, upper, **self._settings())
-            self._pattern = pattern
+            self._solver.setup(sp.eye(3 * rows.n, format="csc"), -nominal, rows.matrix(), rows.lower, upper,
+                               **self._settings())
+            self._solver_key = rows.key
         if self._last is not None:
             self._solver.warm_start(x=self._last)
         res = self._solver.solve()
         ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x))
-        return (res.x if ok else None), res.info.run_time
+        return res.x if ok else None
 
-    def _solve_relaxed(self, a, lower, is_obstacle, nominal):
-        n, k = a.shape[1], a.shape[0]
-        weights = np.where(is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
+    def _solve_relaxed(self, rows: Rows, nominal: np.ndarray):
+        n, k = 3 * rows.n, rows.count
+        weights = np.where(rows.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
         p = sp.block_diag([sp.eye(n), sp.diags(2 * weights)], format="csc")
-        big = sp.bmat([[a, sp.eye(k)], [None, sp.eye(k)]], format="csc")
-        lo = np.concatenate([lower, np.zeros(k)])
+        big = sp.bmat([[rows.matrix(), sp.eye(k)], [None, sp.eye(k)]], format="csc")
+        lo = np.concatenate([rows.lower, np.zeros(k)])
         solver = osqp.OSQP()
         solver.setup(p, np.concatenate([-nominal, np.zeros(k)]), big, lo, np.full(2 * k, np.inf),
                      **self._settings())
         res = solver.solve()
-        self._pattern = None  # the plain solver's state no longer matches
-        ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x))
-        if not ok:
-            return None, 0.0, res.info.run_time
-        return res.x[:n], float(res.x[n:].max(initial=0.0)), res.info.run_time
+        if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
+            return None, 0.0
+        return res.x[:n], float(res.x[n:].max(initial=0.0))
 
     def filter(self, position: np.ndarray, nominal_velocity: np.ndarray) -> SafetyResult:
         """Safe virtual velocity s_c of (41) nearest to ``nominal_velocity``."""
         n = len(position)
         nominal = np.asarray(nominal_velocity, dtype=float).ravel()
-        a, lower, is_obstacle, (veh, pairs) = self.constraints(position)
+        rows = self.constraints(position)
         active = np.zeros(n, int)
-        if a.shape[0] == 0:
+        if rows.count == 0:
             self._last = nominal.copy()
             return SafetyResult(nominal.reshape(n, 3), active, 0, "inactive", 0.0, 0.0)
         start = time.perf_counter()
-        x, _ = self._solve_plain(a, lower, nominal)
+        x = self._solve_plain(rows, nominal)
         status, slack = "solved", 0.0
         if x is None:
-            x, slack, _ = self._solve_relaxed(a, lower, is_obstacle, nominal)
+            x, slack = self._solve_relaxed(rows, nominal)
             status = "relaxed"
-        if x is None or not np.all(np.isfinite(x)):
+        if x is None:
             x = self._last if self._last is not None and np.all(np.isfinite(self._last)) else nominal
             status = "fallback"
         elapsed = time.perf_counter() - start
         self._last = x.copy()
-        tight = a @ x - lower <= 1e-5 * np.maximum(1.0, np.abs(lower))
-        np.add.at(active, veh[tight[: len(veh)]], 1)
-        tight_pairs = pairs[tight[len(veh):]]
-        np.add.at(active, tight_pairs.ravel(), 1)
-        return SafetyResult(x.reshape(n, 3), active, a.shape[0], status, slack, elapsed)
+        tight = rows.values(x) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
+        k_obs = len(rows.vehicles)
+        np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
+        np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
+        return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, elapsed)

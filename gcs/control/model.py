@@ -52,11 +52,11 @@ def wind_axes(chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
     gamma = np.asarray(gamma, dtype=float)
     cc, sc = np.cos(chi), np.sin(chi)
     cg, sg = np.cos(gamma), np.sin(gamma)
-    zero = np.zeros_like(chi)
-    e_v = np.stack([cg * cc, cg * sc, sg], axis=-1)
-    e_chi = np.stack([-sc, cc, zero], axis=-1)
-    e_gamma = np.stack([-sg * cc, -sg * sc, cg], axis=-1)
-    return np.stack([e_v, e_chi, e_gamma], axis=-1)
+    r = np.zeros(chi.shape + (3, 3))
+    r[..., 0, 0], r[..., 1, 0], r[..., 2, 0] = cg * cc, cg * sc, sg  # e_V
+    r[..., 0, 1], r[..., 1, 1] = -sc, cc  # e_chi
+    r[..., 0, 2], r[..., 1, 2], r[..., 2, 2] = -sg * cc, -sg * sc, cg  # e_gamma
+    return r
 
 
 def input_matrix(chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:

@@ -31,15 +31,18 @@ class PolynomialReference:
 
     def __init__(self, coefficients):
         c = np.atleast_2d(np.asarray(coefficients, dtype=float))
-        self._p = [np.polynomial.Polynomial(row) for row in c]
-        self._v = [p.deriv() for p in self._p]
-        self._a = [p.deriv(2) for p in self._p]
+        k = np.arange(c.shape[1], dtype=float)
+        self._c = c
+        self._dc = c[:, 1:] * k[1:]  # coefficients of the velocity, powers 0..K-2
+        self._ddc = self._dc[:, 1:] * k[1:-1] if c.shape[1] > 2 else np.zeros((3, 1))
+        self._k = c.shape[1]
 
     def __call__(self, t: float) -> ReferenceSample:
+        powers = t ** np.arange(self._k, dtype=float)
         return ReferenceSample(
-            np.array([p(t) for p in self._p]),
-            np.array([p(t) for p in self._v]),
-            np.array([p(t) for p in self._a]),
+            self._c @ powers,
+            self._dc @ powers[: self._dc.shape[1]] if self._dc.size else np.zeros(3),
+            self._ddc @ powers[: self._ddc.shape[1]],
         )
 
 
