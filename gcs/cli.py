@@ -1,0 +1,141 @@
+"""The ``gcs`` command line: check a mission, fly it, compare methods.
+
+Exit status: 0 success, 1 a problem with the mission, the output folder or
+the flight (one clear message each, no traceback), 2 a usage error, 130
+interrupted (nothing is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from mission import Mission, MissionError, load_mission
+
+from . import __version__, assemble
+from .control.controller import OBSERVERS
+from .flights import COMPARISON, fly_all, write_results
+from .output import OutputError
+
+EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
+
+
+def _load(path: str) -> Mission:
+    mission = load_mission(path)
+    assemble.check(mission, path)
+    return mission
+
+
+@contextmanager
+def _progress(console: Console, total: int):
+    """Per-run progress bars on a terminal; silence otherwise."""
+    if not console.is_terminal:
+        yield None
+        return
+    with Progress(TextColumn("{task.description:<10}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                  TimeElapsedColumn(), console=console, transient=False) as bar:
+        tasks: dict[str, int] = {}
+
+        def update(name: str, fraction: float) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(name, total=1.0)
+            bar.update(tasks[name], completed=fraction)
+
+        yield update
+
+
+def _summary(console: Console, doc: dict, out: Path, wall: float) -> None:
+    table = Table(title=f"{doc['mission']}: results in {out}  ({wall:.1f} s)")
+    for col in ("run", "collisions", "min clearance m", "min separation m", "IDO coverage", "converged s",
+                "final slot error m"):
+        table.add_column(col, justify="right" if col != "run" else "left")
+    for name, run in doc["runs"].items():
+        s = run["summary"]
+        table.add_row(name, str(s["collisions"]), f"{s['min_clearance_m']:.3f}" if s["min_clearance_m"] is not None else "-",
+                      f"{s['min_separation_m']:.3f}", f"{s['ido_coverage_min']:.1%}",
+                      f"{s['formation_converged_s']:.2f}" if s["formation_converged_s"] is not None else "never",
+                      f"{s['final_slot_error_max_m']:.3f}")
+    console.print(table)
+
+
+def cmd_check(args, out: Console, err: Console) -> int:
+    status = 0
+    for path in args.missions:
+        try:
+            m = _load(path)
+        except MissionError as exc:
+            for p in exc.problems:
+                err.print(str(p), markup=False, highlight=False)
+            status = EXIT_PROBLEM
+            continue
+        out.print(f"{path}: ok ({len(m.vehicles)} followers, {len(m.obstacles)} obstacles, "
+                  f"{m.run.duration_s:g} s at {m.run.control_rate_hz:g} Hz)", markup=False, highlight=False)
+    return status
+
+
+def _fly(args, configs, out: Console, err: Console) -> int:
+    mission = _load(args.mission)
+    dest = Path(args.out) if args.out else Path("runs") / mission.name
+    start = time.perf_counter()
+    with _progress(err, len(configs)) as progress:
+        records = fly_all(mission, configs, progress)
+    doc = write_results(dest, mission, args.mission, records)
+    _summary(out, doc, dest, time.perf_counter() - start)
+    return 0
+
+
+def cmd_run(args, out: Console, err: Console) -> int:
+    return _fly(args, [assemble.Configuration(args.avoidance, args.observer)], out, err)
+
+
+def cmd_compare(args, out: Console, err: Console) -> int:
+    return _fly(args, list(COMPARISON), out, err)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gcs", description="Ground control for fixed-wing UAV formations "
+                                "(IDO + consensus + CBF-QP).  Flies the embedded emulator in lockstep.")
+    p.add_argument("--version", action="version", version=f"formation-gcs {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    c = sub.add_parser("check", help="validate mission files", description="Validate mission files: schema, units, "
+                       "graph (spanning tree from the leader), IDO design (Metzler and Hurwitz), start positions.")
+    c.add_argument("missions", nargs="+", metavar="MISSION")
+    c.set_defaults(func=cmd_check)
+    for name, helptext, func in (("run", "fly one configuration", cmd_run),
+                                 ("compare", "fly cbf_ido, apf_ido, cbf_eso and cbf_none and write the report", cmd_compare)):
+        r = sub.add_parser(name, help=helptext, description=helptext[0].upper() + helptext[1:] + ".")
+        r.add_argument("mission", metavar="MISSION")
+        r.add_argument("--out", metavar="DIR", help="results folder (default runs/<mission name>); replaced whole")
+        if name == "run":
+            r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="cbf")
+            r.add_argument("--observer", choices=OBSERVERS, default="ido")
+        r.set_defaults(func=func)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    out, err = Console(), Console(stderr=True)
+    try:
+        return args.func(args, out, err)
+    except MissionError as exc:
+        for problem in exc.problems:
+            err.print(str(problem), markup=False, highlight=False)
+        return EXIT_PROBLEM
+    except OutputError as exc:
+        err.print(f"gcs: {exc}", markup=False, highlight=False)
+        return EXIT_PROBLEM
+    except KeyboardInterrupt:
+        err.print("gcs: interrupted; no results were written", markup=False, highlight=False)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

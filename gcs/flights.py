@@ -1,0 +1,71 @@
+"""Fly one or more configurations of a mission and write the results folder.
+
+The folder holds ``metrics.json``, ``tables.md``, ``report.md``,
+``telemetry.csv`` and ``figures/``.  It is built beside its destination and
+renamed into place only when everything is written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from mission import Mission
+
+from . import __version__, assemble, report
+from .embedded import LockstepTransport
+from .metrics import DEFINITIONS, run_metrics
+from .output import staged_directory, write_atomic, write_json
+from .runner import Record, fly
+
+COMPARISON = (
+    assemble.Configuration("cbf", "ido"),
+    assemble.Configuration("apf", "ido"),
+    assemble.Configuration("cbf", "eso"),
+    assemble.Configuration("cbf", "none"),
+)
+"""The four configurations of ``gcs compare``: the proposed scheme and one change each."""
+
+
+def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | None = None) -> dict[str, Record]:
+    """Fly each configuration in lockstep against the embedded emulator."""
+    records = {}
+    for cfg in configs:
+        transport = LockstepTransport(mission)
+        try:
+            records[cfg.name] = fly(mission, cfg, transport,
+                                    progress=(lambda f, n=cfg.name: progress(n, f)) if progress else None)
+        finally:
+            transport.close()
+    return records
+
+
+def metrics_document(mission: Mission, records: dict[str, Record]) -> dict:
+    doc = {
+        "mission": mission.name,
+        "generated_by": __version__,
+        "complete": all(r.complete for r in records.values()),
+        "definitions": DEFINITIONS,
+        "runs": {name: run_metrics(rec) for name, rec in records.items()},
+    }
+    tv = mission.metrics.trapped_vehicle
+    if tv is not None:
+        v = mission.vehicles[mission.index_of(tv)]
+        doc["trapped_vehicle"] = {
+            "id": tv, "name": v.label,
+            "final_slot_error_m": {name: run["followers"][v.label]["final_slot_error_m"] for name, run in doc["runs"].items()},
+        }
+    return doc
+
+
+def write_results(out: Path, mission: Mission, mission_file: str, records: dict[str, Record]) -> dict:
+    """Write every result file into ``out`` (atomically, as one folder); return the metrics."""
+    doc = metrics_document(mission, records)
+    with staged_directory(out) as stage:
+        figs = report.figures(records, stage / "figures")
+        tables = report.tables_md(doc)
+        write_json(stage / "metrics.json", doc)
+        write_atomic(stage / "tables.md", tables)
+        write_atomic(stage / "telemetry.csv", report.telemetry_csv(records))
+        write_atomic(stage / "report.md", report.report_md(doc, figs, tables, mission_file))
+    return doc

@@ -1,0 +1,159 @@
+"""Metrics of a flight, as written to ``metrics.json``; :data:`DEFINITIONS` says what each key means."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .runner import QP_STATUS, Record
+
+DEFINITIONS = {
+    "ido_coverage": "fraction of samples, from t = 0, with lower <= d <= upper, per axis",
+    "disturbance_rmse": "RMS of (the estimate that fed (43)) - (true d), per axis; with no observer the "
+                        "estimate is zero, so this is the RMS of d itself",
+    "estimator_rmse": "the same for the IDO midpoint and for the ESO, both run on every flight",
+    "tracking_mae": "mean |slot error| per axis over the avoidance window (Table 3); slot error = l_i - (l_d + kappa_i)",
+    "tracking_rmse": "RMS slot error per axis over the avoidance window (Table 4)",
+    "avoidance_window_s": "first to last sample at which any follower's slot lies within metrics.avoidance_range_m "
+                          "of an obstacle's barrier surface (radius + margin), unless the mission states it; it "
+                          "depends only on the reference, so every method is measured over the same window",
+    "min_clearance_m": "smallest distance from the vehicle to each obstacle's surface",
+    "min_separation_m": "smallest distance to any other follower",
+    "collisions": "samples inside an obstacle (distance below its radius) plus samples closer than "
+                  "safety.min_separation_m to another follower",
+    "formation_converged_s": "first time at which the slot error is within metrics.convergence_tolerance_m and "
+                             "stays so for metrics.convergence_hold_s",
+    "final_slot_error_m": "norm of the slot error at the last sample",
+    "input_envelope": "what the scheme demanded: largest |bank|, load-factor range, thrust range (N and u_x), "
+                      "smallest speed, samples below stall speed and samples saturated",
+}
+
+
+def _r(x, digits: int = 6):
+    """Round floats (and lists of them) for JSON; NaN becomes None."""
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_r(v, digits) for v in np.asarray(x).tolist()]
+    if x is None or not np.isfinite(x):
+        return None
+    return round(float(x), digits)
+
+
+def avoidance_window(rec: Record) -> tuple[float, float] | None:
+    """The Tables 3/4 window, see the module docstring."""
+    m = rec.mission
+    if m.metrics.avoidance_window_s is not None:
+        return tuple(m.metrics.avoidance_window_s)
+    if not m.obstacles:
+        return None
+    centers = np.array([o.center_m for o in m.obstacles])
+    barrier = np.array([o.radius_m for o in m.obstacles]) + m.safety.margin_m
+    gap = np.linalg.norm(rec.slot[:, :, None, :] - centers[None, None], axis=3) - barrier
+    near = np.flatnonzero((gap <= m.metrics.avoidance_range_m).any(axis=(1, 2)))
+    if len(near) == 0:
+        return None
+    return float(rec.time[near[0]]), float(rec.time[near[-1]])
+
+
+def converged_time(time: np.ndarray, error: np.ndarray, tolerance: float, hold: float) -> float | None:
+    """First t at which ``error`` is within ``tolerance`` and stays so for ``hold`` s (or to the end)."""
+    ok = error <= tolerance
+    bad = np.flatnonzero(~ok)
+    pos = np.searchsorted(bad, np.arange(len(ok)))
+    next_bad = np.full(len(ok), np.inf)
+    has = pos < len(bad)
+    next_bad[has] = time[bad[pos[has]]]
+    idx = np.flatnonzero(ok & (next_bad - time >= hold))
+    return float(time[idx[0]]) if len(idx) else None
+
+
+def _percentiles_ms(x: np.ndarray) -> dict:
+    if len(x) == 0:
+        return {"p50": None, "p90": None, "p99": None, "max": None}
+    p = np.percentile(x * 1e3, [50, 90, 99, 100])
+    return {"p50": _r(p[0], 4), "p90": _r(p[1], 4), "p99": _r(p[2], 4), "max": _r(p[3], 4)}
+
+
+def run_metrics(rec: Record) -> dict:
+    """Per-follower and fleet metrics of one flight."""
+    m = rec.mission
+    n = len(m.vehicles)
+    window = avoidance_window(rec)
+    in_window = (rec.time >= window[0]) & (rec.time <= window[1]) if window else np.ones(len(rec.time), bool)
+    centers = np.array([o.center_m for o in m.obstacles]).reshape(-1, 3)
+    radii = np.array([o.radius_m for o in m.obstacles])
+    clearance = np.linalg.norm(rec.position[:, :, None, :] - centers[None, None], axis=3) - radii  # (K, N, M)
+    sep = np.linalg.norm(rec.position[:, :, None, :] - rec.position[:, None, :, :], axis=3)
+    sep[:, np.arange(n), np.arange(n)] = np.inf
+    min_sep = sep.min(axis=2)  # (K, N)
+    d = rec.disturbance
+    covered = (rec.ido_lower <= d) & (d <= rec.ido_upper)
+    slot_err = rec.slot_error
+    err_norm = np.linalg.norm(slot_err, axis=2)
+    mass = np.array([m.mass(v) for v in m.vehicles])
+    n_factor = rec.load_factor
+    stall = np.array([(m.limits(v).stall_speed_mps if m.limits(v) else 0.0) for v in m.vehicles])
+    followers = {}
+    for i, v in enumerate(m.vehicles):
+        e = slot_err[in_window, i]
+        inside = (clearance[:, i, :] < 0).any(axis=1) if len(radii) else np.zeros(len(rec.time), bool)
+        too_close = min_sep[:, i] < m.safety.min_separation_m
+        followers[v.label] = {
+            "ido_coverage": _r(covered[:, i].mean(axis=0)),
+            "disturbance_rmse": _r(np.sqrt(((rec.estimate[:, i] - d[:, i]) ** 2).mean(axis=0))),
+            "estimator_rmse": {
+                "ido": _r(np.sqrt(((0.5 * (rec.ido_lower[:, i] + rec.ido_upper[:, i]) - d[:, i]) ** 2).mean(axis=0))),
+                "eso": _r(np.sqrt(((rec.eso[:, i] - d[:, i]) ** 2).mean(axis=0))),
+            },
+            "tracking_mae": _r(np.abs(e).mean(axis=0)),
+            "tracking_rmse": _r(np.sqrt((e**2).mean(axis=0))),
+            "avoidance_window_s": _r(window) if window else None,
+            "min_clearance_m": {o.name or f"obstacle{j}": _r(clearance[:, i, j].min()) for j, o in enumerate(m.obstacles)},
+            "min_separation_m": _r(min_sep[:, i].min()),
+            "collisions": int((inside | too_close).sum()),
+            "formation_converged_s": _r(converged_time(rec.time, err_norm[:, i], m.metrics.convergence_tolerance_m,
+                                                       m.metrics.convergence_hold_s)),
+            "final_slot_error_m": _r(err_norm[-1, i]),
+            "input_envelope": {
+                "max_bank_deg": _r(np.degrees(np.abs(rec.bank[:, i]).max()), 3),
+                "max_load_factor": _r(n_factor[:, i].max(), 4),
+                "min_load_factor": _r(n_factor[:, i].min(), 4),
+                "thrust_min_n": _r(rec.thrust[:, i].min(), 4),
+                "thrust_max_n": _r(rec.thrust[:, i].max(), 4),
+                "u_x_min": _r(rec.thrust[:, i].min() / (mass[i] * m.gravity_mps2), 4),
+                "u_x_max": _r(rec.thrust[:, i].max() / (mass[i] * m.gravity_mps2), 4),
+                "min_speed_mps": _r(rec.speed[:, i].min(), 4),
+                "samples_below_stall": int((rec.speed[:, i] < stall[i]).sum()),
+                "samples_saturated": int(rec.saturated[:, i].sum()),
+            },
+            "qp_active_samples": int((rec.qp_active[:, i] > 0).sum()),
+        }
+    solved = rec.qp_status != QP_STATUS["apf"]
+    qp = {
+        "solves": int((rec.qp_status[solved] != QP_STATUS["inactive"]).sum()),
+        "rows_mean": _r(rec.qp_rows[solved].mean() if solved.any() else 0.0, 3),
+        "rows_max": int(rec.qp_rows.max(initial=0)),
+        "active_constraints_mean": _r(rec.qp_active.sum(axis=1)[solved].mean() if solved.any() else 0.0, 3),
+        "active_constraints_max": int(rec.qp_active.sum(axis=1).max(initial=0)),
+        "infeasible_steps": int(np.isin(rec.qp_status, [QP_STATUS["relaxed"], QP_STATUS["fallback"]]).sum()),
+        "fallback_steps": int((rec.qp_status == QP_STATUS["fallback"]).sum()),
+        "solve_time_ms": _percentiles_ms(rec.qp_time[solved & (rec.qp_status != QP_STATUS["inactive"])]),
+    } if solved.any() else None
+    summary = {
+        "collisions": int(sum(f["collisions"] for f in followers.values())),
+        "min_clearance_m": _r(clearance.min()) if len(radii) else None,
+        "min_separation_m": _r(min_sep.min()),
+        "ido_coverage_min": _r(covered.mean(axis=0).min()),
+        "formation_converged_s": _r(max((f["formation_converged_s"] for f in followers.values()), key=lambda x: np.inf if x is None else x)),
+        "final_slot_error_max_m": _r(err_norm[-1].max()),
+    }
+    return {
+        "avoidance": rec.config.avoidance,
+        "observer": rec.config.observer,
+        "complete": rec.complete,
+        "samples": int(len(rec.time)),
+        "duration_s": _r(rec.time[-1] - rec.time[0]),
+        "avoidance_window_s": _r(window) if window else None,
+        "summary": summary,
+        "qp": qp,
+        "events": rec.events,
+        "followers": followers,
+    }

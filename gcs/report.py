@@ -1,0 +1,378 @@
+"""Figures, tables, telemetry and the reproduction report of one or more flights.
+
+Figures follow the paper's Figs 4-11; the tables put our Tables 3/4 beside
+the printed ones.  Degrees appear here, at the edge, and nowhere in the math.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import DEFINITIONS  # noqa: E402
+from .output import write_atomic  # noqa: E402
+from .runner import Record  # noqa: E402
+
+PRINTED_MAE = {"cbf": [1.00, 3.19, 4.71, 3.07, 4.40, 5.74], "apf": [4.15, 6.23, 8.41, 2.74, 3.73, 11.92]}
+"""Table 3 of the paper: MAE of e3x, e3y, e3z, e4x, e4y, e4z (m)."""
+PRINTED_RMSE = {"cbf": [1.40, 3.19, 4.71, 3.89, 4.67, 5.76], "apf": [5.29, 6.27, 8.89, 7.69, 4.54, 12.81]}
+"""Table 4 of the paper: RMSE of the same errors (m)."""
+RUN_LABELS = {"cbf_ido": "CBF + IDO (proposed)", "apf_ido": "APF + IDO", "cbf_eso": "CBF + ESO", "cbf_none": "CBF, no observer"}
+COLORS = {"cbf": "tab:orange", "apf": "tab:blue", "ref": "black", "eso": "tab:blue", "ido": "tab:orange"}
+AXES = "xyz"
+
+
+# -- telemetry ------------------------------------------------------------------------
+def telemetry_csv(records: dict[str, Record]) -> str:
+    """All runs' time series in one CSV: one row per (run, sample, vehicle)."""
+    cols = ["run", "t_s", "vehicle"]
+    vec = [("position", "pos", "m"), ("velocity", "vel", "mps"), ("slot", "slot", "m"),
+           ("disturbance", "d_true", "mps2"), ("ido_lower", "ido_lo", "mps2"), ("ido_upper", "ido_hi", "mps2"),
+           ("eso", "eso", "mps2"), ("estimate", "d_hat", "mps2"), ("safe_velocity", "s_c", "mps")]
+    for _, short, unit in vec:
+        cols += [f"{short}_{a}_{unit}" for a in AXES]
+    cols += ["thrust_n", "lift_n", "bank_deg", "load_factor", "speed_mps", "course_deg", "flight_path_deg",
+             "qp_active", "saturated"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for name, rec in records.items():
+        k, n = rec.position.shape[:2]
+        blocks = [np.repeat(rec.time, n)[:, None]]
+        blocks += [getattr(rec, attr).reshape(k * n, 3) for attr, _, _ in vec]
+        blocks += [x.reshape(k * n, 1) for x in (
+            rec.thrust, rec.lift, np.degrees(rec.bank), rec.load_factor, rec.speed, np.degrees(rec.course),
+            np.degrees(rec.flight_path_angle), rec.qp_active, rec.saturated.astype(int))]
+        table = np.hstack(blocks)
+        labels = np.tile(np.array(rec.names, dtype=object), k)
+        for row, label in zip(table, labels):
+            w.writerow([name, f"{row[0]:.4f}", label] + [f"{x:.6g}" for x in row[1:]])
+    return buf.getvalue()
+
+
+# -- figures ------------------------------------------------------------------------------
+def _save(fig, path: Path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_atomic(path, buf.getvalue())
+    return path
+
+
+def _sphere(ax, center, radius, color="gray"):
+    u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
+    ax.plot_surface(center[0] + radius * np.cos(u) * np.sin(v), center[1] + radius * np.sin(u) * np.sin(v),
+                    center[2] + radius * np.cos(v), color=color, alpha=0.25, linewidth=0)
+
+
+def fig_ido_bounds(rec: Record, path: Path) -> Path:
+    n = len(rec.names)
+    fig, axes = plt.subplots(n, 3, figsize=(12, 2.2 * n + 0.6), sharex=True, squeeze=False)
+    for i, name in enumerate(rec.names):
+        for a in range(3):
+            ax = axes[i, a]
+            ax.plot(rec.time, rec.disturbance[:, i, a], color="black", lw=1.2, label="true d")
+            ax.plot(rec.time, rec.ido_upper[:, i, a], "--", color="tab:orange", lw=1, label="IDO upper")
+            ax.plot(rec.time, rec.ido_lower[:, i, a], "--", color="tab:green", lw=1, label="IDO lower")
+            ax.set_ylabel(f"{name} d_{AXES[a]} (m/s²)")
+            lo, hi = np.nanpercentile(rec.disturbance[:, i, a], [0, 100])
+            pad = max(1.0, hi - lo)
+            ax.set_ylim(lo - pad, hi + pad)
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    fig.suptitle("Fig. 4: IDO bounds against the true disturbance (contained on every sample from t = 0)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_ido_vs_eso(rec: Record, path: Path, bandwidth: float) -> Path:
+    n = len(rec.names)
+    fig, axes = plt.subplots(n, 3, figsize=(12, 2.2 * n + 0.6), sharex=True, squeeze=False)
+    mid = 0.5 * (rec.ido_lower + rec.ido_upper)
+    for i, name in enumerate(rec.names):
+        for a in range(3):
+            ax = axes[i, a]
+            ax.plot(rec.time, rec.disturbance[:, i, a], "--", color="black", lw=1.4, label="true d")
+            ax.plot(rec.time, rec.eso[:, i, a], color="tab:blue", lw=1, label=f"ESO ({bandwidth:g} rad/s)")
+            ax.plot(rec.time, mid[:, i, a], color="tab:orange", lw=1, label="IDO midpoint")
+            lo, hi = np.nanpercentile(rec.disturbance[:, i, a], [0, 100])
+            pad = max(1.0, 0.5 * (hi - lo))
+            ax.set_ylim(lo - pad, hi + pad)
+            ax.set_ylabel(f"{name} d_{AXES[a]} (m/s²)")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    fig.suptitle("Fig. 5: disturbance estimates, IDO midpoint against ESO")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_3d(rec: Record, path: Path, title: str) -> Path:
+    m = rec.mission
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(projection="3d")
+    for o in m.obstacles:
+        _sphere(ax, o.center_m, o.radius_m)
+    ax.plot(*rec.leader.T, "--", color="black", lw=1, label="leader reference (virtual)")
+    for i, name in enumerate(rec.names):
+        ax.plot(*rec.position[:, i].T, lw=1.3, label=name)
+        ax.scatter(*rec.position[0, i], s=12)
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_zlabel("z up (m)")
+    ax.set_title(title)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_box_aspect((1, 1, 1))
+    lo, hi = np.nanmin(rec.position, axis=(0, 1)), np.nanmax(rec.position, axis=(0, 1))
+    span = (hi - lo).max() / 2
+    mid = (hi + lo) / 2
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
+        setter(c - span, c + span)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_tracking(records: dict[str, Record], index: int, path: Path, number: int) -> Path:
+    cbf, apf = records.get("cbf_ido"), records.get("apf_ido")
+    base = cbf or apf
+    name = base.names[index]
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+    for a in range(3):
+        axes[a, 0].plot(base.time, base.slot[:, index, a], "--", color="black", lw=1.2, label="reference slot")
+        for key, rec in (("cbf", cbf), ("apf", apf)):
+            if rec is None:
+                continue
+            axes[a, 0].plot(rec.time, rec.position[:, index, a], color=COLORS[key], lw=1.1, label=key.upper())
+            axes[a, 1].plot(rec.time, rec.slot_error[:, index, a], color=COLORS[key], lw=1.1, label=key.upper())
+        axes[a, 0].set_ylabel(f"{AXES[a]} (m)")
+        axes[a, 1].set_ylabel(f"e_{AXES[a]} (m)")
+        for ax in axes[a]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    axes[0, 1].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    fig.suptitle(f"Fig. {number}: tracking of {name} and its error, CBF against APF")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_positions(rec: Record, path: Path) -> Path:
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    for a in range(3):
+        axes[a].plot(rec.time, rec.leader[:, a], "--", color="black", lw=1.2, label="leader (virtual)")
+        for i, name in enumerate(rec.names):
+            axes[a].plot(rec.time, rec.position[:, i, a], lw=1, label=name)
+        axes[a].set_ylabel(f"{AXES[a]} (m)")
+        axes[a].grid(alpha=0.3)
+    axes[0].legend(fontsize=8, ncol=3)
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle("Fig. 10: three-axis positions of the formation (CBF + IDO)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_flight_path(rec: Record, path: Path) -> Path:
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    series = ((np.degrees(rec.course), "chi (deg)"), (np.degrees(rec.flight_path_angle), "gamma (deg)"),
+              (rec.speed, "V (m/s)"))
+    for ax, (data, label) in zip(axes, series):
+        for i, name in enumerate(rec.names):
+            ax.plot(rec.time, data[:, i], lw=1, label=name)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, ncol=4)
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle("Fig. 11: course, flight-path angle and speed of the followers (CBF + IDO)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_clearance(records: dict[str, Record], path: Path) -> Path:
+    m = next(iter(records.values())).mission
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    centers = np.array([o.center_m for o in m.obstacles]).reshape(-1, 3)
+    radii = np.array([o.radius_m for o in m.obstacles])
+    for name, rec in records.items():
+        if len(radii):
+            clear = np.linalg.norm(rec.position[:, :, None] - centers[None, None], axis=3) - radii
+            axes[0].plot(rec.time, clear.min(axis=(1, 2)), lw=1, label=RUN_LABELS.get(name, name))
+        sep = np.linalg.norm(rec.position[:, :, None] - rec.position[:, None], axis=3)
+        n = sep.shape[1]
+        sep[:, np.arange(n), np.arange(n)] = np.inf
+        axes[1].plot(rec.time, sep.min(axis=(1, 2)), lw=1, label=RUN_LABELS.get(name, name))
+    axes[0].axhline(m.safety.margin_m, color="gray", ls=":", label="barrier (safety margin)")
+    axes[0].axhline(0.0, color="red", lw=0.8, label="obstacle surface")
+    axes[1].axhline(m.safety.min_separation_m, color="red", lw=0.8, label="minimum separation")
+    axes[0].set_ylabel("min clearance to an obstacle surface (m)")
+    axes[1].set_ylabel("min vehicle separation (m)")
+    axes[0].set_ylim(bottom=-0.5, top=max(10.0, m.safety.margin_m * 4))
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle("Clearance and separation, every configuration")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def figures(records: dict[str, Record], folder: Path) -> list[Path]:
+    """Every figure the records allow, as PNGs in ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    main = records.get("cbf_ido") or next(iter(records.values()))
+    out = [fig_ido_bounds(main, folder / "fig04_ido_bounds.png"),
+           fig_ido_vs_eso(main, folder / "fig05_ido_vs_eso.png", main.mission.observer.eso.bandwidth_radps)]
+    if "apf_ido" in records:
+        out.append(fig_3d(records["apf_ido"], folder / "fig06_3d_apf.png", "Fig. 6: APF formation obstacle avoidance"))
+    if "cbf_ido" in records:
+        out.append(fig_3d(records["cbf_ido"], folder / "fig07_3d_cbf.png", "Fig. 7: CBF formation obstacle avoidance"))
+    if "cbf_ido" in records or "apf_ido" in records:
+        n = len(main.names)
+        for number, index in ((8, 2), (9, 3)):
+            if index < n:
+                out.append(fig_tracking(records, index, folder / f"fig{number:02d}_{main.names[index]}_tracking.png", number))
+    out.append(fig_positions(main, folder / "fig10_positions.png"))
+    out.append(fig_flight_path(main, folder / "fig11_chi_gamma_v.png"))
+    out.append(fig_clearance(records, folder / "fig12_clearance.png"))
+    return out
+
+
+# -- tables and report --------------------------------------------------------------------
+def _table_vehicles(metrics: dict) -> list[str]:
+    names = list(next(iter(metrics["runs"].values()))["followers"])
+    return names[2:4] if len(names) >= 4 else names
+
+
+def tables_md(metrics: dict) -> str:
+    names = _table_vehicles(metrics)
+    cols = [f"e_{n}{a}" for n in names for a in AXES]
+    paper_layout = len(names) == 2
+    lines = ["# Tables 3 and 4: tracking error during obstacle avoidance", ""]
+    runs = metrics["runs"]
+    window = next(iter(runs.values()))["avoidance_window_s"]
+    for title, key, printed in (("Table 3. Average MAE of three-axis position (m)", "tracking_mae", PRINTED_MAE),
+                                ("Table 4. Average RMSE of three-axis position (m)", "tracking_rmse", PRINTED_RMSE)):
+        lines += [f"## {title}", "", "| Method | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+        for method in ("cbf", "apf"):
+            run = runs.get(f"{method}_ido")
+            if paper_layout:
+                lines.append(f"| {method.upper()} (paper, printed) | " + " | ".join(f"{x:.2f}" for x in printed[method]) + " |")
+            if run is not None:
+                vals = [x for n in names for x in run["followers"][n][key]]
+                lines.append(f"| {method.upper()} (ours, {method}_ido) | " + " | ".join(f"{x:.2f}" for x in vals) + " |")
+        lines.append("")
+    lines += [
+        "## Definitions", "",
+        f"- Error: `{DEFINITIONS['tracking_mae'].split(';')[1].strip()}`, per axis.",
+        f"- Window: {window[0]:.2f} s to {window[1]:.2f} s. {DEFINITIONS['avoidance_window_s']}." if window
+        else "- Window: the whole flight (no slot comes near an obstacle).",
+        "- MAE is the mean absolute error over the window's samples; RMSE the root mean square.",
+        "- Both methods use the IDO (runs `cbf_ido` and `apf_ido`); the paper does not say which observer its tables use.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _fmt(x, digits=3):
+    if x is None:
+        return "n/a"
+    if isinstance(x, list):
+        return ", ".join(_fmt(v, digits) for v in x)
+    return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
+
+
+def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: str) -> str:
+    runs = metrics["runs"]
+    lines = [f"# Reproduction report: `{metrics['mission']}`", "",
+             f"Mission file: `{mission_file}`.  Generated by formation-gcs {metrics['generated_by']}.", ""]
+    if not metrics.get("complete", True):
+        lines += ["**This report is incomplete: the runs were interrupted.**", ""]
+    lines += ["## Summary", "",
+              "| Run | collisions | min clearance (m) | min separation (m) | IDO coverage | converged (s) | final slot error (m) | QP relaxed steps |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name, run in runs.items():
+        s = run["summary"]
+        qp = run["qp"]
+        lines.append(f"| {RUN_LABELS.get(name, name)} | {s['collisions']} | {_fmt(s['min_clearance_m'])} | "
+                     f"{_fmt(s['min_separation_m'])} | {s['ido_coverage_min']:.1%} | {_fmt(s['formation_converged_s'])} | "
+                     f"{_fmt(s['final_slot_error_max_m'])} | {qp['infeasible_steps'] if qp else 'n/a (APF)'} |")
+    lines.append("")
+    base = runs.get("cbf_ido") or next(iter(runs.values()))
+    lines += ["## Disturbance estimation (same flight, `cbf_ido`)", "",
+              "| Follower | IDO coverage x, y, z | IDO midpoint RMSE x, y, z | ESO RMSE x, y, z |", "|---|---|---|---|"]
+    for fname, f in base["followers"].items():
+        lines.append(f"| {fname} | {_fmt(f['ido_coverage'])} | {_fmt(f['estimator_rmse']['ido'])} | "
+                     f"{_fmt(f['estimator_rmse']['eso'])} |")
+    lines += ["", "## Input envelope the scheme demands (`cbf_ido`)", "",
+              "| Follower | max bank (deg) | load factor min .. max | u_x min .. max | min speed (m/s) | samples saturated | samples below stall |",
+              "|---|---|---|---|---|---|---|"]
+    for fname, f in base["followers"].items():
+        e = f["input_envelope"]
+        lines.append(f"| {fname} | {_fmt(e['max_bank_deg'])} | {_fmt(e['min_load_factor'])} .. {_fmt(e['max_load_factor'])} | "
+                     f"{_fmt(e['u_x_min'])} .. {_fmt(e['u_x_max'])} | {_fmt(e['min_speed_mps'])} | {e['samples_saturated']} | "
+                     f"{e['samples_below_stall']} |")
+    trapped = metrics.get("trapped_vehicle")
+    if trapped:
+        lines += ["", "## Goal non-reachability", "",
+                  f"The slot of {trapped['name']} lies next to an obstacle.  Final slot error: "
+                  + ", ".join(f"{RUN_LABELS.get(k, k)} {v:.3f} m" for k, v in trapped["final_slot_error_m"].items()) + "."]
+    lines += ["", tables.replace("# Tables 3 and 4", "## Tables 3 and 4", 1).replace("\n## ", "\n### "), "",
+              "## Where we differ from the paper, and why", ""]
+    lines += differences(metrics)
+    lines += ["", "## Figures", ""]
+    for p in figures_:
+        lines += [f"![{p.stem}](figures/{p.name})", ""]
+    events = [(name, e) for name, run in runs.items() for e in run["events"]]
+    if events:
+        lines += ["## Events", ""] + [f"- `{name}`: {e}" for name, e in events[:50]]
+        if len(events) > 50:
+            lines.append(f"- ... and {len(events) - 50} more in metrics.json")
+    return "\n".join(lines) + "\n"
+
+
+def differences(metrics: dict) -> list[str]:
+    """Plain statements of where our implementation and numbers depart from the paper."""
+    runs = metrics["runs"]
+    out = [
+        "- **Model.** (7) is printed wrongly in four entries; we use `G = g [e_V, e_chi, e_gamma]`, never singular, "
+        "and integrate the plant in Cartesian form because the scenario starts at rest, where (5) is singular. "
+        "The allocation (47) uses `mu = atan2(u_y, u_z)`, `L = m g sqrt(u_y^2 + u_z^2)`.",
+        "- **IDO.** None of the four printed designs (W, Q1..Q4) gives a Metzler H, so none guarantees the interval; "
+        "`gcs check` rejects them.  We use Q = [[10,3,0],[1,10,0],[0,1,15]] with W from Lemma 2, `|W^-1 B| w*` in "
+        "(15)-(16), and bounds from the parts of W (the printed (19)-(20) use the parts of W^-1, which fail).  "
+        "The observer runs at the control period with an exact, order-preserving discretisation.",
+        "- **CBF.** (41) as printed (`h_dot >= 0`) forbids approaching any obstacle; we use `h_dot >= -alpha h` "
+        "and add the vehicle-pair barriers the paper claims but never writes.  A velocity-level barrier on a "
+        "second-order plant leaks a little inside the barrier; the safety margin absorbs it.",
+        "- **Leader.** The reference passes 3.6 m from obstacle 5's centre (radius 5), so the leader is virtual.",
+    ]
+    cbf, apf = runs.get("cbf_ido"), runs.get("apf_ido")
+    names = _table_vehicles(metrics)
+    if cbf and len(names) == 2:
+        ours = [x for n in names for x in cbf["followers"][n]["tracking_mae"]]
+        ratio = [p / o for p, o in zip(PRINTED_MAE["cbf"], ours) if o > 0]
+        if ratio:
+            out.append(f"- **Tables 3/4 do not reproduce.** Our CBF MAE is {min(ratio):.1f}x to {max(ratio):.1f}x smaller "
+                       "than printed.  Several printed RMSE values equal the MAE exactly, which a time series with any "
+                       "variation cannot give; we report our own numbers beside the printed ones.")
+    trapped = metrics.get("trapped_vehicle")
+    if apf and trapped:
+        errs = trapped["final_slot_error_m"]
+        out.append(f"- **APF goal non-reachability.** {trapped['name']}'s slot lies beside an obstacle: APF ends "
+                   f"{errs.get('apf_ido', float('nan')):.2f} m from it, CBF {errs.get('cbf_ido', float('nan')):.3f} m.")
+    elif apf:
+        fe = [f["final_slot_error_m"] for f in apf["followers"].values()]
+        out.append(f"- **APF goal non-reachability.** With this geometry every final slot is far from the obstacles, "
+                   f"and APF ends within {max(fe):.3f} m of every slot; the paper's oscillation near the target cannot "
+                   "happen here.  `mission/apf-trap.yaml` places an obstacle beside a slot, where it does happen.")
+    return out
