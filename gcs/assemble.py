@@ -128,7 +128,7 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
         [mission.mass(v) for v in mission.vehicles], input_limits(mission), observer=config.observer,
         ido=IntervalObserver(ido_design(mission)), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
         command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
-        g=mission.gravity_mps2,
+        g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
     )
 
 

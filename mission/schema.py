@@ -79,6 +79,8 @@ class VehicleDefaults(Strict):
     limits: Limits | None = None
     v_floor_mps: Positive = 1.0
     """Below this speed the velocity direction is replaced by the commanded one."""
+    drag_per_m: NonNegative = 0.0
+    """Quadratic drag k, D/m = k V^2 (1/m); 0 is the paper's drag-free model."""
 
 
 # -- leader reference ------------------------------------------------------------------

@@ -4,10 +4,11 @@ The aircraft is integrated in Cartesian form, which is regular at V = 0 and
 identical to (5) for V > 0 (NOTES.md)::
 
     dl/dt = v
-    dv/dt = [0, 0, -g] + g (u_x e_V + u_y e_chi + u_z e_gamma) + C delta
+    dv/dt = [0, 0, -g] - k |v| v + g (u_x e_V + u_y e_chi + u_z e_gamma) + C delta
     d(delta)/dt = A delta + B w(t)
 
-with ``u = (T, L sin mu, L cos mu) / (m g)`` and the wind axes e_V, e_chi,
+with ``u = (T, L sin mu, L cos mu) / (m g)``, an optional quadratic drag
+``k`` (0 in the paper's model) and the wind axes e_V, e_chi,
 e_gamma of the velocity direction (ENU, chi from +x towards +y, gamma up).
 Below ``v_floor`` the velocity direction is undefined, and the vehicle uses
 the direction it was commanded (the attitude of its set-point) instead.
@@ -96,10 +97,13 @@ class FixedWingFleet:
         ``w(t)`` -> array broadcastable to (N, q).
     heading : (chi, gamma)
         Direction the aircraft point at rest before the first command, rad.
+    drag_per_m : float or array_like, shape (N,)
+        Quadratic drag: ``-k |v| v`` is added to the acceleration (0: the paper's drag-free model).
     """
 
     def __init__(self, mass, limits: list[VehicleLimits], position, velocity, A, B, C, delta0,
-                 disturbance_input, g: float = GRAVITY, v_floor: float = 1.0, heading=(0.0, 0.0)):
+                 disturbance_input, g: float = GRAVITY, v_floor: float = 1.0, heading=(0.0, 0.0),
+                 drag_per_m=0.0):
         self.mass = np.asarray(mass, dtype=float)
         n = len(self.mass)
         self.limits = list(limits)
@@ -107,6 +111,8 @@ class FixedWingFleet:
         self.v_floor = float(v_floor)
         self.A, self.B, self.C = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (A, B, C))
         self.w = disturbance_input
+        self.drag = np.broadcast_to(np.asarray(drag_per_m, dtype=float), (n,)).copy()
+        self._has_drag = bool(np.any(self.drag))
         self.time = 0.0
         self.position = np.array(position, dtype=float).reshape(n, 3)
         self.velocity = np.array(velocity, dtype=float).reshape(n, 3)
@@ -196,6 +202,8 @@ class FixedWingFleet:
         accel[:, 0] += g * (ux * cg * cc - uy * sc - uz * sg * cc)
         accel[:, 1] += g * (ux * cg * sc + uy * cc - uz * sg * sc)
         accel[:, 2] += g * (ux * sg + uz * cg - 1.0)
+        if self._has_drag:
+            accel -= (self.drag * speed)[:, None] * velocity
         delta_rate = delta @ self.A.T + self.w(t) @ self.B.T
         return accel, delta_rate
 

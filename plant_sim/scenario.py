@@ -71,4 +71,5 @@ def fleet_from_mission(mission: Mission) -> FixedWingFleet:
         g=mission.gravity_mps2,
         v_floor=mission.vehicle_defaults.v_floor_mps,
         heading=initial_heading(mission),
+        drag_per_m=mission.vehicle_defaults.drag_per_m,
     )

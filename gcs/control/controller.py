@@ -87,12 +87,14 @@ class FormationController:
         Time constant tau of the command filter, s.
     v_floor : float
         Below this speed the wind axes follow the commanded direction, m/s.
+    drag_per_m : float or array_like, shape (N,)
+        Quadratic drag ``k`` of the drift F, 1/m (0 in the paper's model).
     """
 
     def __init__(self, law: FormationLaw, velocity_gain, safety, reference, mass, limits: list[InputLimits],
                  observer: str = "ido", ido: IntervalObserver | None = None,
                  eso: ExtendedStateObserver | None = None, command_filter_s: float = 0.05,
-                 v_floor: float = 1.0, g: float = model.GRAVITY):
+                 v_floor: float = 1.0, g: float = model.GRAVITY, drag_per_m=0.0):
         if observer not in OBSERVERS:
             raise ValueError(f"observer must be one of {OBSERVERS}, got {observer!r}")
         if observer == "ido" and ido is None or observer == "eso" and eso is None:
@@ -110,6 +112,7 @@ class FormationController:
         self.tau = float(command_filter_s)
         self.v_floor = float(v_floor)
         self.g = float(g)
+        self.drag = np.broadcast_to(np.asarray(drag_per_m, dtype=float), (n,)).copy()
         self.uniform = law.uniform and bool(np.all(self.velocity_gain == self.velocity_gain[0]))
 
     def reset(self, t: float, velocity: np.ndarray, delta_bounds: tuple[np.ndarray, np.ndarray] | None = None,
@@ -129,8 +132,12 @@ class FormationController:
         self._applied_u = None
 
     # -- observers ------------------------------------------------------------
-    def _control_accel(self, u: np.ndarray, chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
-        return model.acceleration(u, chi, gamma, self.g)
+    def _drift(self, velocity: np.ndarray) -> np.ndarray:
+        return model.drift(velocity, self.g, self.drag)
+
+    def _control_accel(self, u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Known part ``F + G u`` of the acceleration for an applied u."""
+        return model.acceleration(u, chi, gamma, self.g, self._drift(velocity))
 
     def _update_observers(self, t: float, velocity: np.ndarray) -> None:
         dt = t - self._t
@@ -138,7 +145,8 @@ class FormationController:
             return
         chi0, gamma0 = self._frame
         _, chi1, gamma1 = model.flight_path(velocity, chi0, gamma0, self.v_floor)
-        accel = (self._control_accel(self._applied_u, chi0, gamma0), self._control_accel(self._applied_u, chi1, gamma1))
+        accel = (self._control_accel(self._applied_u, chi0, gamma0, self._velocity),
+                 self._control_accel(self._applied_u, chi1, gamma1, velocity))
         speeds = (self._velocity, velocity)
         for obs in (self.ido, self.eso):
             if obs is not None:
@@ -198,7 +206,7 @@ class FormationController:
         filtered, filtered_rate = self._command_filter(safe, dt)
         accel = filtered_rate + self._feedback(position, velocity, ref.position, filtered) - d_hat
         chi, gamma = self._frame_for(velocity, safe)
-        u = model.equivalent_input(accel, chi, gamma, self.g)
+        u = model.equivalent_input(accel, chi, gamma, self.g, self._drift(velocity))
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)
         self._t, self._velocity, self._frame = t, velocity, (chi, gamma)

@@ -105,14 +105,30 @@ def flight_path(
     return speed, chi, gamma
 
 
-def acceleration(u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
-    """Acceleration ``F + G u`` without disturbance, shape (N, 3)."""
-    return np.einsum("nij,nj->ni", input_matrix(chi, gamma, g), u) + gravity_vector(g)
+def drift(velocity: np.ndarray, g: float = GRAVITY, drag_per_m=0.0) -> np.ndarray:
+    """Drift F of (6), shape (N, 3): gravity, plus an optional quadratic drag ``-k |v| v``.
+
+    The paper's model has no drag (``k = 0``, ``F = [0, 0, -g]``).  A real
+    aircraft's drag, ``D / m = k V^2`` along -e_V, is what lets it slow down
+    with thrust limited to ``T >= 0``; ``k`` (1/m) lumps ``rho S C_D / (2 m)``.
+    """
+    v = np.asarray(velocity, dtype=float)
+    k = np.asarray(drag_per_m, dtype=float).reshape(-1, 1) if np.ndim(drag_per_m) else drag_per_m
+    return gravity_vector(g) - k * np.linalg.norm(v, axis=-1, keepdims=True) * v
 
 
-def equivalent_input(accel: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
+def acceleration(u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY,
+                 drift: np.ndarray | None = None) -> np.ndarray:
+    """Acceleration ``F + G u`` without disturbance, shape (N, 3); F defaults to gravity alone."""
+    f = gravity_vector(g) if drift is None else drift
+    return np.einsum("nij,nj->ni", input_matrix(chi, gamma, g), u) + f
+
+
+def equivalent_input(accel: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY,
+                     drift: np.ndarray | None = None) -> np.ndarray:
     """Equivalent input u that produces ``accel = F + G u``: ``u = G^-1 (accel - F)``."""
-    return np.einsum("nij,nj->ni", input_matrix_inverse(chi, gamma, g), accel - gravity_vector(g))
+    f = gravity_vector(g) if drift is None else drift
+    return np.einsum("nij,nj->ni", input_matrix_inverse(chi, gamma, g), accel - f)
 
 
 @dataclass(frozen=True)
