@@ -27,6 +27,11 @@ from .output import OutputError
 EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
 
 
+def _say(text: str) -> None:
+    """One message line on stderr, never wrapped (so each problem stays one line)."""
+    print(text, file=sys.stderr, flush=True)
+
+
 def _load(path: str) -> Mission:
     mission = load_mission(path)
     assemble.check(mission, path)
@@ -72,11 +77,11 @@ def cmd_check(args, out: Console, err: Console) -> int:
             m = _load(path)
         except MissionError as exc:
             for p in exc.problems:
-                err.print(str(p), markup=False, highlight=False)
+                _say(str(p))
             status = EXIT_PROBLEM
             continue
-        out.print(f"{path}: ok ({len(m.vehicles)} followers, {len(m.obstacles)} obstacles, "
-                  f"{m.run.duration_s:g} s at {m.run.control_rate_hz:g} Hz)", markup=False, highlight=False)
+        print(f"{path}: ok ({len(m.vehicles)} followers, {len(m.obstacles)} obstacles, "
+              f"{m.run.duration_s:g} s at {m.run.control_rate_hz:g} Hz)", flush=True)
     return status
 
 
@@ -127,13 +132,13 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args, out, err)
     except MissionError as exc:
         for problem in exc.problems:
-            err.print(str(problem), markup=False, highlight=False)
+            _say(str(problem))
         return EXIT_PROBLEM
     except OutputError as exc:
-        err.print(f"gcs: {exc}", markup=False, highlight=False)
+        _say(f"gcs: {exc}")
         return EXIT_PROBLEM
     except KeyboardInterrupt:
-        err.print("gcs: interrupted; no results were written", markup=False, highlight=False)
+        _say("gcs: interrupted; no results were written")
         return EXIT_INTERRUPTED
 
 

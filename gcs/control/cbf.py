@@ -221,7 +221,7 @@ class CBFSafetyFilter:
             self._solver_key = rows.key
         if self._last is not None:
             self._solver.warm_start(x=self._last)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x))
         return res.x if ok else None
 
@@ -234,7 +234,7 @@ class CBFSafetyFilter:
         solver = osqp.OSQP()
         solver.setup(p, np.concatenate([-nominal, np.zeros(k)]), big, lo, np.full(2 * k, np.inf),
                      **self._settings())
-        res = solver.solve()
+        res = solver.solve(raise_error=False)
         if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
             return None, 0.0
         return res.x[:n], float(res.x[n:].max(initial=0.0))

@@ -1,0 +1,269 @@
+"""Tests of gcs.control.cbf: the fleet CBF-QP (41) with the class-K term and pair barriers.
+
+The reference solution comes from an exact active-set enumeration of the KKT
+conditions of ``min |s - s_d|^2 s.t. A s >= l``, with the rows built here
+from the formulas in the module docstring.
+"""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from gcs.control import cbf
+from gcs.control.cbf import CBFConfig, CBFSafetyFilter
+
+
+def build_rows(position, centers, radii, config, culled=False):
+    """Rows (A, l) of the QP, one per (vehicle, obstacle) and one per vehicle pair.
+
+    With ``culled`` only rows within ``activation_range_m`` of their barrier surface are kept.
+    """
+    n = len(position)
+    rows, lower = [], []
+    d_o = radii + config.margin_m
+    d_s = config.min_separation_m + config.margin_m
+    alpha = config.class_k_gain
+    for i in range(n):
+        for o in range(len(centers)):
+            diff = position[i] - centers[o]
+            if culled and np.linalg.norm(diff) - d_o[o] > config.activation_range_m:
+                continue
+            row = np.zeros(3 * n)
+            row[3 * i:3 * i + 3] = 2 * diff
+            rows.append(row)
+            lower.append(-alpha * (diff @ diff - d_o[o] ** 2))
+    for i in range(n):
+        for j in range(i + 1, n):
+            diff = position[i] - position[j]
+            if culled and np.linalg.norm(diff) > d_s + config.activation_range_m:
+                continue
+            row = np.zeros(3 * n)
+            row[3 * i:3 * i + 3] = 2 * diff
+            row[3 * j:3 * j + 3] = -2 * diff
+            rows.append(row)
+            lower.append(-alpha * (diff @ diff - d_s**2))
+    return np.array(rows).reshape(-1, 3 * n), np.array(lower)
+
+
+def exact_qp(a, lower, nominal):
+    """Exact solution of min |s - s_d|^2 s.t. a s >= lower by enumerating active sets.
+
+    Returns (s, active set).  The QP is strictly convex, so the first KKT point found is the solution.
+    """
+    s_d = nominal.ravel()
+    k, dim = a.shape
+    for size in range(0, min(k, dim) + 1):
+        for active in itertools.combinations(range(k), size):
+            idx = list(active)
+            s = s_d.copy()
+            lam = np.zeros(0)
+            if idx:
+                a_s = a[idx]
+                gram = a_s @ a_s.T
+                if np.linalg.matrix_rank(gram) < size:
+                    continue
+                lam = np.linalg.solve(gram, lower[idx] - a_s @ s_d)
+                s = s_d + a_s.T @ lam
+            if np.all(lam >= -1e-10) and np.all(a @ s >= lower - 1e-9 * np.maximum(1.0, np.abs(lower))):
+                return s.reshape(-1, 3), set(idx)
+    raise AssertionError("no KKT point found")
+
+
+def random_scene(rng, n, m):
+    """Vehicles outside every barrier with nominal velocities aimed at obstacles and at each other."""
+    centers = rng.uniform(-15, 15, (m, 3))
+    radii = rng.uniform(1.0, 4.0, m)
+    config = CBFConfig(class_k_gain=float(rng.uniform(0.5, 3.0)), margin_m=1.0, min_separation_m=2.0,
+                       activation_range_m=1e4)
+    position = []
+    while len(position) < n:
+        p = rng.uniform(-22, 22, 3)
+        gap_o = np.linalg.norm(p - centers, axis=1) - radii - config.margin_m
+        gap_v = [np.linalg.norm(p - q) - 3.0 for q in position]
+        if gap_o.min() > 0.3 and (not gap_v or min(gap_v) > 0.3) and gap_o.min() < 6.0:
+            position.append(p)
+    position = np.array(position)
+    nominal = np.empty((n, 3))
+    for i in range(n):
+        target = centers[rng.integers(m)] if rng.random() < 0.7 else position[(i + 1) % n]
+        direction = target - position[i]
+        nominal[i] = rng.uniform(5.0, 30.0) * direction / np.linalg.norm(direction) + rng.normal(size=3)
+    return centers, radii, config, position, nominal
+
+
+class TestExactSolution:
+    def test_random_small_scenes_match_kkt_enumeration(self):
+        """2-3 vehicles, 2-3 obstacles, every row present: the filter equals the exact QP solution."""
+        rng = np.random.default_rng(41)
+        active_total = 0
+        for _ in range(30):
+            n, m = int(rng.integers(2, 4)), int(rng.integers(2, 4))
+            centers, radii, config, position, nominal = random_scene(rng, n, m)
+            a, lower = build_rows(position, centers, radii, config)
+            expected, active = exact_qp(a, lower, nominal)
+            active_total += len(active)
+            res = CBFSafetyFilter(centers, radii, config).filter(position, nominal)
+            assert res.status == "solved"
+            assert res.rows == n * m + n * (n - 1) // 2
+            scale = max(1.0, np.abs(nominal).max())
+            np.testing.assert_allclose(res.velocity, expected, atol=1e-4 * scale)
+            touching = np.zeros(n, int)
+            for r in active:
+                touching[np.flatnonzero(a[r].reshape(n, 3).any(axis=1))] += 1
+            np.testing.assert_array_equal(res.active, touching)
+        assert active_total >= 20  # the scenes really exercise the constraints
+
+    def test_nominal_already_safe_is_unchanged(self):
+        """A nominal velocity that satisfies every row comes back unchanged, with no active rows."""
+        centers, radii = np.array([[0.0, 0.0, 0.0]]), np.array([3.0])
+        config = CBFConfig(activation_range_m=50.0)
+        position = np.array([[10.0, 0.0, 0.0], [-10.0, 0.0, 0.0]])
+        nominal = np.array([[1.0, 0.0, 0.0], [-1.0, 0.5, 0.0]])  # flying away
+        res = CBFSafetyFilter(centers, radii, config).filter(position, nominal)
+        assert res.status == "solved"
+        np.testing.assert_allclose(res.velocity, nominal, atol=1e-5)
+        np.testing.assert_array_equal(res.active, [0, 0])
+
+    def test_head_on_pair_is_slowed_symmetrically(self):
+        """Two vehicles flying head-on share the pair barrier: each closing speed becomes alpha h / (4 d)."""
+        config = CBFConfig(class_k_gain=2.0, margin_m=1.0, min_separation_m=2.0, activation_range_m=100.0)
+        position = np.array([[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
+        nominal = np.array([[10.0, 0.0, 0.0], [-10.0, 0.0, 0.0]])
+        res = CBFSafetyFilter(np.zeros((0, 3)), np.zeros(0), config).filter(position, nominal)
+        dist, d_s = 10.0, 3.0
+        # Row: 2 (l_0 - l_1) . (s_0 - s_1) >= -alpha (d^2 - D^2) with s_0 = -s_1 = (c, 0, 0).
+        closing = config.class_k_gain * (dist**2 - d_s**2) / (4 * dist)
+        np.testing.assert_allclose(res.velocity, [[closing, 0, 0], [-closing, 0, 0]], atol=1e-5)
+        np.testing.assert_array_equal(res.active, [1, 1])
+
+
+class TestCulling:
+    def test_far_obstacles_are_left_out(self):
+        """Only obstacles within activation_range of their barrier make rows; the result uses only those."""
+        rng = np.random.default_rng(5)
+        centers = np.array([[0.0, 0, 0], [1000.0, 0, 0], [0, 5000.0, 0], [12.0, 3.0, 0.0]])
+        radii = np.array([3.0, 50.0, 4.0, 2.0])
+        config = CBFConfig(class_k_gain=1.0, activation_range_m=20.0)
+        position = np.array([[8.0, -6.0, 1.0], [-9.0, 4.0, 2.0], [0.0, -30.0, 0.0]])
+        nominal = rng.normal(scale=15.0, size=(3, 3))
+        res = CBFSafetyFilter(centers, radii, config).filter(position, nominal)
+        a, lower = build_rows(position, centers, radii, config, culled=True)
+        assert res.rows == len(lower) < len(build_rows(position, centers, radii, config)[1])
+        np.testing.assert_allclose(res.velocity, exact_qp(a, lower, nominal)[0], atol=1e-4 * 15)
+
+    @pytest.mark.parametrize("gap, rows", [(19.9, 1), (20.1, 0)])
+    def test_activation_boundary(self, gap, rows):
+        """A row exists exactly when the vehicle is within activation_range of the barrier surface."""
+        config = CBFConfig(activation_range_m=20.0, margin_m=1.0)
+        position = np.array([[5.0 + 1.0 + gap, 0.0, 0.0]])
+        res = CBFSafetyFilter(np.zeros((1, 3)), np.array([5.0]), config).filter(position, np.array([[-1.0, 0, 0]]))
+        assert res.rows == rows
+        assert res.status == ("inactive" if rows == 0 else "solved")
+
+    def test_no_rows_returns_nominal(self):
+        """Nothing near: status 'inactive' and the nominal velocity unchanged."""
+        nominal = np.array([[3.0, -1.0, 2.0], [0.0, 4.0, 0.0]])
+        res = CBFSafetyFilter(np.array([[500.0, 0, 0]]), np.array([1.0]), CBFConfig()).filter(
+            np.array([[0.0, 0, 0], [0, 100.0, 0]]), nominal)
+        assert res.status == "inactive" and res.rows == 0
+        np.testing.assert_array_equal(res.velocity, nominal)
+
+
+class TestRobustness:
+    def test_contradictory_obstacles_relax_without_nan(self):
+        """A vehicle inside two opposite barriers cannot satisfy both rows: relaxed, finite."""
+        centers = np.array([[-3.0, 0, 0], [3.0, 0, 0]])
+        radii = np.array([4.0, 4.0])
+        res = CBFSafetyFilter(centers, radii, CBFConfig()).filter(np.zeros((1, 3)), np.array([[1.0, 2.0, 0.0]]))
+        assert res.status in ("relaxed", "fallback")
+        assert np.all(np.isfinite(res.velocity))
+        if res.status == "relaxed":
+            assert res.max_slack > 1.0
+
+    def test_coincident_vehicles_do_not_give_nan(self):
+        """Two vehicles at the same point give a row 0 >= alpha D^2: relaxed or fallback, never NaN."""
+        position = np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]])
+        res = CBFSafetyFilter(np.zeros((0, 3)), np.zeros(0), CBFConfig()).filter(position, np.ones((2, 3)))
+        assert res.status in ("relaxed", "fallback")
+        assert np.all(np.isfinite(res.velocity))
+
+    def test_injected_solver_failure_uses_relaxed_problem(self, monkeypatch):
+        """If the plain solve fails, the relaxed problem still returns a finite velocity near the exact one."""
+        rng = np.random.default_rng(77)
+        centers, radii, config, position, nominal = random_scene(rng, 3, 3)
+        safety = CBFSafetyFilter(centers, radii, config)
+        monkeypatch.setattr(safety, "_solve_plain", lambda rows, nominal: None)
+        res = safety.filter(position, nominal)
+        assert res.status == "relaxed"
+        assert np.all(np.isfinite(res.velocity))
+        a, lower = build_rows(position, centers, radii, config)
+        np.testing.assert_allclose(res.velocity, exact_qp(a, lower, nominal)[0], atol=1e-2 * np.abs(nominal).max())
+
+    def test_total_solver_failure_keeps_last_safe_velocity(self, monkeypatch):
+        """If both solves fail, the previous safe velocity is kept (or the nominal one on the first call)."""
+        rng = np.random.default_rng(78)
+        centers, radii, config, position, nominal = random_scene(rng, 2, 2)
+        safety = CBFSafetyFilter(centers, radii, config)
+        first = safety.filter(position, nominal)
+        assert first.status == "solved"
+        monkeypatch.setattr(safety, "_solve_plain", lambda rows, nominal: None)
+        monkeypatch.setattr(safety, "_solve_relaxed", lambda rows, nominal: (None, 0.0))
+        again = safety.filter(position + 0.1, nominal + 1.0)
+        assert again.status == "fallback"
+        np.testing.assert_array_equal(again.velocity, first.velocity)
+        fresh = CBFSafetyFilter(centers, radii, config)
+        monkeypatch.setattr(fresh, "_solve_plain", lambda rows, nominal: None)
+        monkeypatch.setattr(fresh, "_solve_relaxed", lambda rows, nominal: (None, 0.0))
+        res = fresh.filter(position, nominal)
+        assert res.status == "fallback"
+        np.testing.assert_array_equal(res.velocity, nominal)
+
+    def test_warm_started_sequence_matches_exact(self):
+        """Repeated calls with the same row pattern (solver update path) stay exact."""
+        rng = np.random.default_rng(79)
+        centers, radii, config, position, nominal = random_scene(rng, 3, 2)
+        safety = CBFSafetyFilter(centers, radii, config)
+        for _ in range(5):
+            position = position + rng.normal(scale=0.05, size=position.shape)
+            nominal = nominal + rng.normal(scale=0.5, size=nominal.shape)
+            res = safety.filter(position, nominal)
+            a, lower = build_rows(position, centers, radii, config)
+            np.testing.assert_allclose(res.velocity, exact_qp(a, lower, nominal)[0],
+                                       atol=1e-4 * np.abs(nominal).max())
+
+
+class TestLargeFleet:
+    def test_kd_tree_equals_brute_force(self, monkeypatch):
+        """N = 200, M = 50: k-d tree culling gives the same rows and the same safe velocity as brute force."""
+        rng = np.random.default_rng(2026)
+        n, m = 200, 50
+        centers = rng.uniform(0, 120, (m, 3))
+        radii = rng.uniform(2.0, 8.0, m)
+        position = rng.uniform(0, 120, (n, 3))
+        nominal = rng.normal(scale=10.0, size=(n, 3))
+        config = CBFConfig(activation_range_m=15.0)
+        results, row_sets = {}, {}
+        for label, threshold in (("tree", 0), ("brute", 10**12)):
+            monkeypatch.setattr(cbf, "BRUTE_FORCE_PAIRS", threshold)
+            safety = CBFSafetyFilter(centers, radii, config)
+            rows = safety.constraints(position)
+            row_sets[label] = (set(zip(rows.vehicles.tolist(), rows.obstacles.tolist())),
+                               set(map(tuple, rows.pairs.tolist())))
+            results[label] = safety.filter(position, nominal)
+        # Rows computed here by brute force.
+        gap = np.linalg.norm(position[:, None] - centers[None], axis=2) - radii - config.margin_m
+        expected_obs = set(zip(*[x.tolist() for x in np.nonzero(gap <= config.activation_range_m)]))
+        i, j = np.triu_indices(n, 1)
+        near = np.linalg.norm(position[i] - position[j], axis=1) <= 3.0 + config.activation_range_m
+        expected_pairs = set(zip(i[near].tolist(), j[near].tolist()))
+        assert len(expected_obs) > 50 and len(expected_pairs) > 50
+        for label in ("tree", "brute"):
+            assert row_sets[label] == (expected_obs, expected_pairs), label
+        assert results["tree"].rows == results["brute"].rows == len(expected_obs) + len(expected_pairs)
+        assert results["tree"].status == results["brute"].status
+        np.testing.assert_allclose(results["tree"].velocity, results["brute"].velocity, atol=1e-6)
+        # And the solution satisfies every row computed here.
+        a, lower = build_rows(position, centers, radii, config, culled=True)
+        if results["brute"].status == "solved":
+            assert np.all(a @ results["brute"].velocity.ravel() >= lower - 1e-4 * np.maximum(1, np.abs(lower)))

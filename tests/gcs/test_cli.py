@@ -1,0 +1,138 @@
+"""`gcs run` and `gcs compare` as a user runs them: the files they write, and what they never leave behind."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gcs import cli, flights
+from tests.conftest import mission_variant
+
+PNG = b"\x89PNG\r\n\x1a\n"
+FOLLOWER_KEYS = {"ido_coverage", "disturbance_rmse", "tracking_mae", "tracking_rmse", "avoidance_window_s",
+                 "min_clearance_m", "min_separation_m", "collisions", "formation_converged_s",
+                 "final_slot_error_m", "input_envelope"}
+
+
+@pytest.fixture
+def short_paper(tmp_path):
+    """The paper mission cut to 19 s: long enough to reach the first obstacles."""
+    return mission_variant(tmp_path, "paper.yaml", run={"duration_s": 19.0})
+
+
+def test_compare_writes_the_report(short_paper, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["compare", str(short_paper), "--out", str(out)]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert set(doc["runs"]) == {"cbf_ido", "apf_ido", "cbf_eso", "cbf_none"}
+    for run in doc["runs"].values():
+        assert set(run["followers"]) == {"UAV1", "UAV2", "UAV3", "UAV4"}
+        for f in run["followers"].values():
+            assert FOLLOWER_KEYS <= set(f)
+        assert run["complete"] is True
+    assert doc["runs"]["cbf_ido"]["qp"]["solves"] > 0
+    assert {"p50", "p99", "max"} <= set(doc["runs"]["cbf_ido"]["qp"]["solve_time_ms"])
+    tables = (out / "tables.md").read_text()
+    assert "Table 3" in tables and "Table 4" in tables and "4.71" in tables  # printed values beside ours
+    report = (out / "report.md").read_text()
+    figures = sorted((out / "figures").glob("*.png"))
+    assert len(figures) >= 9
+    for fig in figures:
+        assert fig.read_bytes()[:8] == PNG
+        assert f"figures/{fig.name}" in report
+    assert "Where we differ from the paper" in report
+    header, *rows = (out / "telemetry.csv").read_text().splitlines()
+    samples = int(round(19.0 * 50)) + 1
+    assert len(rows) == 4 * samples * 4
+    assert header.startswith("run,t_s,vehicle,pos_x_m")
+    assert "cbf_ido" in capsys.readouterr().out
+    assert not list(tmp_path.glob(".*partial"))
+
+
+def test_run_flies_one_configuration(short_paper, tmp_path):
+    out = tmp_path / "one"
+    assert cli.main(["run", str(short_paper), "--out", str(out), "--avoidance", "apf", "--observer", "eso"]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert list(doc["runs"]) == ["apf_eso"]
+    assert doc["runs"]["apf_eso"]["qp"] is None
+
+
+def test_output_folder_is_replaced_whole(short_paper, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "stale.txt").write_text("from an older run")
+    assert cli.main(["run", str(short_paper), "--out", str(out)]) == 0
+    assert not (out / "stale.txt").exists()
+    assert (out / "metrics.json").exists()
+
+
+def test_failure_while_writing_leaves_no_partial_folder(short_paper, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(flights.report, "figures", broken)
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        cli.main(["run", str(short_paper), "--out", str(out)])
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == [short_paper]
+
+
+def test_previous_results_survive_a_failed_run(short_paper, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    assert cli.main(["run", str(short_paper), "--out", str(out)]) == 0
+    before = (out / "metrics.json").read_text()
+    monkeypatch.setattr(flights.report, "telemetry_csv", lambda records: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        cli.main(["run", str(short_paper), "--out", str(out)])
+    assert (out / "metrics.json").read_text() == before
+
+
+def test_interrupt_writes_nothing_and_exits_130(short_paper, tmp_path, monkeypatch, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "fly_all", interrupted)
+    out = tmp_path / "out"
+    assert cli.main(["compare", str(short_paper), "--out", str(out)]) == cli.EXIT_INTERRUPTED
+    assert not out.exists()
+    assert "interrupted" in capsys.readouterr().err
+
+
+def test_bad_mission_exits_1_with_one_message_and_no_folder(tmp_path, capsys):
+    bad = mission_variant(tmp_path, "paper.yaml", run={"duration_s": -3})
+    out = tmp_path / "out"
+    assert cli.main(["run", str(bad), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert f"{bad}:" in err and "run.duration_s" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_unwritable_output_location_is_a_clear_error(short_paper, tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert cli.main(["run", str(short_paper), "--out", str(blocker / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "gcs:" in err and "Traceback" not in err
+
+
+def test_lockstep_flight_is_deterministic(tmp_path):
+    from gcs import assemble
+    from mission import load_mission
+
+    path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 8.0})
+    mission = load_mission(path)
+    cfg = [assemble.Configuration("cbf", "ido")]
+    a = flights.fly_all(mission, cfg)["cbf_ido"]
+    b = flights.fly_all(mission, cfg)["cbf_ido"]
+    for key in ("position", "velocity", "ido_lower", "ido_upper", "thrust", "lift", "bank"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+
+
+def test_quiet_when_not_a_terminal(short_paper, tmp_path, capsys):
+    assert cli.main(["run", str(short_paper), "--out", str(tmp_path / "q")]) == 0
+    assert capsys.readouterr().err == ""

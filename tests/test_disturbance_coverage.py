@@ -1,0 +1,37 @@
+"""The IDO interval holds in closed loop at the mission's real control rate, not only at 1 kHz.
+
+The true w(t) here is random, uniform within the bound w* and redrawn every
+plant substep: the hardest signal the guarantee allows.  The cruise mission
+adds input saturation: the observer must see the input the vehicle applies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs import assemble
+from gcs.flights import fly_all
+from mission import load_mission
+from tests.conftest import mission_variant
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_coverage_under_random_bounded_input(tmp_path, seed):
+    path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 12.0, "seed": seed},
+                           disturbance={"input": {"kind": "random", "hold_s": 0.01}})
+    mission = load_mission(path)
+    assert mission.run.control_rate_hz == 50
+    rec = fly_all(mission, [assemble.Configuration("cbf", "ido")])["cbf_ido"]
+    inside = (rec.ido_lower <= rec.disturbance) & (rec.disturbance <= rec.ido_upper)
+    assert inside.all(), f"{np.count_nonzero(~inside)} samples outside"
+    width = rec.ido_upper - rec.ido_lower
+    assert np.median(width[len(width) // 2:]) < 10.0, "the interval should stay informative"
+
+
+def test_coverage_with_saturated_inputs(mission_dir):
+    mission = load_mission(mission_dir / "cruise.yaml")
+    rec = fly_all(mission, [assemble.Configuration("cbf", "ido")])["cbf_ido"]
+    assert rec.saturated.sum() > 100, "the cruise mission should saturate its inputs"
+    inside = (rec.ido_lower <= rec.disturbance) & (rec.disturbance <= rec.ido_upper)
+    assert inside.all(), f"{np.count_nonzero(~inside)} samples outside"
