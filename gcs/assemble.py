@@ -116,7 +116,7 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
     if config.avoidance == "cbf":
         safety = CBFSafetyFilter(centers, radii, CBFConfig(
             class_k_gain=s.cbf.class_k_gain_per_s, margin_m=s.margin_m, min_separation_m=s.min_separation_m,
-            activation_range_m=s.cbf.activation_range_m))
+            activation_range_m=s.cbf.activation_range_m, pair_activation_range_m=s.cbf.pair_activation_range_m))
     elif config.avoidance == "apf":
         safety = PotentialFieldFilter(centers, radii, APFConfig(
             obstacle_gain=s.apf.obstacle_gain, influence_m=s.apf.influence_m, vehicle_gain=s.apf.vehicle_gain,

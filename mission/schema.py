@@ -53,8 +53,8 @@ class Limits(Strict):
 class Vehicle(Strict):
     """One follower aircraft."""
 
-    id: Annotated[int, Field(ge=1, le=255)]
-    """MAVLink system id; also how edges name the vehicle."""
+    id: Annotated[int, Field(ge=1)]
+    """How edges name the vehicle; also its MAVLink system id (which the MAVLink link limits to 1..255)."""
     name: str | None = None
     mass_kg: Positive | None = None
     """Defaults to ``vehicle_defaults.mass_kg``."""
@@ -222,6 +222,9 @@ class Observer(Strict):
 class CBFSpec(Strict):
     class_k_gain_per_s: Positive = 1.0
     activation_range_m: Positive = 20.0
+    """Obstacle rows exist within this distance of an obstacle's barrier."""
+    pair_activation_range_m: Positive = 5.0
+    """Vehicle-pair rows exist within this distance of the pair barrier."""
 
 
 class APFSpec(Strict):

@@ -11,8 +11,11 @@ any obstacle at all)::
 One row per (vehicle, nearby obstacle), eq. (38)-(40), and one per nearby
 vehicle pair, which the paper claims but never writes.  ``D_o`` is the
 obstacle radius plus the safety margin and ``D_s`` the minimum separation
-plus the margin.  Pairs and obstacles farther than ``activation_range``
-beyond their barrier are culled with a k-d tree before they become rows.
+plus the margin.  Obstacles farther than ``activation_range_m`` beyond their
+barrier, and pairs farther than ``pair_activation_range_m`` beyond theirs,
+are culled (with k-d trees for large fleets) before they become rows.  The
+QP's cost grows with its rows: at N = 100 on a grid 8 m apart, a 20 m pair
+range gives 930 rows and 2.1 ms per solve, a 5 m range 79 rows and 0.3 ms.
 
 The QP is one sparse problem for the fleet.  OSQP is warm-started from the
 previous solution; when the set of rows is unchanged only the numbers are
@@ -51,7 +54,9 @@ class CBFConfig:
     min_separation_m: float = 2.0
     """Vehicle-to-vehicle distance that counts as a collision, m."""
     activation_range_m: float = 20.0
-    """Rows are built only within this distance of their barrier surface, m."""
+    """Obstacle rows are built only within this distance of their barrier surface, m."""
+    pair_activation_range_m: float = 5.0
+    """Vehicle-pair rows likewise; a shorter range, since pairs are many and close, m."""
     tolerance: float = 1e-7
     """OSQP absolute and relative tolerance.  Polishing stays off: OSQP 1.x prints an unguarded
     message on every solve with an empty active set (osqp/osqp#785)."""
@@ -174,7 +179,7 @@ class CBFSafetyFilter:
     def _pair_rows(self, position: np.ndarray) -> np.ndarray:
         """Vehicle pairs (i < j) within activation range, shape (K, 2), sorted."""
         n = len(position)
-        reach = self.pair_distance + self.config.activation_range_m
+        reach = self.pair_distance + self.config.pair_activation_range_m
         if n < 2:
             return np.zeros((0, 2), int)
         if n * n <= BRUTE_FORCE_PAIRS:

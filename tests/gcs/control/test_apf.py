@@ -51,14 +51,17 @@ def test_repulsion_is_negative_gradient():
     rng = np.random.default_rng(12)
     centers = np.array([[0.0, 0.0, 0.0], [12.0, 3.0, -2.0], [-4.0, 15.0, 1.0]])
     radii = np.array([3.0, 2.0, 4.0])
-    for _ in range(10):
+    checked = 0
+    for _ in range(20):
         position = rng.uniform(-12, 18, (3, 3))
         rho = np.linalg.norm(position[:, None] - centers[None], axis=2) - radii - CONFIG.margin_m
         if rho.min() < 0.5:
             continue
         apf = PotentialFieldFilter(centers, radii, CONFIG)
-        np.testing.assert_allclose(apf.repulsion(position), numeric_push(position, centers, radii, CONFIG),
-                                   rtol=1e-5, atol=1e-7)
+        expected = numeric_push(position, centers, radii, CONFIG)
+        np.testing.assert_allclose(apf.repulsion(position), expected, rtol=1e-5, atol=1e-7)
+        checked += np.count_nonzero(np.linalg.norm(expected, axis=1) > 1e-3)
+    assert checked >= 10
 
 
 def test_single_obstacle_closed_form():

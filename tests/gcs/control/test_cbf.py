@@ -17,7 +17,8 @@ from gcs.control.cbf import CBFConfig, CBFSafetyFilter
 def build_rows(position, centers, radii, config, culled=False):
     """Rows (A, l) of the QP, one per (vehicle, obstacle) and one per vehicle pair.
 
-    With ``culled`` only rows within ``activation_range_m`` of their barrier surface are kept.
+    With ``culled`` only rows near their barrier are kept: within ``activation_range_m`` of an
+    obstacle's barrier surface, within ``pair_activation_range_m`` of the pair barrier.
     """
     n = len(position)
     rows, lower = [], []
@@ -36,7 +37,7 @@ def build_rows(position, centers, radii, config, culled=False):
     for i in range(n):
         for j in range(i + 1, n):
             diff = position[i] - position[j]
-            if culled and np.linalg.norm(diff) > d_s + config.activation_range_m:
+            if culled and np.linalg.norm(diff) > d_s + config.pair_activation_range_m:
                 continue
             row = np.zeros(3 * n)
             row[3 * i:3 * i + 3] = 2 * diff
@@ -75,7 +76,7 @@ def random_scene(rng, n, m):
     centers = rng.uniform(-15, 15, (m, 3))
     radii = rng.uniform(1.0, 4.0, m)
     config = CBFConfig(class_k_gain=float(rng.uniform(0.5, 3.0)), margin_m=1.0, min_separation_m=2.0,
-                       activation_range_m=1e4)
+                       activation_range_m=1e4, pair_activation_range_m=1e4)
     position = []
     while len(position) < n:
         p = rng.uniform(-22, 22, 3)
@@ -117,7 +118,7 @@ class TestExactSolution:
     def test_nominal_already_safe_is_unchanged(self):
         """A nominal velocity that satisfies every row comes back unchanged, with no active rows."""
         centers, radii = np.array([[0.0, 0.0, 0.0]]), np.array([3.0])
-        config = CBFConfig(activation_range_m=50.0)
+        config = CBFConfig(activation_range_m=50.0, pair_activation_range_m=50.0)
         position = np.array([[10.0, 0.0, 0.0], [-10.0, 0.0, 0.0]])
         nominal = np.array([[1.0, 0.0, 0.0], [-1.0, 0.5, 0.0]])  # flying away
         res = CBFSafetyFilter(centers, radii, config).filter(position, nominal)
@@ -125,9 +126,22 @@ class TestExactSolution:
         np.testing.assert_allclose(res.velocity, nominal, atol=1e-5)
         np.testing.assert_array_equal(res.active, [0, 0])
 
+    @pytest.mark.parametrize("alpha", [0.5, 2.0])
+    def test_approach_allowed_at_class_k_rate(self, alpha):
+        """Head-on at an obstacle, the closing speed becomes alpha h / (2 d), not zero as the printed (41) gives."""
+        config = CBFConfig(class_k_gain=alpha, margin_m=1.0, activation_range_m=50.0)
+        dist, d_o = 12.0, 5.0
+        position = np.array([[dist, 0.0, 0.0]])
+        nominal = np.array([[-20.0, 3.0, -1.0]])
+        res = CBFSafetyFilter(np.zeros((1, 3)), np.array([4.0]), config).filter(position, nominal)
+        closing = alpha * (dist**2 - d_o**2) / (2 * dist)
+        np.testing.assert_allclose(res.velocity, [[-closing, 3.0, -1.0]], atol=1e-5)
+        assert closing > 1.0
+
     def test_head_on_pair_is_slowed_symmetrically(self):
         """Two vehicles flying head-on share the pair barrier: each closing speed becomes alpha h / (4 d)."""
-        config = CBFConfig(class_k_gain=2.0, margin_m=1.0, min_separation_m=2.0, activation_range_m=100.0)
+        config = CBFConfig(class_k_gain=2.0, margin_m=1.0, min_separation_m=2.0, activation_range_m=100.0,
+                           pair_activation_range_m=100.0)
         position = np.array([[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
         nominal = np.array([[10.0, 0.0, 0.0], [-10.0, 0.0, 0.0]])
         res = CBFSafetyFilter(np.zeros((0, 3)), np.zeros(0), config).filter(position, nominal)
@@ -144,7 +158,7 @@ class TestCulling:
         rng = np.random.default_rng(5)
         centers = np.array([[0.0, 0, 0], [1000.0, 0, 0], [0, 5000.0, 0], [12.0, 3.0, 0.0]])
         radii = np.array([3.0, 50.0, 4.0, 2.0])
-        config = CBFConfig(class_k_gain=1.0, activation_range_m=20.0)
+        config = CBFConfig(class_k_gain=1.0, activation_range_m=20.0, pair_activation_range_m=20.0)
         position = np.array([[8.0, -6.0, 1.0], [-9.0, 4.0, 2.0], [0.0, -30.0, 0.0]])
         nominal = rng.normal(scale=15.0, size=(3, 3))
         res = CBFSafetyFilter(centers, radii, config).filter(position, nominal)
@@ -160,6 +174,14 @@ class TestCulling:
         res = CBFSafetyFilter(np.zeros((1, 3)), np.array([5.0]), config).filter(position, np.array([[-1.0, 0, 0]]))
         assert res.rows == rows
         assert res.status == ("inactive" if rows == 0 else "solved")
+
+    @pytest.mark.parametrize("gap, rows", [(4.9, 1), (5.1, 0)])
+    def test_pair_activation_boundary(self, gap, rows):
+        """A pair row exists exactly when the pair is within pair_activation_range of its barrier."""
+        config = CBFConfig(activation_range_m=20.0, pair_activation_range_m=5.0, margin_m=1.0, min_separation_m=2.0)
+        position = np.array([[0.0, 0.0, 0.0], [3.0 + gap, 0.0, 0.0]])
+        res = CBFSafetyFilter(np.zeros((0, 3)), np.zeros(0), config).filter(position, np.zeros((2, 3)))
+        assert res.rows == rows
 
     def test_no_rows_returns_nominal(self):
         """Nothing near: status 'inactive' and the nominal velocity unchanged."""
@@ -242,7 +264,7 @@ class TestLargeFleet:
         radii = rng.uniform(2.0, 8.0, m)
         position = rng.uniform(0, 120, (n, 3))
         nominal = rng.normal(scale=10.0, size=(n, 3))
-        config = CBFConfig(activation_range_m=15.0)
+        config = CBFConfig(activation_range_m=15.0, pair_activation_range_m=8.0)
         results, row_sets = {}, {}
         for label, threshold in (("tree", 0), ("brute", 10**12)):
             monkeypatch.setattr(cbf, "BRUTE_FORCE_PAIRS", threshold)
@@ -255,7 +277,7 @@ class TestLargeFleet:
         gap = np.linalg.norm(position[:, None] - centers[None], axis=2) - radii - config.margin_m
         expected_obs = set(zip(*[x.tolist() for x in np.nonzero(gap <= config.activation_range_m)]))
         i, j = np.triu_indices(n, 1)
-        near = np.linalg.norm(position[i] - position[j], axis=1) <= 3.0 + config.activation_range_m
+        near = np.linalg.norm(position[i] - position[j], axis=1) <= 3.0 + config.pair_activation_range_m
         expected_pairs = set(zip(i[near].tolist(), j[near].tolist()))
         assert len(expected_obs) > 50 and len(expected_pairs) > 50
         for label in ("tree", "brute"):

@@ -1,0 +1,53 @@
+"""Real-time factor of the lockstep paper mission, and the wall time of `gcs compare` (four runs).
+
+    python benchmarks/lockstep_speed.py [--repeats 5]
+
+Each figure is the median over the repeats; the spread is min..max.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from gcs import assemble, cli
+from gcs.flights import fly_all
+from mission import load_mission
+
+PAPER = Path(__file__).resolve().parents[1] / "mission" / "paper.yaml"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=5)
+    args = p.parse_args(argv)
+    mission = load_mission(PAPER)
+    print(f"# {platform.machine()}, Python {platform.python_version()}; paper mission {mission.run.duration_s} s "
+          f"at {mission.run.control_rate_hz:g} Hz")
+    for cfg in (assemble.Configuration("cbf", "ido"), assemble.Configuration("apf", "ido")):
+        walls = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            fly_all(mission, [cfg])
+            walls.append(time.perf_counter() - start)
+        med = statistics.median(walls)
+        print(f"{cfg.name}: {med:.3f} s wall (min {min(walls):.3f}, max {max(walls):.3f}), "
+              f"real-time factor {mission.run.duration_s / med:.1f}x")
+    walls = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.repeats):
+            start = time.perf_counter()
+            assert cli.main(["compare", str(PAPER), "--out", f"{tmp}/r{k}"]) == 0
+            walls.append(time.perf_counter() - start)
+    print(f"gcs compare (4 runs + report): {statistics.median(walls):.2f} s wall "
+          f"(min {min(walls):.2f}, max {max(walls):.2f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,196 @@
+"""Tests of gcs.control.controller: composition of the acceleration law (43) and the command filter.
+
+The controller is built from the paper mission.  The commanded acceleration
+is recovered from the returned command with ``F + G u`` (model.acceleration
+of the deallocated command in the returned wind axes) and compared with (43)
+written out here.  The command filter ``tau ds_f/dt = s_c - s_f`` is
+reproduced here with its exact zero-order-hold discretisation.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gcs.assemble
+from gcs.control import model
+from mission import load_mission
+
+MISSION = Path(__file__).parents[3] / "mission" / "paper.yaml"
+DELTA_BOUNDS = (-np.ones(3), np.ones(3))
+LAMBDA_L = np.array([3.0, 3.0, 8.0])  # printed
+LAMBDA_Z = np.array([5.0, 5.0, 7.0])  # printed
+TAU = 0.05  # mission command_filter_s
+DT = 0.02  # mission control period
+
+
+@pytest.fixture(scope="module")
+def mission():
+    return load_mission(MISSION)
+
+
+def make(mission, observer="ido"):
+    return gcs.assemble.controller(mission, gcs.assemble.Configuration("cbf", observer))
+
+
+def commanded_acceleration(ctl, out):
+    """F + G u of the command that was sent, in the axes it was computed in."""
+    u = model.deallocate(out.command, ctl.mass, ctl.g)
+    return model.acceleration(u, out.frame_chi, out.frame_gamma, ctl.g)
+
+
+def leader(t):
+    """The paper's l_d = 0.1 t^2 on every axis, and its derivatives."""
+    return np.full(3, 0.1 * t * t), np.full(3, 0.2 * t), np.full(3, 0.2)
+
+
+class _Result:
+    def __init__(self, velocity):
+        self.velocity = velocity
+
+
+class ScriptedSafety:
+    """Stands in for the CBF filter and returns a scripted safe velocity s_c(t)."""
+
+    def __init__(self, signal):
+        self.signal = signal
+        self.t = 0.0
+
+    def filter(self, position, nominal):
+        return _Result(self.signal(self.t))
+
+
+def fly_on_slots(ctl, mission, times, velocity_offset=0.0, safety=None):
+    """Step the controller with every follower exactly on its slot, moving with the leader."""
+    offsets = np.array([v.offset_m for v in mission.vehicles], float)
+    n = len(offsets)
+    ctl.reset(times[0], np.zeros((n, 3)) + leader(times[0])[1], DELTA_BOUNDS)
+    outs = []
+    for t in times:
+        if safety is not None:
+            safety.t = t
+        pos, vel, _ = leader(t)
+        outs.append(ctl.step(t, offsets + pos, np.tile(vel, (n, 1)) + velocity_offset))
+    return outs
+
+
+def zoh_filter(safe, dt, tau):
+    """s_f of tau ds_f/dt = s_c - s_f with s_c held between ticks, started at s_c(0)."""
+    out = [safe[0]]
+    for k in range(1, len(safe)):
+        out.append(safe[k - 1] + (out[-1] - safe[k - 1]) * np.exp(-dt / tau))
+    return np.array(out)
+
+
+def test_mission_gains(mission):
+    """The controller carries the printed gains lambda_l, lambda_z and the mission's filter constant."""
+    ctl = make(mission)
+    np.testing.assert_array_equal(ctl.law.position_gain, np.tile(LAMBDA_L, (4, 1)))
+    np.testing.assert_array_equal(ctl.velocity_gain, np.tile(LAMBDA_Z, (4, 1)))
+    assert ctl.tau == TAU and ctl.uniform
+
+
+def test_first_tick_composes_eq43(mission):
+    """At the first tick (s_f = s_c, so ds_f/dt = 0) F + G u = -(l - kappa - l_d) - lambda_z (v - s_f) - d_hat."""
+    rng = np.random.default_rng(31)
+    offsets = np.array([v.offset_m for v in mission.vehicles], float)
+    ctl = make(mission)
+    for _ in range(10):
+        t = float(rng.uniform(0.5, 5.0))
+        pos_l, vel_l, _ = leader(t)
+        slot_error = rng.normal(scale=0.5, size=(4, 3))
+        velocity = vel_l + rng.normal(scale=2.0, size=(4, 3))
+        ctl.reset(t, velocity, DELTA_BOUNDS)
+        out = ctl.step(t, offsets + pos_l + slot_error, velocity)
+        np.testing.assert_allclose(out.virtual_velocity, vel_l - LAMBDA_L * slot_error, atol=1e-12)
+        np.testing.assert_array_equal(out.filtered_velocity, out.safe_velocity)
+        # A symmetric delta(0) bound gives a zero midpoint at the start.
+        np.testing.assert_allclose(out.disturbance_estimate, 0.0, atol=1e-12)
+        expected = -slot_error - LAMBDA_Z * (velocity - out.filtered_velocity) - out.disturbance_estimate
+        np.testing.assert_allclose(commanded_acceleration(ctl, out), expected, atol=1e-9)
+        np.testing.assert_allclose(out.requested_input,
+                                   model.deallocate(out.command, ctl.mass, ctl.g), atol=1e-12)  # no limits
+
+
+def test_command_filter_state_is_exact_zoh(mission):
+    """s_f is the exact discretisation of tau ds_f/dt = s_c - s_f with s_c held over each period."""
+    ctl = make(mission, "none")
+    times = np.arange(0, 60) * DT
+    outs = fly_on_slots(ctl, mission, times)
+    safe = np.array([o.safe_velocity for o in outs])
+    np.testing.assert_allclose(safe, np.array([np.tile(leader(t)[1], (4, 1)) for t in times]), atol=1e-5)
+    np.testing.assert_allclose(np.array([o.filtered_velocity for o in outs]), zoh_filter(safe, DT, TAU),
+                               atol=1e-12)
+
+
+def test_perfect_tracking_feeds_forward_the_filtered_rate(mission):
+    """On the slots, no obstacles, no disturbance: F + G u = ds_f/dt - lambda_z (v - s_f).
+
+    ds_f/dt is the rate of s_f over the period the command is held, which for
+    the paper's ramp s_c = 0.2 t converges to the leader's acceleration 0.2.
+    """
+    ctl = make(mission, "none")
+    times = np.arange(0, 75) * DT
+    outs = fly_on_slots(ctl, mission, times)
+    assert all(o.safety.status == "solved" and o.safety.active.sum() == 0 for o in outs[1:])
+    safe = np.array([o.safe_velocity for o in outs])
+    filtered = zoh_filter(safe, DT, TAU)
+    rate = (safe - filtered) * (1 - np.exp(-DT / TAU)) / DT  # = (s_f(t + dt) - s_f(t)) / dt
+    for k, (t, out) in enumerate(zip(times, outs)):
+        expected = rate[k] - LAMBDA_Z * (np.tile(leader(t)[1], (4, 1)) - filtered[k])
+        np.testing.assert_allclose(commanded_acceleration(ctl, out), expected, atol=1e-4, err_msg=f"t = {t:.2f}")
+    np.testing.assert_allclose(rate[-1], 0.2, rtol=1e-4)
+
+
+def test_command_filter_rate_tracks_ramp(mission):
+    """A ramp s_c = s0 + b t: after the transient the feed-forward ds_f/dt equals b at the mission rate."""
+    ctl = make(mission, "none")
+    slope = np.array([0.5, -1.0, 2.0])
+    safety = ScriptedSafety(lambda t: np.tile(np.array([1.0, 2.0, 3.0]) + slope * t, (4, 1)))
+    ctl.safety = safety
+    times = np.arange(0, 60) * DT
+    outs = fly_on_slots(ctl, mission, times, safety=safety)
+    out, t = outs[-1], times[-1]
+    velocity = np.tile(leader(t)[1], (4, 1))
+    feed_forward = commanded_acceleration(ctl, out) + LAMBDA_Z * (velocity - out.filtered_velocity)
+    np.testing.assert_allclose(feed_forward, np.tile(slope, (4, 1)), rtol=1e-3)
+
+
+@pytest.mark.parametrize("rate", [1.0, 3.0])
+def test_command_filter_rate_tracks_sine(mission, rate):
+    """A sine s_c: the feed-forward follows d/dt of the first-order filter's response, s/(1 + tau s) s_c."""
+    ctl = make(mission, "none")
+    amp = np.array([1.0, 2.0, -1.5])
+    safety = ScriptedSafety(lambda t: np.tile(amp * np.sin(rate * t), (4, 1)))
+    ctl.safety = safety
+    times = np.arange(0, int(6 / DT)) * DT
+    outs = fly_on_slots(ctl, mission, times, safety=safety)
+    tf = 1j * rate / (1 + 1j * rate * TAU)
+    for t, out in zip(times, outs):
+        if t < 3.0:
+            continue
+        velocity = np.tile(leader(t)[1], (4, 1))
+        feed_forward = commanded_acceleration(ctl, out) + LAMBDA_Z * (velocity - out.filtered_velocity)
+        expected = amp * np.abs(tf) * np.sin(rate * t + np.angle(tf))
+        np.testing.assert_allclose(feed_forward / (np.abs(amp) * rate), np.tile(expected / (np.abs(amp) * rate),
+                                                                                 (4, 1)), atol=2e-2)
+
+
+def test_wind_axes_follow_the_motion(mission):
+    """The command's axes are the direction of travel (the safe velocity's while below v_floor)."""
+    ctl = make(mission, "none")
+    times = np.arange(1, 20) * DT
+    outs = fly_on_slots(ctl, mission, times)
+    for out in outs:
+        np.testing.assert_allclose(out.frame_chi, np.pi / 4, atol=1e-6)
+        np.testing.assert_allclose(out.frame_gamma, np.arctan2(1.0, np.sqrt(2.0)), atol=1e-6)
+
+
+def test_observer_choice_is_validated(mission):
+    ctl = make(mission)
+    with pytest.raises(ValueError, match="observer must be one of"):
+        type(ctl)(ctl.law, LAMBDA_Z, ctl.safety, ctl.reference, ctl.mass, ctl.limits, observer="kalman")
+    with pytest.raises(ValueError, match="observer 'ido' selected but not given"):
+        type(ctl)(ctl.law, LAMBDA_Z, ctl.safety, ctl.reference, ctl.mass, ctl.limits, observer="ido")
+    with pytest.raises(ValueError, match="needs the bound on the exosystem's initial state"):
+        ctl.reset(0.0, np.zeros((4, 3)))
