@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mission import Mission, MissionError, Problem
+from mission import Mission, MissionError, Problem, locate
 
 from .control import model
 from .control.apf import APFConfig, PotentialFieldFilter
@@ -75,11 +75,11 @@ def check(mission: Mission, file: str) -> None:
         g = graph(mission)
         g.check_spanning_tree([v.label for v in mission.vehicles])
     except GraphError as exc:
-        problems.append(Problem(file, "formation.edges", str(exc)))
+        problems.append(Problem(file, "formation.edges", str(exc), locate(file, "formation.edges")))
     try:
         ido_design(mission)
     except IDODesignError as exc:
-        problems.append(Problem(file, "observer.ido", f"invalid IDO design: {exc}"))
+        problems.append(Problem(file, "observer.ido", f"invalid IDO design: {exc}", locate(file, "observer.ido")))
     if problems:
         raise MissionError(problems)
 

@@ -56,17 +56,14 @@ def _line_of(node, loc: tuple) -> int | None:
     line = node.start_mark.line + 1 if node is not None else None
     for part in loc:
         if isinstance(node, yaml.MappingNode) and isinstance(part, str):
-            match = next((v for k, v in node.value if getattr(k, "value", None) == part), None)
-            if match is None:
-                key = next((k for k, _ in node.value if getattr(k, "value", None) == part), None)
-                return key.start_mark.line + 1 if key is not None else line
-            node = match
+            pair = next(((k, v) for k, v in node.value if getattr(k, "value", None) == part), None)
+            if pair is None:
+                return line
+            node, line = pair[1], pair[0].start_mark.line + 1  # report the key's own line
         elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and part < len(node.value):
             node = node.value[part]
-        else:
-            # pydantic adds tags for unions ("polynomial") and validators; skip them
-            continue
-        line = node.start_mark.line + 1
+            line = node.start_mark.line + 1
+        # other parts are pydantic's union tags and validator names: skip them
     return line
 
 
@@ -140,6 +137,15 @@ def load_mission(path: str | Path) -> Mission:
     if problems:
         raise MissionError(problems)
     return mission
+
+
+def locate(path: str | Path, key: str) -> int | None:
+    """Line of ``key`` (as in ``formation.edges`` or ``vehicles[2].mass_kg``) in a readable YAML file."""
+    try:
+        node = yaml.compose(Path(path).read_text(encoding="utf-8"), Loader=yaml.SafeLoader)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    return _line_of(node, _parse_key(key))
 
 
 def _parse_key(key: str) -> tuple:

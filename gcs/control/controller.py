@@ -14,9 +14,11 @@ Acceleration law (43), with s_f the command-filtered safe velocity::
 
 Derivative of the safe velocity.  s_c of (41) is the solution of a QP and
 has no analytic derivative.  It passes through a first-order command filter
-``tau ds_f/dt = s_c - s_f`` (discretised exactly at the control period);
-``ds_f/dt = (s_c - s_f) / tau`` is then exact for the signal being tracked.
-The filter starts at s_c, so it adds no start-up transient.
+``tau ds_f/dt = s_c - s_f``, discretised exactly for s_c held over the
+control period h.  The feed-forward is the exact mean of ds_f/dt over the
+period the command is held, ``(1 - exp(-h/tau)) / h (s_c - s_f)``: the
+instantaneous ``(s_c - s_f) / tau`` overshoots a ramp by 21% at h = 20 ms,
+tau = 50 ms.  The filter starts at s_c, so it adds no start-up transient.
 """
 
 from __future__ import annotations
@@ -128,6 +130,7 @@ class FormationController:
         self._t = t
         self._velocity = np.array(velocity, dtype=float)
         self._filtered = None
+        self._period = None
         self._frame = (np.full(n, heading[0]), np.full(n, heading[1]))
         self._applied_u = None
 
@@ -161,13 +164,21 @@ class FormationController:
 
     # -- the law ----------------------------------------------------------------
     def _command_filter(self, safe: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Filtered safe velocity s_f at this tick and its derivative."""
+        """Filtered safe velocity s_f at this tick and its mean rate over the coming period.
+
+        s_c is held for a period h, so s_f moves by ``(1 - exp(-h/tau)) (s_c - s_f)``
+        in it; the feed-forward is that change divided by h (it tends to
+        ``(s_c - s_f) / tau`` as h -> 0).  h is the last period seen.
+        """
         if self._filtered is None:
             self._filtered = safe.copy()
         elif dt > 0:
             self._filtered = self._filtered + (1.0 - np.exp(-dt / self.tau)) * (self._target - self._filtered)
+            self._period = dt
         self._target = safe
-        return self._filtered, (safe - self._filtered) / self.tau
+        h = self._period
+        gain = -np.expm1(-h / self.tau) / h if h else 1.0 / self.tau
+        return self._filtered, gain * (safe - self._filtered)
 
     def _feedback(self, position: np.ndarray, velocity: np.ndarray, leader_position: np.ndarray,
                   filtered: np.ndarray) -> np.ndarray:

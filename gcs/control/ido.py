@@ -24,10 +24,11 @@ Discretisation.  The ground station runs the observer once per control
 period from sampled velocity and the input the vehicle applied.  A Metzler
 H makes ``E = expm(H dt)`` and ``Phi = int_0^dt expm(H r) dr`` non-negative,
 so the exact step keeps the order of the bounds.  Within the period Theta is
-not constant (velocity and the wind axes move); it is replaced by the mean of
-its end values and the interval is widened on each side by ``Phi |Theta(t1)
-- Theta(t0)|``, which contains Theta(t) for any path that stays within the
-band its end values span, with a factor of two to spare.
+not constant (velocity and the wind axes move).  The straight line between
+its end values is integrated exactly (a first-order hold, with ``Psi =
+int_0^dt expm(H r) (dt - r) dr``), and the interval is widened on each side
+by ``Phi |Theta(t1) - Theta(t0)|``: the bounds hold for any Theta(t) that
+stays within that distance of the line.
 """
 
 from __future__ import annotations
@@ -202,14 +203,18 @@ def _validated_h(h: np.ndarray, closed_loop: np.ndarray) -> np.ndarray:
     return h
 
 
-def integral_expm(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``E = expm(H dt)`` and ``Phi = int_0^dt expm(H r) dr`` by one augmented expm."""
+def integral_expm(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``E = expm(H dt)``, ``Phi = int_0^dt expm(H r) dr`` and ``Psi = int_0^dt expm(H r) (dt - r) dr``.
+
+    One augmented expm; all three are non-negative when H is Metzler.
+    """
     n = h.shape[0]
-    aug = np.zeros((2 * n, 2 * n))
+    aug = np.zeros((3 * n, 3 * n))
     aug[:n, :n] = h
-    aug[:n, n:] = np.eye(n)
+    aug[:n, n:2 * n] = np.eye(n)
+    aug[n:2 * n, 2 * n:] = np.eye(n)
     big = sla.expm(aug * dt)
-    return big[:n, :n], big[:n, n:]
+    return big[:n, :n], big[:n, n:2 * n], big[:n, 2 * n:]
 
 
 class IntervalObserver:
@@ -257,14 +262,16 @@ class IntervalObserver:
         control_accel : ``F + G u`` at t0 and at t0 + dt for the applied u, each shape (N, 3)
         """
         if self._dt is None or abs(dt - self._dt) > 1e-12:
-            self._e, self._phi = integral_expm(self.design.H, dt)
+            self._e, self._phi, self._psi = integral_expm(self.design.H, dt)
             self._dt = dt
         th0 = self.theta(velocity[0], control_accel[0])
         th1 = self.theta(velocity[1], control_accel[1])
-        mean, spread = 0.5 * (th0 + th1), np.abs(th1 - th0)
-        gain = self.design.input_gain
-        self.psi_hi = self.psi_hi @ self._e.T + (mean + spread + gain) @ self._phi.T
-        self.psi_lo = self.psi_lo @ self._e.T + (mean - spread - gain) @ self._phi.T
+        # Theta's straight line between its end values, integrated exactly, is the centre;
+        # the widening covers any path within |Theta(t1) - Theta(t0)| of it.
+        centre = th0 @ self._phi.T + (th1 - th0) @ self._psi.T / dt
+        widen = (np.abs(th1 - th0) + self.design.input_gain) @ self._phi.T
+        self.psi_hi = self.psi_hi @ self._e.T + centre + widen
+        self.psi_lo = self.psi_lo @ self._e.T + centre - widen
 
     def state_bounds(self, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on the exosystem state delta, shape (N, p) each."""

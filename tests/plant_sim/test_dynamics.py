@@ -18,14 +18,15 @@ B = np.array([[0], [2], [0]], float)
 C = np.eye(3)
 
 
-def eq5(t, y, thrust, lift, bank, mass):
+def eq5(t, y, thrust, lift, bank, mass, drag=0.0):
+    """(5), with an optional quadratic drag -k V^2 on dV/dt (k = 0: the paper's model)."""
     x = y.reshape(-1, 6)
     v, chi, gamma = x[:, 3], x[:, 4], x[:, 5]
     return np.stack([
         v * np.cos(gamma) * np.cos(chi),
         v * np.cos(gamma) * np.sin(chi),
         v * np.sin(gamma),
-        (thrust - mass * G * np.sin(gamma)) / mass,
+        (thrust - mass * G * np.sin(gamma)) / mass - drag * v * v,
         lift * np.sin(bank) / (mass * v * np.cos(gamma)),
         (lift * np.cos(bank) - mass * G * np.cos(gamma)) / (mass * v),
     ], axis=1).ravel()
@@ -79,6 +80,24 @@ class TestAgainstEq5:
         np.testing.assert_allclose(speed, final[:, 3], atol=1e-8)
         np.testing.assert_allclose(np.angle(np.exp(1j * (chi - final[:, 4]))), 0.0, atol=1e-8)
         np.testing.assert_allclose(gamma, final[:, 5], atol=1e-8)
+
+    def test_drag_matches_eq5_with_drag(self, scenario):
+        """drag_per_m = k adds -k V^2 to dV/dt of (5) (a drag force along -e_V)."""
+        n = scenario["n"]
+        k = np.linspace(0.005, 0.03, n)
+        fleet = FixedWingFleet(scenario["mass"], [VehicleLimits()] * n, scenario["position"], scenario["velocity"],
+                               A, B, C, np.zeros((n, 3)), ConstantInput(n, 0.0), g=G, drag_per_m=k)
+        fleet.set_command(scenario["thrust"], scenario["lift"], scenario["bank"])
+        fleet.advance(2.0, 1e-3)
+        speed0 = np.linalg.norm(scenario["velocity"], axis=1)
+        chi0 = np.arctan2(scenario["velocity"][:, 1], scenario["velocity"][:, 0])
+        gamma0 = np.arcsin(scenario["velocity"][:, 2] / speed0)
+        y0 = np.column_stack([scenario["position"], speed0, chi0, gamma0]).ravel()
+        sol = solve_ivp(eq5, (0.0, 2.0), y0, method="DOP853", rtol=1e-12, atol=1e-12,
+                        args=(scenario["thrust"], scenario["lift"], scenario["bank"], scenario["mass"], k))
+        final = sol.y[:, -1].reshape(n, 6)
+        np.testing.assert_allclose(fleet.position, final[:, :3], atol=1e-6)
+        assert np.abs(final[:, :3] - scenario["final"][:, :3]).max() > 0.1  # the drag matters
 
     def test_rk4_is_fourth_order(self, scenario):
         """Halving the substep shrinks the position error about 16 times."""

@@ -33,10 +33,15 @@ def make(mission, observer="ido"):
     return gcs.assemble.controller(mission, gcs.assemble.Configuration("cbf", observer))
 
 
-def commanded_acceleration(ctl, out):
-    """F + G u of the command that was sent, in the axes it was computed in."""
+def commanded_acceleration(ctl, out, velocity):
+    """F + G u of the command that was sent, in the axes it was computed in.
+
+    F = [0, 0, -g] - k |v| v (k = 0 in the paper mission).
+    """
     u = model.deallocate(out.command, ctl.mass, ctl.g)
-    return model.acceleration(u, out.frame_chi, out.frame_gamma, ctl.g)
+    speed = np.linalg.norm(velocity, axis=1, keepdims=True)
+    drift = np.array([0.0, 0.0, -ctl.g]) - ctl.drag[:, None] * speed * velocity
+    return model.acceleration(u, out.frame_chi, out.frame_gamma, ctl.g, drift)
 
 
 def leader(t):
@@ -88,6 +93,7 @@ def test_mission_gains(mission):
     np.testing.assert_array_equal(ctl.law.position_gain, np.tile(LAMBDA_L, (4, 1)))
     np.testing.assert_array_equal(ctl.velocity_gain, np.tile(LAMBDA_Z, (4, 1)))
     assert ctl.tau == TAU and ctl.uniform
+    np.testing.assert_array_equal(ctl.drag, 0.0)  # the paper's model has no drag
 
 
 def test_first_tick_composes_eq43(mission):
@@ -107,7 +113,7 @@ def test_first_tick_composes_eq43(mission):
         # A symmetric delta(0) bound gives a zero midpoint at the start.
         np.testing.assert_allclose(out.disturbance_estimate, 0.0, atol=1e-12)
         expected = -slot_error - LAMBDA_Z * (velocity - out.filtered_velocity) - out.disturbance_estimate
-        np.testing.assert_allclose(commanded_acceleration(ctl, out), expected, atol=1e-9)
+        np.testing.assert_allclose(commanded_acceleration(ctl, out, velocity), expected, atol=1e-9)
         np.testing.assert_allclose(out.requested_input,
                                    model.deallocate(out.command, ctl.mass, ctl.g), atol=1e-12)  # no limits
 
@@ -137,8 +143,10 @@ def test_perfect_tracking_feeds_forward_the_filtered_rate(mission):
     filtered = zoh_filter(safe, DT, TAU)
     rate = (safe - filtered) * (1 - np.exp(-DT / TAU)) / DT  # = (s_f(t + dt) - s_f(t)) / dt
     for k, (t, out) in enumerate(zip(times, outs)):
-        expected = rate[k] - LAMBDA_Z * (np.tile(leader(t)[1], (4, 1)) - filtered[k])
-        np.testing.assert_allclose(commanded_acceleration(ctl, out), expected, atol=1e-4, err_msg=f"t = {t:.2f}")
+        velocity = np.tile(leader(t)[1], (4, 1))
+        expected = rate[k] - LAMBDA_Z * (velocity - filtered[k])
+        np.testing.assert_allclose(commanded_acceleration(ctl, out, velocity), expected, atol=1e-4,
+                                   err_msg=f"t = {t:.2f}")
     np.testing.assert_allclose(rate[-1], 0.2, rtol=1e-4)
 
 
@@ -152,7 +160,7 @@ def test_command_filter_rate_tracks_ramp(mission):
     outs = fly_on_slots(ctl, mission, times, safety=safety)
     out, t = outs[-1], times[-1]
     velocity = np.tile(leader(t)[1], (4, 1))
-    feed_forward = commanded_acceleration(ctl, out) + LAMBDA_Z * (velocity - out.filtered_velocity)
+    feed_forward = commanded_acceleration(ctl, out, velocity) + LAMBDA_Z * (velocity - out.filtered_velocity)
     np.testing.assert_allclose(feed_forward, np.tile(slope, (4, 1)), rtol=1e-3)
 
 
@@ -170,7 +178,7 @@ def test_command_filter_rate_tracks_sine(mission, rate):
         if t < 3.0:
             continue
         velocity = np.tile(leader(t)[1], (4, 1))
-        feed_forward = commanded_acceleration(ctl, out) + LAMBDA_Z * (velocity - out.filtered_velocity)
+        feed_forward = commanded_acceleration(ctl, out, velocity) + LAMBDA_Z * (velocity - out.filtered_velocity)
         expected = amp * np.abs(tf) * np.sin(rate * t + np.angle(tf))
         np.testing.assert_allclose(feed_forward / (np.abs(amp) * rate), np.tile(expected / (np.abs(amp) * rate),
                                                                                  (4, 1)), atol=2e-2)

@@ -207,14 +207,17 @@ class TestHelpers:
         assert not is_hurwitz(np.array([[0.0, 1.0], [-1.0, 0.0]]))
 
     def test_integral_expm(self, design):
-        """E = expm(H dt) and Phi = int_0^dt expm(H r) dr, checked by Gauss-Legendre quadrature."""
+        """E = expm(H dt), Phi = int_0^dt expm(H r) dr and Psi = int_0^dt expm(H r)(dt - r) dr, by Gauss-Legendre."""
         h = design.H + np.array([[0, 1.0, 0], [0, 0, 0.5], [0, 0, 0]])
-        e, phi = integral_expm(h, 0.02)
+        e, phi, psi = integral_expm(h, 0.02)
         np.testing.assert_allclose(e, sla.expm(0.02 * h), atol=1e-14)
         nodes, weights = np.polynomial.legendre.leggauss(12)
-        ref = sum(0.01 * wk * sla.expm(h * 0.01 * (xk + 1.0)) for xk, wk in zip(nodes, weights))
+        r = 0.01 * (nodes + 1.0)
+        ref = sum(0.01 * wk * sla.expm(h * rk) for rk, wk in zip(r, weights))
+        ref_psi = sum(0.01 * wk * sla.expm(h * rk) * (0.02 - rk) for rk, wk in zip(r, weights))
         np.testing.assert_allclose(phi, ref, atol=1e-12)
-        assert np.all(e >= 0) and np.all(phi >= 0)
+        np.testing.assert_allclose(psi, ref_psi, atol=1e-14)
+        assert np.all(e >= 0) and np.all(phi >= 0) and np.all(psi >= 0)
 
 
 class TestInterval:
@@ -267,9 +270,13 @@ class TestInterval:
         missed = ((out["d"] < out["lo"] - 1e-9) | (out["d"] > out["hi"] + 1e-9)).any(axis=2)
         assert missed.mean() > 0.05
 
-    @pytest.mark.parametrize("every, tol", [(1, 1e-3), (20, 5e-2)])
+    @pytest.mark.parametrize("every, tol", [(1, 1e-3), (20, 5e-3)])
     def test_midpoint_converges_without_input(self, design, every, tol):
-        """With w = 0 the midpoint (d_hi + d_lo)/2 converges to d within a few seconds."""
+        """With w = 0 the midpoint (d_hi + d_lo)/2 converges to d within a few seconds.
+
+        At 50 Hz the first-order hold of Theta keeps it within 5e-3 (the mean of Theta's end
+        values left 0.02).
+        """
         delta, v, a = simulate(range(200, 205), duration=6.0, zero_w=True)
         out = run_observer(IntervalObserver(design), delta, v, a, every)
         est = 0.5 * (out["lo"] + out["hi"])

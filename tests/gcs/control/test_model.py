@@ -85,6 +85,27 @@ class TestModelEquation:
         # The position rows of (5) are the velocity V e_V.
         np.testing.assert_allclose(f[:, :3], velocity(state), rtol=1e-12)
 
+    def test_finite_difference_with_drag(self, rng):
+        """With quadratic drag (dV/dt gains -k V^2), F = [0, 0, -g] - k |v| v reproduces (5)."""
+        n = 300
+        state, mass, thrust, lift, bank = random_states(rng, n)
+        k = rng.uniform(0.0, 0.05, n)
+        f = rhs5(state, thrust, lift, bank, mass)
+        f[:, 3] -= k * state[:, 3] ** 2
+        h = 1e-5
+
+        def velocity(s):
+            return s[:, 3:4] * e_v(s[:, 4], s[:, 5])
+
+        numeric = (velocity(state + h * f) - velocity(state - h * f)) / (2 * h)
+        u = np.stack([thrust, lift * np.sin(bank), lift * np.cos(bank)], axis=1) / (mass * G)[:, None]
+        drift = model.drift(velocity(state), G, k)
+        np.testing.assert_allclose(drift, [0, 0, -G] - (k * state[:, 3])[:, None] * velocity(state), rtol=1e-14)
+        accel = model.acceleration(u, state[:, 4], state[:, 5], G, drift)
+        scale = np.linalg.norm(numeric, axis=1, keepdims=True)
+        np.testing.assert_allclose(accel / scale, numeric / scale, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(model.equivalent_input(accel, state[:, 4], state[:, 5], G, drift), u, atol=1e-10)
+
     def test_drift_term_is_gravity(self):
         """F of (6) is [0, 0, -g]: zero equivalent input gives free fall."""
         np.testing.assert_allclose(model.gravity_vector(), [0.0, 0.0, -G])
