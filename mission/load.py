@@ -67,6 +67,27 @@ def _line_of(node, loc: tuple) -> int | None:
     return line
 
 
+def _repeated_keys(node, loc: tuple = (), seen_nodes: set | None = None):
+    """(location, line, first line) of every key repeated within one mapping."""
+    seen_nodes = set() if seen_nodes is None else seen_nodes
+    if id(node) in seen_nodes:  # YAML aliases can share nodes
+        return
+    seen_nodes.add(id(node))
+    if isinstance(node, yaml.MappingNode):
+        first: dict = {}
+        for key, value in node.value:
+            label = getattr(key, "value", None)
+            if isinstance(key, yaml.ScalarNode):
+                if label in first:
+                    yield loc + (label,), key.start_mark.line + 1, first[label]
+                else:
+                    first[label] = key.start_mark.line + 1
+            yield from _repeated_keys(value, loc + (label,), seen_nodes)
+    elif isinstance(node, yaml.SequenceNode):
+        for k, item in enumerate(node.value):
+            yield from _repeated_keys(item, loc + (k,), seen_nodes)
+
+
 def _clean_loc(loc: tuple) -> tuple:
     """Drop pydantic's union tags and validator names so the path is the file's own keys."""
     return tuple(p for p in loc if isinstance(p, int) or not (p.startswith("function-") or p in {
@@ -120,11 +141,18 @@ def load_mission(path: str | Path) -> Mission:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         what = getattr(exc, "problem", None) or str(exc)
+        context, opened = getattr(exc, "context", None), getattr(exc, "context_mark", None)
+        if context and opened is not None and (mark is None or opened.line != mark.line):
+            what += f" ({context} that starts on line {opened.line + 1})"
         raise MissionError([Problem(name, "", f"YAML syntax error: {what}", mark.line + 1 if mark else None)]) from None
     if data is None:
         raise MissionError([Problem(name, "", "the file is empty; a mission is a YAML mapping")])
     if not isinstance(data, dict):
         raise MissionError([Problem(name, "", f"the top level must be a mapping of keys, got {type(data).__name__}")])
+    repeated = list(_repeated_keys(node))
+    if repeated:
+        raise MissionError([Problem(name, format_loc(loc), f"repeated key (first on line {first}); "
+                                    "YAML would silently keep only the last", line) for loc, line, first in repeated])
     try:
         mission = Mission.model_validate(data)
     except ValidationError as exc:

@@ -15,12 +15,23 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Matrix = list[list[float]]
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
+
+def _not_bool(value):
+    """YAML reads yes/no/on/off/true/false as booleans; pydantic would take them as 1 and 0."""
+    if isinstance(value, bool):
+        raise ValueError(f"must be a number, got the boolean {str(value).lower()} "
+                         "(YAML reads yes/no/on/off/true/false as booleans)")
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_not_bool)]
+Integer = Annotated[int, BeforeValidator(_not_bool)]
+Vec3 = Annotated[list[Number], Field(min_length=3, max_length=3)]
+Matrix = list[list[Number]]
+Positive = Annotated[Number, Field(gt=0)]
+NonNegative = Annotated[Number, Field(ge=0)]
 
 
 class Strict(BaseModel):
@@ -33,8 +44,8 @@ class Limits(Strict):
 
     thrust_max_n: Positive | None = None
     reverse_thrust: bool = False
-    bank_max_deg: Annotated[float, Field(gt=0, le=180)] | None = None
-    load_factor_min: float | None = None
+    bank_max_deg: Annotated[Number, Field(gt=0, le=180)] | None = None
+    load_factor_min: Number | None = None
     load_factor_max: Positive | None = None
     stall_speed_mps: NonNegative = 0.0
 
@@ -53,7 +64,7 @@ class Limits(Strict):
 class Vehicle(Strict):
     """One follower aircraft."""
 
-    id: Annotated[int, Field(ge=1)]
+    id: Annotated[Integer, Field(ge=1)]
     """How edges name the vehicle; also its MAVLink system id (which the MAVLink link limits to 1..255)."""
     name: str | None = None
     mass_kg: Positive | None = None
@@ -66,7 +77,7 @@ class Vehicle(Strict):
     """Initial ENU velocity."""
     offset_m: Vec3
     """Desired offset kappa_i from the leader (Table 1)."""
-    disturbance_initial_state: list[float] | None = None
+    disturbance_initial_state: list[Number] | None = None
     """True delta_i(0); defaults to ``disturbance.initial_state``."""
 
     @property
@@ -86,7 +97,7 @@ class VehicleDefaults(Strict):
 # -- leader reference ------------------------------------------------------------------
 class PolynomialRef(Strict):
     kind: Literal["polynomial"]
-    coefficients: Annotated[list[list[float]], Field(min_length=3, max_length=3)]
+    coefficients: Annotated[list[list[Number]], Field(min_length=3, max_length=3)]
     """Per axis (x, y, z), the coefficients c0, c1, c2, ... of l_d(t) = sum c_k t^k, m/s^k."""
 
 
@@ -109,9 +120,9 @@ class Leader(Strict):
 
 # -- formation ------------------------------------------------------------------------
 class Formation(Strict):
-    edges: list[Annotated[list[int], Field(min_length=2, max_length=2)]]
+    edges: list[Annotated[list[Integer], Field(min_length=2, max_length=2)]]
     """Directed edges [from, to] by vehicle id: 'to' uses the state of 'from'."""
-    pinned: Annotated[list[int], Field(min_length=1)]
+    pinned: Annotated[list[Integer], Field(min_length=1)]
     """Ids of the followers that receive the leader's state (S)."""
     position_gain: Annotated[list[Positive], Field(min_length=3, max_length=3)]
     """Diagonal of lambda_l, per axis, 1/s."""
@@ -124,27 +135,27 @@ class Formation(Strict):
 # -- disturbance and observers ----------------------------------------------------------
 class SineInputSpec(Strict):
     kind: Literal["sine"]
-    amplitude: list[float]
+    amplitude: list[Number]
     frequency_hz: NonNegative
-    phase_deg: float = 0.0
+    phase_deg: Number = 0.0
 
 
 class RandomInputSpec(Strict):
     kind: Literal["random"]
     hold_s: Positive
     """Each draw, uniform within the bound, is held this long."""
-    seed: int | None = None
+    seed: Integer | None = None
     """Defaults to ``run.seed``."""
 
 
 class ConstantInputSpec(Strict):
     kind: Literal["constant"]
-    value: list[float]
+    value: list[Number]
 
 
 class StateBound(Strict):
-    lower: list[float]
-    upper: list[float]
+    lower: list[Number]
+    upper: list[Number]
 
 
 class Disturbance(Strict):
@@ -156,38 +167,45 @@ class Disturbance(Strict):
     input: Annotated[SineInputSpec | RandomInputSpec | ConstantInputSpec, Field(discriminator="kind")]
     input_bound: list[NonNegative]
     """w*, known to the ground station."""
-    initial_state: list[float]
+    initial_state: list[Number]
     """True delta(0) of every vehicle that does not set its own; unknown to the ground station."""
     initial_state_bound: StateBound
     """What the ground station knows of delta(0)."""
 
-    @model_validator(mode="after")
-    def _shapes(self):
+    def problems(self) -> list[tuple[str, str]]:
+        """Shape and bound problems as (key path below ``disturbance``, message)."""
+        out: list[tuple[str, str]] = []
         p = len(self.A)
         if p == 0 or any(len(row) != p for row in self.A):
-            raise ValueError("A must be a non-empty square matrix")
-        if len(self.B) != p or len({len(r) for r in self.B}) != 1 or len(self.B[0]) == 0:
-            raise ValueError(f"B must have {p} rows of equal, non-zero length")
+            return [("A", f"must be a non-empty square matrix, got {p} rows of lengths {[len(r) for r in self.A]}")]
+        widths = {len(r) for r in self.B}
+        if len(self.B) != p or len(widths) != 1 or 0 in widths:
+            return [("B", f"must have {p} rows (one per row of A) of equal, non-zero length, got {len(self.B)} rows")]
         q = len(self.B[0])
         if len(self.C) != 3 or any(len(row) != p for row in self.C):
-            raise ValueError(f"C must be 3 rows of {p}")
+            out.append(("C", f"must be 3 rows of {p} entries (d = C delta is a 3-vector), got {len(self.C)} rows"))
         if len(self.input_bound) != q:
-            raise ValueError(f"input_bound must have {q} entries, one per column of B")
-        for key, vec in (("initial_state", self.initial_state), ("initial_state_bound.lower", self.initial_state_bound.lower),
-                         ("initial_state_bound.upper", self.initial_state_bound.upper)):
+            out.append(("input_bound", f"must have {q} entries, one per column of B, got {len(self.input_bound)}"))
+        bound = self.initial_state_bound
+        for key, vec in (("initial_state", self.initial_state), ("initial_state_bound.lower", bound.lower),
+                         ("initial_state_bound.upper", bound.upper)):
             if len(vec) != p:
-                raise ValueError(f"{key} must have {p} entries, one per row of A")
-        if any(lo > hi for lo, hi in zip(self.initial_state_bound.lower, self.initial_state_bound.upper)):
-            raise ValueError("initial_state_bound.lower must not exceed initial_state_bound.upper")
+                out.append((key, f"must have {p} entries, one per row of A, got {len(vec)}"))
+        if len(bound.lower) == len(bound.upper) == p:
+            bad = [k for k, (lo, hi) in enumerate(zip(bound.lower, bound.upper)) if lo > hi]
+            if bad:
+                out.append(("initial_state_bound.lower", f"entries {bad} exceed initial_state_bound.upper"))
         spec = self.input
-        sizes = {"sine": lambda: spec.amplitude, "constant": lambda: spec.value}
-        if spec.kind in sizes:
-            values = sizes[spec.kind]()
+        values = spec.amplitude if spec.kind == "sine" else spec.value if spec.kind == "constant" else None
+        key = "input.amplitude" if spec.kind == "sine" else "input.value"
+        if values is not None and len(self.input_bound) == q:
             if len(values) != q:
-                raise ValueError(f"input has {len(values)} entries, B has {q} columns")
-            if any(abs(x) > b for x, b in zip(values, self.input_bound)):
-                raise ValueError("the input exceeds input_bound, so no observer bound can hold")
-        return self
+                out.append((key, f"has {len(values)} entries, B has {q} columns"))
+            else:
+                for k, (x, b) in enumerate(zip(values, self.input_bound)):
+                    if abs(x) > b:
+                        out.append((key, f"entry {k} is {x:g}, beyond input_bound {b:g}: no observer bound can hold"))
+        return out
 
     def check_state(self, state: list[float]) -> str | None:
         """Why a true delta(0) is unusable, or None."""
@@ -254,13 +272,14 @@ class Run(Strict):
     duration_s: Positive
     control_rate_hz: Positive
     plant_substep_s: Positive
-    seed: int = 0
+    seed: Integer = 0
 
-    @model_validator(mode="after")
-    def _substep(self):
-        if self.plant_substep_s > 1.0 / self.control_rate_hz + 1e-12:
-            raise ValueError("plant_substep_s must not exceed the control period 1/control_rate_hz")
-        return self
+    def problems(self) -> list[tuple[str, str]]:
+        period = 1.0 / self.control_rate_hz
+        if self.plant_substep_s > period + 1e-12:
+            return [("plant_substep_s", f"{self.plant_substep_s:g} s exceeds the control period "
+                                        f"1/control_rate_hz = {period:g} s")]
+        return []
 
 
 class Metrics(Strict):
@@ -268,17 +287,17 @@ class Metrics(Strict):
     """A follower has converged once its slot error stays below this."""
     convergence_hold_s: Positive = 1.0
     """... for at least this long."""
-    avoidance_window_s: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    avoidance_window_s: Annotated[list[Number], Field(min_length=2, max_length=2)] | None = None
     """Window of Tables 3/4; omitted: every time a slot comes within avoidance_range_m of an obstacle's barrier."""
     avoidance_range_m: Positive = 5.0
-    trapped_vehicle: int | None = None
+    trapped_vehicle: Integer | None = None
     """Id of a follower whose slot sits next to an obstacle (APF goal non-reachability)."""
 
 
 class Home(Strict):
-    latitude_deg: Annotated[float, Field(ge=-90, le=90)] = 47.397742
-    longitude_deg: Annotated[float, Field(ge=-180, le=180)] = 8.545594
-    altitude_m: float = 488.0
+    latitude_deg: Annotated[Number, Field(ge=-90, le=90)] = 47.397742
+    longitude_deg: Annotated[Number, Field(ge=-180, le=180)] = 8.545594
+    altitude_m: Number = 488.0
 
 
 class Mission(Strict):
@@ -324,7 +343,9 @@ class Mission(Strict):
 
     def problems(self) -> list[tuple[str, str]]:
         """Cross-field problems as (key path, message); empty when the file is consistent."""
-        out: list[tuple[str, str]] = []
+        out: list[tuple[str, str]] = [(f"run.{k}", m) for k, m in self.run.problems()]
+        shape_problems = [(f"disturbance.{k}", m) for k, m in self.disturbance.problems()]
+        out += shape_problems
         ids = set(self.ids)
         for k, (a, b) in enumerate(self.formation.edges):
             for which, vid in (("from", a), ("to", b)):
@@ -336,7 +357,7 @@ class Mission(Strict):
             if vid not in ids:
                 out.append((f"formation.pinned[{k}]", f"vehicle {vid} is not in vehicles"))
         for k, v in enumerate(self.vehicles):
-            if v.disturbance_initial_state is not None:
+            if v.disturbance_initial_state is not None and not shape_problems:
                 why = self.disturbance.check_state(v.disturbance_initial_state)
                 if why:
                     out.append((f"vehicles[{k}].disturbance_initial_state", why))
@@ -344,22 +365,24 @@ class Mission(Strict):
             for j, ob in enumerate(self.obstacles):
                 dist = math.dist(v.position_m, ob.center_m)
                 if dist < ob.radius_m + margin:
+                    label = f"obstacles[{j}]" + (f" ({ob.name})" if ob.name else "")
                     out.append((f"vehicles[{k}].position_m",
-                                f"{v.label} starts {dist:.2f} m from the centre of obstacles[{j}], inside its "
+                                f"{v.label} starts {dist:.2f} m from the centre of {label}, inside its "
                                 f"safety radius {ob.radius_m + margin:.2f} m (radius + safety.margin_m)"))
             lim = self.limits(v)
             if lim is not None and lim.reverse_thrust and lim.thrust_max_n is None:
                 out.append((f"vehicles[{k}].limits", "reverse_thrust needs thrust_max_n"))
-        why = self.disturbance.check_state(self.disturbance.initial_state)
+        why = None if shape_problems else self.disturbance.check_state(self.disturbance.initial_state)
         if why:
             out.append(("disturbance.initial_state", why))
         ido = self.observer.ido
         p = len(self.disturbance.A)
-        if len(ido.Q) != p or any(len(r) != 3 for r in ido.Q):
-            out.append(("observer.ido.Q", f"must be {p} rows of 3"))
-        for key, m in (("W", ido.W), ("H", ido.H)):
-            if m is not None and (len(m) != p or any(len(r) != p for r in m)):
-                out.append((f"observer.ido.{key}", f"must be {p} x {p}"))
+        if not shape_problems:  # the observer's shapes follow the exosystem's
+            if len(ido.Q) != p or any(len(r) != 3 for r in ido.Q):
+                out.append(("observer.ido.Q", f"must be {p} rows of 3"))
+            for key, m in (("W", ido.W), ("H", ido.H)):
+                if m is not None and (len(m) != p or any(len(r) != p for r in m)):
+                    out.append((f"observer.ido.{key}", f"must be {p} x {p}"))
         tv = self.metrics.trapped_vehicle
         if tv is not None and tv not in ids:
             out.append(("metrics.trapped_vehicle", f"vehicle {tv} is not in vehicles"))

@@ -144,6 +144,7 @@ class FixedWingFleet:
         """
         thrust, lift, bank = (np.asarray(x, dtype=float) for x in (thrust, lift, bank))
         ok = np.isfinite(thrust) & np.isfinite(lift) & np.isfinite(bank)
+        thrust, lift, bank = (np.where(ok, x, 0.0) for x in (thrust, lift, bank))  # no inf - inf below
         mg = self.mass * self.g
         t_sat = np.clip(thrust, self._t_min, self._t_max)
         mu_sat = np.clip(bank, -self._mu_max, self._mu_max)

@@ -206,8 +206,14 @@ def test_problem_lines_of_graph_and_ido_through_a_pipe(write):
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 2, proc.stderr
-    assert lines[0] == f"{path}: formation.edges: no directed spanning tree from the leader: no path reaches UAV4"
-    assert lines[1].startswith(f"{path}: observer.ido: invalid IDO design: ") and "not Metzler" in lines[1]
+    text = path.read_text()
+    graph_line, graph_key, graph_message = parse_problem(lines[0], str(path))
+    assert (graph_key, graph_message) == ("formation.edges",
+                                          "no directed spanning tree from the leader: no path reaches UAV4")
+    assert graph_line in (None, line_of(text, "edges:"))
+    ido_line, ido_key, ido_message = parse_problem(lines[1], str(path))
+    assert ido_key == "observer.ido" and ido_message.startswith("invalid IDO design: ") and "not Metzler" in ido_message
+    assert ido_line in (None, line_of(text, "ido:"))
 
 
 # -- the library API behind the commands -----------------------------------------------------------------------------
@@ -224,7 +230,8 @@ def test_load_mission_raises_mission_error_with_structured_problems(write):
     assert str(info.value) == str(problem)
 
 
-@pytest.mark.parametrize("raw", [b"", b"- 1\n", b"\x00", b"\xff\xfe", b"a: [1\n"], ids=["empty", "list", "nul", "bad-utf8", "syntax"])
+@pytest.mark.parametrize("raw", [b"", b"- 1\n", b"\x00", b"\xff\xfe", b"a: [1\n"],
+                         ids=["empty", "list", "nul", "bad-utf8", "syntax"])
 def test_load_mission_raises_only_mission_error(write, raw):
     with pytest.raises(MissionError) as info:
         load_mission(write(raw=raw))

@@ -87,7 +87,7 @@ def test_non_positive_value(write, gcs_check, key, value):
 ])
 def test_plant_substep_longer_than_control_period(write, gcs_check, changes):
     path = write(mutate(paper_data(), changes))
-    assert_problems(gcs_check(path), path, [Expect("run", ["plant_substep_s", "control period"])])
+    assert_problems(gcs_check(path), path, [Expect("run.plant_substep_s", ["exceeds the control period"])])
 
 
 def test_plant_substep_equal_to_control_period_is_accepted(write, gcs_check):

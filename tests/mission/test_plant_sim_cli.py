@@ -8,7 +8,8 @@ import pytest
 
 from .support import MISSION_DIR, PAPER, Expect, assert_problems, line_of, mutate, paper_data, paper_text, replace_once
 
-VEHICLE_LINE = re.compile(r"\s+sysid\s+(?P<sysid>\d+)\s+(?P<label>\S+)\s+udp 127\.0\.0\.1:(?P<port>\d+)\s+mass (?P<mass>\S+) kg")
+VEHICLE_LINE = re.compile(r"\s+sysid\s+(?P<sysid>\d+)\s+(?P<label>\S+)\s+"
+                          r"udp 127\.0\.0\.1:(?P<port>\d+)\s+mass (?P<mass>\S+) kg")
 
 
 def vehicles(out: str) -> list[tuple[int, str, int, str]]:

@@ -157,7 +157,7 @@ class TestSaturation:
         np.testing.assert_allclose(fleet.thrust, [-3.0, -4.0, 4.0, 0.0, 4.0])
         np.testing.assert_array_equal(flags, [False, True, True, False, False])
 
-    @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+    @pytest.mark.filterwarnings("error::RuntimeWarning")
     def test_non_finite_command_keeps_previous(self, scenario):
         n = scenario["n"]
         fleet = make_fleet(scenario)
