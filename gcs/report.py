@@ -184,7 +184,8 @@ def fig_positions(rec: Record, path: Path) -> Path:
 
 def fig_flight_path(rec: Record, path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    series = ((np.degrees(rec.course), "chi (deg)"), (np.degrees(rec.flight_path_angle), "gamma (deg)"),
+    course = np.degrees(np.unwrap(rec.course, axis=0))  # no jumps at +-180 deg
+    series = ((course, "chi (deg, unwrapped)"), (np.degrees(rec.flight_path_angle), "gamma (deg)"),
               (rec.speed, "V (m/s)"))
     for ax, (data, label) in zip(axes, series):
         for i, name in enumerate(rec.names):
@@ -212,8 +213,8 @@ def fig_clearance(records: dict[str, Record], path: Path) -> Path:
         sep[:, np.arange(n), np.arange(n)] = np.inf
         axes[1].plot(rec.time, sep.min(axis=(1, 2)), lw=1, label=RUN_LABELS.get(name, name))
     axes[0].axhline(m.safety.margin_m, color="gray", ls=":", label="barrier (safety margin)")
-    axes[0].axhline(0.0, color="red", lw=0.8, label="obstacle surface")
-    axes[1].axhline(m.safety.min_separation_m, color="red", lw=0.8, label="minimum separation")
+    axes[0].axhline(0.0, color="black", lw=1.2, label="obstacle surface")
+    axes[1].axhline(m.safety.min_separation_m, color="black", lw=1.2, label="minimum separation")
     axes[0].set_ylabel("min clearance to an obstacle surface (m)")
     axes[1].set_ylabel("min vehicle separation (m)")
     axes[0].set_ylim(bottom=-0.5, top=max(10.0, m.safety.margin_m * 4))

@@ -74,6 +74,7 @@ class Record:
 class _Recorder:
     def __init__(self, mission: Mission, steps: int):
         n, k = len(mission.vehicles), steps
+        self.v_floor = mission.vehicle_defaults.v_floor_mps
         self.k = 0
         vec = lambda: np.full((k, n, 3), np.nan)  # noqa: E731
         sca = lambda: np.full((k, n), np.nan)  # noqa: E731
@@ -86,7 +87,7 @@ class _Recorder:
         )
         self.offsets = np.array([v.offset_m for v in mission.vehicles])
 
-    def add(self, tel: Telemetry, out: ControlOutput, leader: np.ndarray, v_floor: float) -> None:
+    def add(self, tel: Telemetry, out: ControlOutput, leader: np.ndarray) -> None:
         a, k = self.arrays, self.k
         a["time"][k] = tel.time
         a["leader"][k] = leader
@@ -102,8 +103,7 @@ class _Recorder:
         a["estimate"][k] = out.disturbance_estimate
         a["requested_input"][k] = out.requested_input
         a["thrust"][k], a["lift"][k], a["bank"][k] = out.command.thrust, out.command.lift, out.command.bank
-        a["speed"][k], a["course"][k], a["flight_path_angle"][k] = model.flight_path(
-            tel.velocity, out.frame_chi, out.frame_gamma, v_floor)
+        a["course"][k], a["flight_path_angle"][k] = out.frame_chi, out.frame_gamma  # fallbacks; see record()
         a["virtual_velocity"][k] = out.virtual_velocity
         a["safe_velocity"][k] = out.safe_velocity
         a["saturated"][k] = out.saturation.any
@@ -117,6 +117,12 @@ class _Recorder:
 
     def record(self, mission: Mission, config, complete: bool, events: list[str]) -> Record:
         arrays = {key: val[: self.k] for key, val in self.arrays.items()}
+        # V, chi, gamma of every sample at once; below v_floor the commanded direction stands
+        vel = arrays["velocity"]
+        speed, chi, gamma = model.flight_path(vel.reshape(-1, 3), arrays["course"].ravel(),
+                                              arrays["flight_path_angle"].ravel(), self.v_floor)
+        arrays["speed"], arrays["course"], arrays["flight_path_angle"] = (
+            x.reshape(vel.shape[:2]) for x in (speed, chi, gamma))
         return Record(mission=mission, config=config, complete=complete, events=events, **arrays)
 
 
@@ -134,7 +140,6 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     steps = int(round(mission.run.duration_s * mission.run.control_rate_hz))
     bound = mission.disturbance.initial_state_bound
     reference = assemble.reference(mission)
-    v_floor = mission.vehicle_defaults.v_floor_mps
     rec = _Recorder(mission, steps + 1)
     events: list[str] = []
     tel = transport.read_states()
@@ -146,7 +151,7 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
         out = ctrl.step(tel.time, tel.position, tel.velocity)
         applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma)
         ctrl.commit(applied)
-        rec.add(tel, out, reference(tel.time).position, v_floor)
+        rec.add(tel, out, reference(tel.time).position)
         if out.safety is not None and out.safety.status in ("relaxed", "fallback"):
             events.append(f"t={tel.time:.2f}s: safety QP {out.safety.status} (max slack {out.safety.max_slack:.3g})")
         if progress is not None and k % 50 == 0:

@@ -133,6 +133,7 @@ class FormationController:
         self._period = None
         self._frame = (np.full(n, heading[0]), np.full(n, heading[1]))
         self._applied_u = None
+        self._sent = None
 
     # -- observers ------------------------------------------------------------
     def _drift(self, velocity: np.ndarray) -> np.ndarray:
@@ -144,6 +145,8 @@ class FormationController:
 
     def _update_observers(self, t: float, velocity: np.ndarray) -> None:
         dt = t - self._t
+        if self._applied_u is None and self._sent is not None:
+            self._applied_u = model.deallocate(self._sent, self.mass, self.g)
         if self._applied_u is None or dt <= 0:
             return
         chi0, gamma0 = self._frame
@@ -155,9 +158,9 @@ class FormationController:
             if obs is not None:
                 obs.update(dt, speeds, accel)
 
-    def _estimate(self, velocity: np.ndarray) -> np.ndarray:
+    def _estimate(self, velocity: np.ndarray, ido_bounds) -> np.ndarray:
         if self.observer == "ido":
-            return self.ido.estimate(velocity)
+            return 0.5 * (ido_bounds[0] + ido_bounds[1])
         if self.observer == "eso":
             return self.eso.estimate(velocity)
         return np.zeros_like(velocity)
@@ -206,7 +209,8 @@ class FormationController:
         velocity = np.asarray(velocity, dtype=float)
         dt = t - self._t
         self._update_observers(t, velocity)
-        d_hat = self._estimate(velocity)
+        ido_bounds = self.ido.disturbance_bounds(velocity) if self.ido is not None else None
+        d_hat = self._estimate(velocity, ido_bounds)
         ref = self.reference(t)
         virtual = self.law.virtual_velocity(position, ref.position, ref.velocity)
         if isinstance(self.safety, PotentialFieldFilter):
@@ -221,12 +225,13 @@ class FormationController:
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)
         self._t, self._velocity, self._frame = t, velocity, (chi, gamma)
-        self._applied_u = model.deallocate(command, self.mass, self.g)
+        self._applied_u = None
+        self._sent = command  # what the observers assume was applied until commit() says otherwise
         return ControlOutput(
             command=command, frame_chi=chi, frame_gamma=gamma, requested_input=u, saturation=sat,
             virtual_velocity=virtual, safe_velocity=safe, filtered_velocity=filtered.copy(),
             disturbance_estimate=d_hat,
-            ido_bounds=self.ido.disturbance_bounds(velocity) if self.ido is not None else None,
+            ido_bounds=ido_bounds,
             eso_estimate=self.eso.estimate().copy() if self.eso is not None else None,
             safety=diag,
         )
