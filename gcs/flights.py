@@ -46,6 +46,7 @@ def metrics_document(mission: Mission, records: dict[str, Record]) -> dict:
         "generated_by": __version__,
         "complete": all(r.complete for r in records.values()),
         "definitions": DEFINITIONS,
+        "safety": {"margin_m": mission.safety.margin_m, "min_separation_m": mission.safety.min_separation_m},
         "runs": {name: run_metrics(rec) for name, rec in records.items()},
     }
     tv = mission.metrics.trapped_vehicle

@@ -249,6 +249,11 @@ def figures(records: dict[str, Record], folder: Path) -> list[Path]:
 
 
 # -- tables and report --------------------------------------------------------------------
+def _is_paper(metrics: dict) -> bool:
+    """Only the paper's own scenario is compared with its printed numbers."""
+    return metrics["mission"] == "paper"
+
+
 def _table_vehicles(metrics: dict) -> list[str]:
     names = list(next(iter(metrics["runs"].values()))["followers"])
     return names[2:4] if len(names) >= 4 else names
@@ -257,7 +262,7 @@ def _table_vehicles(metrics: dict) -> list[str]:
 def tables_md(metrics: dict) -> str:
     names = _table_vehicles(metrics)
     cols = [f"e_{n}{a}" for n in names for a in AXES]
-    paper_layout = len(names) == 2
+    paper_layout = len(names) == 2 and _is_paper(metrics)
     lines = ["# Tables 3 and 4: tracking error during obstacle avoidance", ""]
     runs = metrics["runs"]
     window = next(iter(runs.values()))["avoidance_window_s"]
@@ -355,25 +360,53 @@ def differences(metrics: dict) -> list[str]:
         "- **CBF.** (41) as printed (`h_dot >= 0`) forbids approaching any obstacle; we use `h_dot >= -alpha h` "
         "and add the vehicle-pair barriers the paper claims but never writes.  A velocity-level barrier on a "
         "second-order plant leaks a little inside the barrier; the safety margin absorbs it.",
-        "- **Leader.** The reference passes 3.6 m from obstacle 5's centre (radius 5), so the leader is virtual.",
     ]
     cbf, apf = runs.get("cbf_ido"), runs.get("apf_ido")
-    names = _table_vehicles(metrics)
-    if cbf and len(names) == 2:
-        ours = [x for n in names for x in cbf["followers"][n]["tracking_mae"]]
-        ratio = [p / o for p, o in zip(PRINTED_MAE["cbf"], ours) if o > 0]
-        if ratio:
-            out.append(f"- **Tables 3/4 do not reproduce.** Our CBF MAE is {min(ratio):.1f}x to {max(ratio):.1f}x smaller "
-                       "than printed.  Several printed RMSE values equal the MAE exactly, which a time series with any "
-                       "variation cannot give; we report our own numbers beside the printed ones.")
+    if _is_paper(metrics):
+        out.append("- **Leader.** The reference passes 3.6 m from obstacle 5's centre (radius 5), so the leader is virtual.")
+        names = _table_vehicles(metrics)
+        if cbf:
+            ours = [x for n in names for x in cbf["followers"][n]["tracking_mae"]]
+            ratio = [p / o for p, o in zip(PRINTED_MAE["cbf"], ours) if o > 0]
+            out.append(f"- **Tables 3/4 do not reproduce.** Our CBF MAE is {min(ratio):.1f}x to {max(ratio):.1f}x "
+                       "smaller than printed.  Several printed RMSE values equal the MAE exactly, which a time series "
+                       "with any variation cannot give; we report our own numbers beside the printed ones.")
+        if apf and cbf:
+            mae = {k: np.mean([x for n in names for x in run["followers"][n]["tracking_mae"]])
+                   for k, run in (("cbf", cbf), ("apf", apf))}
+            verdict = "smaller" if mae["cbf"] < mae["apf"] else "not smaller"
+            out.append(f"- **CBF against APF.** The paper reports clearly smaller errors for CBF.  Here the mean of "
+                       f"our Table 3 row is {mae['cbf']:.2f} m for CBF and {mae['apf']:.2f} m for APF ({verdict} "
+                       "for CBF); APF's gains are not printed, and ours (in the mission file) are tuned only so that "
+                       "APF clears every obstacle.")
+        if apf:
+            fe = [f["final_slot_error_m"] for f in apf["followers"].values()]
+            out.append(f"- **APF goal non-reachability.** With the printed geometry every final slot is far from "
+                       f"obstacle 5, and APF ends within {max(fe):.3f} m of every slot; the paper's oscillation near "
+                       "the target cannot happen.  `mission/apf-trap.yaml` places an obstacle beside a slot, where "
+                       "it does happen.")
+    if cbf:
+        margin = metrics["safety"]["margin_m"]
+        clearance = cbf["summary"]["min_clearance_m"]
+        if clearance is not None and clearance < margin:
+            out.append(f"- **The barrier leaks.** A velocity-level CBF on a second-order plant does not hold the "
+                       f"margin strictly: `cbf_ido` came {margin - clearance:.2f} m inside the {margin:g} m margin "
+                       f"(closest {clearance:.2f} m from a surface).")
+        envelopes = [f["input_envelope"] for f in cbf["followers"].values()]
+        saturated = sum(e["samples_saturated"] for e in envelopes)
+        if saturated:
+            share = saturated / (cbf["samples"] * len(envelopes))
+            out.append(f"- **Saturation.** The vehicles' limits clipped the commands on {share:.0%} of samples in "
+                       "`cbf_ido`; the paper's model has no limits.  The observers are fed the clipped input, so "
+                       f"the IDO coverage stays {cbf['summary']['ido_coverage_min']:.0%}.")
     trapped = metrics.get("trapped_vehicle")
     if apf and trapped:
         errs = trapped["final_slot_error_m"]
         out.append(f"- **APF goal non-reachability.** {trapped['name']}'s slot lies beside an obstacle: APF ends "
                    f"{errs.get('apf_ido', float('nan')):.2f} m from it, CBF {errs.get('cbf_ido', float('nan')):.3f} m.")
-    elif apf:
-        fe = [f["final_slot_error_m"] for f in apf["followers"].values()]
-        out.append(f"- **APF goal non-reachability.** With this geometry every final slot is far from the obstacles, "
-                   f"and APF ends within {max(fe):.3f} m of every slot; the paper's oscillation near the target cannot "
-                   "happen here.  `mission/apf-trap.yaml` places an obstacle beside a slot, where it does happen.")
+    if apf and apf["summary"]["collisions"]:
+        out.append(f"- **APF collides.** {apf['summary']['collisions']} samples in collision, closest "
+                   f"{apf['summary']['min_clearance_m']:.2f} m from a surface (negative: inside).  The push only "
+                   "acts inside its influence distance and points straight back where a slot runs through an "
+                   "obstacle; a vehicle that cannot brake or turn hard enough goes in.")
     return out
