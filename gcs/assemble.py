@@ -8,7 +8,6 @@ design (Metzler and Hurwitz H).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,21 +29,7 @@ AVOIDANCE = ("cbf", "apf")
 
 def input_limits(mission: Mission) -> list[model.InputLimits]:
     """Per-vehicle limits in SI and radians; the paper's idealised model has none."""
-    out = []
-    for v in mission.vehicles:
-        lim = mission.limits(v)
-        if lim is None:
-            out.append(model.InputLimits())
-            continue
-        out.append(model.InputLimits(
-            thrust_max_n=lim.thrust_max_n if lim.thrust_max_n is not None else math.inf,
-            reverse_thrust=lim.reverse_thrust,
-            bank_max_rad=lim.bank_max_rad,
-            load_factor_min=lim.load_factor_min if lim.load_factor_min is not None else -math.inf,
-            load_factor_max=lim.load_factor_max if lim.load_factor_max is not None else math.inf,
-            stall_speed_mps=lim.stall_speed_mps,
-        ))
-    return out
+    return [model.InputLimits(**mission.limits_si(v)) for v in mission.vehicles]
 
 
 def reference(mission: Mission):

@@ -72,49 +72,41 @@ def _sphere(ax, center, radius, color="gray"):
                     center[2] + radius * np.cos(v), color=color, alpha=0.25, linewidth=0)
 
 
-def fig_ido_bounds(rec: Record, path: Path) -> Path:
+def _disturbance_grid(rec: Record, path: Path, title: str, series, pad_fraction: float) -> Path:
+    """A follower x axis grid of disturbance panels; ``series`` is [(data (K, N, 3), style, colour, label)]."""
     n = len(rec.names)
     fig, axes = plt.subplots(n, 3, figsize=(12, 2.2 * n + 0.6), sharex=True, squeeze=False)
     for i, name in enumerate(rec.names):
         for a in range(3):
             ax = axes[i, a]
-            ax.plot(rec.time, rec.disturbance[:, i, a], color="black", lw=1.2, label="true d")
-            ax.plot(rec.time, rec.ido_upper[:, i, a], "--", color="tab:orange", lw=1, label="IDO upper")
-            ax.plot(rec.time, rec.ido_lower[:, i, a], "--", color="tab:green", lw=1, label="IDO lower")
-            ax.set_ylabel(f"{name} d_{AXES[a]} (m/s²)")
+            for data, style, colour, label in series:
+                ax.plot(rec.time, data[:, i, a], style, color=colour, lw=1.1, label=label)
             lo, hi = np.nanpercentile(rec.disturbance[:, i, a], [0, 100])
-            pad = max(1.0, hi - lo)
+            pad = max(1.0, pad_fraction * (hi - lo))
             ax.set_ylim(lo - pad, hi + pad)
+            ax.set_ylabel(f"{name} d_{AXES[a]} (m/s²)")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
-    fig.suptitle("Fig. 4: IDO bounds against the true disturbance (contained on every sample from t = 0)")
+    fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def fig_ido_bounds(rec: Record, path: Path) -> Path:
+    return _disturbance_grid(rec, path, "Fig. 4: IDO bounds against the true disturbance (contained on every sample "
+                             "from t = 0)", [(rec.disturbance, "-", "black", "true d"),
+                                             (rec.ido_upper, "--", "tab:orange", "IDO upper"),
+                                             (rec.ido_lower, "--", "tab:green", "IDO lower")], 1.0)
 
 
 def fig_ido_vs_eso(rec: Record, path: Path, bandwidth: float) -> Path:
-    n = len(rec.names)
-    fig, axes = plt.subplots(n, 3, figsize=(12, 2.2 * n + 0.6), sharex=True, squeeze=False)
     mid = 0.5 * (rec.ido_lower + rec.ido_upper)
-    for i, name in enumerate(rec.names):
-        for a in range(3):
-            ax = axes[i, a]
-            ax.plot(rec.time, rec.disturbance[:, i, a], "--", color="black", lw=1.4, label="true d")
-            ax.plot(rec.time, rec.eso[:, i, a], color="tab:blue", lw=1, label=f"ESO ({bandwidth:g} rad/s)")
-            ax.plot(rec.time, mid[:, i, a], color="tab:orange", lw=1, label="IDO midpoint")
-            lo, hi = np.nanpercentile(rec.disturbance[:, i, a], [0, 100])
-            pad = max(1.0, 0.5 * (hi - lo))
-            ax.set_ylim(lo - pad, hi + pad)
-            ax.set_ylabel(f"{name} d_{AXES[a]} (m/s²)")
-            ax.grid(alpha=0.3)
-    axes[0, 0].legend(loc="upper right", fontsize=8)
-    for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
-    fig.suptitle("Fig. 5: disturbance estimates, IDO midpoint against ESO")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _disturbance_grid(rec, path, "Fig. 5: disturbance estimates, IDO midpoint against ESO",
+                             [(rec.disturbance, "--", "black", "true d"),
+                              (rec.eso, "-", "tab:blue", f"ESO ({bandwidth:g} rad/s)"),
+                              (mid, "-", "tab:orange", "IDO midpoint")], 0.5)
 
 
 def fig_3d(rec: Record, path: Path, title: str) -> Path:

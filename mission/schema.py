@@ -60,6 +60,19 @@ class Limits(Strict):
     def bank_max_rad(self) -> float:
         return math.inf if self.bank_max_deg is None else math.radians(self.bank_max_deg)
 
+    def si(self) -> dict:
+        """The limits in SI units and radians, ``inf`` for 'no limit': the keyword arguments of
+        both sides' limit types (``gcs.control.model.InputLimits``, ``plant_sim.dynamics.VehicleLimits``)."""
+        inf = math.inf
+        return {
+            "thrust_max_n": inf if self.thrust_max_n is None else self.thrust_max_n,
+            "reverse_thrust": self.reverse_thrust,
+            "bank_max_rad": self.bank_max_rad,
+            "load_factor_min": -inf if self.load_factor_min is None else self.load_factor_min,
+            "load_factor_max": inf if self.load_factor_max is None else self.load_factor_max,
+            "stall_speed_mps": self.stall_speed_mps,
+        }
+
 
 class Vehicle(Strict):
     """One follower aircraft."""
@@ -337,6 +350,11 @@ class Mission(Strict):
 
     def limits(self, v: Vehicle) -> Limits | None:
         return v.limits if v.limits is not None else self.vehicle_defaults.limits
+
+    def limits_si(self, v: Vehicle) -> dict:
+        """:meth:`Limits.si` of a vehicle; the paper's idealised model (no limits) where none are set."""
+        lim = self.limits(v)
+        return (lim if lim is not None else Limits(reverse_thrust=True)).si()
 
     def delta0(self, v: Vehicle) -> list[float]:
         return v.disturbance_initial_state or self.disturbance.initial_state

@@ -12,21 +12,7 @@ from .dynamics import ConstantInput, FixedWingFleet, RandomInput, SineInput, Veh
 
 
 def vehicle_limits(mission: Mission) -> list[VehicleLimits]:
-    out = []
-    for v in mission.vehicles:
-        lim = mission.limits(v)
-        if lim is None:
-            out.append(VehicleLimits())
-            continue
-        out.append(VehicleLimits(
-            thrust_max_n=lim.thrust_max_n if lim.thrust_max_n is not None else math.inf,
-            reverse_thrust=lim.reverse_thrust,
-            bank_max_rad=lim.bank_max_rad,
-            load_factor_min=lim.load_factor_min if lim.load_factor_min is not None else -math.inf,
-            load_factor_max=lim.load_factor_max if lim.load_factor_max is not None else math.inf,
-            stall_speed_mps=lim.stall_speed_mps,
-        ))
-    return out
+    return [VehicleLimits(**mission.limits_si(v)) for v in mission.vehicles]
 
 
 def disturbance_input(mission: Mission):
