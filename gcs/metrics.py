@@ -25,6 +25,9 @@ DEFINITIONS = {
     "final_slot_error_m": "norm of the slot error at the last sample",
     "input_envelope": "what the scheme demanded: largest |bank|, load-factor range, thrust range (N and u_x), "
                       "smallest speed, samples below stall speed and samples saturated",
+    "qp": "per follower: samples on which a CBF row touching it was active, and the most such rows at once; "
+          "per run: one whole-fleet QP per step, its solves, rows, active rows, steps that needed slack "
+          "(infeasible_steps) or fell back to the previous safe velocity, and OSQP solve-time percentiles",
 }
 
 
@@ -124,7 +127,10 @@ def run_metrics(rec: Record) -> dict:
                 "samples_below_stall": int((rec.speed[:, i] < stall[i]).sum()),
                 "samples_saturated": int(rec.saturated[:, i].sum()),
             },
-            "qp_active_samples": int((rec.qp_active[:, i] > 0).sum()),
+            "qp": {
+                "active_samples": int((rec.qp_active[:, i] > 0).sum()),
+                "active_constraints_max": int(rec.qp_active[:, i].max(initial=0)),
+            },
         }
     solved = rec.qp_status != QP_STATUS["apf"]
     qp = {

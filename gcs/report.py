@@ -231,9 +231,12 @@ def figures(records: dict[str, Record], folder: Path) -> list[Path]:
         out.append(fig_3d(records["cbf_ido"], folder / "fig07_3d_cbf.png", "Fig. 7: CBF formation obstacle avoidance"))
     if "cbf_ido" in records or "apf_ido" in records:
         n = len(main.names)
-        for number, index in ((8, 2), (9, 3)):
-            if index < n:
-                out.append(fig_tracking(records, index, folder / f"fig{number:02d}_{main.names[index]}_tracking.png", number))
+        plots = [(number, index) for number, index in ((8, 2), (9, 3)) if index < n]
+        trapped = main.mission.metrics.trapped_vehicle
+        if trapped is not None and main.mission.index_of(trapped) not in {i for _, i in plots}:
+            plots.append((13, main.mission.index_of(trapped)))  # the follower whose slot is beside an obstacle
+        for number, index in plots:
+            out.append(fig_tracking(records, index, folder / f"fig{number:02d}_{main.names[index]}_tracking.png", number))
     out.append(fig_positions(main, folder / "fig10_positions.png"))
     out.append(fig_flight_path(main, folder / "fig11_chi_gamma_v.png"))
     out.append(fig_clearance(records, folder / "fig12_clearance.png"))

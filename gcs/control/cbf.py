@@ -27,7 +27,6 @@ one) is kept.  The filter never returns a non-finite velocity.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,7 +76,7 @@ class SafetyResult:
     max_slack: float
     """Largest slack used, 0 unless relaxed."""
     solve_time_s: float
-    """Wall time of the OSQP call(s)."""
+    """OSQP's own run time (setup or update, and solve) of this step's call(s), s."""
 
 
 @dataclass
@@ -216,17 +215,18 @@ class CBFSafetyFilter:
                     max_iter=20000)
 
     def _solve_plain(self, rows: Rows, nominal: np.ndarray):
-        upper = np.full(rows.count, np.inf)
         if self._solver is not None and rows.key == self._solver_key:
-            self._solver.update(q=-nominal, Ax=rows.data, l=rows.lower, u=upper)
+            # the solver warm-starts from its own last solution and duals
+            self._solver.update(q=-nominal, Ax=rows.data, l=rows.lower)
         else:
             self._solver = osqp.OSQP()
-            self._solver.setup(sp.eye(3 * rows.n, format="csc"), -nominal, rows.matrix(), rows.lower, upper,
-                               **self._settings())
+            self._solver.setup(sp.eye(3 * rows.n, format="csc"), -nominal, rows.matrix(), rows.lower,
+                               np.full(rows.count, np.inf), **self._settings())
             self._solver_key = rows.key
-        if self._last is not None:
-            self._solver.warm_start(x=self._last)
+            if self._last is not None:
+                self._solver.warm_start(x=self._last)
         res = self._solver.solve(raise_error=False)
+        self._run_time += res.info.run_time
         ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x))
         return res.x if ok else None
 
@@ -240,6 +240,7 @@ class CBFSafetyFilter:
         solver.setup(p, np.concatenate([-nominal, np.zeros(k)]), big, lo, np.full(2 * k, np.inf),
                      **self._settings())
         res = solver.solve(raise_error=False)
+        self._run_time += res.info.run_time
         if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
             return None, 0.0
         return res.x[:n], float(res.x[n:].max(initial=0.0))
@@ -253,7 +254,7 @@ class CBFSafetyFilter:
         if rows.count == 0:
             self._last = nominal.copy()
             return SafetyResult(nominal.reshape(n, 3), active, 0, "inactive", 0.0, 0.0)
-        start = time.perf_counter()
+        self._run_time = 0.0
         x = self._solve_plain(rows, nominal)
         status, slack = "solved", 0.0
         if x is None:
@@ -262,10 +263,9 @@ class CBFSafetyFilter:
         if x is None:
             x = self._last if self._last is not None and np.all(np.isfinite(self._last)) else nominal
             status = "fallback"
-        elapsed = time.perf_counter() - start
         self._last = x.copy()
         tight = rows.values(x) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
         k_obs = len(rows.vehicles)
         np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
         np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
-        return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, elapsed)
+        return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, self._run_time)

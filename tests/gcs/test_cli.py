@@ -13,7 +13,7 @@ from tests.conftest import mission_variant
 PNG = b"\x89PNG\r\n\x1a\n"
 FOLLOWER_KEYS = {"ido_coverage", "disturbance_rmse", "tracking_mae", "tracking_rmse", "avoidance_window_s",
                  "min_clearance_m", "min_separation_m", "collisions", "formation_converged_s",
-                 "final_slot_error_m", "input_envelope"}
+                 "final_slot_error_m", "input_envelope", "qp"}
 
 
 @pytest.fixture
