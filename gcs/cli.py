@@ -57,9 +57,10 @@ def _progress(console: Console, total: int):
 
 
 def _summary(console: Console, doc: dict, out: Path, wall: float) -> None:
-    table = Table(title=f"{doc['mission']}: results in {out}  ({wall:.1f} s)")
-    for col in ("run", "collisions", "min clearance m", "min separation m", "IDO coverage", "converged s",
-                "final slot error m"):
+    table = Table(title=f"{doc['mission']}: results in {out}  ({wall:.1f} s)",
+                  caption="clear.: closest to an obstacle surface; sep.: closest between vehicles; "
+                          "conv.: formation converged; slot err: final")
+    for col in ("run", "collisions", "clear. m", "sep. m", "IDO cov.", "conv. s", "slot err m"):
         table.add_column(col, justify="right" if col != "run" else "left")
     for name, run in doc["runs"].items():
         s = run["summary"]
@@ -91,7 +92,11 @@ def _fly(args, configs, out: Console, err: Console) -> int:
     start = time.perf_counter()
     with _progress(err, len(configs)) as progress:
         records = fly_all(mission, configs, progress)
-    doc = write_results(dest, mission, args.mission, records)
+    if err.is_terminal:
+        with err.status(f"writing metrics, figures and report to {dest}"):
+            doc = write_results(dest, mission, args.mission, records)
+    else:
+        doc = write_results(dest, mission, args.mission, records)
     _summary(out, doc, dest, time.perf_counter() - start)
     return 0
 
