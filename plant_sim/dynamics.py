@@ -110,6 +110,10 @@ class FixedWingFleet:
         self.g = float(g)
         self.v_floor = float(v_floor)
         self.A, self.B, self.C = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (A, B, C))
+        p = self.A.shape[0]
+        self._linear = np.zeros((3 + p, 3 + p))  # y @ _linear = [C delta | A delta] for y = [v | delta]
+        self._linear[3:, :3] = self.C.T
+        self._linear[3:, 3:] = self.A.T
         self.w = disturbance_input
         self.drag = np.broadcast_to(np.asarray(drag_per_m, dtype=float), (n,)).copy()
         self._has_drag = bool(np.any(self.drag))
@@ -182,9 +186,12 @@ class FixedWingFleet:
         gamma = np.where(slow, self.command_gamma, np.arctan2(velocity[:, 2], np.hypot(velocity[:, 0], velocity[:, 1])))
         return speed, chi, gamma
 
-    def _derivative(self, t, velocity, delta):
-        """Acceleration and exosystem rate; the wind axes come from direction cosines, not angles."""
-        vx, vy, vz = velocity[:, 0], velocity[:, 1], velocity[:, 2]
+    def _derivative(self, t, y):
+        """Rate of the stacked state ``y = [v | delta]``, shape (N, 3 + p).
+
+        The wind axes come from direction cosines of v, not from angles.
+        """
+        vx, vy, vz = y[:, 0], y[:, 1], y[:, 2]
         vh = np.sqrt(vx * vx + vy * vy)
         speed = np.sqrt(vh * vh + vz * vz)
         if speed.min() >= self.v_floor and vh.min() > 1e-12:
@@ -197,21 +204,21 @@ class FixedWingFleet:
             sc = np.where(moving, np.where(level, vy / safe_vh, 0.0), self._cmd_sin_chi)
             cg = np.where(moving, vh / safe_v, self._cmd_cos_gamma)
             sg = np.where(moving, vz / safe_v, self._cmd_sin_gamma)
-        ux, uy, uz = self._u
-        g = self.g
-        accel = delta @ self.C.T
-        accel[:, 0] += g * (ux * cg * cc - uy * sc - uz * sg * cc)
-        accel[:, 1] += g * (ux * cg * sc + uy * cc - uz * sg * sc)
-        accel[:, 2] += g * (ux * sg + uz * cg - 1.0)
+        gux, guy, guz = self._gu
+        rate = y @ self._linear  # [C delta | A delta]
+        rate[:, 0] += gux * cg * cc - guy * sc - guz * sg * cc
+        rate[:, 1] += gux * cg * sc + guy * cc - guz * sg * sc
+        rate[:, 2] += gux * sg + guz * cg - self.g
         if self._has_drag:
-            accel -= (self.drag * speed)[:, None] * velocity
-        delta_rate = delta @ self.A.T + self.w(t) @ self.B.T
-        return accel, delta_rate
+            rate[:, :3] -= (self.drag * speed)[:, None] * y[:, :3]
+        rate[:, 3:] += self.w(t) @ self.B.T
+        return rate
 
     def _hold(self) -> None:
         """Cache what the held command means for the derivative: u and the commanded direction."""
-        mg = self.mass * self.g
-        self._u = (self.thrust / mg, self.lift * np.sin(self.bank) / mg, self.lift * np.cos(self.bank) / mg)
+        # g u = (T, L sin mu, L cos mu) / m
+        self._gu = (self.thrust / self.mass, self.lift * np.sin(self.bank) / self.mass,
+                    self.lift * np.cos(self.bank) / self.mass)
         self._cmd_cos_chi, self._cmd_sin_chi = np.cos(self.command_chi), np.sin(self.command_chi)
         self._cmd_cos_gamma, self._cmd_sin_gamma = np.cos(self.command_gamma), np.sin(self.command_gamma)
 
@@ -223,15 +230,16 @@ class FixedWingFleet:
             self._rk4(h)
 
     def _rk4(self, h: float) -> None:
-        t, p, v, dl = self.time, self.position, self.velocity, self.delta
-        a1, r1 = self._derivative(t, v, dl)
-        v2, d2 = v + 0.5 * h * a1, dl + 0.5 * h * r1
-        a2, r2 = self._derivative(t + 0.5 * h, v2, d2)
-        v3, d3 = v + 0.5 * h * a2, dl + 0.5 * h * r2
-        a3, r3 = self._derivative(t + 0.5 * h, v3, d3)
-        v4, d4 = v + h * a3, dl + h * r3
-        a4, r4 = self._derivative(t + h, v4, d4)
-        self.position = p + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
-        self.velocity = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-        self.delta = dl + h / 6.0 * (r1 + 2 * r2 + 2 * r3 + r4)
+        t, p = self.time, self.position
+        y = np.hstack([self.velocity, self.delta])
+        k1 = self._derivative(t, y)
+        y2 = y + 0.5 * h * k1
+        k2 = self._derivative(t + 0.5 * h, y2)
+        y3 = y + 0.5 * h * k2
+        k3 = self._derivative(t + 0.5 * h, y3)
+        y4 = y + h * k3
+        k4 = self._derivative(t + h, y4)
+        self.position = p + h / 6.0 * (y[:, :3] + 2 * y2[:, :3] + 2 * y3[:, :3] + y4[:, :3])
+        y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.velocity, self.delta = y[:, :3], y[:, 3:]
         self.time = t + h
