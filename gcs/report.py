@@ -35,7 +35,8 @@ def telemetry_csv(records: dict[str, Record]) -> str:
     cols = ["run", "t_s", "vehicle"]
     vec = [("position", "pos", "m"), ("velocity", "vel", "mps"), ("slot", "slot", "m"),
            ("disturbance", "d_true", "mps2"), ("ido_lower", "ido_lo", "mps2"), ("ido_upper", "ido_hi", "mps2"),
-           ("eso", "eso", "mps2"), ("estimate", "d_hat", "mps2"), ("safe_velocity", "s_c", "mps")]
+           ("eso", "eso", "mps2"), ("estimate", "d_hat", "mps2"), ("virtual_velocity", "s_d", "mps"),
+           ("safe_velocity", "s_c", "mps"), ("requested_input", "u_req", "g")]
     for _, short, unit in vec:
         cols += [f"{short}_{a}_{unit}" for a in AXES]
     cols += ["thrust_n", "lift_n", "bank_deg", "load_factor", "speed_mps", "course_deg", "flight_path_deg",
