@@ -142,6 +142,9 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     reference = assemble.reference(mission)
     rec = _Recorder(mission, steps + 1)
     events: list[str] = []
+    stall = np.array([mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles])
+    names = [v.label for v in mission.vehicles]
+    stalled = np.zeros(len(stall), bool)
     tel = transport.read_states()
     ctrl.reset(tel.time, tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
                heading=assemble.start_heading(mission))
@@ -152,6 +155,11 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
         applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma)
         ctrl.commit(applied)
         rec.add(tel, out, reference(tel.time).position)
+        now = np.linalg.norm(tel.velocity, axis=1) < stall
+        for i in np.flatnonzero(now != stalled):
+            state = "below" if now[i] else "back above"
+            events.append(f"t={tel.time:.2f}s: {names[i]} {state} its stall speed {stall[i]:g} m/s")
+        stalled = now
         if out.safety is not None and out.safety.status in ("relaxed", "fallback"):
             events.append(f"t={tel.time:.2f}s: safety QP {out.safety.status} (max slack {out.safety.max_slack:.3g})")
         if progress is not None and k % 50 == 0:

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 from gcs import cli, flights
 from tests.conftest import mission_variant
@@ -136,3 +137,18 @@ def test_lockstep_flight_is_deterministic(tmp_path):
 def test_quiet_when_not_a_terminal(short_paper, tmp_path, capsys):
     assert cli.main(["run", str(short_paper), "--out", str(tmp_path / "q")]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_stall_is_reported_when_crossed(tmp_path):
+    """A vehicle that starts below its stall speed is reported, once, and again when it recovers."""
+    path = mission_variant(tmp_path, "cruise.yaml", run={"duration_s": 6.0})
+    data = yaml.safe_load(path.read_text())
+    data["vehicles"][0]["velocity_mps"] = [5.0, 5.0, 0.5]  # 7.1 m/s, below the 11 m/s stall speed
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out)]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    events = [e for e in doc["runs"]["cbf_ido"]["events"] if "stall" in e]
+    assert events[0].startswith("t=0.00s: UAV1 below its stall speed 11 m/s")
+    assert any("UAV1 back above" in e for e in events[1:])
+    assert doc["runs"]["cbf_ido"]["followers"]["UAV1"]["input_envelope"]["samples_below_stall"] > 0
