@@ -34,7 +34,8 @@ vehicles:
   - {id: 4, name: UAV4, offset_m: [0, -3, -5], position_m: [1.0, -4.0, -6.0]}
 
 formation:
-  # A_r of the paper: 1<->2, 1<->3, 2<->4, 3<->4; S = diag(1, 0, 0, 0)
+  # A_r of the paper: 1<->2, 1<->3, 2<->4, 3<->4 (so D_r = 2 I and L_r = D_r - A_r as printed);
+  # S = diag(1, 0, 0, 0)
   edges: [[2, 1], [3, 1], [1, 2], [4, 2], [1, 3], [4, 3], [2, 4], [3, 4]]
   pinned: [1]
   position_gain: [3, 3, 8]      # lambda_l (printed)
@@ -54,10 +55,15 @@ disturbance:
 
 observer:
   ido:
-    # The four printed designs (W, Q1..Q4) are all invalid: none gives a
-    # Metzler H (`gcs check` rejects them).  Choice (NOTES.md): this Q gives
-    # A - Q C real distinct eigenvalues {-8, -12, -15}; H = diag of them and
-    # W follows from Lemma 2.
+    # The four printed designs are all invalid: none gives a Metzler H, so
+    # none guarantees the interval (`gcs check` rejects each of them):
+    #   W  = [[30, 4, 0], [-20, 12, 0], [0, -12, 50]]
+    #   Q1 = [[30, 4, 0], [-20, 12, 0], [0, -12, 50]]   (printed equal to W)
+    #   Q2 = [[14, 3, 0], [-18, 3, 0], [0, -10, 10]]    (A - Q C has complex rightmost eigenvalues)
+    #   Q3 = [[40, 3, 0], [-1, 9, 0], [0, -10, 20]]
+    #   Q4 = [[7, 3, 0], [-9, 9, 0], [0, -10, 25]]      (A - Q C has complex rightmost eigenvalues)
+    # Choice (NOTES.md): this Q gives A - Q C real distinct eigenvalues
+    # {-8, -12, -15}; H = diag of them and W follows from Lemma 2.
     Q: [[10, 3, 0], [1, 10, 0], [0, 1, 15]]
   eso:
     bandwidth_radps: 10         # choice: both ESO poles at -10 rad/s, between the IDO's -8 and -15
