@@ -22,7 +22,7 @@ from .control.eso import ExtendedStateObserver
 from .control.formation import FormationLaw
 from .control.graph import GraphError, build_graph
 from .control.ido import IDODesignError, IntervalObserver, design_ido
-from .control.reference import MinimumJerkReference, PolynomialReference, StraightReference, travel_direction
+from .control.reference import MinimumJerkReference, PolynomialReference, StraightReference
 
 AVOIDANCE = ("cbf", "apf")
 
@@ -69,12 +69,6 @@ def check(mission: Mission, file: str) -> None:
         raise MissionError(problems)
 
 
-def initial_state(mission: Mission) -> tuple[np.ndarray, np.ndarray]:
-    pos = np.array([v.position_m for v in mission.vehicles], dtype=float)
-    vel = np.array([v.velocity_mps for v in mission.vehicles], dtype=float)
-    return pos, vel
-
-
 @dataclass(frozen=True)
 class Configuration:
     """One way of flying a mission: the safety layer and the observer."""
@@ -115,8 +109,3 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
         command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
         g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
     )
-
-
-def start_heading(mission: Mission) -> tuple[float, float]:
-    """Direction of the leader's travel at t = 0, used by vehicles at rest."""
-    return travel_direction(reference(mission), 0.0)

@@ -147,7 +147,7 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     stalled = np.zeros(len(stall), bool)
     tel = transport.read_states()
     ctrl.reset(tel.time, tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
-               heading=assemble.start_heading(mission))
+               heading=mission.leader.initial_heading())
     for k in range(steps + 1):
         if k:
             tel = transport.read_states()

@@ -130,6 +130,26 @@ class MinimumJerkRef(Strict):
 class Leader(Strict):
     reference: Annotated[PolynomialRef | StraightRef | MinimumJerkRef, Field(discriminator="kind")]
 
+    def initial_heading(self) -> tuple[float, float]:
+        """Course and flight-path angle (rad) of the first leg of the leader's path.
+
+        Aircraft at rest point this way, on both sides of the link: the emulator
+        before its first command, the ground station before the first velocity.
+        """
+        ref = self.reference
+        if ref.kind == "straight":
+            direction = list(ref.velocity_mps)
+        elif ref.kind == "min_jerk":
+            direction = [g - s for g, s in zip(ref.goal_m, ref.start_m)]
+        else:  # the lowest power of t above 0 that moves the leader
+            rows = ref.coefficients
+            moving = [k for k in range(1, max(len(r) for r in rows))
+                      if any(k < len(r) and r[k] for r in rows)]
+            direction = [r[moving[0]] if moving[0] < len(r) else 0.0 for r in rows] if moving else [0.0] * 3
+        if math.hypot(*direction) < 1e-12:
+            return 0.0, 0.0
+        return math.atan2(direction[1], direction[0]), math.atan2(direction[2], math.hypot(*direction[:2]))
+
 
 # -- formation ------------------------------------------------------------------------
 class Formation(Strict):

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from mission import Mission
 
 from .dynamics import ConstantInput, FixedWingFleet, RandomInput, SineInput, VehicleLimits
@@ -28,22 +26,6 @@ def disturbance_input(mission: Mission):
     return RandomInput(n, d.input_bound, spec.hold_s, seed, period_s=mission.run.duration_s + 60.0)
 
 
-def initial_heading(mission: Mission) -> tuple[float, float]:
-    """Point at-rest aircraft along the first leg of the leader's path."""
-    ref = mission.leader.reference
-    if ref.kind == "straight":
-        direction = np.asarray(ref.velocity_mps, float)
-    elif ref.kind == "min_jerk":
-        direction = np.asarray(ref.goal_m, float) - np.asarray(ref.start_m, float)
-    else:
-        coeffs = np.asarray(ref.coefficients, float)
-        nonzero = [k for k in range(1, coeffs.shape[1]) if np.any(coeffs[:, k])]
-        direction = coeffs[:, nonzero[0]] if nonzero else np.zeros(3)
-    if np.linalg.norm(direction) < 1e-12:
-        return 0.0, 0.0
-    return math.atan2(direction[1], direction[0]), math.atan2(direction[2], math.hypot(direction[0], direction[1]))
-
-
 def fleet_from_mission(mission: Mission) -> FixedWingFleet:
     d = mission.disturbance
     return FixedWingFleet(
@@ -56,6 +38,6 @@ def fleet_from_mission(mission: Mission) -> FixedWingFleet:
         disturbance_input=disturbance_input(mission),
         g=mission.gravity_mps2,
         v_floor=mission.vehicle_defaults.v_floor_mps,
-        heading=initial_heading(mission),
+        heading=mission.leader.initial_heading(),
         drag_per_m=mission.vehicle_defaults.drag_per_m,
     )

@@ -72,18 +72,3 @@ class MinimumJerkReference:
         ds = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / self.duration
         dds = (60 * tau - 180 * tau**2 + 120 * tau**3) / self.duration**2
         return ReferenceSample(self.start + s * delta, ds * delta, dds * delta)
-
-
-def travel_direction(reference, t: float, horizon: float = 1.0) -> tuple[float, float]:
-    """Course and flight-path angle of the reference near t, rad.
-
-    Uses the velocity, or, at a standstill, the displacement over ``horizon``
-    seconds; used to orient a vehicle that is at rest.
-    """
-    sample = reference(t)
-    heading = sample.velocity
-    if np.linalg.norm(heading) < 1e-6:
-        heading = reference(t + horizon).position - sample.position
-    if np.linalg.norm(heading) < 1e-9:
-        return 0.0, 0.0
-    return float(np.arctan2(heading[1], heading[0])), float(np.arctan2(heading[2], np.hypot(*heading[:2])))

@@ -108,3 +108,17 @@ def test_paper_uses_the_idealised_model(paper):
     assert paper.vehicle_defaults.limits is None
     assert all(paper.limits(v) is None for v in paper.vehicles)
     assert all(paper.mass(v) == 1.0 for v in paper.vehicles)
+
+
+def test_initial_heading_points_along_the_first_leg(mission_dir):
+    """At-rest aircraft on both sides of the link point along the leader's first leg."""
+    import math
+
+    from mission import load_mission
+
+    paper = load_mission(mission_dir / "paper.yaml").leader  # 0.1 t^2 on every axis: the (1, 1, 1) diagonal
+    assert paper.initial_heading() == pytest.approx((math.pi / 4, math.atan2(1, math.sqrt(2))))
+    trap = load_mission(mission_dir / "apf-trap.yaml").leader  # rest to rest along +x
+    assert trap.initial_heading() == pytest.approx((0.0, 0.0))
+    cruise = load_mission(mission_dir / "cruise.yaml").leader  # straight along (4, 4, 0.4)
+    assert cruise.initial_heading() == pytest.approx((math.pi / 4, math.atan2(0.4, math.hypot(4, 4))), abs=1e-4)
