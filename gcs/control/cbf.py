@@ -214,7 +214,8 @@ class CBFSafetyFilter:
         return dict(verbose=False, eps_abs=tol, eps_rel=tol, polishing=False, warm_starting=True,
                     max_iter=20000)
 
-    def _solve_plain(self, rows: Rows, nominal: np.ndarray):
+    def _solve_plain(self, rows: Rows, nominal: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """The QP as posed: (solution or None, OSQP's run time)."""
         if self._solver is not None and rows.key == self._solver_key:
             # the solver warm-starts from its own last solution and duals
             self._solver.update(q=-nominal, Ax=rows.data, l=rows.lower)
@@ -226,11 +227,11 @@ class CBFSafetyFilter:
             if self._last is not None:
                 self._solver.warm_start(x=self._last)
         res = self._solver.solve(raise_error=False)
-        self._run_time += res.info.run_time
         ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x))
-        return res.x if ok else None
+        return (res.x if ok else None), res.info.run_time
 
-    def _solve_relaxed(self, rows: Rows, nominal: np.ndarray):
+    def _solve_relaxed(self, rows: Rows, nominal: np.ndarray) -> tuple[np.ndarray | None, float, float]:
+        """The QP with a penalised slack per row: (solution or None, largest slack, OSQP's run time)."""
         n, k = 3 * rows.n, rows.count
         weights = np.where(rows.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
         p = sp.block_diag([sp.eye(n), sp.diags(2 * weights)], format="csc")
@@ -240,10 +241,9 @@ class CBFSafetyFilter:
         solver.setup(p, np.concatenate([-nominal, np.zeros(k)]), big, lo, np.full(2 * k, np.inf),
                      **self._settings())
         res = solver.solve(raise_error=False)
-        self._run_time += res.info.run_time
         if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
-            return None, 0.0
-        return res.x[:n], float(res.x[n:].max(initial=0.0))
+            return None, 0.0, res.info.run_time
+        return res.x[:n], float(res.x[n:].max(initial=0.0)), res.info.run_time
 
     def filter(self, position: np.ndarray, nominal_velocity: np.ndarray) -> SafetyResult:
         """Safe virtual velocity s_c of (41) nearest to ``nominal_velocity``."""
@@ -254,12 +254,11 @@ class CBFSafetyFilter:
         if rows.count == 0:
             self._last = nominal.copy()
             return SafetyResult(nominal.reshape(n, 3), active, 0, "inactive", 0.0, 0.0)
-        self._run_time = 0.0
-        x = self._solve_plain(rows, nominal)
+        x, run_time = self._solve_plain(rows, nominal)
         status, slack = "solved", 0.0
         if x is None:
-            x, slack = self._solve_relaxed(rows, nominal)
-            status = "relaxed"
+            x, slack, extra = self._solve_relaxed(rows, nominal)
+            status, run_time = "relaxed", run_time + extra
         if x is None:
             x = self._last if self._last is not None and np.all(np.isfinite(self._last)) else nominal
             status = "fallback"
@@ -268,4 +267,4 @@ class CBFSafetyFilter:
         k_obs = len(rows.vehicles)
         np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
         np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
-        return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, self._run_time)
+        return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, run_time)

@@ -215,7 +215,7 @@ class TestRobustness:
         rng = np.random.default_rng(77)
         centers, radii, config, position, nominal = random_scene(rng, 3, 3)
         safety = CBFSafetyFilter(centers, radii, config)
-        monkeypatch.setattr(safety, "_solve_plain", lambda rows, nominal: None)
+        monkeypatch.setattr(safety, "_solve_plain", lambda rows, nominal: (None, 0.0))
         res = safety.filter(position, nominal)
         assert res.status == "relaxed"
         assert np.all(np.isfinite(res.velocity))
@@ -229,14 +229,14 @@ class TestRobustness:
         safety = CBFSafetyFilter(centers, radii, config)
         first = safety.filter(position, nominal)
         assert first.status == "solved"
-        monkeypatch.setattr(safety, "_solve_plain", lambda rows, nominal: None)
-        monkeypatch.setattr(safety, "_solve_relaxed", lambda rows, nominal: (None, 0.0))
+        monkeypatch.setattr(safety, "_solve_plain", lambda rows, nominal: (None, 0.0))
+        monkeypatch.setattr(safety, "_solve_relaxed", lambda rows, nominal: (None, 0.0, 0.0))
         again = safety.filter(position + 0.1, nominal + 1.0)
         assert again.status == "fallback"
         np.testing.assert_array_equal(again.velocity, first.velocity)
         fresh = CBFSafetyFilter(centers, radii, config)
-        monkeypatch.setattr(fresh, "_solve_plain", lambda rows, nominal: None)
-        monkeypatch.setattr(fresh, "_solve_relaxed", lambda rows, nominal: (None, 0.0))
+        monkeypatch.setattr(fresh, "_solve_plain", lambda rows, nominal: (None, 0.0))
+        monkeypatch.setattr(fresh, "_solve_relaxed", lambda rows, nominal: (None, 0.0, 0.0))
         res = fresh.filter(position, nominal)
         assert res.status == "fallback"
         np.testing.assert_array_equal(res.velocity, nominal)
