@@ -78,22 +78,18 @@ def _percentiles_ms(x: np.ndarray) -> dict:
 def run_metrics(rec: Record) -> dict:
     """Per-follower and fleet metrics of one flight."""
     m = rec.mission
-    n = len(m.vehicles)
     window = avoidance_window(rec)
     in_window = (rec.time >= window[0]) & (rec.time <= window[1]) if window else np.ones(len(rec.time), bool)
-    centers = np.array([o.center_m for o in m.obstacles]).reshape(-1, 3)
     radii = np.array([o.radius_m for o in m.obstacles])
-    clearance = np.linalg.norm(rec.position[:, :, None, :] - centers[None, None], axis=3) - radii  # (K, N, M)
-    sep = np.linalg.norm(rec.position[:, :, None, :] - rec.position[:, None, :, :], axis=3)
-    sep[:, np.arange(n), np.arange(n)] = np.inf
-    min_sep = sep.min(axis=2)  # (K, N)
+    clearance = rec.clearance  # (K, N, M)
+    min_sep = rec.separation  # (K, N)
     d = rec.disturbance
     covered = (rec.ido_lower <= d) & (d <= rec.ido_upper)
     slot_err = rec.slot_error
     err_norm = np.linalg.norm(slot_err, axis=2)
-    mass = np.array([m.mass(v) for v in m.vehicles])
+    weight = rec.mass * m.gravity_mps2
     n_factor = rec.load_factor
-    stall = np.array([(m.limits(v).stall_speed_mps if m.limits(v) else 0.0) for v in m.vehicles])
+    stall = np.array([m.limits_si(v)["stall_speed_mps"] for v in m.vehicles])
     followers = {}
     for i, v in enumerate(m.vehicles):
         e = slot_err[in_window, i]
@@ -121,8 +117,8 @@ def run_metrics(rec: Record) -> dict:
                 "min_load_factor": _r(n_factor[:, i].min(), 4),
                 "thrust_min_n": _r(rec.thrust[:, i].min(), 4),
                 "thrust_max_n": _r(rec.thrust[:, i].max(), 4),
-                "u_x_min": _r(rec.thrust[:, i].min() / (mass[i] * m.gravity_mps2), 4),
-                "u_x_max": _r(rec.thrust[:, i].max() / (mass[i] * m.gravity_mps2), 4),
+                "u_x_min": _r(rec.thrust[:, i].min() / weight[i], 4),
+                "u_x_max": _r(rec.thrust[:, i].max() / weight[i], 4),
                 "min_speed_mps": _r(rec.speed[:, i].min(), 4),
                 "samples_below_stall": int((rec.speed[:, i] < stall[i]).sum()),
                 "samples_saturated": int(rec.saturated[:, i].sum()),
@@ -135,9 +131,9 @@ def run_metrics(rec: Record) -> dict:
     solved = rec.qp_status != QP_STATUS["apf"]
     qp = {
         "solves": int((rec.qp_status[solved] != QP_STATUS["inactive"]).sum()),
-        "rows_mean": _r(rec.qp_rows[solved].mean() if solved.any() else 0.0, 3),
+        "rows_mean": _r(rec.qp_rows[solved].mean(), 3),
         "rows_max": int(rec.qp_rows.max(initial=0)),
-        "active_constraints_mean": _r(rec.qp_active.sum(axis=1)[solved].mean() if solved.any() else 0.0, 3),
+        "active_constraints_mean": _r(rec.qp_active.sum(axis=1)[solved].mean(), 3),
         "active_constraints_max": int(rec.qp_active.sum(axis=1).max(initial=0)),
         "infeasible_steps": int(np.isin(rec.qp_status, [QP_STATUS["relaxed"], QP_STATUS["fallback"]]).sum()),
         "fallback_steps": int((rec.qp_status == QP_STATUS["fallback"]).sum()),

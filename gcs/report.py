@@ -195,16 +195,10 @@ def fig_flight_path(rec: Record, path: Path) -> Path:
 def fig_clearance(records: dict[str, Record], path: Path) -> Path:
     m = next(iter(records.values())).mission
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
-    centers = np.array([o.center_m for o in m.obstacles]).reshape(-1, 3)
-    radii = np.array([o.radius_m for o in m.obstacles])
     for name, rec in records.items():
-        if len(radii):
-            clear = np.linalg.norm(rec.position[:, :, None] - centers[None, None], axis=3) - radii
-            axes[0].plot(rec.time, clear.min(axis=(1, 2)), lw=1, label=RUN_LABELS.get(name, name))
-        sep = np.linalg.norm(rec.position[:, :, None] - rec.position[:, None], axis=3)
-        n = sep.shape[1]
-        sep[:, np.arange(n), np.arange(n)] = np.inf
-        axes[1].plot(rec.time, sep.min(axis=(1, 2)), lw=1, label=RUN_LABELS.get(name, name))
+        if m.obstacles:
+            axes[0].plot(rec.time, rec.clearance.min(axis=(1, 2)), lw=1, label=RUN_LABELS.get(name, name))
+        axes[1].plot(rec.time, rec.separation.min(axis=1), lw=1, label=RUN_LABELS.get(name, name))
     axes[0].axhline(m.safety.margin_m, color="gray", ls=":", label="barrier (safety margin)")
     axes[0].axhline(0.0, color="black", lw=1.2, label="obstacle surface")
     axes[1].axhline(m.safety.min_separation_m, color="black", lw=1.2, label="minimum separation")

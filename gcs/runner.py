@@ -62,9 +62,28 @@ class Record:
         return [v.label for v in self.mission.vehicles]
 
     @property
+    def mass(self) -> np.ndarray:
+        return np.array([self.mission.mass(v) for v in self.mission.vehicles])
+
+    @property
     def load_factor(self) -> np.ndarray:
-        mass = np.array([self.mission.mass(v) for v in self.mission.vehicles])
-        return self.lift / (mass * self.mission.gravity_mps2)
+        """n = L / (m g), (K, N)."""
+        return self.lift / (self.mass * self.mission.gravity_mps2)
+
+    @property
+    def clearance(self) -> np.ndarray:
+        """Distance from each vehicle to each obstacle's surface, (K, N, M), m."""
+        centers = np.array([o.center_m for o in self.mission.obstacles]).reshape(-1, 3)
+        radii = np.array([o.radius_m for o in self.mission.obstacles])
+        return np.linalg.norm(self.position[:, :, None, :] - centers[None, None], axis=3) - radii
+
+    @property
+    def separation(self) -> np.ndarray:
+        """Distance from each vehicle to its nearest other follower, (K, N), m (inf alone)."""
+        sep = np.linalg.norm(self.position[:, :, None, :] - self.position[:, None, :, :], axis=3)
+        n = sep.shape[1]
+        sep[:, np.arange(n), np.arange(n)] = np.inf
+        return sep.min(axis=2)
 
     @property
     def slot_error(self) -> np.ndarray:
