@@ -107,8 +107,8 @@ class FormationController:
         self.safety = safety
         self.reference = reference
         self.mass = np.asarray(mass, dtype=float)
-        self.limits = list(limits)
-        self.negative_lift = np.array([lim.load_factor_min < 0 for lim in limits])
+        self.limits = model.FleetLimits.of(list(limits))
+        self.negative_lift = self.limits.load_factor_min < 0
         self.observer = observer
         self.ido, self.eso = ido, eso
         self.tau = float(command_filter_s)

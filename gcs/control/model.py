@@ -218,10 +218,31 @@ class Saturation:
         return self.thrust | self.bank | self.load_factor
 
 
+@dataclass(frozen=True)
+class FleetLimits:
+    """The limits of N vehicles as arrays, built once rather than on every control step."""
+
+    thrust_min: np.ndarray
+    thrust_max: np.ndarray
+    bank_max: np.ndarray
+    load_factor_min: np.ndarray
+    load_factor_max: np.ndarray
+
+    @classmethod
+    def of(cls, limits: list[InputLimits]) -> "FleetLimits":
+        return cls(
+            thrust_min=np.array([-lim.thrust_max_n if lim.reverse_thrust else 0.0 for lim in limits]),
+            thrust_max=np.array([lim.thrust_max_n for lim in limits]),
+            bank_max=np.array([lim.bank_max_rad for lim in limits]),
+            load_factor_min=np.array([lim.load_factor_min for lim in limits]),
+            load_factor_max=np.array([lim.load_factor_max for lim in limits]),
+        )
+
+
 def saturate(
     alloc: Allocation,
     mass: np.ndarray,
-    limits: list[InputLimits],
+    limits: list[InputLimits] | FleetLimits,
     g: float = GRAVITY,
 ) -> tuple[Allocation, Saturation]:
     """Clip (T, L, mu) to each vehicle's limits and say which limits were hit.
@@ -230,16 +251,11 @@ def saturate(
     saturated turn keeps its load and loses bank.  Thrust is clipped to
     ``[0, T_max]`` or ``[-T_max, T_max]`` with reverse thrust.
     """
-    t_max = np.array([lim.thrust_max_n for lim in limits])
-    t_min = np.array([-lim.thrust_max_n if lim.reverse_thrust else 0.0 for lim in limits])
-    mu_max = np.array([lim.bank_max_rad for lim in limits])
-    n_min = np.array([lim.load_factor_min for lim in limits])
-    n_max = np.array([lim.load_factor_max for lim in limits])
+    lim = limits if isinstance(limits, FleetLimits) else FleetLimits.of(limits)
     mg = np.asarray(mass, dtype=float) * g
-    thrust = np.clip(alloc.thrust, t_min, t_max)
-    bank = np.clip(alloc.bank, -mu_max, mu_max)
-    n = alloc.lift / mg
-    lift = np.clip(n, n_min, n_max) * mg
+    thrust = np.clip(alloc.thrust, lim.thrust_min, lim.thrust_max)
+    bank = np.clip(alloc.bank, -lim.bank_max, lim.bank_max)
+    lift = np.clip(alloc.lift / mg, lim.load_factor_min, lim.load_factor_max) * mg
     # Tolerances keep values that are on a limit after float32 rounding from
     # being reported as saturated.
     sat = Saturation(
