@@ -105,6 +105,15 @@ class VehicleDefaults(Strict):
     """Below this speed the velocity direction is replaced by the commanded one."""
     drag_per_m: NonNegative = 0.0
     """Quadratic drag k, D/m = k V^2 (1/m); 0 is the paper's drag-free model."""
+    thrust_scale_n: Positive | None = None
+    """The thrust that MAVLink's normalised thrust 1.0 stands for, N.  Defaults to the limit
+    ``thrust_max_n``, or to 10 m g for a vehicle without a thrust limit (the idealised model)."""
+    cruise_speed_mps: Positive = 15.0
+    """Speed of the HOLD loiter, the vehicle's failsafe."""
+    loiter_radius_m: Positive = 60.0
+    """Radius of the HOLD loiter circle."""
+    offboard_loss_timeout_s: Positive = 1.0
+    """Set-points missing this long in OFFBOARD send the vehicle to HOLD (PX4's COM_OF_LOSS_T)."""
 
 
 # -- leader reference ------------------------------------------------------------------
@@ -375,6 +384,14 @@ class Mission(Strict):
         """:meth:`Limits.si` of a vehicle; the paper's idealised model (no limits) where none are set."""
         lim = self.limits(v)
         return (lim if lim is not None else Limits(reverse_thrust=True)).si()
+
+    def thrust_scale(self, v: Vehicle) -> float:
+        """The thrust (N) that MAVLink's normalised thrust 1.0 stands for, for this vehicle."""
+        d = self.vehicle_defaults
+        if d.thrust_scale_n is not None:
+            return d.thrust_scale_n
+        t_max = self.limits_si(v)["thrust_max_n"]
+        return t_max if math.isfinite(t_max) else 10.0 * self.mass(v) * self.gravity_mps2
 
     def delta0(self, v: Vehicle) -> list[float]:
         return v.disturbance_initial_state or self.disturbance.initial_state
