@@ -1,4 +1,5 @@
-"""`plant-sim MISSION` describes the vehicles of a mission, and rejects a broken one like `gcs check` does."""
+"""`plant-sim MISSION` describes the vehicles of a mission at start-up (on stderr), and rejects a broken one
+like `gcs check` does.  `--duration 0` opens the vehicles' sockets and stops at once."""
 
 from __future__ import annotations
 
@@ -18,27 +19,28 @@ def vehicles(out: str) -> list[tuple[int, str, int, str]]:
 
 
 def test_describes_the_paper_mission(plant_sim):
-    result = plant_sim(PAPER)
+    result = plant_sim(PAPER, "--duration", 0)
     assert result.code == 0, result.err
-    assert result.err == ""
-    head = result.out.splitlines()[0]
+    assert result.out == ""
+    head = result.err.splitlines()[0]
     assert head.startswith(f"{PAPER}: 4 vehicles, 5 obstacles")
-    assert vehicles(result.out) == [(1, "UAV1", 14540, "1"), (2, "UAV2", 14541, "1"),
+    assert vehicles(result.err) == [(1, "UAV1", 14540, "1"), (2, "UAV2", 14541, "1"),
                                     (3, "UAV3", 14542, "1"), (4, "UAV4", 14543, "1")]
-    assert result.out.count("no input limits (idealised model)") == 4
+    assert result.err.count("no input limits (idealised model)") == 4
+    assert result.err.splitlines()[-1].startswith("plant-sim: stopped after")
 
 
 def test_base_port_moves_every_vehicle(plant_sim):
-    result = plant_sim(PAPER, "--base-port", 15000)
+    result = plant_sim(PAPER, "--base-port", 15000, "--duration", 0)
     assert result.code == 0, result.err
-    assert [port for _, _, port, _ in vehicles(result.out)] == [15000, 15001, 15002, 15003]
+    assert [port for _, _, port, _ in vehicles(result.err)] == [15000, 15001, 15002, 15003]
 
 
 def test_describes_the_limits_of_the_cruise_mission(plant_sim):
-    result = plant_sim(MISSION_DIR / "cruise.yaml")
+    result = plant_sim(MISSION_DIR / "cruise.yaml", "--duration", 0)
     assert result.code == 0, result.err
-    assert [mass for *_, mass in vehicles(result.out)] == ["3"] * 4
-    assert result.out.count("T <= 20 N, |bank| <= 45 deg, n in [-1, 3], stall 11 m/s") == 4
+    assert [mass for *_, mass in vehicles(result.err)] == ["3"] * 4
+    assert result.err.count("T <= 20 N, |bank| <= 45 deg, n in [-1, 3], stall 11 m/s") == 4
 
 
 def test_bad_base_port_is_a_usage_error(plant_sim):

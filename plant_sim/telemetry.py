@@ -1,0 +1,259 @@
+"""Telemetry of one emulated vehicle: its state in ENU, the MAVLink messages PX4 streams, and their schedule.
+
+Positions are relative to the mission's local ENU origin, which is home.
+Every message converts to MAVLink's frames here: NED for positions and
+velocities, FRD body in NED for attitude, and a flat-earth offset from home
+(R = 6378137 m) for latitude and longitude::
+
+    lat = lat0 + north / R,   lon = lon0 + east / (R cos lat0)
+
+DEBUG_VECT "DIST" carries the true disturbance ``d = C delta`` (NED, m/s^2).
+It exists for evaluation only: it lets a test or a log compare an observer's
+estimate with the truth, and a real aircraft has no such message.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from .attitude import quaternion_zyx, relative_rotation_vector
+
+EARTH_RADIUS_M = 6378137.0
+
+DEFAULT_RATES_HZ = {
+    "HEARTBEAT": 1.0,
+    "LOCAL_POSITION_NED": 50.0,
+    "DEBUG_VECT": 50.0,
+    "GLOBAL_POSITION_INT": 10.0,
+    "ATTITUDE": 10.0,
+    "ATTITUDE_QUATERNION": 10.0,
+    "VFR_HUD": 4.0,
+    "SYS_STATUS": 1.0,
+    "EXTENDED_SYS_STATE": 1.0,
+    "HOME_POSITION": 0.5,
+}
+"""Streamed messages and their default rates, Hz."""
+
+STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
+"""MAVLink message id of each streamed message."""
+
+
+@dataclass(frozen=True)
+class Home:
+    """Geodetic origin of the local ENU frame: degrees and metres above mean sea level."""
+
+    latitude_deg: float
+    longitude_deg: float
+    altitude_m: float
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """What one vehicle's telemetry reports at one instant (ENU, SI units, radians).
+
+    The vectors are any three floats (the emulator gives tuples; arrays do too).
+    """
+
+    time_us: int
+    position: Sequence[float]
+    velocity: Sequence[float]
+    speed: float
+    course: float
+    flight_path: float
+    bank: float
+    """The bank actually held (after saturation)."""
+    throttle: float
+    """Held thrust as a fraction of the thrust scale."""
+    disturbance: Sequence[float]
+    """True ``d = C delta``, ENU, m/s^2."""
+    armed: bool
+
+
+def ned(enu) -> np.ndarray:
+    """ENU vector(s) -> NED: (north, east, down) = (y, x, -z)."""
+    enu = np.asarray(enu, dtype=float)
+    return np.stack([enu[..., 1], enu[..., 0], -enu[..., 2]], axis=-1)
+
+
+def geodetic(home: Home, position) -> tuple[float, float, float]:
+    """Latitude and longitude (deg) and altitude above mean sea level (m) of an ENU position."""
+    east, north, up = (float(x) for x in position)
+    lat0 = math.radians(home.latitude_deg)
+    lat = home.latitude_deg + math.degrees(north / EARTH_RADIUS_M)
+    lon = home.longitude_deg + math.degrees(east / (EARTH_RADIUS_M * math.cos(lat0)))
+    return lat, lon, home.altitude_m + up
+
+
+def heading_deg(course: float) -> float:
+    """Compass heading in [0, 360) deg of an ENU course chi (rad)."""
+    return math.degrees(math.pi / 2 - course) % 360.0
+
+
+def _int16(x: float) -> int:
+    return min(max(round(x), -32768), 32767)
+
+
+class StreamSchedule:
+    """Due times of the streamed messages on the integer-microsecond clock.
+
+    A stream is due at 0 and then every interval.  A stream that fell behind
+    (an advance longer than its interval) sends once and skips the missed
+    slots, keeping its phase, as an autopilot's scheduler does.
+    """
+
+    def __init__(self, rates_hz: dict[str, float] | None = None):
+        rates = dict(DEFAULT_RATES_HZ)
+        unknown = set(rates_hz or {}) - set(rates)
+        if unknown:
+            raise ValueError(f"unknown telemetry stream(s) {sorted(unknown)}; known: {sorted(rates)}")
+        rates.update(rates_hz or {})
+        self.interval_us = {name: self.interval_of(hz) for name, hz in rates.items()}
+        """Interval per stream, us; None for a disabled stream."""
+        self._next_us = {name: 0 for name in rates}
+
+    @staticmethod
+    def interval_of(rate_hz: float) -> int | None:
+        """Interval (us) of a rate (Hz); None (disabled) for a rate <= 0."""
+        if not math.isfinite(rate_hz):
+            raise ValueError(f"telemetry rate must be finite, got {rate_hz}")
+        return max(1, round(1e6 / rate_hz)) if rate_hz > 0 else None
+
+    def set_interval(self, name: str, interval_us: int | None, now_us: int) -> None:
+        """Change a stream's interval (None disables it).
+
+        It is next due at the first multiple of the interval from now, so
+        streams of equal interval sample at the same instants (a ground
+        station pairs the DIST truth with the state it belongs to).
+        """
+        self.interval_us[name] = interval_us
+        self._next_us[name] = -(-now_us // interval_us) * interval_us if interval_us else now_us
+
+    def next_due_us(self) -> int | None:
+        """When the next stream is due, us; None if every stream is disabled."""
+        due = [self._next_us[name] for name, interval in self.interval_us.items() if interval is not None]
+        return min(due) if due else None
+
+    def due(self, now_us: int) -> list[str]:
+        """Streams due at ``now_us``, in a fixed order; each is rescheduled past ``now_us``."""
+        out = []
+        for name, interval in self.interval_us.items():
+            if interval is None or self._next_us[name] > now_us:
+                continue
+            out.append(name)
+            behind = (now_us - self._next_us[name]) // interval
+            self._next_us[name] += (behind + 1) * interval
+        return out
+
+
+class TelemetryEncoder:
+    """Builds one vehicle's telemetry messages from its :class:`VehicleState`.
+
+    Body rates are the finite difference of the attitude between emissions
+    (0 at the first one).
+
+    The messages stream at up to 50 Hz per vehicle, so the conversions are
+    scalar float maths, written to give bit for bit what the vectorised
+    helpers of this module and :mod:`plant_sim.attitude` (and scipy's
+    ``Rotation``) give.
+    """
+
+    def __init__(self, mav: mavlink.MAVLink, home: Home):
+        self.mav = mav
+        self.home = home
+        self._last_attitude: tuple[int, tuple[float, float, float, float]] | None = None
+        """Uptime and quaternion (x, y, z, w) of the last attitude the rates were taken from."""
+        self._rates = (0.0, 0.0, 0.0)
+        self._attitude_cache: tuple[tuple[float, float, float], tuple[float, float, float],
+                                    tuple[float, float, float, float]] | None = None
+        """(course, flight path, bank) -> (Euler angles, quaternion) of the last attitude converted."""
+        lat0 = math.radians(home.latitude_deg)
+        self._east_scale = EARTH_RADIUS_M * math.cos(lat0)
+        self._encoders = {name: getattr(self, f"_{name.lower()}") for name in DEFAULT_RATES_HZ if name != "HEARTBEAT"}
+
+    def message(self, name: str, s: VehicleState) -> mavlink.MAVLink_message:
+        """The streamed message ``name`` (a key of :data:`DEFAULT_RATES_HZ` but HEARTBEAT) for state ``s``."""
+        encoder = self._encoders.get(name)
+        if encoder is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute '_{name.lower()}'")
+        return encoder(s)
+
+    def _local_position_ned(self, s):
+        east, north, up = s.position
+        ve, vn, vu = s.velocity
+        return self.mav.local_position_ned_encode(s.time_us // 1000, north, east, -up, vn, ve, -vu)
+
+    def _global_position_int(self, s):
+        h = self.home
+        east, north, up = (float(x) for x in s.position)
+        lat = h.latitude_deg + math.degrees(north / EARTH_RADIUS_M)  # geodetic(), inlined
+        lon = h.longitude_deg + math.degrees(east / self._east_scale)
+        alt = h.altitude_m + up
+        ve, vn, vu = s.velocity
+        vn, ve, vd = vn * 100.0, ve * 100.0, -vu * 100.0
+        hdg = round(heading_deg(s.course) * 100.0) % 36000
+        return self.mav.global_position_int_encode(
+            s.time_us // 1000, round(lat * 1e7), round(lon * 1e7),
+            round(alt * 1000.0), round(up * 1000.0), _int16(vn), _int16(ve), _int16(vd), hdg)
+
+    def _attitude_of(self, s):
+        """Euler angles (roll, pitch, yaw) and quaternion (x, y, z, w) of the state's attitude."""
+        key = (s.course, s.flight_path, s.bank)
+        cached = self._attitude_cache
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        course, flight_path, bank = (float(x) for x in key)
+        # euler_from_flight_path(), scalar: wrap_pi with Python's %, which is numpy's
+        euler = (-bank, flight_path, (math.pi / 2 - course + math.pi) % (2.0 * math.pi) - math.pi)
+        quat = quaternion_zyx(euler[2], euler[1], euler[0])
+        self._attitude_cache = (key, euler, quat)
+        return euler, quat
+
+    def _euler_and_rates(self, s):
+        euler, quat = self._attitude_of(s)
+        last = self._last_attitude
+        if last is None or s.time_us > last[0]:
+            if last is not None:
+                dt = (s.time_us - last[0]) * 1e-6
+                self._rates = tuple(x / dt for x in relative_rotation_vector(last[1], quat))  # body FRD rates
+            self._last_attitude = (s.time_us, quat)
+        return euler, self._rates
+
+    def _attitude(self, s):
+        (roll, pitch, yaw), (p, q, r) = self._euler_and_rates(s)
+        return self.mav.attitude_encode(s.time_us // 1000, roll, pitch, yaw, p, q, r)
+
+    def _attitude_quaternion(self, s):
+        _, (p, q, r) = self._euler_and_rates(s)
+        x, y, z, w = self._attitude_of(s)[1]
+        return self.mav.attitude_quaternion_encode(s.time_us // 1000, w, x, y, z, p, q, r)
+
+    def _vfr_hud(self, s):
+        throttle = min(max(round(abs(s.throttle) * 100.0), 0), 100)
+        up = float(s.position[2])
+        return self.mav.vfr_hud_encode(s.speed, s.speed, int(heading_deg(s.course)) % 360, throttle,
+                                       self.home.altitude_m + up, float(s.velocity[2]))
+
+    def _sys_status(self, s):
+        sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                   | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
+        # A healthy 3S pack at 80 %: constant, the emulator has no battery model.
+        return self.mav.sys_status_encode(sensors, sensors, sensors, 200, 12100, 500, 80, 0, 0, 0, 0, 0, 0)
+
+    def _extended_sys_state(self, s):
+        landed = mavlink.MAV_LANDED_STATE_IN_AIR if s.armed else mavlink.MAV_LANDED_STATE_ON_GROUND
+        return self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
+
+    def _home_position(self, s):
+        h = self.home
+        return self.mav.home_position_encode(round(h.latitude_deg * 1e7), round(h.longitude_deg * 1e7),
+                                             round(h.altitude_m * 1000.0), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                             0.0, 0.0, 0.0, s.time_us)
+
+    def _debug_vect(self, s):
+        east, north, up = s.disturbance
+        return self.mav.debug_vect_encode(b"DIST", s.time_us, north, east, -up)

@@ -1,0 +1,39 @@
+"""MAVProxy, headless, detects a plant-sim vehicle and names its mode (AUTO.LOITER is LOITER to it)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from .conftest import plant_sim_thread, process
+
+DEADLINE_S = 12.0
+
+
+def mavproxy_command(port: int, state_dir: Path) -> list[str]:
+    script = Path(sys.executable).with_name("mavproxy.py")
+    launcher = [sys.executable, str(script)] if script.exists() else [sys.executable, "-m", "MAVProxy.mavproxy"]
+    return [*launcher, f"--master=udpin:0.0.0.0:{port}", "--daemon", "--non-interactive",
+            f"--state-basedir={state_dir}"]
+
+
+def wait_for_text(log: Path, fragments: list[str], deadline_s: float) -> str:
+    """The text of ``log`` once it holds every fragment, or at the deadline."""
+    end = time.monotonic() + deadline_s
+    text = ""
+    while time.monotonic() < end:
+        text = log.read_text(errors="replace")
+        if all(f in text for f in fragments):
+            break
+        time.sleep(0.2)
+    return text
+
+
+def test_mavproxy_detects_the_vehicle_and_its_mode(tmp_path, base_port):
+    log = tmp_path / "mavproxy.log"
+    with plant_sim_thread(base_port), process(log, mavproxy_command(base_port, tmp_path), cwd=tmp_path):
+        text = wait_for_text(log, ["Detected vehicle 1:1", "LOITER"], DEADLINE_S)
+    assert "Detected vehicle 1:1 on link 0" in text, text
+    assert "LOITER" in text, text
+    assert (tmp_path / "mav.tlog").stat().st_size > 0

@@ -1,0 +1,140 @@
+"""The emulator's per-message scalar maths gives what the vectorised helpers and scipy give.
+
+The set-point decoder and the telemetry encoder run on every packet, so they
+are written in plain floats.  These tests pin them to the readable references
+(numpy, scipy's Rotation) to 1e-12.  With numpy 2.4 and scipy 1.17 they agree
+bit for bit, but a library upgrade may move a last bit (numpy's SIMD arctan2,
+scipy's normalisation), which is no fault of ours.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+from scipy.spatial.transform import Rotation
+
+from plant_sim.attitude import (
+    Airframe,
+    compose_quaternions,
+    decode_set_point,
+    euler_from_flight_path,
+    flight_path_from_quaternion,
+    load_factor_from_pitch_rate,
+    quaternion_from_flight_path,
+    quaternion_zyx,
+    relative_rotation_vector,
+    thrust_from_normalised,
+)
+from plant_sim.telemetry import Home, TelemetryEncoder, VehicleState
+
+RNG_SEED = 20240613
+
+
+def reference_decode(q, pitch_rate, thrust, type_mask, speed, a: Airframe):
+    """decode_set_point as the vectorised helpers compute it."""
+    values = np.array([*q, pitch_rate, thrust], dtype=float)
+    if type_mask & 0x80 or not np.all(np.isfinite(values)) or not np.any(values[:4]):
+        return None
+    course, flight_path, bank = (float(x) for x in flight_path_from_quaternion(values[:4]))
+    rate = 0.0 if type_mask & 0x02 else values[4]
+    n = float(load_factor_from_pitch_rate(rate, speed, flight_path, bank, a.v_floor_mps, a.gravity_mps2))
+    return (float(thrust_from_normalised(values[5], a.thrust_scale_n, a.reverse_thrust)),
+            n * a.mass_kg * a.gravity_mps2, bank, course, flight_path)
+
+
+def approx(expected):
+    return pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_decode_set_point_matches_the_vectorised_helpers():
+    rng = np.random.default_rng(RNG_SEED)
+    for k in range(3000):
+        q = rng.normal(size=4).astype(np.float32).astype(float).tolist()  # MAVLink carries float32
+        if k % 7 == 0:
+            q[k % 4] = 0.0
+        rate, thrust = (float(np.float32(x)) for x in (rng.normal() * 0.5, rng.uniform(-1.5, 1.5)))
+        mask = int(rng.choice([0, 0x02, 0x07]))
+        a = Airframe(float(rng.uniform(0.5, 5.0)), 9.81, 1.0, float(rng.uniform(5, 50)), bool(k % 2))
+        speed = float(rng.uniform(0.0, 40.0))
+        sp = decode_set_point(q, rate, thrust, mask, speed, a)
+        got = (sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad)
+        assert got == approx(reference_decode(q, rate, thrust, mask, speed, a))
+
+
+def test_decode_set_point_takes_the_speed_lazily():
+    a = Airframe(2.0, 9.81, 1.0, 20.0, False)
+    q = [0.9, 0.1, 0.2, 0.3]
+    assert decode_set_point(q, 0.3, 0.5, 0, lambda: 17.0, a) == decode_set_point(q, 0.3, 0.5, 0, 17.0, a)
+    assert decode_set_point(q, 0.3, 0.5, 0x80, lambda: pytest.fail("speed not needed"), a) is None
+
+
+def test_quaternions_and_rotation_vectors_are_scipys():
+    rng = np.random.default_rng(RNG_SEED + 1)
+    for scale in (1.0, 1e-3, 1e-6, 1e-10, 0.0):
+        for _ in range(300):
+            a = rng.uniform(-4, 4, 3)
+            b = a + rng.normal(size=3) * scale
+            qa, qb = quaternion_zyx(*a.tolist()), quaternion_zyx(*b.tolist())
+            assert qa == approx(tuple(Rotation.from_euler("ZYX", a).as_quat().tolist()))
+            expected = (Rotation.from_euler("ZYX", a).inv() * Rotation.from_euler("ZYX", b)).as_rotvec()
+            assert relative_rotation_vector(qa, qb) == approx(tuple(expected.tolist()))
+
+
+def test_compose_is_the_hamilton_product():
+    i, j, k, one = (1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0)
+    assert compose_quaternions(i, j) == k and compose_quaternions(j, i) == (0.0, 0.0, -1.0, 0.0)
+    assert compose_quaternions(one, i) == i and compose_quaternions(i, i) == (0.0, 0.0, 0.0, -1.0)
+
+
+class Reference:
+    """The telemetry conversions as the vectorised helpers and scipy write them."""
+
+    def __init__(self):
+        self.last = None
+        self.rates = np.zeros(3)
+
+    def attitude(self, s):
+        euler = euler_from_flight_path(s.course, s.flight_path, s.bank)
+        if self.last is None or s.time_us > self.last[0]:
+            if self.last is not None:
+                r0 = Rotation.from_euler("ZYX", self.last[1][::-1])
+                self.rates = (r0.inv() * Rotation.from_euler("ZYX", euler[::-1])).as_rotvec() / (
+                    (s.time_us - self.last[0]) * 1e-6)
+            self.last = (s.time_us, euler)
+        w, x, y, z = quaternion_from_flight_path(s.course, s.flight_path, s.bank)
+        return [float(v) for v in (*euler, *self.rates)], [float(v) for v in (w, x, y, z, *self.rates)]
+
+
+def test_attitude_messages_match_scipy():
+    rng = np.random.default_rng(RNG_SEED + 2)
+    encoder, reference = TelemetryEncoder(mavlink.MAVLink(None, 1, 1), Home(47.0, 8.0, 400.0)), Reference()
+    t, chi, gamma, mu = 0, 0.3, 0.05, 0.2
+    for _ in range(2000):
+        t += int(rng.choice([0, 1, 20_000, 100_000]))
+        step = float(rng.choice([0.0, 1e-9, 1e-4, 0.1, 3.0]))
+        chi, mu = chi + rng.normal() * step, mu + rng.normal() * step
+        gamma = float(np.clip(gamma + rng.normal() * step, -1.5, 1.5))
+        s = VehicleState(t, (0.0, 0.0, 0.0), (20.0, 0.0, 0.0), 20.0, chi, gamma, mu, 0.5, (0.0, 0.0, 0.0), True)
+        expected_attitude, expected_quaternion = reference.attitude(s)
+        att = encoder.message("ATTITUDE", s)
+        quat = encoder.message("ATTITUDE_QUATERNION", s)
+        assert [att.roll, att.pitch, att.yaw, att.rollspeed, att.pitchspeed, att.yawspeed] == approx(expected_attitude)
+        assert [quat.q1, quat.q2, quat.q3, quat.q4, quat.rollspeed, quat.pitchspeed,
+                quat.yawspeed] == approx(expected_quaternion)
+
+
+def test_position_messages_take_arrays_or_tuples():
+    encoder = TelemetryEncoder(mavlink.MAVLink(None, 1, 1), Home(47.0, 8.0, 400.0))
+    args = dict(time_us=120_000, speed=21.0, course=0.4, flight_path=0.1, bank=0.2, throttle=0.6, armed=True)
+    vectors = dict(position=[10.5, -20.25, 100.0], velocity=[18.0, 9.0, -1.5], disturbance=[0.1, -0.2, 0.3])
+    as_tuples = VehicleState(**args, **{k: tuple(v) for k, v in vectors.items()})
+    as_arrays = VehicleState(**args, **{k: np.array(v) for k, v in vectors.items()})
+    for name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD", "DEBUG_VECT"):
+        a, b = encoder.message(name, as_tuples), encoder.message(name, as_arrays)
+        assert a.to_dict() == b.to_dict()
+    local = encoder.message("LOCAL_POSITION_NED", as_tuples)
+    assert (local.x, local.y, local.z, local.vx, local.vy, local.vz) == (-20.25, 10.5, -100.0, 9.0, 18.0, 1.5)
+    gpi = encoder.message("GLOBAL_POSITION_INT", as_tuples)
+    lat = 47.0 + math.degrees(-20.25 / 6378137.0)
+    assert gpi.lat == round(lat * 1e7) and gpi.relative_alt == 100_000 and (gpi.vx, gpi.vy, gpi.vz) == (900, 1800, 150)
