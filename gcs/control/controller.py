@@ -29,10 +29,10 @@ import numpy as np
 
 from . import model
 from .apf import PotentialFieldFilter
-from .cbf import CBFSafetyFilter, SafetyResult
+from .cbf import SafetyResult
 from .eso import ExtendedStateObserver
 from .formation import FormationLaw
-from .ido import IntervalObserver
+from .ido import IntervalObserver, LateInput
 from .model import Allocation, InputLimits
 
 OBSERVERS = ("ido", "eso", "none")
@@ -134,6 +134,8 @@ class FormationController:
         self._frame = (np.full(n, heading[0]), np.full(n, heading[1]))
         self._applied_u = None
         self._sent = None
+        self._held_u = None  # the input the vehicles held before the newest one
+        self._delay = None
 
     # -- observers ------------------------------------------------------------
     def _drift(self, velocity: np.ndarray) -> np.ndarray:
@@ -153,10 +155,15 @@ class FormationController:
         _, chi1, gamma1 = model.flight_path(velocity, chi0, gamma0, self.v_floor)
         accel = (self._control_accel(self._applied_u, chi0, gamma0, self._velocity),
                  self._control_accel(self._applied_u, chi1, gamma1, velocity))
+        late = None
+        if self._delay is not None and self._held_u is not None and self._delay[1] > 0:
+            change = self._control_accel(self._held_u, chi0, gamma0, self._velocity) - accel[0]
+            late = LateInput(*self._delay, accel_change=change)
         speeds = (self._velocity, velocity)
-        for obs in (self.ido, self.eso):
-            if obs is not None:
-                obs.update(dt, speeds, accel)
+        if self.ido is not None:
+            self.ido.update(dt, speeds, accel, late)
+        if self.eso is not None:  # the baseline takes the input as held from the sample on
+            self.eso.update(dt, speeds, accel)
 
     def _estimate(self, velocity: np.ndarray, ido_bounds) -> np.ndarray:
         if self.observer == "ido":
@@ -225,7 +232,9 @@ class FormationController:
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)
         self._t, self._velocity, self._frame = t, velocity, (chi, gamma)
+        self._held_u = self._applied_u if self._applied_u is not None else self._held_u
         self._applied_u = None
+        self._delay = None
         self._sent = command  # what the observers assume was applied until commit() says otherwise
         return ControlOutput(
             command=command, frame_chi=chi, frame_gamma=gamma, requested_input=u, saturation=sat,
@@ -236,10 +245,13 @@ class FormationController:
             safety=diag,
         )
 
-    def commit(self, applied: Allocation) -> None:
+    def commit(self, applied: Allocation, delay: tuple[float, float] | None = None) -> None:
         """Record the input the vehicle will actually apply (after the wire's quantisation).
 
         The observers must see this, not the request: otherwise a clipped or
-        rounded command looks like a disturbance.
+        rounded command looks like a disturbance.  ``delay`` bounds how long
+        after this step's sample the input takes effect, s (a real link; the
+        previous input holds until then); None: at the sample, as in lockstep.
         """
         self._applied_u = model.deallocate(applied, self.mass, self.g)
+        self._delay = delay

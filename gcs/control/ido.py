@@ -39,6 +39,17 @@ import numpy as np
 import scipy.linalg as sla
 
 
+@dataclass(frozen=True)
+class LateInput:
+    """The new input reached the vehicle only ``delay`` after the sample it was computed from,
+    with ``delay_lo_s <= delay <= delay_hi_s``; until then the previous input held."""
+
+    delay_lo_s: float
+    delay_hi_s: float
+    accel_change: np.ndarray
+    """``(F + G u_prev) - (F + G u_new)`` at t0, shape (N, 3)."""
+
+
 class IDODesignError(ValueError):
     """An IDO design (A, B, C, Q, W) does not give a Metzler and Hurwitz H."""
 
@@ -253,13 +264,16 @@ class IntervalObserver:
         return velocity @ self._theta_v.T - control_accel @ self._theta_a.T
 
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
-               control_accel: tuple[np.ndarray, np.ndarray]) -> None:
+               control_accel: tuple[np.ndarray, np.ndarray], late: LateInput | None = None) -> None:
         """Advance the interval over one period ``[t0, t0 + dt]``.
 
         Parameters
         ----------
         velocity : (v(t0), v(t0 + dt)), each shape (N, 3)
         control_accel : ``F + G u`` at t0 and at t0 + dt for the applied u, each shape (N, 3)
+        late : LateInput, optional
+            The input took effect only some time after t0 (a real link's
+            latency); until then the previous one held.
         """
         if self._dt is None or abs(dt - self._dt) > 1e-12:
             self._e, self._phi, self._psi = integral_expm(self.design.H, dt)
@@ -270,8 +284,32 @@ class IntervalObserver:
         # the widening covers any path within |Theta(t1) - Theta(t0)| of it.
         centre = th0 @ self._phi.T + (th1 - th0) @ self._psi.T / dt
         widen = (np.abs(th1 - th0) + self.design.input_gain) @ self._phi.T
+        if late is not None:
+            c, w = self._late_input(dt, late)
+            centre, widen = centre + c, widen + w
         self.psi_hi = self.psi_hi @ self._e.T + centre + widen
         self.psi_lo = self.psi_lo @ self._e.T + centre - widen
+
+    def _late_input(self, dt: float, late: LateInput) -> tuple[np.ndarray, np.ndarray]:
+        """What the previous input, held for a delay in [lo, hi] after t0, adds to psi(t0 + dt).
+
+        Until the delay ends Theta carries the jump ``J = -W^-1 Q (a_prev - a_new)``;
+        its effect is ``M(delay) J`` with ``M(s) = int_0^s expm(H (dt - r)) dr
+        = expm(H (dt - s)) Phi(s)``, non-negative and growing in s for a Metzler
+        H, so a delay in [lo, hi] lies within ``M(lo) J + (M(hi) - M(lo)) [min(J, 0), max(J, 0)]``.
+        """
+        jump = -late.accel_change @ self._theta_a.T
+        m_lo, m_hi = (self._held_for(dt, s) for s in (late.delay_lo_s, late.delay_hi_s))
+        spread = m_hi - m_lo
+        return jump @ (m_lo + 0.5 * spread).T, np.abs(jump) @ (0.5 * spread).T
+
+    def _held_for(self, dt: float, s: float) -> np.ndarray:
+        s = min(max(s, 0.0), dt)
+        if s == 0.0:
+            return np.zeros_like(self.design.H)
+        e_rest, _, _ = integral_expm(self.design.H, dt - s)
+        _, phi_s, _ = integral_expm(self.design.H, s)
+        return e_rest @ phi_s
 
     def state_bounds(self, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on the exosystem state delta, shape (N, p) each."""

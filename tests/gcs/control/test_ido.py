@@ -13,8 +13,17 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from gcs.control.ido import (IDODesignError, IntervalObserver, design_ido, integral_expm, is_hurwitz,
-                             is_metzler, negative_part, positive_part)
+from gcs.control.ido import (
+    IDODesignError,
+    IntervalObserver,
+    LateInput,
+    design_ido,
+    integral_expm,
+    is_hurwitz,
+    is_metzler,
+    negative_part,
+    positive_part,
+)
 
 # Simulation section of the paper.
 A = np.array([[0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
@@ -284,3 +293,66 @@ class TestInterval:
         t = np.arange(len(err)) * every * H_FINE
         assert err[0].max() > 0.1  # it starts wrong ...
         assert err[t >= 3.0].max() < tol  # ... and converges
+
+
+def _late_flight(seed, period=0.02, delay=0.012, steps=300):
+    """A vehicle whose commanded acceleration jumps every period and reaches it ``delay`` after each sample.
+
+    Exact on the 1 ms grid: within each millisecond both the input and w are constant.
+    Returns velocity and truth d at the samples, and the commanded accelerations.
+    """
+    rng = np.random.default_rng(seed)
+    per, late = round(period / H_FINE), round(delay / H_FINE)
+    commands = rng.uniform(-40, 40, (steps, 3))  # large jumps, as the paper's start from rest asks
+    w = rng.uniform(-W_STAR, W_STAR, steps * per)
+    big = np.zeros((7, 7))  # [delta, v | w] with the input added separately
+    big[:3, :3], big[3:6, :3], big[:3, 6:] = A, C, B
+    e = sla.expm(big * H_FINE)
+    ad, bd = e[:6, :6], e[:6, 6:]
+    x = np.concatenate([rng.uniform(DELTA0_LO, DELTA0_HI), rng.uniform(-5, 5, 3)])
+    v, d = [x[3:].copy()], [x[:3] @ C.T]
+    held = np.zeros(3)
+    for k in range(steps):
+        for j in range(per):
+            if j == late:
+                held = commands[k]
+            x = x @ ad.T + w[k * per + j] * bd[:, 0]
+            x[3:] += held * H_FINE
+        v.append(x[3:].copy())
+        d.append(x[:3] @ C.T)
+    return np.array(v), np.array(d), commands
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_late_input_keeps_the_interval_when_the_delay_is_known(design, seed):
+    """Over a real link the set-point reaches the vehicle only some ms after its sample.  Told the delay's
+    bounds, the IDO still encloses d on every sample; assuming the input held from the sample, it does not."""
+    period = 0.02
+    v, d, commands = _late_flight(seed, period)
+    covered = {}
+    for told in (True, False):
+        obs = IntervalObserver(design)
+        obs.reset(v[0], DELTA0_LO, DELTA0_HI)
+        inside, previous = [], np.zeros(3)
+        for k in range(len(commands)):
+            a = commands[k][None]
+            late = LateInput(0.011, 0.013, (previous - commands[k])[None]) if told else None
+            obs.update(period, (v[k][None], v[k + 1][None]), (a, a), late)
+            lo, hi = obs.disturbance_bounds(v[k + 1][None])
+            inside.append(np.all((lo <= d[k + 1] + 1e-9) & (d[k + 1] <= hi + 1e-9)))
+            previous = commands[k]
+        covered[told] = np.mean(inside)
+    assert covered[True] == 1.0
+    assert covered[False] < 0.9
+
+
+def test_a_late_input_with_no_delay_changes_nothing(design):
+    rng = np.random.default_rng(5)
+    v0, v1, a0, a1 = (rng.normal(size=(2, 3)) for _ in range(4))
+    plain, zero = IntervalObserver(design), IntervalObserver(design)
+    for obs in (plain, zero):
+        obs.reset(v0, DELTA0_LO, DELTA0_HI)
+    plain.update(0.02, (v0, v1), (a0, a1))
+    zero.update(0.02, (v0, v1), (a0, a1), LateInput(0.0, 0.0, rng.normal(size=(2, 3))))
+    np.testing.assert_allclose(zero.psi_hi, plain.psi_hi, atol=1e-12)
+    np.testing.assert_allclose(zero.psi_lo, plain.psi_lo, atol=1e-12)
