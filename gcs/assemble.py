@@ -54,8 +54,13 @@ def ido_design(mission: Mission):
 
 
 def check(mission: Mission, file: str) -> None:
-    """Raise MissionError for what the schema cannot see: the graph and the IDO design."""
+    """Raise MissionError for what the schema cannot see: the graph, the IDO design, MAVLink's id range."""
     problems = []
+    for k, v in enumerate(mission.vehicles):
+        if v.id > 255:
+            key = f"vehicles[{k}].id"
+            problems.append(Problem(file, key, f"{v.id} is not a MAVLink system id (1..255), and every flight "
+                                               "goes over MAVLink", locate(file, key)))
     try:
         g = graph(mission)
         g.check_spanning_tree([v.label for v in mission.vehicles])

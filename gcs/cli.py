@@ -1,14 +1,21 @@
 """The ``gcs`` command line: check a mission, fly it, compare methods.
 
-Exit status: 0 success, 1 a problem with the mission, the output folder or
-the flight (one clear message each, no traceback), 2 a usage error, 130
-interrupted (nothing is written).
+Every flight goes over MAVLink: by default against the embedded emulator in
+lockstep, with ``gcs run --connect URL`` in real time against external
+vehicles (``plant-sim``, PX4 SITL or aircraft).
+
+Exit status: 0 success, 1 a problem with the mission, the output folder, the
+link or the flight (one clear message each, no traceback), 2 a usage error,
+130 interrupted (the vehicles are sent to HOLD, and what was flown is
+written with ``"complete": false``).
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
+import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,7 +29,10 @@ from mission import Mission, MissionError, load_mission
 from . import __version__, assemble
 from .control.controller import OBSERVERS
 from .flights import COMPARISON, fly_all, write_results
+from .link.errors import LinkError
+from .link.transport import connect
 from .output import OutputError
+from .runner import fly
 
 EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
 
@@ -86,19 +96,50 @@ def cmd_check(args, out: Console, err: Console) -> int:
     return status
 
 
+def _fly_connected(mission: Mission, cfg: assemble.Configuration, urls: list[str], timeout_s: float,
+                   tlog_dir: Path, progress):
+    _say(f"gcs: waiting for {len(mission.vehicles)} vehicle(s) on {', '.join(urls)}")
+    transport = connect(mission, urls, tlog_dir / f"{cfg.name}.tlog", on_event=lambda text: _say(f"gcs: {text}"),
+                        connect_timeout_s=timeout_s)
+    _say("gcs: all vehicles heard; streaming set-points, then OFFBOARD and arm")
+    try:
+        rec = fly(mission, cfg, transport, progress=(lambda f: progress(cfg.name, f)) if progress else None)
+    finally:
+        engaged = transport.engaged
+        transport.close()
+        if engaged:
+            _say("gcs: vehicles sent to HOLD")
+    rec.tlog = tlog_dir / f"{cfg.name}.tlog"
+    return {cfg.name: rec}
+
+
 def _fly(args, configs, out: Console, err: Console) -> int:
     mission = _load(args.mission)
     dest = Path(args.out) if args.out else Path("runs") / mission.name
     start = time.perf_counter()
-    with _progress(err, len(configs)) as progress:
-        records = fly_all(mission, configs, progress)
-    if err.is_terminal:
-        with err.status(f"writing metrics, figures and report to {dest}"):
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tlogs", dir=dest.parent))
+    except OSError as exc:
+        raise OutputError(f"cannot write beside {dest}: {exc.strerror}") from None
+    try:
+        with _progress(err, len(configs)) as progress:
+            if getattr(args, "connect", None):
+                records = _fly_connected(mission, configs[0], args.connect, args.connect_timeout, scratch, progress)
+            else:
+                records = fly_all(mission, configs, progress, tlog_dir=scratch)
+        complete = all(r.complete for r in records.values())
+        if not complete:
+            _say(f"gcs: interrupted; writing what was flown to {dest} (\"complete\": false)")
+        if err.is_terminal:
+            with err.status(f"writing metrics, figures and report to {dest}"):
+                doc = write_results(dest, mission, args.mission, records)
+        else:
             doc = write_results(dest, mission, args.mission, records)
-    else:
-        doc = write_results(dest, mission, args.mission, records)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
     _summary(out, doc, dest, time.perf_counter() - start)
-    return 0
+    return 0 if complete else EXIT_INTERRUPTED
 
 
 def cmd_run(args, out: Console, err: Console) -> int:
@@ -109,9 +150,20 @@ def cmd_compare(args, out: Console, err: Console) -> int:
     return _fly(args, list(COMPARISON), out, err)
 
 
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number of seconds")
+    return value
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gcs", description="Ground control for fixed-wing UAV formations "
-                                "(IDO + consensus + CBF-QP).  Flies the embedded emulator in lockstep.")
+                                "(IDO + consensus + CBF-QP) over MAVLink.  Flies the embedded emulator in lockstep unless "
+                                "`gcs run --connect` names external vehicles.")
     p.add_argument("--version", action="version", version=f"formation-gcs {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     c = sub.add_parser("check", help="validate mission files", description="Validate mission files: schema, units, "
@@ -126,6 +178,13 @@ def parser() -> argparse.ArgumentParser:
         if name == "run":
             r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="cbf")
             r.add_argument("--observer", choices=OBSERVERS, default="ido")
+            r.add_argument("--connect", action="append", metavar="URL",
+                           help="fly external vehicles in real time over this pymavlink URL (udpin:0.0.0.0:14540, "
+                                "udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/ttyUSB0:57600); repeat for several "
+                                "links.  Default: the embedded emulator in lockstep")
+            r.add_argument("--connect-timeout", type=_positive, default=10.0, metavar="S",
+                           help="with --connect: how long to wait for every vehicle's heartbeat and position "
+                                "(default 10 s)")
         r.set_defaults(func=func)
     return p
 
@@ -139,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         for problem in exc.problems:
             _say(str(problem))
         return EXIT_PROBLEM
-    except OutputError as exc:
+    except (OutputError, LinkError) as exc:
         _say(f"gcs: {exc}")
         return EXIT_PROBLEM
     except KeyboardInterrupt:

@@ -1,47 +1,34 @@
 """The embedded emulator for the default lockstep run.
 
 This is the one module of ``gcs`` that imports ``plant_sim`` (ARCHITECTURE.md).
-It builds the emulated fleet from the mission and offers it through the
-runner's transport interface, stepped in lockstep: the plant advances exactly
-one control period per tick.
+It starts the mission's emulated vehicles in this process and connects each
+to the ground station's link by an in-memory byte pipe.  The bytes are the
+MAVLink packets that would cross UDP; the plant advances exactly one control
+period per tick, so the run is deterministic and much faster than real time.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import time
+from functools import partial
+from pathlib import Path
 
 from mission import Mission
-from plant_sim.scenario import fleet_from_mission
+from plant_sim.emulator import Emulator
 
-from .control.model import Allocation
-from .transport import Telemetry
+from .link.network import PipeConnection, Tlog
+from .link.transport import MavlinkTransport, SimClock
+from .link.vehicles import Link
 
 
-class LockstepTransport:
-    """In-process transport to the embedded plant.
-
-    Commands cross as float32, the precision MAVLink carries, so the
-    observers see the input the vehicle really applies.
-    """
-
-    realtime = False
-
-    def __init__(self, mission: Mission):
-        self.fleet = fleet_from_mission(mission)
-        self.substep = mission.run.plant_substep_s
-
-    def read_states(self) -> Telemetry:
-        f = self.fleet
-        return Telemetry(time=f.time, position=f.position.copy(), velocity=f.velocity.copy(),
-                         disturbance=f.disturbance(), saturated=f.saturated.copy())
-
-    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
-        wire = [np.asarray(x, dtype=np.float32).astype(float) for x in (command.thrust, command.lift, command.bank)]
-        self.fleet.set_command(*wire, chi=np.float32(chi).astype(float), gamma=np.float32(gamma).astype(float))
-        return Allocation(*wire)
-
-    def advance(self, dt: float) -> None:
-        self.fleet.advance(dt, self.substep)
-
-    def close(self) -> None:
-        pass
+def lockstep_transport(mission: Mission, tlog_path: Path | None = None) -> MavlinkTransport:
+    """The embedded emulator behind byte pipes, one per vehicle; ``tlog_path`` logs every packet."""
+    emulator = Emulator(mission)
+    clock = SimClock()
+    start = time.time()
+    tlog = Tlog(tlog_path, clock=lambda: start + clock()) if tlog_path is not None else None
+    pipes = [PipeConnection(f"pipe:{sysid}", partial(emulator.receive, i), partial(emulator.outgoing, i), tlog)
+             for i, sysid in enumerate(emulator.sysids)]
+    link = Link(pipes, [(v.id, v.label) for v in mission.vehicles], clock=clock, sleep=lambda s: None)
+    emulator.advance(0.0)  # what is due at t = 0: heartbeats and the first telemetry
+    return MavlinkTransport(mission, link, step_plant=emulator.advance, sim_clock=clock, tlog=tlog)

@@ -1,19 +1,21 @@
 """Fly one or more configurations of a mission and write the results folder.
 
 The folder holds ``metrics.json``, ``tables.md``, ``report.md``,
-``telemetry.csv`` and ``figures/``.  It is built beside its destination and
-renamed into place only when everything is written.
+``telemetry.csv``, ``figures/`` and one ``<run>.tlog`` of every MAVLink
+packet per run.  It is built beside its destination and renamed into place
+only when everything is written.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 from mission import Mission
 
 from . import __version__, assemble, report
-from .embedded import LockstepTransport
+from .embedded import lockstep_transport
 from .metrics import DEFINITIONS, run_metrics
 from .output import staged_directory, write_atomic, write_json
 from .runner import Record, fly
@@ -27,16 +29,25 @@ COMPARISON = (
 """The four configurations of ``gcs compare``: the proposed scheme and one change each."""
 
 
-def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | None = None) -> dict[str, Record]:
-    """Fly each configuration in lockstep against the embedded emulator."""
+def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | None = None,
+            tlog_dir: Path | None = None) -> dict[str, Record]:
+    """Fly each configuration in lockstep against the embedded emulator, over MAVLink.
+
+    With ``tlog_dir``, each run's packets go to ``tlog_dir/<run>.tlog`` (``Record.tlog``).
+    An interrupted run ends the series: the records so far are returned, the last incomplete.
+    """
     records = {}
     for cfg in configs:
-        transport = LockstepTransport(mission)
+        tlog = None if tlog_dir is None else Path(tlog_dir) / f"{cfg.name}.tlog"
+        transport = lockstep_transport(mission, tlog)
         try:
-            records[cfg.name] = fly(mission, cfg, transport,
-                                    progress=(lambda f, n=cfg.name: progress(n, f)) if progress else None)
+            rec = fly(mission, cfg, transport, progress=(lambda f, n=cfg.name: progress(n, f)) if progress else None)
         finally:
             transport.close()
+        rec.tlog = tlog
+        records[cfg.name] = rec
+        if not rec.complete:
+            break
     return records
 
 
@@ -69,4 +80,7 @@ def write_results(out: Path, mission: Mission, mission_file: str, records: dict[
         write_atomic(stage / "tables.md", tables)
         write_atomic(stage / "telemetry.csv", report.telemetry_csv(records))
         write_atomic(stage / "report.md", report.report_md(doc, figs, tables, mission_file))
+        for name, rec in records.items():
+            if rec.tlog is not None and rec.tlog.exists():
+                os.replace(rec.tlog, stage / f"{name}.tlog")
     return doc

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -56,6 +57,8 @@ class Record:
     qp_active: np.ndarray
     complete: bool = True
     events: list[str] = field(default_factory=list)
+    tlog: Path | None = None
+    """The run's MAVLink log, while it waits to be written into the results folder."""
 
     @property
     def names(self) -> list[str]:
@@ -160,31 +163,49 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     bound = mission.disturbance.initial_state_bound
     reference = assemble.reference(mission)
     rec = _Recorder(mission, steps + 1)
-    events: list[str] = []
+    events: list[tuple[float, str]] = []
     stall = np.array([mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles])
     names = [v.label for v in mission.vehicles]
     stalled = np.zeros(len(stall), bool)
-    tel = transport.read_states()
-    ctrl.reset(tel.time, tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
-               heading=mission.leader.initial_heading())
-    for k in range(steps + 1):
-        if k:
-            tel = transport.read_states()
+
+    def begin():
+        tel = transport.read_states()
+        ctrl.reset(tel.time, tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
+                   heading=mission.leader.initial_heading())
+        return tel, command(tel)
+
+    def command(tel):
         out = ctrl.step(tel.time, tel.position, tel.velocity)
         applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma)
-        ctrl.commit(applied)
-        rec.add(tel, out, reference(tel.time).position)
-        now = np.linalg.norm(tel.velocity, axis=1) < stall
-        for i in np.flatnonzero(now != stalled):
-            state = "below" if now[i] else "back above"
-            events.append(f"t={tel.time:.2f}s: {names[i]} {state} its stall speed {stall[i]:g} m/s")
-        stalled = now
-        if out.safety is not None and out.safety.status in ("relaxed", "fallback"):
-            events.append(f"t={tel.time:.2f}s: safety QP {out.safety.status} (max slack {out.safety.max_slack:.3g})")
-        if progress is not None and k % 50 == 0:
-            progress(k / steps)
-        if k < steps and not transport.realtime:
-            transport.advance(dt)
-    if progress is not None:
+        ctrl.commit(applied, transport.last_delay)
+        return out
+
+    complete = True
+    try:
+        tel, out = begin()
+        if transport.engage():  # time passed while the vehicles were engaged: start again from now
+            tel, out = begin()
+        for k in range(steps + 1):
+            if k:
+                transport.advance(dt)
+                tel = transport.read_states()
+                out = command(tel)
+            rec.add(tel, out, reference(tel.time).position)
+            now = np.linalg.norm(tel.velocity, axis=1) < stall
+            for i in np.flatnonzero(now != stalled):
+                state = "below" if now[i] else "back above"
+                events.append((tel.time, f"{names[i]} {state} its stall speed {stall[i]:g} m/s"))
+            stalled = now
+            if out.safety is not None and out.safety.status in ("relaxed", "fallback"):
+                events.append((tel.time, f"safety QP {out.safety.status} (max slack {out.safety.max_slack:.3g})"))
+            if progress is not None and k % 50 == 0:
+                progress(k / steps)
+    except KeyboardInterrupt:
+        if rec.k == 0:
+            raise  # before the flight began: nothing to report
+        complete = False
+        events.append((tel.time, "interrupted: the flight stops here"))
+    if progress is not None and complete:
         progress(1.0)
-    return rec.record(mission, config, True, events)
+    lines = [f"t={t:.2f}s: {text}" for t, text in sorted(events + transport.events, key=lambda e: e[0])]
+    return rec.record(mission, config, complete, lines)

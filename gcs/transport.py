@@ -1,7 +1,9 @@
-"""The runner's transport interface: read states, send commands, advance.
+"""The runner's transport interface: read states, send commands, engage, advance.
 
-Lockstep (the embedded emulator), and later MAVLink over pipes, UDP or
-serial, all sit behind this interface, so the control loop is written once.
+MAVLink in lockstep over in-memory pipes (the embedded emulator) and in real
+time over UDP, TCP or serial both sit behind this interface
+(:class:`gcs.link.transport.MavlinkTransport`), so the control loop is
+written once.
 """
 
 from __future__ import annotations
@@ -26,8 +28,6 @@ class Telemetry:
     """(N, 3), m/s."""
     disturbance: np.ndarray | None = None
     """True disturbance (N, 3), m/s^2, where the vehicle reports it (emulators); for evaluation only."""
-    saturated: np.ndarray | None = None
-    """Whether the vehicle clipped its last command, (N,) bool, where reported."""
 
 
 class Transport(Protocol):
@@ -40,6 +40,21 @@ class Transport(Protocol):
         """Send (T, L, mu) and the commanded direction; return the input as the vehicle will apply it."""
         ...
 
-    def advance(self, dt: float) -> None: ...
+    last_delay: tuple[float, float] | None
+    """Bounds on how long after its sample the last command takes effect, s; None: at once (lockstep)."""
+
+    def engage(self) -> bool:
+        """Once, after the first commands: put the vehicles under the ground station's control.
+
+        Returns whether time passed meanwhile (real time), so the loop must start again from fresh states.
+        """
+        ...
+
+    def advance(self, dt: float) -> None:
+        """Lockstep: step the plant by dt; real time: wait for the next control period."""
+        ...
+
+    events: list[tuple[float, str]]
+    """What the transport saw happen (vehicles lost, warnings), with mission time."""
 
     def close(self) -> None: ...

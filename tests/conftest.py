@@ -30,6 +30,20 @@ def mission_variant(tmp_path: Path, name: str, **changes) -> Path:
     return path
 
 
+def tlog_messages(path: Path, limit: int = 500_000) -> list:
+    """Every message of a .tlog, read back with pymavlink (its reader sets ``_timestamp``)."""
+    from pymavlink import mavutil
+
+    log, out = mavutil.mavlink_connection(str(path)), []
+    for _ in range(limit):
+        m = log.recv_match()
+        if m is None:
+            break
+        out.append(m)
+    log.close()
+    return out
+
+
 @pytest.fixture(scope="session")
 def paper_flights():
     """The four configurations of `gcs compare` on the full paper mission, flown once per session."""

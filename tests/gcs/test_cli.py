@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from gcs import cli, flights
-from tests.conftest import mission_variant
+from tests.conftest import MISSIONS, mission_variant
 
 PNG = b"\x89PNG\r\n\x1a\n"
 FOLLOWER_KEYS = {"ido_coverage", "disturbance_rmse", "tracking_mae", "tracking_rmse", "avoidance_window_s",
@@ -49,7 +49,8 @@ def test_compare_writes_the_report(short_paper, tmp_path, capsys):
     assert len(rows) == 4 * samples * 4
     assert header.startswith("run,t_s,vehicle,pos_x_m")
     assert "cbf_ido" in capsys.readouterr().out
-    assert not list(tmp_path.glob(".*partial"))
+    assert sorted(p.name for p in out.glob("*.tlog")) == sorted(f"{name}.tlog" for name in doc["runs"])
+    assert not list(tmp_path.glob(".*partial")) and not list(tmp_path.glob(".*tlogs"))
 
 
 def test_run_flies_one_configuration(short_paper, tmp_path):
@@ -58,6 +59,7 @@ def test_run_flies_one_configuration(short_paper, tmp_path):
     doc = json.loads((out / "metrics.json").read_text())
     assert list(doc["runs"]) == ["apf_eso"]
     assert doc["runs"]["apf_eso"]["qp"] is None
+    assert sorted(p.name for p in out.glob("*.tlog")) == ["apf_eso.tlog"]
 
 
 def test_output_folder_is_replaced_whole(short_paper, tmp_path):
@@ -92,7 +94,38 @@ def test_previous_results_survive_a_failed_run(short_paper, tmp_path, monkeypatc
     assert (out / "metrics.json").read_text() == before
 
 
-def test_interrupt_writes_nothing_and_exits_130(short_paper, tmp_path, monkeypatch, capsys):
+def test_interrupt_mid_flight_holds_the_vehicles_and_writes_an_incomplete_report(short_paper, tmp_path, monkeypatch,
+                                                                                 capsys):
+    """Ctrl-C during a flight: every vehicle goes to HOLD, and what was flown is written, marked incomplete."""
+    made = []
+
+    def interrupted_after_40_ticks(mission, tlog=None):
+        transport = flights_lockstep(mission, tlog)
+        made.append(transport)
+        advance, ticks = transport.advance, iter(range(40))
+
+        def advance_or_interrupt(dt):
+            if next(ticks, None) is None:
+                raise KeyboardInterrupt
+            advance(dt)
+        transport.advance = advance_or_interrupt
+        return transport
+
+    flights_lockstep = flights.lockstep_transport
+    monkeypatch.setattr(flights, "lockstep_transport", interrupted_after_40_ticks)
+    out = tmp_path / "out"
+    assert cli.main(["compare", str(short_paper), "--out", str(out)]) == cli.EXIT_INTERRUPTED
+    assert "interrupted; writing what was flown" in capsys.readouterr().err
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["complete"] is False and list(doc["runs"]) == ["cbf_ido"]  # the series stops at the interrupted run
+    assert doc["runs"]["cbf_ido"]["complete"] is False
+    assert "incomplete" in (out / "report.md").read_text()
+    emulator = made[0]._step_plant.__self__
+    assert [emulator.mode(i) for i in range(4)] == ["HOLD"] * 4
+    assert (out / "cbf_ido.tlog").stat().st_size > 0
+
+
+def test_interrupt_before_the_flight_writes_nothing_and_exits_130(short_paper, tmp_path, monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
@@ -152,3 +185,14 @@ def test_stall_is_reported_when_crossed(tmp_path):
     assert events[0].startswith("t=0.00s: UAV1 below its stall speed 11 m/s")
     assert any("UAV1 back above" in e for e in events[1:])
     assert doc["runs"]["cbf_ido"]["followers"]["UAV1"]["input_envelope"]["samples_below_stall"] > 0
+
+
+def test_system_ids_beyond_mavlink_are_refused_by_check(tmp_path, capsys):
+    data = yaml.safe_load((MISSIONS / "paper.yaml").read_text())
+    data["vehicles"][3]["id"] = 300
+    data["formation"]["edges"] = [[300 if x == 4 else x for x in e] for e in data["formation"]["edges"]]
+    path = tmp_path / "big-ids.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert cli.main(["check", str(path)]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"{path}:") and "vehicles[3].id: 300 is not a MAVLink system id (1..255)" in line

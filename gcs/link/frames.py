@@ -1,0 +1,58 @@
+"""The ground station's one frame conversion: the ENU control frame to MAVLink's NED / body FRD.
+
+The control maths works in a local ENU frame (x east, y north, z up), with
+course chi from +x towards +y, flight-path angle gamma positive up and bank
+mu positive for a turn that increases chi, i.e. a left turn.  MAVLink works
+in NED (x north, y east, z down) with body axes FRD.  With zero angle of
+attack and sideslip (Assumption 4) the body attitude is the wind attitude::
+
+    roll  = -mu                 (FRD roll is positive right wing down: a right turn)
+    pitch = gamma
+    yaw   = pi/2 - chi          (NED yaw from north towards east)
+
+and the attitude quaternion ``[w, x, y, z]`` is that of the ZYX
+(yaw, pitch, roll) sequence, as PX4's ``Quatf(Eulerf(roll, pitch, yaw))``.
+Angles are radians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+_SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # its own inverse
+
+
+def ned_from_enu(vec) -> np.ndarray:
+    """(x east, y north, z up) -> (north, east, down), for any (..., 3) array."""
+    return np.asarray(vec, dtype=float) @ _SWAP
+
+
+def enu_from_ned(vec) -> np.ndarray:
+    """(north, east, down) -> (x east, y north, z up), for any (..., 3) array."""
+    return np.asarray(vec, dtype=float) @ _SWAP
+
+
+def wrap_pi(angle):
+    """Angle wrapped into [-pi, pi)."""
+    return (np.asarray(angle, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def euler_from_wind(bank, course, flight_path_angle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mu, chi, gamma) of the ENU control frame -> (roll, pitch, yaw) in NED/FRD."""
+    yaw = wrap_pi(np.pi / 2 - np.asarray(course, dtype=float))
+    return -np.asarray(bank, dtype=float), np.asarray(flight_path_angle, dtype=float), yaw
+
+
+def quaternion_from_wind(bank, course, flight_path_angle) -> np.ndarray:
+    """The attitude quaternion ``[w, x, y, z]`` (N, 4) of bank mu, course chi, flight-path angle gamma."""
+    roll, pitch, yaw = euler_from_wind(np.atleast_1d(bank), np.atleast_1d(course), np.atleast_1d(flight_path_angle))
+    xyzw = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll])).as_quat()
+    return np.roll(xyzw, 1, axis=1)
+
+
+def wind_from_quaternion(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`quaternion_from_wind`: ``[w, x, y, z]`` (N, 4) -> (mu, chi, gamma)."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    yaw, pitch, roll = Rotation.from_quat(np.roll(q, -1, axis=1)).as_euler("ZYX").T
+    return -roll, wrap_pi(np.pi / 2 - yaw), pitch

@@ -1,0 +1,255 @@
+"""The vehicles on the ground station's connections: heartbeats, modes, commands and state.
+
+:class:`Link` routes every received message by system id to a
+:class:`VehicleStatus`, turns telemetry into state in the ENU control frame
+(SI units), sends the ground station's own HEARTBEAT (type GCS) at 1 Hz,
+marks a vehicle lost after 3 s without a heartbeat, and sends commands that
+wait for their COMMAND_ACK, retry and time out.
+
+Time comes from an injected clock, so a lockstep run keeps its simulated
+time; every wait is bounded in count as well as in time.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from . import frames
+from .enums import AUTOPILOT_COMPONENT_ID, RESULT_NAMES, px4_mode_name
+from .errors import LinkError
+from .network import Connection
+
+HEARTBEAT_LOST_S = 3.0
+"""A vehicle without a heartbeat for this long is lost (MAVSDK and QGroundControl use 3 s too)."""
+POLL_INTERVAL_S = 0.005
+
+
+@dataclass
+class VehicleStatus:
+    """What the ground station knows of one vehicle."""
+
+    sysid: int
+    name: str
+    connection: Connection | None = None
+    """Where its heartbeat came from; set-points and commands go there."""
+    heartbeat_at: float | None = None
+    """Link time of the last heartbeat, s."""
+    mode: str = "UNKNOWN"
+    armed: bool = False
+    lost: bool = False
+    position: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    """ENU, m, from LOCAL_POSITION_NED."""
+    velocity: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    """ENU, m/s."""
+    state_boot_ms: int | None = None
+    """The vehicle's time_boot_ms of that state."""
+    state_at: float | None = None
+    """Link time when that state arrived, s."""
+    disturbance: np.ndarray | None = None
+    """ENU, m/s^2, the true disturbance from DEBUG_VECT 'DIST' (emulators only)."""
+    disturbance_us: int | None = None
+    """The vehicle's time of that disturbance, us."""
+    acks: dict[int, int] = field(default_factory=dict)
+    """Command id -> the last MAV_RESULT received."""
+    messages: list[str] = field(default_factory=list)
+    """STATUSTEXTs received."""
+
+    def sample_complete(self) -> bool:
+        """Whether the truth (DIST), where the vehicle sends it, is from the same instant as the state."""
+        return self.disturbance_us is None or self.disturbance_us // 1000 == self.state_boot_ms
+
+    def sample_us(self) -> int:
+        """The vehicle's time of its state, us: DIST's microseconds where they match, else time_boot_ms."""
+        if self.disturbance_us is not None and self.disturbance_us // 1000 == self.state_boot_ms:
+            return self.disturbance_us
+        return 1000 * self.state_boot_ms
+
+
+class Link:
+    """All vehicles of a mission over one or more connections.
+
+    Parameters
+    ----------
+    connections : sequence of Connection
+    vehicles : sequence of (sysid, name)
+    clock : callable
+        Seconds; ``time.monotonic`` for real time, the simulated time in lockstep.
+    sleep : callable, optional
+        How a wait passes up to the given seconds: by default it blocks in
+        ``select`` on the connections, waking as soon as a packet arrives; a
+        no-op in lockstep, where the peer answers at once.
+    on_event : callable, optional
+        Called with each event line (vehicle lost, regained, warnings).
+    """
+
+    def __init__(self, connections: Sequence[Connection], vehicles: Sequence[tuple[int, str]],
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] | None = None,
+                 on_event: Callable[[str], None] | None = None):
+        for sysid, name in vehicles:
+            if not 1 <= sysid <= 255:
+                raise LinkError(f"{name}: MAVLink system ids are 1..255, not {sysid}")
+        self.connections = list(connections)
+        self.vehicles = {sysid: VehicleStatus(sysid, name) for sysid, name in vehicles}
+        self.order = [sysid for sysid, _ in vehicles]
+        self.clock, self.sleep = clock, sleep or self._block
+        self.on_event = on_event
+        self.events: list[tuple[float, str]] = []
+        self._next_heartbeat = -np.inf
+        self._handlers = {
+            "HEARTBEAT": self._on_heartbeat, "LOCAL_POSITION_NED": self._on_local_position,
+            "DEBUG_VECT": self._on_debug_vect, "COMMAND_ACK": self._on_ack, "STATUSTEXT": self._on_statustext,
+        }
+
+    def _block(self, seconds: float) -> None:
+        """Wait up to ``seconds`` for a packet on any connection."""
+        fds = [c.fileno() for c in self.connections]
+        if fds and None not in fds:
+            select.select(fds, [], [], max(0.0, seconds))
+        else:
+            time.sleep(max(0.0, seconds))
+
+    # -- receiving ---------------------------------------------------------------------
+    def poll(self) -> None:
+        """Take everything waiting on every connection."""
+        for conn in self.connections:
+            for msg in conn.receive():
+                vehicle = self.vehicles.get(msg.get_srcSystem())
+                handler = self._handlers.get(msg.get_type())
+                if vehicle is not None and handler is not None:
+                    handler(vehicle, msg, conn)
+
+    def _on_heartbeat(self, v: VehicleStatus, msg, conn: Connection) -> None:
+        if msg.get_srcComponent() != AUTOPILOT_COMPONENT_ID or msg.type == mavlink.MAV_TYPE_GCS:
+            return
+        v.connection = conn
+        v.heartbeat_at = self.clock()
+        px4 = msg.autopilot == mavlink.MAV_AUTOPILOT_PX4
+        v.mode = px4_mode_name(msg.custom_mode) if px4 else f"mode {msg.custom_mode}"
+        v.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if v.lost:
+            v.lost = False
+            self.event(f"{v.name} (sysid {v.sysid}) is back: heartbeat received")
+
+    def _on_local_position(self, v: VehicleStatus, msg, conn) -> None:
+        v.position = frames.enu_from_ned([msg.x, msg.y, msg.z])
+        v.velocity = frames.enu_from_ned([msg.vx, msg.vy, msg.vz])
+        v.state_boot_ms, v.state_at = msg.time_boot_ms, self.clock()
+
+    def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
+        name = msg.name.rstrip("\x00") if isinstance(msg.name, str) else bytes(msg.name).rstrip(b"\x00").decode()
+        if name == "DIST":
+            v.disturbance = frames.enu_from_ned([msg.x, msg.y, msg.z])
+            v.disturbance_us = msg.time_usec
+
+    def _on_ack(self, v: VehicleStatus, msg, conn) -> None:
+        v.acks[msg.command] = msg.result
+
+    def _on_statustext(self, v: VehicleStatus, msg, conn) -> None:
+        text = msg.text.rstrip("\x00") if isinstance(msg.text, str) else bytes(msg.text).rstrip(b"\x00").decode()
+        v.messages.append(text)
+        if msg.severity <= mavlink.MAV_SEVERITY_WARNING:
+            self.event(f"{v.name} (sysid {v.sysid}) says: {text}")
+
+    def event(self, text: str) -> None:
+        """Record an event line with the link time, and pass it on."""
+        self.events.append((self.clock(), text))
+        if self.on_event is not None:
+            self.on_event(text)
+
+    # -- housekeeping --------------------------------------------------------------------
+    def service(self) -> None:
+        """Poll, send the ground station's heartbeat when due, and mark silent vehicles lost."""
+        self.poll()
+        now = self.clock()
+        if now >= self._next_heartbeat:
+            hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                   mavlink.MAV_STATE_ACTIVE, 3)
+            for conn in self.connections:
+                conn.send(hb)
+            self._next_heartbeat = now + 1.0
+        for v in self.vehicles.values():
+            if not v.lost and v.heartbeat_at is not None and now - v.heartbeat_at > HEARTBEAT_LOST_S:
+                v.lost = True
+                self.event(f"{v.name} (sysid {v.sysid}) lost: no heartbeat for {now - v.heartbeat_at:.1f} s")
+
+    def send(self, sysid: int, msg) -> None:
+        """To the vehicle's own connection, or to all while it has not been heard."""
+        conn = self.vehicles[sysid].connection
+        for c in ([conn] if conn is not None else self.connections):
+            c.send(msg)
+
+    def wait(self, condition: Callable[[], bool], timeout_s: float) -> bool:
+        """Service the link until ``condition()`` holds or ``timeout_s`` passes; bounded in polls too."""
+        deadline = self.clock() + timeout_s
+        for _ in range(max(1, int(timeout_s / POLL_INTERVAL_S)) + 1):
+            self.service()
+            if condition():
+                return True
+            if self.clock() >= deadline:
+                break
+            self.sleep(min(POLL_INTERVAL_S, deadline - self.clock()))
+        return condition()
+
+    def wait_for_vehicles(self, timeout_s: float) -> None:
+        """Wait for a heartbeat and a position from every vehicle; LinkError names the missing ones."""
+        def ready():
+            return all(v.heartbeat_at is not None and v.state_at is not None for v in self.vehicles.values())
+        if not self.wait(ready, timeout_s):
+            missing = [f"{v.name} (sysid {v.sysid}: {'no heartbeat' if v.heartbeat_at is None else 'no position'})"
+                       for v in self.vehicles.values() if v.heartbeat_at is None or v.state_at is None]
+            raise LinkError(f"no answer within {timeout_s:g} s from {', '.join(missing)} on "
+                            f"{', '.join(c.name for c in self.connections)}")
+
+    # -- commands ------------------------------------------------------------------------
+    def command(self, sysid: int, command: int, params: Sequence[float], timeout_s: float = 0.5,
+                retries: int = 3) -> int:
+        """COMMAND_LONG to one autopilot; wait for its ACK, retrying.  Returns the MAV_RESULT."""
+        return self.command_all([sysid], command, params, timeout_s, retries)[sysid]
+
+    def command_all(self, sysids: Sequence[int], command: int, params: Sequence[float], timeout_s: float = 0.5,
+                    retries: int = 3) -> dict[int, int]:
+        """The same COMMAND_LONG to several autopilots at once; wait for every ACK, retrying the silent.
+
+        Returns the MAV_RESULT per system id.  Raises LinkError naming the
+        first vehicle that sent no ACK after ``retries`` repeats.
+        """
+        p = list(params) + [0.0] * (7 - len(params))
+        results: dict[int, int] = {}
+        pending = list(sysids)
+
+        def answered(sysid):
+            result = self.vehicles[sysid].acks.get(command, mavlink.MAV_RESULT_IN_PROGRESS)
+            return result != mavlink.MAV_RESULT_IN_PROGRESS
+
+        for attempt in range(retries + 1):
+            for sysid in pending:
+                self.vehicles[sysid].acks.pop(command, None)
+                self.send(sysid, mavlink.MAVLink_command_long_message(sysid, AUTOPILOT_COMPONENT_ID, command,
+                                                                      attempt, *p))
+            self.wait(lambda: all(answered(s) for s in pending), timeout_s)
+            results.update({s: self.vehicles[s].acks[command] for s in pending if answered(s)})
+            pending = [s for s in pending if s not in results]
+            if not pending:
+                return results
+        v = self.vehicles[pending[0]]
+        name = mavlink.enums["MAV_CMD"][command].name if command in mavlink.enums["MAV_CMD"] else str(command)
+        raise LinkError(f"{v.name} (sysid {v.sysid}) did not acknowledge {name} after {retries + 1} tries "
+                        f"of {timeout_s:g} s")
+
+    def require(self, sysids: int | Sequence[int], command: int, params: Sequence[float], what: str, **kw) -> None:
+        """:meth:`command_all`, raising LinkError unless every vehicle accepts."""
+        sysids = [sysids] if isinstance(sysids, int) else list(sysids)
+        for sysid, result in self.command_all(sysids, command, params, **kw).items():
+            if result != mavlink.MAV_RESULT_ACCEPTED:
+                v = self.vehicles[sysid]
+                raise LinkError(f"{v.name} (sysid {sysid}) refused {what}: {RESULT_NAMES.get(result, result)}")
+
+    def close(self) -> None:
+        for conn in self.connections:
+            conn.close()

@@ -1,0 +1,84 @@
+"""Hardware-in-the-loop style: `plant-sim` in one process, `gcs run --connect` in another, over UDP.
+
+The shortened paper mission is flown in real time.  Everything runs on
+127.0.0.1; both processes are bounded in time and stopped in ``finally``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs.link.network import UrlConnection
+from gcs.link.vehicles import Link
+from tests.conftest import mission_variant, tlog_messages
+from tests.interop.conftest import free_udp_ports, plant_sim_process
+
+FLIGHT_S = 6.0
+
+
+@pytest.fixture
+def short_paper(tmp_path):
+    return mission_variant(tmp_path, "paper.yaml", run={"duration_s": FLIGHT_S})
+
+
+def test_real_time_flight_over_udp_keeps_the_guarantees(short_paper, tmp_path):
+    base = free_udp_ports(4)
+    out = tmp_path / "out"
+    urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
+    with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper):
+        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(out), *urls],
+                             capture_output=True, text=True, timeout=90)
+    assert gcs.returncode == 0, gcs.stderr
+    assert "all vehicles heard" in gcs.stderr and "vehicles sent to HOLD" in gcs.stderr
+    doc = json.loads((out / "metrics.json").read_text())
+    run = doc["runs"]["cbf_ido"]
+    assert doc["complete"] is True and run["summary"]["collisions"] == 0
+    for name, follower in run["followers"].items():
+        assert follower["ido_coverage"] == [1.0, 1.0, 1.0], name  # every sample, every axis, from t = 0
+    assert run["summary"]["final_slot_error_max_m"] < 0.1
+
+    counts, hold_acks = {}, set()
+    for m in tlog_messages(out / "cbf_ido.tlog"):
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+        if m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DO_SET_MODE:
+            hold_acks.add(m.get_srcSystem())
+    rate = 50
+    assert counts["SET_ATTITUDE_TARGET"] >= 4 * rate * (FLIGHT_S + 1.0)  # the flight and the 1 s before OFFBOARD
+    assert counts["LOCAL_POSITION_NED"] >= 4 * rate * FLIGHT_S
+    assert hold_acks == {1, 2, 3, 4}
+
+
+def test_a_silenced_vehicle_is_marked_lost_within_3_5_s(short_paper, tmp_path):
+    base = free_udp_ports(1)
+    events = []
+    with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper) as plant:
+        link = Link([UrlConnection(f"udpin:127.0.0.1:{base}")], [(1, "UAV1")], on_event=events.append)
+        try:
+            link.wait(lambda: link.vehicles[1].heartbeat_at is not None, 10.0)
+            assert link.vehicles[1].heartbeat_at is not None, "no heartbeat from plant-sim"
+            plant.terminate()
+            plant.wait(timeout=5)
+            silenced = time.monotonic()
+            link.wait(lambda: link.vehicles[1].lost, 5.0)
+            assert link.vehicles[1].lost
+            assert time.monotonic() - silenced <= 3.5
+            assert events[-1].startswith("UAV1 (sysid 1) lost: no heartbeat for 3.")
+        finally:
+            link.close()
+
+
+def test_connect_without_vehicles_is_one_clear_error(short_paper, tmp_path):
+    base = free_udp_ports(1)
+    gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(tmp_path / "o"),
+                          "--connect", f"udpin:127.0.0.1:{base}", "--connect-timeout", "1"],
+                         capture_output=True, text=True, timeout=60)
+    assert gcs.returncode == 1
+    last = gcs.stderr.strip().splitlines()[-1]
+    assert last.startswith("gcs: no answer within") and "UAV1 (sysid 1: no heartbeat)" in last
+    assert "Traceback" not in gcs.stderr and not (tmp_path / "o").exists()
