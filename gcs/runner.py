@@ -1,10 +1,13 @@
 """The control loop and what it records.
 
-At each control period the loop reads the vehicle states, computes the
-commands, sends them (the vehicles hold them for the period) and, in
-lockstep, advances the plant by one period.  Given a seed it is
-deterministic.  The loop sees only the :class:`~gcs.transport.Transport`
-interface, so the same code flies the embedded emulator and real links.
+The loop reads the vehicle states, computes the first commands and sends
+them, engages the vehicles (OFFBOARD, armed), and then at each control period
+reads, computes, sends and advances: in lockstep the plant moves exactly one
+period, in real time the loop waits for the vehicles' next samples.  In
+lockstep, given a seed, it is deterministic.  The loop sees only the
+:class:`~gcs.transport.Transport` interface, so the same code flies the
+embedded emulator and real links.  Ctrl-C ends the flight early; the record
+is then marked incomplete.
 """
 
 from __future__ import annotations
@@ -168,28 +171,28 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     names = [v.label for v in mission.vehicles]
     stalled = np.zeros(len(stall), bool)
 
-    def begin():
+    def begin(held=None):
         tel = transport.read_states()
         ctrl.reset(tel.time, tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
-                   heading=mission.leader.initial_heading())
-        return tel, command(tel)
+                   heading=mission.leader.initial_heading(), held=held)
+        return tel, *command(tel)
 
     def command(tel):
         out = ctrl.step(tel.time, tel.position, tel.velocity)
         applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma)
         ctrl.commit(applied, transport.last_delay)
-        return out
+        return out, (applied, (out.frame_chi, out.frame_gamma))
 
     complete = True
     try:
-        tel, out = begin()
-        if transport.engage():  # time passed while the vehicles were engaged: start again from now
-            tel, out = begin()
+        tel, out, held = begin()
+        if transport.engage():  # time passed while the vehicles flew those commands: start again from now
+            tel, out, _ = begin(held)
         for k in range(steps + 1):
             if k:
                 transport.advance(dt)
                 tel = transport.read_states()
-                out = command(tel)
+                out, _ = command(tel)
             rec.add(tel, out, reference(tel.time).position)
             now = np.linalg.norm(tel.velocity, axis=1) < stall
             for i in np.flatnonzero(now != stalled):

@@ -23,6 +23,7 @@ tau = 50 ms.  The filter starts at s_c, so it adds no start-up transient.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,8 +119,14 @@ class FormationController:
         self.uniform = law.uniform and bool(np.all(self.velocity_gain == self.velocity_gain[0]))
 
     def reset(self, t: float, velocity: np.ndarray, delta_bounds: tuple[np.ndarray, np.ndarray] | None = None,
-              heading: tuple[float, float] = (0.0, 0.0)) -> None:
-        """Start the observers and filters at time t from the measured velocity."""
+              heading: tuple[float, float] = (0.0, 0.0),
+              held: tuple[Allocation, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+        """Start the observers and filters at time t from the measured velocity.
+
+        ``held`` is what the vehicles fly until the first command takes
+        effect, with its commanded (chi, gamma), where known; otherwise the
+        first command is taken to hold from t.
+        """
         n = len(velocity)
         if self.ido is not None:
             if delta_bounds is None:
@@ -132,10 +139,11 @@ class FormationController:
         self._filtered = None
         self._period = None
         self._frame = (np.full(n, heading[0]), np.full(n, heading[1]))
-        self._applied_u = None
-        self._sent = None
-        self._held_u = None  # the input the vehicles held before the newest one
-        self._delay = None
+        # (u, its frame) surely in effect at self._t, and those committed since: (u, frame, earliest, latest
+        # time it takes effect).  Below v_floor a vehicle's wind axes are its command's, so each keeps its frame.
+        self._held = None if held is None else (model.deallocate(held[0], self.mass, self.g), held[1])
+        self._pending: list[tuple[np.ndarray, tuple, float, float]] = []
+        self._uncommitted = None  # the last command, until commit() says what the vehicle applies
 
     # -- observers ------------------------------------------------------------
     def _drift(self, velocity: np.ndarray) -> np.ndarray:
@@ -146,24 +154,34 @@ class FormationController:
         return model.acceleration(u, chi, gamma, self.g, self._drift(velocity))
 
     def _update_observers(self, t: float, velocity: np.ndarray) -> None:
-        dt = t - self._t
-        if self._applied_u is None and self._sent is not None:
-            self._applied_u = model.deallocate(self._sent, self.mass, self.g)
-        if self._applied_u is None or dt <= 0:
+        """Advance the observers over [self._t, t] with the inputs the vehicles held in it.
+
+        Each committed input takes effect somewhere in its window (at once in
+        lockstep); one whose window reaches into the step is a switch the IDO
+        integrates (LateInput), and the last of them holds at the end.
+        """
+        if self._uncommitted is not None:
+            self.commit(self._uncommitted)
+        dt, t0 = t - self._t, self._t
+        if dt <= 0 or (self._held is None and not self._pending):
             return
-        chi0, gamma0 = self._frame
-        _, chi1, gamma1 = model.flight_path(velocity, chi0, gamma0, self.v_floor)
-        accel = (self._control_accel(self._applied_u, chi0, gamma0, self._velocity),
-                 self._control_accel(self._applied_u, chi1, gamma1, velocity))
-        late = None
-        if self._delay is not None and self._held_u is not None and self._delay[1] > 0:
-            change = self._control_accel(self._held_u, chi0, gamma0, self._velocity) - accel[0]
-            late = LateInput(*self._delay, accel_change=change)
+        if self._held is None:  # the first step: its input holds from the start
+            self._held = self._pending.pop(0)[:2]
+        window = list(itertools.takewhile(lambda p: p[2] < t, self._pending))  # in effect before t, perhaps
+        chain = [self._held] + [p[:2] for p in window]
+        at_t0 = [self._control_accel(u, *model.flight_path(self._velocity, *frame, self.v_floor)[1:], self._velocity)
+                 for u, frame in chain]
+        u, frame = chain[-1]
+        accel = (at_t0[-1], self._control_accel(u, *model.flight_path(velocity, *frame, self.v_floor)[1:], velocity))
+        late = [LateInput(min(max(lo - t0, 0.0), dt), min(max(hi - t0, 0.0), dt), before - after)
+                for (_, _, lo, hi), before, after in zip(window, at_t0, at_t0[1:]) if hi > t0]
         speeds = (self._velocity, velocity)
         if self.ido is not None:
             self.ido.update(dt, speeds, accel, late)
-        if self.eso is not None:  # the baseline takes the input as held from the sample on
+        if self.eso is not None:  # the baseline takes each input as held from its sample on
             self.eso.update(dt, speeds, accel)
+        while self._pending and self._pending[0][3] <= t:
+            self._held = self._pending.pop(0)[:2]
 
     def _estimate(self, velocity: np.ndarray, ido_bounds) -> np.ndarray:
         if self.observer == "ido":
@@ -232,10 +250,7 @@ class FormationController:
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)
         self._t, self._velocity, self._frame = t, velocity, (chi, gamma)
-        self._held_u = self._applied_u if self._applied_u is not None else self._held_u
-        self._applied_u = None
-        self._delay = None
-        self._sent = command  # what the observers assume was applied until commit() says otherwise
+        self._uncommitted = command  # what the observers assume is applied unless commit() says otherwise
         return ControlOutput(
             command=command, frame_chi=chi, frame_gamma=gamma, requested_input=u, saturation=sat,
             virtual_velocity=virtual, safe_velocity=safe, filtered_velocity=filtered.copy(),
@@ -253,5 +268,6 @@ class FormationController:
         after this step's sample the input takes effect, s (a real link; the
         previous input holds until then); None: at the sample, as in lockstep.
         """
-        self._applied_u = model.deallocate(applied, self.mass, self.g)
-        self._delay = delay
+        lo, hi = (0.0, 0.0) if delay is None else delay
+        self._pending.append((model.deallocate(applied, self.mass, self.g), self._frame, self._t + lo, self._t + hi))
+        self._uncommitted = None

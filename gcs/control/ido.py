@@ -33,6 +33,7 @@ stays within that distance of the line.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,13 +42,13 @@ import scipy.linalg as sla
 
 @dataclass(frozen=True)
 class LateInput:
-    """The new input reached the vehicle only ``delay`` after the sample it was computed from,
-    with ``delay_lo_s <= delay <= delay_hi_s``; until then the previous input held."""
+    """A switch of input at a time s after t0 of an observer step, ``delay_lo_s <= s <= delay_hi_s``:
+    a set-point that reached the vehicle only that long after the step began."""
 
     delay_lo_s: float
     delay_hi_s: float
     accel_change: np.ndarray
-    """``(F + G u_prev) - (F + G u_new)`` at t0, shape (N, 3)."""
+    """``(F + G u_before) - (F + G u_after)`` at t0, shape (N, 3)."""
 
 
 class IDODesignError(ValueError):
@@ -264,16 +265,17 @@ class IntervalObserver:
         return velocity @ self._theta_v.T - control_accel @ self._theta_a.T
 
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
-               control_accel: tuple[np.ndarray, np.ndarray], late: LateInput | None = None) -> None:
+               control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput] = ()) -> None:
         """Advance the interval over one period ``[t0, t0 + dt]``.
 
         Parameters
         ----------
         velocity : (v(t0), v(t0 + dt)), each shape (N, 3)
         control_accel : ``F + G u`` at t0 and at t0 + dt for the applied u, each shape (N, 3)
-        late : LateInput, optional
-            The input took effect only some time after t0 (a real link's
-            latency); until then the previous one held.
+        late : sequence of LateInput
+            Inputs that took effect only some time after t0 (a real link's
+            latency), each switch from the input before it; ``control_accel``
+            is that of the last.
         """
         if self._dt is None or abs(dt - self._dt) > 1e-12:
             self._e, self._phi, self._psi = integral_expm(self.design.H, dt)
@@ -284,17 +286,19 @@ class IntervalObserver:
         # the widening covers any path within |Theta(t1) - Theta(t0)| of it.
         centre = th0 @ self._phi.T + (th1 - th0) @ self._psi.T / dt
         widen = (np.abs(th1 - th0) + self.design.input_gain) @ self._phi.T
-        if late is not None:
-            c, w = self._late_input(dt, late)
+        for switch in late:
+            c, w = self._late_input(dt, switch)
             centre, widen = centre + c, widen + w
         self.psi_hi = self.psi_hi @ self._e.T + centre + widen
         self.psi_lo = self.psi_lo @ self._e.T + centre - widen
 
     def _late_input(self, dt: float, late: LateInput) -> tuple[np.ndarray, np.ndarray]:
-        """What the previous input, held for a delay in [lo, hi] after t0, adds to psi(t0 + dt).
+        """What the input before a switch, held for a delay in [lo, hi] after t0, adds to psi(t0 + dt).
 
-        Until the delay ends Theta carries the jump ``J = -W^-1 Q (a_prev - a_new)``;
-        its effect is ``M(delay) J`` with ``M(s) = int_0^s expm(H (dt - r)) dr
+        With switches s_1 <= s_2 <= ... from input a_0 to a_1 to ... to the
+        last, Theta differs from the last input's by the sum over the switches
+        of ``J_j = -W^-1 Q (a_(j-1) - a_j)`` while t < s_j; each adds
+        ``M(s_j) J_j``, with ``M(s) = int_0^s expm(H (dt - r)) dr
         = expm(H (dt - s)) Phi(s)``, non-negative and growing in s for a Metzler
         H, so a delay in [lo, hi] lies within ``M(lo) J + (M(hi) - M(lo)) [min(J, 0), max(J, 0)]``.
         """

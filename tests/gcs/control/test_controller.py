@@ -202,3 +202,46 @@ def test_observer_choice_is_validated(mission):
         type(ctl)(ctl.law, LAMBDA_Z, ctl.safety, ctl.reference, ctl.mass, ctl.limits, observer="ido")
     with pytest.raises(ValueError, match="needs the bound on the exosystem's initial state"):
         ctl.reset(0.0, np.zeros((4, 3)))
+
+
+def _fly_with_late_set_points(mission, told: bool, seed=4, duration=6.0):
+    """The paper's plant, with each command taking effect 5-24 ms after its sample (some after the next one).
+
+    Returns the fraction of samples at which the IDO encloses the true disturbance.
+    """
+    from plant_sim.scenario import fleet_from_mission
+
+    rng = np.random.default_rng(seed)
+    fleet, ctl = fleet_from_mission(mission), make(mission)
+    dt, substep = 1.0 / mission.run.control_rate_hz, mission.run.plant_substep_s
+    bound = mission.disturbance.initial_state_bound
+    at_rest = model.Allocation(fleet.thrust.copy(), fleet.lift.copy(), fleet.bank.copy())  # until the first arrives
+    ctl.reset(0.0, fleet.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
+              heading=mission.leader.initial_heading(),
+              held=(at_rest, (fleet.command_chi.copy(), fleet.command_gamma.copy())) if told else None)
+    queue, inside = [], []
+    for k in range(int(duration / dt)):
+        t = k * dt
+        out = ctl.step(t, fleet.position.copy(), fleet.velocity.copy())
+        lo, hi = out.ido_bounds
+        truth = fleet.disturbance()
+        inside.append(np.all((lo <= truth + 1e-9) & (truth <= hi + 1e-9)))
+        applied = model.Allocation(*(np.float32(x).astype(float) for x in
+                                     (out.command.thrust, out.command.lift, out.command.bank)))
+        delay = rng.uniform(0.005, 0.024)
+        ctl.commit(applied, (delay - 0.001, delay + 0.001) if told else None)
+        queue.append((t + delay, applied, out.frame_chi, out.frame_gamma))
+        now = t
+        while queue and queue[0][0] < t + dt:  # the plant flies each command from its arrival
+            at, cmd, chi, gamma = queue.pop(0)
+            fleet.advance(at - now, substep)
+            fleet.set_command(cmd.thrust, cmd.lift, cmd.bank, chi=chi, gamma=gamma)
+            now = at
+        fleet.advance(t + dt - now, substep)
+    return np.mean(inside)
+
+
+def test_set_points_that_arrive_late_keep_the_ido_interval_when_the_delay_is_known(mission):
+    """Delays beyond the next sample chain two switches in one observer step; told, the IDO holds."""
+    assert _fly_with_late_set_points(mission, told=True) == 1.0
+    assert _fly_with_late_set_points(mission, told=False) < 0.99

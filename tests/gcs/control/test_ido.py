@@ -336,7 +336,7 @@ def test_a_late_input_keeps_the_interval_when_the_delay_is_known(design, seed):
         inside, previous = [], np.zeros(3)
         for k in range(len(commands)):
             a = commands[k][None]
-            late = LateInput(0.011, 0.013, (previous - commands[k])[None]) if told else None
+            late = [LateInput(0.011, 0.013, (previous - commands[k])[None])] if told else []
             obs.update(period, (v[k][None], v[k + 1][None]), (a, a), late)
             lo, hi = obs.disturbance_bounds(v[k + 1][None])
             inside.append(np.all((lo <= d[k + 1] + 1e-9) & (d[k + 1] <= hi + 1e-9)))
@@ -353,6 +353,6 @@ def test_a_late_input_with_no_delay_changes_nothing(design):
     for obs in (plain, zero):
         obs.reset(v0, DELTA0_LO, DELTA0_HI)
     plain.update(0.02, (v0, v1), (a0, a1))
-    zero.update(0.02, (v0, v1), (a0, a1), LateInput(0.0, 0.0, rng.normal(size=(2, 3))))
+    zero.update(0.02, (v0, v1), (a0, a1), [LateInput(0.0, 0.0, rng.normal(size=(2, 3)))])
     np.testing.assert_allclose(zero.psi_hi, plain.psi_hi, atol=1e-12)
     np.testing.assert_allclose(zero.psi_lo, plain.psi_lo, atol=1e-12)
