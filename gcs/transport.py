@@ -31,17 +31,18 @@ class Telemetry:
 
 
 class Transport(Protocol):
-    realtime: bool
-    """False for lockstep: the loop calls advance(); True: time passes by itself."""
+    """What the runner needs of a link to the vehicles."""
+
+    last_delay: tuple[float, float] | None
+    """Bounds on how long after its sample the last command takes effect, s; None: at once (lockstep)."""
+    events: list[tuple[float, str]]
+    """What the transport saw happen (vehicles lost, warnings), with mission time."""
 
     def read_states(self) -> Telemetry: ...
 
     def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
         """Send (T, L, mu) and the commanded direction; return the input as the vehicle will apply it."""
         ...
-
-    last_delay: tuple[float, float] | None
-    """Bounds on how long after its sample the last command takes effect, s; None: at once (lockstep)."""
 
     def engage(self) -> bool:
         """Once, after the first commands: put the vehicles under the ground station's control.
@@ -51,10 +52,9 @@ class Transport(Protocol):
         ...
 
     def advance(self, dt: float) -> None:
-        """Lockstep: step the plant by dt; real time: wait for the next control period."""
+        """Lockstep: step the plant by dt; real time: wait for the vehicles' next samples."""
         ...
 
-    events: list[tuple[float, str]]
-    """What the transport saw happen (vehicles lost, warnings), with mission time."""
-
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Send the vehicles to HOLD if they were engaged, and close the link."""
+        ...

@@ -11,14 +11,13 @@ attack and sideslip (Assumption 4) the body attitude is the wind attitude::
     yaw   = pi/2 - chi          (NED yaw from north towards east)
 
 and the attitude quaternion ``[w, x, y, z]`` is that of the ZYX
-(yaw, pitch, roll) sequence, as PX4's ``Quatf(Eulerf(roll, pitch, yaw))``.
-Angles are radians.
+(yaw, pitch, roll) sequence, as PX4's ``Quatf(Eulerf(roll, pitch, yaw))``
+(closed form; a test checks it against scipy's Rotation).  Angles are radians.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 _SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # its own inverse
 
@@ -47,12 +46,18 @@ def euler_from_wind(bank, course, flight_path_angle) -> tuple[np.ndarray, np.nda
 def quaternion_from_wind(bank, course, flight_path_angle) -> np.ndarray:
     """The attitude quaternion ``[w, x, y, z]`` (N, 4) of bank mu, course chi, flight-path angle gamma."""
     roll, pitch, yaw = euler_from_wind(np.atleast_1d(bank), np.atleast_1d(course), np.atleast_1d(flight_path_angle))
-    xyzw = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll])).as_quat()
-    return np.roll(xyzw, 1, axis=1)
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.column_stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
 def wind_from_quaternion(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of :func:`quaternion_from_wind`: ``[w, x, y, z]`` (N, 4) -> (mu, chi, gamma)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    yaw, pitch, roll = Rotation.from_quat(np.roll(q, -1, axis=1)).as_euler("ZYX").T
+    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return -roll, wrap_pi(np.pi / 2 - yaw), pitch

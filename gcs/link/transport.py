@@ -9,7 +9,6 @@ link.  Everything else, and every byte on the wire, is the same.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -28,8 +27,6 @@ from .vehicles import Link
 CONNECT_TIMEOUT_S = 10.0
 LATENCY_MARGIN_S = 0.005
 """Real time: what the uplink may add to a set-point's delay beyond what the ground station sees."""
-OFFSET_WINDOW = 250
-"""Real time: samples over which a vehicle's clock offset is the least arrival lag."""
 STALE_WAIT_S = 0.5
 """Real time: how long a step waits for every vehicle's next sample before it goes on without."""
 PRESTREAM_S = 1.0
@@ -81,7 +78,6 @@ class MavlinkTransport:
         self.engaged = False
         self.last_delay: tuple[float, float] | None = None
         """How long after its sample the last command takes effect, bounds in s; None in lockstep (at once)."""
-        self._lags: dict[int, deque] = {s: deque(maxlen=OFFSET_WINDOW) for s in self.sysids}
         link.wait_for_vehicles(connect_timeout_s)
         interval_us = round(1e6 * self.period)
         link.require(self.sysids, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [MSG_LOCAL_POSITION_NED, interval_us],
@@ -134,8 +130,6 @@ class MavlinkTransport:
         self.link.wait(lambda: all(fresh(v) for v in vs if not v.lost), min(STALE_WAIT_S, 10 * self.period))
         new = [v for v in vs if fresh(v)]
         self._used_ms = {v.sysid: v.state_boot_ms for v in vs}
-        for v in new:
-            self._lags[v.sysid].append(v.state_at - v.sample_us() * 1e-6)
         if self._origin_us is None:  # the first states after arming are mission time 0
             self._origin_us = {v.sysid: v.sample_us() for v in vs}
             self._origin = self.link.clock()
@@ -163,10 +157,10 @@ class MavlinkTransport:
         """
         lo, hi = [], []
         for sysid in self.sysids:
-            v, lags = self.link.vehicles[sysid], self._lags[sysid]
-            if not lags or v.lost:
+            v = self.link.vehicles[sysid]
+            if not v.lags or v.lost:
                 continue
-            sampled = v.sample_us() * 1e-6 + min(lags)
+            sampled = v.sample_us() * 1e-6 + min(v.lags)
             lo.append(sent_from - sampled)
             hi.append(sent_to - sampled + LATENCY_MARGIN_S)
         return (max(0.0, min(lo)), max(hi)) if lo else None

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import select
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -25,6 +26,8 @@ from .enums import AUTOPILOT_COMPONENT_ID, RESULT_NAMES, px4_mode_name
 from .errors import LinkError
 from .network import Connection
 
+LAG_WINDOW = 250
+"""Samples over which a vehicle's clock offset is taken as its least arrival lag (5 s at 50 Hz)."""
 HEARTBEAT_LOST_S = 3.0
 """A vehicle without a heartbeat for this long is lost (MAVSDK and QGroundControl use 3 s too)."""
 POLL_INTERVAL_S = 0.005
@@ -59,6 +62,8 @@ class VehicleStatus:
     """Command id -> the last MAV_RESULT received."""
     messages: list[str] = field(default_factory=list)
     """STATUSTEXTs received."""
+    lags: deque = field(default_factory=lambda: deque(maxlen=LAG_WINDOW))
+    """Recent arrival lags of complete samples (link time - the vehicle's sample time), s."""
 
     def sample_complete(self) -> bool:
         """Whether the truth (DIST), where the vehicle sends it, is from the same instant as the state."""
@@ -140,12 +145,16 @@ class Link:
         v.position = frames.enu_from_ned([msg.x, msg.y, msg.z])
         v.velocity = frames.enu_from_ned([msg.vx, msg.vy, msg.vz])
         v.state_boot_ms, v.state_at = msg.time_boot_ms, self.clock()
+        if v.disturbance_us is None:  # a vehicle without the DIST stream: the sample is complete
+            v.lags.append(v.state_at - v.sample_us() * 1e-6)
 
     def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
         name = msg.name.rstrip("\x00") if isinstance(msg.name, str) else bytes(msg.name).rstrip(b"\x00").decode()
         if name == "DIST":
             v.disturbance = frames.enu_from_ned([msg.x, msg.y, msg.z])
             v.disturbance_us = msg.time_usec
+            if v.state_at is not None and v.sample_complete():
+                v.lags.append(v.state_at - v.sample_us() * 1e-6)
 
     def _on_ack(self, v: VehicleStatus, msg, conn) -> None:
         v.acks[msg.command] = msg.result

@@ -104,3 +104,17 @@ def test_thrust_range_without_reverse_clips_at_zero_and_full_scale():
 def test_enu_ned_swap():
     np.testing.assert_array_equal(frames.ned_from_enu([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0])
     np.testing.assert_array_equal(frames.enu_from_ned(frames.ned_from_enu([[1.0, 2.0, 3.0]])), [[1.0, 2.0, 3.0]])
+
+
+def test_quaternions_are_scipys_zyx():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    mu, chi, gamma = rng.uniform(-3, 3, 200), rng.uniform(-3.1, 3.1, 200), rng.uniform(-1.5, 1.5, 200)
+    roll, pitch, yaw = frames.euler_from_wind(mu, chi, gamma)
+    xyzw = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll])).as_quat()
+    np.testing.assert_allclose(frames.quaternion_from_wind(mu, chi, gamma), np.roll(xyzw, 1, axis=1), atol=1e-12)
+    back = frames.wind_from_quaternion(np.roll(xyzw, 1, axis=1))
+    np.testing.assert_allclose(back[0], mu, atol=1e-9)
+    np.testing.assert_allclose(frames.wrap_pi(back[1] - chi), 0.0, atol=1e-9)
+    np.testing.assert_allclose(back[2], gamma, atol=1e-9)
