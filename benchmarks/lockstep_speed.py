@@ -2,7 +2,10 @@
 
     python benchmarks/lockstep_speed.py [--repeats 5]
 
-Each figure is the median over the repeats; the spread is min..max.
+Each figure is the median over the repeats; the spread is min..max.  Every
+flight goes over MAVLink; the baseline, interleaved with it in this process,
+drives the same plant directly (tests/wire_baseline.py), so the difference is
+what the wire costs.
 """
 
 from __future__ import annotations
@@ -17,9 +20,13 @@ from pathlib import Path
 
 from gcs import assemble, cli
 from gcs.flights import fly_all
+from gcs.runner import fly
 from mission import load_mission
 
-PAPER = Path(__file__).resolve().parents[1] / "mission" / "paper.yaml"
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "mission" / "paper.yaml"
+sys.path.insert(0, str(ROOT))
+from tests.wire_baseline import DirectTransport  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -30,14 +37,18 @@ def main(argv=None) -> int:
     print(f"# {platform.machine()}, Python {platform.python_version()}; paper mission {mission.run.duration_s} s "
           f"at {mission.run.control_rate_hz:g} Hz")
     for cfg in (assemble.Configuration("cbf", "ido"), assemble.Configuration("apf", "ido")):
-        walls = []
+        walls, direct = [], []
         for _ in range(args.repeats):
             start = time.perf_counter()
             fly_all(mission, [cfg])
             walls.append(time.perf_counter() - start)
-        med = statistics.median(walls)
+            start = time.perf_counter()
+            fly(mission, cfg, DirectTransport(mission))
+            direct.append(time.perf_counter() - start)
+        med, base = statistics.median(walls), statistics.median(direct)
         print(f"{cfg.name}: {med:.3f} s wall (min {min(walls):.3f}, max {max(walls):.3f}), "
-              f"real-time factor {mission.run.duration_s / med:.1f}x")
+              f"real-time factor {mission.run.duration_s / med:.1f}x; without the wire {base:.3f} s "
+              f"({mission.run.duration_s / base:.1f}x)")
     walls = []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeats):

@@ -1,0 +1,93 @@
+"""A real-time flight over UDP: plant-sim in a subprocess, the ground station here.
+
+    python benchmarks/realtime_link.py [--repeats 3] [--duration 10]
+
+Per repeat: IDO coverage (worst axis of any follower), collisions, how many
+vehicle samples the loop skipped, and the delay from a sample to the
+set-point that answers it leaving the ground station (the lower bound the IDO
+is told), p50 / p99 / max.  Medians over the repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from gcs import assemble
+from gcs.link.transport import connect
+from gcs.metrics import run_metrics
+from gcs.runner import fly
+from mission import load_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from tests.interop.conftest import free_udp_ports  # noqa: E402
+
+
+def one_flight(mission_path: Path) -> dict:
+    mission = load_mission(mission_path)
+    n = len(mission.vehicles)
+    base = free_udp_ports(n)
+    plant = subprocess.Popen([sys.executable, "-m", "plant_sim.cli", str(mission_path), "--base-port", str(base),
+                              "--duration", str(mission.run.duration_s + 30)], stderr=subprocess.DEVNULL)
+    try:
+        transport = connect(mission, [f"udpin:127.0.0.1:{base + i}" for i in range(n)])
+        delays, send = [], transport.send_commands
+
+        def recording(*args):
+            out = send(*args)
+            if transport.last_delay is not None:
+                delays.append(transport.last_delay[0])
+            return out
+        transport.send_commands = recording
+        try:
+            rec = fly(mission, assemble.Configuration("cbf", "ido"), transport)
+        finally:
+            transport.close()
+    finally:
+        plant.terminate()
+        plant.wait(timeout=5)
+    metrics = run_metrics(rec)
+    period = 1.0 / mission.run.control_rate_hz
+    skipped = int(np.sum(np.round(np.diff(rec.time) / period) - 1))
+    d = np.array(delays) * 1e3
+    return {"coverage": min(min(f["ido_coverage"]) for f in metrics["followers"].values()),
+            "collisions": metrics["summary"]["collisions"], "skipped": skipped, "steps": len(rec.time),
+            "delay_ms": np.percentile(d, [50, 99, 100])}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--duration", type=float, default=10.0, help="seconds of the paper mission to fly")
+    args = p.parse_args(argv)
+    data = yaml.safe_load((ROOT / "mission" / "paper.yaml").read_text())
+    data["run"]["duration_s"] = args.duration
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "paper-short.yaml"
+        path.write_text(yaml.safe_dump(data))
+        for k in range(args.repeats):
+            start = time.perf_counter()
+            r = one_flight(path)
+            runs.append(r)
+            p50, p99, top = r["delay_ms"]
+            print(f"repeat {k}: coverage {r['coverage']:.2%}, collisions {r['collisions']}, skipped "
+                  f"{r['skipped']} of {r['steps']} samples, delay p50 {p50:.2f} / p99 {p99:.2f} / max {top:.2f} ms, "
+                  f"{time.perf_counter() - start:.1f} s wall")
+    med = lambda key, i=None: statistics.median(r[key] if i is None else r[key][i] for r in runs)  # noqa: E731
+    print(f"median: coverage {med('coverage'):.2%}, skipped {med('skipped')}, delay p50 {med('delay_ms', 0):.2f} / "
+          f"p99 {med('delay_ms', 1):.2f} / max {med('delay_ms', 2):.2f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
