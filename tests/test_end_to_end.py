@@ -22,6 +22,21 @@ from tests.interop.conftest import free_udp_ports, plant_sim_process
 FLIGHT_S = 6.0
 
 
+def held_at_the_end(tlog) -> set[int]:
+    """The vehicles that the ground station sent to HOLD (AUTO.LOITER) and that accepted, from a tlog.
+
+    Each vehicle accepts two DO_SET_MODE in a flight: OFFBOARD, then HOLD.
+    """
+    asked, accepted = set(), {}
+    for m in tlog_messages(tlog):
+        kind = m.get_type()
+        if kind == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_MODE and (m.param2, m.param3) == (4, 3):
+            asked.add(m.target_system)
+        if kind == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DO_SET_MODE and m.result == mavlink.MAV_RESULT_ACCEPTED:
+            accepted[m.get_srcSystem()] = accepted.get(m.get_srcSystem(), 0) + 1
+    return {s for s in asked if accepted.get(s) == 2}
+
+
 @pytest.fixture
 def short_paper(tmp_path):
     return mission_variant(tmp_path, "paper.yaml", run={"duration_s": FLIGHT_S})
@@ -43,15 +58,13 @@ def test_real_time_flight_over_udp_keeps_the_guarantees(short_paper, tmp_path):
         assert follower["ido_coverage"] == [1.0, 1.0, 1.0], name  # every sample, every axis, from t = 0
     assert run["summary"]["final_slot_error_max_m"] < 0.1
 
-    counts, hold_acks = {}, set()
+    counts = {}
     for m in tlog_messages(out / "cbf_ido.tlog"):
         counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
-        if m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DO_SET_MODE:
-            hold_acks.add(m.get_srcSystem())
     rate = 50
     assert counts["SET_ATTITUDE_TARGET"] >= 4 * rate * (FLIGHT_S + 1.0)  # the flight and the 1 s before OFFBOARD
     assert counts["LOCAL_POSITION_NED"] >= 4 * rate * FLIGHT_S
-    assert hold_acks == {1, 2, 3, 4}
+    assert held_at_the_end(out / "cbf_ido.tlog") == {1, 2, 3, 4}
 
 
 def test_a_silenced_vehicle_is_marked_lost_within_3_5_s(short_paper, tmp_path):
@@ -82,3 +95,30 @@ def test_connect_without_vehicles_is_one_clear_error(short_paper, tmp_path):
     last = gcs.stderr.strip().splitlines()[-1]
     assert last.startswith("gcs: no answer within") and "UAV1 (sysid 1: no heartbeat)" in last
     assert "Traceback" not in gcs.stderr and not (tmp_path / "o").exists()
+
+
+def test_ctrl_c_in_a_real_time_flight_holds_the_vehicles_and_keeps_what_was_flown(short_paper, tmp_path):
+    import signal
+
+    base = free_udp_ports(4)
+    out, err = tmp_path / "out", tmp_path / "gcs.err"
+    urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
+    with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper), open(err, "w") as fh:
+        gcs = subprocess.Popen([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(out), *urls],
+                               stdout=subprocess.DEVNULL, stderr=fh)
+        try:
+            deadline = time.monotonic() + 30
+            while "all vehicles heard" not in err.read_text() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            time.sleep(3.0)  # the 1 s before OFFBOARD, then about 2 s of flight
+            gcs.send_signal(signal.SIGINT)
+            status = gcs.wait(timeout=60)
+        finally:
+            if gcs.poll() is None:
+                gcs.kill()
+                gcs.wait(timeout=5)
+    assert status == 130, err.read_text()
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["complete"] is False and doc["runs"]["cbf_ido"]["complete"] is False
+    assert held_at_the_end(out / "cbf_ido.tlog") == {1, 2, 3, 4}
+    assert "vehicles sent to HOLD" in err.read_text() and "Traceback" not in err.read_text()
