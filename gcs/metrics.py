@@ -28,6 +28,10 @@ DEFINITIONS = {
     "qp": "per follower: samples on which a CBF row touching it was active, and the most such rows at once; "
           "per run: one whole-fleet QP per step, its solves, rows, active rows, steps that needed slack "
           "(infeasible_steps) or fell back to the previous safe velocity, and OSQP solve-time percentiles",
+    "link": "per run: lockstep (in-memory pipes, the plant steps one period per tick) or real time; the "
+            "connections; MAVLink packets logged up to the end of the flight (the HOLD on the way out comes "
+            "after); in real time, the delay from a vehicle's sample to the set-point answering it leaving the "
+            "ground station (the IDO is told it), the vehicles' samples the loop skipped, and the vehicles lost",
 }
 
 
@@ -73,6 +77,15 @@ def _percentiles_ms(x: np.ndarray) -> dict:
         return {"p50": None, "p90": None, "p99": None, "max": None}
     p = np.percentile(x * 1e3, [50, 90, 99, 100])
     return {"p50": _r(p[0], 4), "p90": _r(p[1], 4), "p99": _r(p[2], 4), "max": _r(p[3], 4)}
+
+
+def _link(rec) -> dict | None:
+    """The transport's account, with the samples a real-time loop skipped."""
+    if rec.link is None:
+        return None
+    period = 1.0 / rec.mission.run.control_rate_hz
+    skipped = int(np.sum(np.maximum(np.round(np.diff(rec.time) / period) - 1, 0))) if len(rec.time) > 1 else 0
+    return {**rec.link, "samples_skipped": skipped}
 
 
 def run_metrics(rec: Record) -> dict:
@@ -156,6 +169,7 @@ def run_metrics(rec: Record) -> dict:
         "avoidance_window_s": _r(window) if window else None,
         "summary": summary,
         "qp": qp,
+        "link": _link(rec),
         "events": rec.events,
         "followers": followers,
     }

@@ -287,6 +287,26 @@ def _fmt(x, digits=3):
     return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
 
 
+def _link_lines(runs: dict) -> list[str]:
+    out = []
+    for name, run in runs.items():
+        link = run.get("link")
+        if not link:
+            continue
+        text = f"`{name}` flew over MAVLink, {link['mode']}, on {', '.join(f'`{c}`' for c in link['connections'])}"
+        if link.get("packets_logged") is not None:
+            text += f"; {link['packets_logged']} packets logged in `{name}.tlog` during the flight"
+        delay = link.get("setpoint_delay_ms")
+        if delay:
+            text += (f"; set-points left {delay['p50']:.2f} ms (median), {delay['p99']:.2f} ms (p99), "
+                     f"{delay['max']:.2f} ms (max) after the samples they answer; "
+                     f"{link['samples_skipped']} vehicle samples skipped")
+        if link.get("vehicles_lost"):
+            text += f"; lost: {', '.join(link['vehicles_lost'])}"
+        out.append(f"- {text}.")
+    return (["## The link", ""] + out + [""]) if out else []
+
+
 def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: str) -> str:
     runs = metrics["runs"]
     lines = [f"# Reproduction report: `{metrics['mission']}`", "",
@@ -303,6 +323,7 @@ def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: st
                      f"{_fmt(s['min_separation_m'])} | {s['ido_coverage_min']:.1%} | {_fmt(s['formation_converged_s'])} | "
                      f"{_fmt(s['final_slot_error_max_m'])} | {qp['infeasible_steps'] if qp else 'n/a (APF)'} |")
     lines.append("")
+    lines += _link_lines(runs)
     base = runs.get("cbf_ido") or next(iter(runs.values()))
     lines += ["## Disturbance estimation (same flight, `cbf_ido`)", "",
               "| Follower | IDO coverage x, y, z | IDO midpoint RMSE x, y, z | ESO RMSE x, y, z |", "|---|---|---|---|"]

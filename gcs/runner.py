@@ -62,6 +62,8 @@ class Record:
     events: list[str] = field(default_factory=list)
     tlog: Path | None = None
     """The run's MAVLink log, while it waits to be written into the results folder."""
+    link: dict | None = None
+    """How the flight went over the link (Transport.summary)."""
 
     @property
     def names(self) -> list[str]:
@@ -211,4 +213,6 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     if progress is not None and complete:
         progress(1.0)
     lines = [f"t={t:.2f}s: {text}" for t, text in sorted(events + transport.events, key=lambda e: e[0])]
-    return rec.record(mission, config, complete, lines)
+    record = rec.record(mission, config, complete, lines)
+    record.link = transport.summary()
+    return record

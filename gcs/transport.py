@@ -55,6 +55,10 @@ class Transport(Protocol):
         """Lockstep: step the plant by dt; real time: wait for the vehicles' next samples."""
         ...
 
+    def summary(self) -> dict | None:
+        """How the flight went over the link (mode, connections, set-point delays), or None."""
+        ...
+
     def close(self) -> None:
         """Send the vehicles to HOLD if they were engaged, and close the link."""
         ...

@@ -57,6 +57,9 @@ def test_real_time_flight_over_udp_keeps_the_guarantees(short_paper, tmp_path):
     for name, follower in run["followers"].items():
         assert follower["ido_coverage"] == [1.0, 1.0, 1.0], name  # every sample, every axis, from t = 0
     assert run["summary"]["final_slot_error_max_m"] < 0.1
+    link = run["link"]
+    assert link["mode"] == "real time" and link["vehicles_lost"] == [] and link["setpoint_delay_ms"]["p50"] > 0
+    assert "flew over MAVLink, real time" in (out / "report.md").read_text()
 
     counts = {}
     for m in tlog_messages(out / "cbf_ido.tlog"):

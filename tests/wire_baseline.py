@@ -40,5 +40,8 @@ class DirectTransport:
     def advance(self, dt: float) -> None:
         self.fleet.advance(dt, self.substep)
 
+    def summary(self) -> None:
+        return None
+
     def close(self) -> None:
         pass

@@ -78,6 +78,7 @@ class MavlinkTransport:
         self.engaged = False
         self.last_delay: tuple[float, float] | None = None
         """How long after its sample the last command takes effect, bounds in s; None in lockstep (at once)."""
+        self._delays: list[float] = []
         link.wait_for_vehicles(connect_timeout_s)
         interval_us = round(1e6 * self.period)
         link.require(self.sysids, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [MSG_LOCAL_POSITION_NED, interval_us],
@@ -146,6 +147,8 @@ class MavlinkTransport:
         self._send_last()
         if self.realtime and self.engaged:
             self.last_delay = self._delay_since_samples(before, self.link.clock())
+            if self.last_delay is not None:
+                self._delays.append(self.last_delay[0])
         return setpoint.held(self._last, self._speed, self.scales)
 
     def _delay_since_samples(self, sent_from: float, sent_to: float) -> tuple[float, float] | None:
@@ -204,6 +207,19 @@ class MavlinkTransport:
             if left <= 0:
                 return
             self.link.sleep(left)
+
+    def summary(self) -> dict:
+        """How the flight went over the link, for metrics.json and the report."""
+        delays = np.array(self._delays) * 1e3
+        return {
+            "mode": "real time" if self.realtime else "lockstep",
+            "connections": [c.name for c in self.link.connections],
+            "packets_logged": self.tlog.packets if self.tlog is not None else None,
+            "setpoint_delay_ms": {"p50": round(float(np.percentile(delays, 50)), 3),
+                                  "p99": round(float(np.percentile(delays, 99)), 3),
+                                  "max": round(float(delays.max()), 3)} if len(delays) else None,
+            "vehicles_lost": sorted(v.name for v in self.link.vehicles.values() if v.lost),
+        }
 
     def hold(self) -> list[str]:
         """Switch every vehicle that is still heard to HOLD; return the problems (never raises)."""

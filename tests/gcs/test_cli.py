@@ -50,6 +50,9 @@ def test_compare_writes_the_report(short_paper, tmp_path, capsys):
     assert header.startswith("run,t_s,vehicle,pos_x_m")
     assert "cbf_ido" in capsys.readouterr().out
     assert sorted(p.name for p in out.glob("*.tlog")) == sorted(f"{name}.tlog" for name in doc["runs"])
+    link = doc["runs"]["cbf_ido"]["link"]
+    assert link["mode"] == "lockstep" and link["samples_skipped"] == 0 and link["setpoint_delay_ms"] is None
+    assert link["packets_logged"] > 4 * samples * 3  # a set-point, a position and the truth per vehicle and tick
     assert not list(tmp_path.glob(".*partial")) and not list(tmp_path.glob(".*tlogs"))
 
 
