@@ -31,6 +31,9 @@ LAG_WINDOW = 250
 HEARTBEAT_LOST_S = 3.0
 """A vehicle without a heartbeat for this long is lost (MAVSDK and QGroundControl use 3 s too)."""
 POLL_INTERVAL_S = 0.005
+WAKES_PER_POLL_INTERVAL = 20
+"""A wait wakes for every packet; it gives up after this many wakes per poll interval of its timeout
+(the bound that ends a wait whose clock does not move, as in lockstep)."""
 
 
 @dataclass
@@ -196,7 +199,7 @@ class Link:
     def wait(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         """Service the link until ``condition()`` holds or ``timeout_s`` passes; bounded in polls too."""
         deadline = self.clock() + timeout_s
-        for _ in range(max(1, int(timeout_s / POLL_INTERVAL_S)) + 1):
+        for _ in range(WAKES_PER_POLL_INTERVAL * max(1, int(timeout_s / POLL_INTERVAL_S)) + 1):
             self.service()
             if condition():
                 return True
