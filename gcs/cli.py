@@ -75,7 +75,8 @@ def _summary(console: Console, doc: dict, out: Path, wall: float) -> None:
     for name, run in doc["runs"].items():
         s = run["summary"]
         table.add_row(name, str(s["collisions"]), f"{s['min_clearance_m']:.3f}" if s["min_clearance_m"] is not None else "-",
-                      f"{s['min_separation_m']:.3f}", f"{s['ido_coverage_min']:.1%}",
+                      f"{s['min_separation_m']:.3f}",
+                      "n/a" if s["ido_coverage_min"] is None else f"{s['ido_coverage_min']:.1%}",
                       f"{s['formation_converged_s']:.2f}" if s["formation_converged_s"] is not None else "never",
                       f"{s['final_slot_error_max_m']:.3f}")
     console.print(table)

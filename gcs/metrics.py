@@ -7,7 +7,8 @@ import numpy as np
 from .runner import QP_STATUS, Record
 
 DEFINITIONS = {
-    "ido_coverage": "fraction of samples, from t = 0, with lower <= d <= upper, per axis",
+    "ido_coverage": "fraction of samples, from t = 0, with lower <= d <= upper, per axis; null where the "
+                    "vehicles send no true disturbance (DEBUG_VECT DIST), as real aircraft do not",
     "disturbance_rmse": "RMS of (the estimate that fed (43)) - (true d), per axis; with no observer the "
                         "estimate is zero, so this is the RMS of d itself",
     "estimator_rmse": "the same for the IDO midpoint and for the ESO, both run on every flight",
@@ -97,7 +98,9 @@ def run_metrics(rec: Record) -> dict:
     clearance = rec.clearance  # (K, N, M)
     min_sep = rec.separation  # (K, N)
     d = rec.disturbance
-    covered = (rec.ido_lower <= d) & (d <= rec.ido_upper)
+    known = np.isfinite(d)  # a real vehicle sends no truth: coverage and errors are then None
+    hits = (rec.ido_lower <= d) & (d <= rec.ido_upper) & known
+    coverage = np.where(known.any(axis=0), hits.sum(axis=0) / np.maximum(known.sum(axis=0), 1), np.nan)  # (N, 3)
     slot_err = rec.slot_error
     err_norm = np.linalg.norm(slot_err, axis=2)
     weight = rec.mass * m.gravity_mps2
@@ -109,7 +112,7 @@ def run_metrics(rec: Record) -> dict:
         inside = (clearance[:, i, :] < 0).any(axis=1) if len(radii) else np.zeros(len(rec.time), bool)
         too_close = min_sep[:, i] < m.safety.min_separation_m
         followers[v.label] = {
-            "ido_coverage": _r(covered[:, i].mean(axis=0)),
+            "ido_coverage": _r(coverage[i]),
             "disturbance_rmse": _r(np.sqrt(((rec.estimate[:, i] - d[:, i]) ** 2).mean(axis=0))),
             "estimator_rmse": {
                 "ido": _r(np.sqrt(((0.5 * (rec.ido_lower[:, i] + rec.ido_upper[:, i]) - d[:, i]) ** 2).mean(axis=0))),
@@ -156,7 +159,7 @@ def run_metrics(rec: Record) -> dict:
         "collisions": int(sum(f["collisions"] for f in followers.values())),
         "min_clearance_m": _r(clearance.min()) if len(radii) else None,
         "min_separation_m": _r(min_sep.min()),
-        "ido_coverage_min": _r(covered.mean(axis=0).min()),
+        "ido_coverage_min": _r(coverage.min()) if np.isfinite(coverage).all() else None,
         "formation_converged_s": _r(max((f["formation_converged_s"] for f in followers.values()), key=lambda x: np.inf if x is None else x)),
         "final_slot_error_max_m": _r(err_norm[-1].max()),
     }

@@ -82,9 +82,11 @@ def _disturbance_grid(rec: Record, path: Path, title: str, series, pad_fraction:
             ax = axes[i, a]
             for data, style, colour, label in series:
                 ax.plot(rec.time, data[:, i, a], style, color=colour, lw=1.1, label=label)
-            lo, hi = np.nanpercentile(rec.disturbance[:, i, a], [0, 100])
-            pad = max(1.0, pad_fraction * (hi - lo))
-            ax.set_ylim(lo - pad, hi + pad)
+            truth = rec.disturbance[:, i, a]
+            if np.isfinite(truth).any():  # scale to the truth; a vehicle without DIST leaves the default
+                lo, hi = np.nanmin(truth), np.nanmax(truth)
+                pad = max(1.0, pad_fraction * (hi - lo))
+                ax.set_ylim(lo - pad, hi + pad)
             ax.set_ylabel(f"{name} d_{AXES[a]} (m/s²)")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
@@ -279,6 +281,11 @@ def tables_md(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def _share(x, digits=1) -> str:
+    """A fraction as a percentage; 'n/a (no truth)' where the vehicles sent no true disturbance."""
+    return "n/a (no truth)" if x is None else f"{x:.{digits}%}"
+
+
 def _fmt(x, digits=3):
     if x is None:
         return "n/a"
@@ -320,7 +327,7 @@ def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: st
         s = run["summary"]
         qp = run["qp"]
         lines.append(f"| {RUN_LABELS.get(name, name)} | {s['collisions']} | {_fmt(s['min_clearance_m'])} | "
-                     f"{_fmt(s['min_separation_m'])} | {s['ido_coverage_min']:.1%} | {_fmt(s['formation_converged_s'])} | "
+                     f"{_fmt(s['min_separation_m'])} | {_share(s['ido_coverage_min'])} | {_fmt(s['formation_converged_s'])} | "
                      f"{_fmt(s['final_slot_error_max_m'])} | {qp['infeasible_steps'] if qp else 'n/a (APF)'} |")
     lines.append("")
     lines += _link_lines(runs)
@@ -409,7 +416,7 @@ def differences(metrics: dict) -> list[str]:
             share = saturated / (cbf["samples"] * len(envelopes))
             out.append(f"- **Saturation.** The vehicles' limits clipped the commands on {share:.0%} of samples in "
                        "`cbf_ido`; the paper's model has no limits.  The observers are fed the clipped input, so "
-                       f"the IDO coverage stays {cbf['summary']['ido_coverage_min']:.0%}.")
+                       f"the IDO coverage stays {_share(cbf['summary']['ido_coverage_min'], 0)}.")
     trapped = metrics.get("trapped_vehicle")
     if apf and trapped:
         errs = trapped["final_slot_error_m"]

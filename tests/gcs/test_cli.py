@@ -199,3 +199,23 @@ def test_system_ids_beyond_mavlink_are_refused_by_check(tmp_path, capsys):
     assert cli.main(["check", str(path)]) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith(f"{path}:") and "vehicles[3].id: 300 is not a MAVLink system id (1..255)" in line
+
+
+def test_vehicles_without_truth_give_no_coverage_rather_than_zero(tmp_path):
+    """Real aircraft send no DIST: the coverage is unknown (null, 'n/a'), not 0 %, and the report still renders."""
+    from gcs import assemble
+    from gcs.embedded import lockstep_transport
+    from gcs.runner import fly
+    from mission import load_mission
+
+    path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 2.0})
+    mission = load_mission(path)
+    transport = lockstep_transport(mission)
+    rec = fly(mission, assemble.Configuration("cbf", "ido"), transport)
+    transport.close()
+    rec.disturbance[:] = np.nan
+    doc = flights.write_results(tmp_path / "out", mission, str(path), {"cbf_ido": rec})
+    run = doc["runs"]["cbf_ido"]
+    assert run["summary"]["ido_coverage_min"] is None
+    assert all(f["ido_coverage"] == [None, None, None] for f in run["followers"].values())
+    assert "n/a (no truth)" in (tmp_path / "out" / "report.md").read_text()
