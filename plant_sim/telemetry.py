@@ -18,10 +18,9 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .attitude import quaternion_zyx, relative_rotation_vector
+from .attitude import euler_of, quaternion_zyx, relative_rotation_vector
 
 EARTH_RADIUS_M = 6378137.0
 
@@ -72,12 +71,6 @@ class VehicleState:
     disturbance: Sequence[float]
     """True ``d = C delta``, ENU, m/s^2."""
     armed: bool
-
-
-def ned(enu) -> np.ndarray:
-    """ENU vector(s) -> NED: (north, east, down) = (y, x, -z)."""
-    enu = np.asarray(enu, dtype=float)
-    return np.stack([enu[..., 1], enu[..., 0], -enu[..., 2]], axis=-1)
 
 
 def geodetic(home: Home, position) -> tuple[float, float, float]:
@@ -154,12 +147,8 @@ class TelemetryEncoder:
     """Builds one vehicle's telemetry messages from its :class:`VehicleState`.
 
     Body rates are the finite difference of the attitude between emissions
-    (0 at the first one).
-
-    The messages stream at up to 50 Hz per vehicle, so the conversions are
-    scalar float maths, written to give bit for bit what the vectorised
-    helpers of this module and :mod:`plant_sim.attitude` (and scipy's
-    ``Rotation``) give.
+    (0 at the first one).  The messages stream at up to 50 Hz per vehicle,
+    so the conversions are scalar float maths.
     """
 
     def __init__(self, mav: mavlink.MAVLink, home: Home):
@@ -168,19 +157,11 @@ class TelemetryEncoder:
         self._last_attitude: tuple[int, tuple[float, float, float, float]] | None = None
         """Uptime and quaternion (x, y, z, w) of the last attitude the rates were taken from."""
         self._rates = (0.0, 0.0, 0.0)
-        self._attitude_cache: tuple[tuple[float, float, float], tuple[float, float, float],
-                                    tuple[float, float, float, float]] | None = None
-        """(course, flight path, bank) -> (Euler angles, quaternion) of the last attitude converted."""
-        lat0 = math.radians(home.latitude_deg)
-        self._east_scale = EARTH_RADIUS_M * math.cos(lat0)
         self._encoders = {name: getattr(self, f"_{name.lower()}") for name in DEFAULT_RATES_HZ if name != "HEARTBEAT"}
 
     def message(self, name: str, s: VehicleState) -> mavlink.MAVLink_message:
         """The streamed message ``name`` (a key of :data:`DEFAULT_RATES_HZ` but HEARTBEAT) for state ``s``."""
-        encoder = self._encoders.get(name)
-        if encoder is None:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute '_{name.lower()}'")
-        return encoder(s)
+        return self._encoders[name](s)
 
     def _local_position_ned(self, s):
         east, north, up = s.position
@@ -188,11 +169,8 @@ class TelemetryEncoder:
         return self.mav.local_position_ned_encode(s.time_us // 1000, north, east, -up, vn, ve, -vu)
 
     def _global_position_int(self, s):
-        h = self.home
-        east, north, up = (float(x) for x in s.position)
-        lat = h.latitude_deg + math.degrees(north / EARTH_RADIUS_M)  # geodetic(), inlined
-        lon = h.longitude_deg + math.degrees(east / self._east_scale)
-        alt = h.altitude_m + up
+        lat, lon, alt = geodetic(self.home, s.position)
+        up = float(s.position[2])
         ve, vn, vu = s.velocity
         vn, ve, vd = vn * 100.0, ve * 100.0, -vu * 100.0
         hdg = round(heading_deg(s.course) * 100.0) % 36000
@@ -200,36 +178,24 @@ class TelemetryEncoder:
             s.time_us // 1000, round(lat * 1e7), round(lon * 1e7),
             round(alt * 1000.0), round(up * 1000.0), _int16(vn), _int16(ve), _int16(vd), hdg)
 
-    def _attitude_of(self, s):
-        """Euler angles (roll, pitch, yaw) and quaternion (x, y, z, w) of the state's attitude."""
-        key = (s.course, s.flight_path, s.bank)
-        cached = self._attitude_cache
-        if cached is not None and cached[0] == key:
-            return cached[1], cached[2]
-        course, flight_path, bank = (float(x) for x in key)
-        # euler_from_flight_path(), scalar: wrap_pi with Python's %, which is numpy's
-        euler = (-bank, flight_path, (math.pi / 2 - course + math.pi) % (2.0 * math.pi) - math.pi)
-        quat = quaternion_zyx(euler[2], euler[1], euler[0])
-        self._attitude_cache = (key, euler, quat)
-        return euler, quat
-
     def _euler_and_rates(self, s):
-        euler, quat = self._attitude_of(s)
+        """Euler angles (roll, pitch, yaw), quaternion (x, y, z, w) and body rates of the state's attitude."""
+        euler = euler_of(s.course, s.flight_path, s.bank)
+        quat = quaternion_zyx(euler[2], euler[1], euler[0])
         last = self._last_attitude
         if last is None or s.time_us > last[0]:
             if last is not None:
                 dt = (s.time_us - last[0]) * 1e-6
                 self._rates = tuple(x / dt for x in relative_rotation_vector(last[1], quat))  # body FRD rates
             self._last_attitude = (s.time_us, quat)
-        return euler, self._rates
+        return euler, quat, self._rates
 
     def _attitude(self, s):
-        (roll, pitch, yaw), (p, q, r) = self._euler_and_rates(s)
+        (roll, pitch, yaw), _, (p, q, r) = self._euler_and_rates(s)
         return self.mav.attitude_encode(s.time_us // 1000, roll, pitch, yaw, p, q, r)
 
     def _attitude_quaternion(self, s):
-        _, (p, q, r) = self._euler_and_rates(s)
-        x, y, z, w = self._attitude_of(s)[1]
+        _, (x, y, z, w), (p, q, r) = self._euler_and_rates(s)
         return self.mav.attitude_quaternion_encode(s.time_us // 1000, w, x, y, z, p, q, r)
 
     def _vfr_hud(self, s):

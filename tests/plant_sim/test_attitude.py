@@ -6,12 +6,14 @@ from scipy.spatial.transform import Rotation
 
 from plant_sim.attitude import (
     Airframe,
+    compose_quaternions,
     decode_set_point,
-    euler_from_flight_path,
-    flight_path_from_quaternion,
-    load_factor_from_pitch_rate,
-    quaternion_from_flight_path,
-    thrust_from_normalised,
+    euler_of,
+    flight_path_of,
+    load_factor,
+    quaternion_zyx,
+    relative_rotation_vector,
+    thrust_newtons,
     wrap_pi,
 )
 
@@ -22,6 +24,13 @@ DEG = np.pi / 180
 def quaternion(roll=0.0, pitch=0.0, yaw=0.0):
     """[w, x, y, z] of FRD/NED Euler angles, built independently of the module under test."""
     x, y, z, w = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
+    return [w, x, y, z]
+
+
+def quaternion_of(chi, gamma, mu):
+    """[w, x, y, z] of the module's quaternion of ENU (chi, gamma, mu)."""
+    roll, pitch, yaw = euler_of(chi, gamma, mu)
+    x, y, z, w = quaternion_zyx(yaw, pitch, roll)
     return [w, x, y, z]
 
 
@@ -38,29 +47,27 @@ def airframe(**changes):
     (np.pi / 4, np.pi / 4),       # north-east
 ])
 def test_yaw_becomes_course(yaw, course):
-    chi, gamma, mu = flight_path_from_quaternion(quaternion(yaw=yaw))
+    chi, gamma, mu = flight_path_of(*quaternion(yaw=yaw))
     assert float(wrap_pi(chi - course)) == pytest.approx(0.0, abs=1e-12)
     assert gamma == pytest.approx(0.0, abs=1e-12) and mu == pytest.approx(0.0, abs=1e-12)
 
 
 def test_right_bank_is_negative_mu():
-    chi, gamma, mu = flight_path_from_quaternion(quaternion(roll=30 * DEG))
+    chi, gamma, mu = flight_path_of(*quaternion(roll=30 * DEG))
     np.testing.assert_allclose([chi, gamma, mu], [np.pi / 2, 0.0, -30 * DEG], atol=1e-12)
 
 
 def test_climb_is_positive_gamma():
-    chi, gamma, mu = flight_path_from_quaternion(quaternion(pitch=10 * DEG, yaw=np.pi / 2))
+    chi, gamma, mu = flight_path_of(*quaternion(pitch=10 * DEG, yaw=np.pi / 2))
     np.testing.assert_allclose([chi, gamma, mu], [0.0, 10 * DEG, 0.0], atol=1e-12)
 
 
-def test_combined_attitude_round_trips_vectorised():
+def test_combined_attitude_round_trips():
     rng = np.random.default_rng(3)
     chi = rng.uniform(-np.pi, np.pi, 20)
     gamma = rng.uniform(-1.2, 1.2, 20)
     mu = rng.uniform(-1.4, 1.4, 20)
-    q = quaternion_from_flight_path(chi, gamma, mu)
-    assert q.shape == (20, 4)
-    back = flight_path_from_quaternion(q)
+    back = np.array([flight_path_of(*quaternion_of(*a)) for a in zip(chi, gamma, mu)]).T
     np.testing.assert_allclose(wrap_pi(back[0] - chi), 0.0, atol=1e-9)
     np.testing.assert_allclose(back[1:], [gamma, mu], atol=1e-9)
 
@@ -69,32 +76,53 @@ def test_decoding_agrees_with_scipy():
     rng = np.random.default_rng(4)
     xyzw = Rotation.random(50, random_state=5).as_quat() * rng.uniform(0.5, 2.0, (50, 1))  # not normalised
     yaw, pitch, roll = Rotation.from_quat(xyzw).as_euler("ZYX").T
-    chi, gamma, mu = flight_path_from_quaternion(np.roll(xyzw, 1, axis=1))
+    chi, gamma, mu = np.array([flight_path_of(*q) for q in np.roll(xyzw, 1, axis=1)]).T
     np.testing.assert_allclose(wrap_pi(chi - (np.pi / 2 - yaw)), 0.0, atol=1e-9)
     np.testing.assert_allclose([gamma, mu], [pitch, -roll], atol=1e-9)
 
 
 def test_euler_angles_of_a_left_climbing_turn_to_the_west():
-    roll, pitch, yaw = euler_from_flight_path(np.pi, 5 * DEG, 20 * DEG)
+    roll, pitch, yaw = euler_of(np.pi, 5 * DEG, 20 * DEG)
     np.testing.assert_allclose([roll, pitch, yaw], [-20 * DEG, 5 * DEG, -np.pi / 2], atol=1e-12)
 
 
 def test_quaternion_matches_scipy_convention():
-    np.testing.assert_allclose(quaternion_from_flight_path(0.0, 10 * DEG, -30 * DEG),
+    np.testing.assert_allclose(quaternion_of(0.0, 10 * DEG, -30 * DEG),
                                quaternion(roll=30 * DEG, pitch=10 * DEG, yaw=np.pi / 2), atol=1e-12)
+    rng = np.random.default_rng(6)
+    for chi, gamma, mu in zip(rng.uniform(-3, 3, 100), rng.uniform(-1.5, 1.5, 100), rng.uniform(-3, 3, 100)):
+        roll, pitch, yaw = euler_of(chi, gamma, mu)
+        np.testing.assert_allclose(quaternion_of(chi, gamma, mu), quaternion(roll, pitch, yaw), atol=1e-12)
+
+
+def test_compose_is_the_hamilton_product():
+    i, j, k, one = (1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0)
+    assert compose_quaternions(i, j) == k and compose_quaternions(j, i) == (0.0, 0.0, -1.0, 0.0)
+    assert compose_quaternions(one, i) == i and compose_quaternions(i, i) == (0.0, 0.0, 0.0, -1.0)
+
+
+def test_rotation_vector_matches_scipy():
+    rng = np.random.default_rng(7)
+    for scale in (1.0, 1e-3, 1e-6, 1e-10, 0.0):
+        for _ in range(100):
+            a = rng.uniform(-3, 3, 3)
+            b = a + rng.normal(size=3) * scale
+            expected = (Rotation.from_euler("ZYX", a).inv() * Rotation.from_euler("ZYX", b)).as_rotvec()
+            got = relative_rotation_vector(quaternion_zyx(*a), quaternion_zyx(*b))
+            np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("speed, floored", [(0.4, 1.0), (1.0, 1.0), (18.0, 18.0)])
 def test_pitch_rate_decodes_with_the_floored_speed(speed, floored):
     gamma, mu = 0.1, 0.3
-    n = load_factor_from_pitch_rate(0.2, speed, gamma, mu, v_floor=1.0, g=G)
+    n = load_factor(0.2, speed, gamma, mu, v_floor=1.0, g=G)
     assert n == pytest.approx(0.2 * floored / G + np.cos(gamma) * np.cos(mu), rel=1e-12)
 
 
 def test_load_factor_one_and_a_half_at_cruise():
     # n = 1.5 level and wings level at 15 m/s: pitch rate = g/V (n - 1) = 0.327 rad/s
     rate = G / 15.0 * 0.5
-    assert load_factor_from_pitch_rate(rate, 15.0, 0.0, 0.0, 1.0, G) == pytest.approx(1.5)
+    assert load_factor(rate, 15.0, 0.0, 0.0, 1.0, G) == pytest.approx(1.5)
 
 
 @pytest.mark.parametrize("field, reverse, newtons", [
@@ -102,7 +130,7 @@ def test_load_factor_one_and_a_half_at_cruise():
     (0.5, True, 10.0), (1.7, True, 20.0), (-0.3, True, -6.0), (-4.0, True, -20.0),
 ])
 def test_thrust_clipping(field, reverse, newtons):
-    assert thrust_from_normalised(field, 20.0, reverse) == pytest.approx(newtons)
+    assert thrust_newtons(field, 20.0, reverse) == pytest.approx(newtons)
 
 
 def test_decode_full_set_point():

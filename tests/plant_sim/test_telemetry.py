@@ -1,10 +1,7 @@
-"""The emulator's per-message scalar maths gives what the vectorised helpers and scipy give.
+"""The per-packet scalar maths of the emulator against independent references (scipy's Rotation, numpy).
 
 The set-point decoder and the telemetry encoder run on every packet, so they
-are written in plain floats.  These tests pin them to the readable references
-(numpy, scipy's Rotation) to 1e-12.  With numpy 2.4 and scipy 1.17 they agree
-bit for bit, but a library upgrade may move a last bit (numpy's SIMD arctan2,
-scipy's normalisation), which is no fault of ours.
+are plain float maths; these tests pin them to 1e-12.
 """
 
 import math
@@ -14,40 +11,30 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from scipy.spatial.transform import Rotation
 
-from plant_sim.attitude import (
-    Airframe,
-    compose_quaternions,
-    decode_set_point,
-    euler_from_flight_path,
-    flight_path_from_quaternion,
-    load_factor_from_pitch_rate,
-    quaternion_from_flight_path,
-    quaternion_zyx,
-    relative_rotation_vector,
-    thrust_from_normalised,
-)
+from plant_sim.attitude import Airframe, decode_set_point
 from plant_sim.telemetry import Home, TelemetryEncoder, VehicleState
 
 RNG_SEED = 20240613
 
 
 def reference_decode(q, pitch_rate, thrust, type_mask, speed, a: Airframe):
-    """decode_set_point as the vectorised helpers compute it."""
+    """decode_set_point written with scipy's Rotation and numpy."""
     values = np.array([*q, pitch_rate, thrust], dtype=float)
     if type_mask & 0x80 or not np.all(np.isfinite(values)) or not np.any(values[:4]):
         return None
-    course, flight_path, bank = (float(x) for x in flight_path_from_quaternion(values[:4]))
+    yaw, pitch, roll = Rotation.from_quat(np.roll(values[:4], -1)).as_euler("ZYX")
+    course, flight_path, bank = (np.pi / 2 - yaw + np.pi) % (2 * np.pi) - np.pi, pitch, -roll
     rate = 0.0 if type_mask & 0x02 else values[4]
-    n = float(load_factor_from_pitch_rate(rate, speed, flight_path, bank, a.v_floor_mps, a.gravity_mps2))
-    return (float(thrust_from_normalised(values[5], a.thrust_scale_n, a.reverse_thrust)),
-            n * a.mass_kg * a.gravity_mps2, bank, course, flight_path)
+    n = rate * max(speed, a.v_floor_mps) / a.gravity_mps2 + np.cos(flight_path) * np.cos(bank)
+    thrust_n = np.clip(values[5], -1.0 if a.reverse_thrust else 0.0, 1.0) * a.thrust_scale_n
+    return thrust_n, n * a.mass_kg * a.gravity_mps2, bank, course, flight_path
 
 
 def approx(expected):
     return pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
-def test_decode_set_point_matches_the_vectorised_helpers():
+def test_decode_set_point_matches_scipy():
     rng = np.random.default_rng(RNG_SEED)
     for k in range(3000):
         q = rng.normal(size=4).astype(np.float32).astype(float).tolist()  # MAVLink carries float32
@@ -69,40 +56,22 @@ def test_decode_set_point_takes_the_speed_lazily():
     assert decode_set_point(q, 0.3, 0.5, 0x80, lambda: pytest.fail("speed not needed"), a) is None
 
 
-def test_quaternions_and_rotation_vectors_are_scipys():
-    rng = np.random.default_rng(RNG_SEED + 1)
-    for scale in (1.0, 1e-3, 1e-6, 1e-10, 0.0):
-        for _ in range(300):
-            a = rng.uniform(-4, 4, 3)
-            b = a + rng.normal(size=3) * scale
-            qa, qb = quaternion_zyx(*a.tolist()), quaternion_zyx(*b.tolist())
-            assert qa == approx(tuple(Rotation.from_euler("ZYX", a).as_quat().tolist()))
-            expected = (Rotation.from_euler("ZYX", a).inv() * Rotation.from_euler("ZYX", b)).as_rotvec()
-            assert relative_rotation_vector(qa, qb) == approx(tuple(expected.tolist()))
-
-
-def test_compose_is_the_hamilton_product():
-    i, j, k, one = (1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0)
-    assert compose_quaternions(i, j) == k and compose_quaternions(j, i) == (0.0, 0.0, -1.0, 0.0)
-    assert compose_quaternions(one, i) == i and compose_quaternions(i, i) == (0.0, 0.0, 0.0, -1.0)
-
-
 class Reference:
-    """The telemetry conversions as the vectorised helpers and scipy write them."""
+    """The telemetry conversions as scipy's Rotation writes them."""
 
     def __init__(self):
         self.last = None
         self.rates = np.zeros(3)
 
     def attitude(self, s):
-        euler = euler_from_flight_path(s.course, s.flight_path, s.bank)
+        euler = np.array([-s.bank, s.flight_path, (np.pi / 2 - s.course + np.pi) % (2 * np.pi) - np.pi])
         if self.last is None or s.time_us > self.last[0]:
             if self.last is not None:
                 r0 = Rotation.from_euler("ZYX", self.last[1][::-1])
                 self.rates = (r0.inv() * Rotation.from_euler("ZYX", euler[::-1])).as_rotvec() / (
                     (s.time_us - self.last[0]) * 1e-6)
             self.last = (s.time_us, euler)
-        w, x, y, z = quaternion_from_flight_path(s.course, s.flight_path, s.bank)
+        x, y, z, w = Rotation.from_euler("ZYX", euler[::-1]).as_quat()
         return [float(v) for v in (*euler, *self.rates)], [float(v) for v in (w, x, y, z, *self.rates)]
 
 
