@@ -17,6 +17,7 @@ vehicle is armed.
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import numpy as np
@@ -75,15 +76,13 @@ class Emulator:
         self.loiter = LoiterGuidance(f.mass, f.drag, [lim.bank_max_rad for lim in f.limits], d.loiter_radius_m,
                                      d.cruise_speed_mps, f.g, f.v_floor)
         self._loitering = np.zeros(f.size, dtype=bool)
-        self._loitering_list = [False] * f.size
-        """``_loitering`` as a list, to see cheaply that nothing changed."""
 
     # -- the API of the ground station's lockstep run ------------------------------------------
     def receive(self, index: int, data: bytes) -> None:
         """Bytes from a ground station to vehicle ``index``, handled now with the current state."""
         self.vehicles[index].receive(data, self.time_us, lambda: self._states([index])[0],
                                      lambda: self._speed(index))
-        self._update_loiter()
+        self._update_loiter([index])
 
     def advance(self, dt_s: float) -> None:
         """Run for ``dt_s`` seconds (rounded to whole us), then emit the telemetry due; 0 emits what is due now."""
@@ -137,17 +136,16 @@ class Emulator:
         offboard = np.array([v.offboard and v.set_point is not None for v in self.vehicles]) & armed
         return armed, offboard, armed & np.array([v.hold for v in self.vehicles])
 
-    def _update_loiter(self) -> None:
-        """Place the circle of each vehicle that has just started to loiter."""
-        loitering = [v.armed and v.hold for v in self.vehicles]
-        if loitering == self._loitering_list:
-            return
-        started = np.array(loitering) & ~self._loitering
+    def _update_loiter(self, indices=None) -> None:
+        """Place the circle of each vehicle (of ``indices``, default all) that has just started to loiter."""
+        started = np.zeros(self.fleet.size, dtype=bool)
+        for i in range(self.fleet.size) if indices is None else indices:
+            now = self.vehicles[i].armed and self.vehicles[i].hold
+            started[i] = now and not self._loitering[i]
+            self._loitering[i] = now
         if started.any():
             _, course, _ = self.fleet.flight_path()
             self.loiter.enter(started, self.fleet.position, course)
-        self._loitering = np.array(loitering)
-        self._loitering_list = loitering
 
     def _apply_commands(self, offboard: np.ndarray, loitering: np.ndarray) -> None:
         """One vectorised set_command: set-points for OFFBOARD rows, the loiter law for HOLD rows."""
@@ -176,8 +174,8 @@ class Emulator:
         f.position[frozen], f.velocity[frozen], f.delta[frozen] = kept
 
     def _speed(self, index: int) -> float:
-        """True speed now of vehicle ``index``: ``_states([index])[0].speed`` without the rest."""
-        return float(np.linalg.norm(self.fleet.velocity, axis=1)[index])  # as fleet.flight_path() has it
+        """True speed now of vehicle ``index``, without the rest of its state."""
+        return math.hypot(*self.fleet.velocity[index])
 
     def _states(self, indices=None) -> list[VehicleState]:
         """The telemetry state now of the vehicles ``indices`` (default: all).

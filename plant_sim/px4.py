@@ -95,6 +95,14 @@ class Px4Vehicle:
         self.schedule = StreamSchedule(rates_hz)
         self.encoder = TelemetryEncoder(self.mav, home)
         self._outbox: list[bytes] = []
+        self._handlers = {"SET_ATTITUDE_TARGET": self._on_set_attitude_target, "PING": self._on_ping,
+                          "COMMAND_INT": self._on_command_int, "COMMAND_LONG": self._on_command_long}
+        self._commands = {
+            mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            mavlink.MAV_CMD_DO_SET_MODE: self._set_mode,
+            mavlink.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
+        }
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -139,7 +147,7 @@ class Px4Vehicle:
         if speed is None:
             speed = lambda: state().speed  # noqa: E731
         for msg in messages:
-            handler = getattr(self, f"_on_{msg.get_type().lower()}", None)
+            handler = self._handlers.get(msg.get_type())
             if handler is not None:
                 handler(msg, now_us, state, speed)
 
@@ -165,12 +173,7 @@ class Px4Vehicle:
     def _on_command_long(self, msg, now_us, state, speed) -> None:
         if msg.target_system not in (0, self.sysid):
             return
-        handler = {
-            mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
-            mavlink.MAV_CMD_DO_SET_MODE: self._set_mode,
-            mavlink.MAV_CMD_REQUEST_MESSAGE: self._request_message,
-            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
-        }.get(msg.command)
+        handler = self._commands.get(msg.command)
         if handler is None:
             self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)
             return
