@@ -119,6 +119,8 @@ class UdpVehicles:
         self.gcs = parse_udpout(gcs_url) if gcs_url else None
         self.tick_s = tick_s
         self.links: list[Link] = []
+        self._links_of: list[list[Link]] = []
+        """Per vehicle, its links (primary first)."""
 
     def __enter__(self) -> UdpVehicles:
         self.open()
@@ -131,9 +133,10 @@ class UdpVehicles:
         """Bind one socket per vehicle and link; OSError (closed again) if one cannot be opened."""
         try:
             for i in range(len(self.emulator.sysids)):
-                self.links.append(Link(i, _socket(), (HOST, self.base_port + i)))
+                self._links_of.append([Link(i, _socket(), (HOST, self.base_port + i))])
                 if self.gcs:
-                    self.links.append(Link(i, _socket(), self.gcs))
+                    self._links_of[i].append(Link(i, _socket(), self.gcs))
+                self.links.extend(self._links_of[i])
         except OSError:
             self.close()
             raise
@@ -141,11 +144,11 @@ class UdpVehicles:
     def close(self) -> None:
         for link in self.links:
             link.sock.close()
-        self.links = []
+        self.links, self._links_of = [], []
 
     def ports(self, vehicle: int) -> list[int]:
         """Local ports of vehicle ``vehicle``'s sockets (its primary link first)."""
-        return [link.sock.getsockname()[1] for link in self.links if link.vehicle == vehicle]
+        return [link.sock.getsockname()[1] for link in self._links_of[vehicle]]
 
     def serve(self, stop_event: threading.Event | None = None, duration: float | None = None) -> float:
         """Run in real time until ``stop_event`` is set or ``duration`` seconds pass; returns the time run, s.
@@ -184,12 +187,11 @@ class UdpVehicles:
         self._send()
 
     def _send(self) -> None:
-        for i in range(len(self.emulator.sysids)):
+        for i, links in enumerate(self._links_of):
             packets = self.emulator.outgoing(i)
             if packets:
-                for link in self.links:
-                    if link.vehicle == i:
-                        link.send(packets)
+                for link in links:
+                    link.send(packets)
 
 
 def _socket() -> socket.socket:
