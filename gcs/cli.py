@@ -28,11 +28,9 @@ from mission import Mission, MissionError, load_mission
 
 from . import __version__, assemble
 from .control.controller import OBSERVERS
-from .flights import COMPARISON, fly_all, write_results
+from .flights import COMPARISON, fly_all, fly_connected, write_results
 from .link.errors import LinkError
-from .link.transport import connect
 from .output import OutputError
-from .runner import fly
 
 EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
 
@@ -97,23 +95,6 @@ def cmd_check(args, out: Console, err: Console) -> int:
     return status
 
 
-def _fly_connected(mission: Mission, cfg: assemble.Configuration, urls: list[str], timeout_s: float,
-                   tlog_dir: Path, progress):
-    _say(f"gcs: waiting for {len(mission.vehicles)} vehicle(s) on {', '.join(urls)}")
-    transport = connect(mission, urls, tlog_dir / f"{cfg.name}.tlog", on_event=lambda text: _say(f"gcs: {text}"),
-                        connect_timeout_s=timeout_s)
-    _say("gcs: all vehicles heard; streaming set-points, then OFFBOARD and arm")
-    try:
-        rec = fly(mission, cfg, transport, progress=(lambda f: progress(cfg.name, f)) if progress else None)
-    finally:
-        engaged = transport.engaged
-        transport.close()
-        if engaged:
-            _say("gcs: vehicles sent to HOLD")
-    rec.tlog = tlog_dir / f"{cfg.name}.tlog"
-    return {cfg.name: rec}
-
-
 def _fly(args, configs, out: Console, err: Console) -> int:
     mission = _load(args.mission)
     dest = Path(args.out) if args.out else Path("runs") / mission.name
@@ -126,7 +107,9 @@ def _fly(args, configs, out: Console, err: Console) -> int:
     try:
         with _progress(err, len(configs)) as progress:
             if getattr(args, "connect", None):
-                records = _fly_connected(mission, configs[0], args.connect, args.connect_timeout, scratch, progress)
+                _say(f"gcs: waiting for {len(mission.vehicles)} vehicle(s) on {', '.join(args.connect)}")
+                records = fly_connected(mission, configs[0], args.connect, args.connect_timeout, progress, scratch,
+                                        on_event=lambda text: _say(f"gcs: {text}"))
             else:
                 records = fly_all(mission, configs, progress, tlog_dir=scratch)
         complete = all(r.complete for r in records.values())

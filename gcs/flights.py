@@ -16,6 +16,7 @@ from mission import Mission
 
 from . import __version__, assemble, report
 from .embedded import lockstep_transport
+from .link.transport import connect
 from .metrics import DEFINITIONS, run_metrics
 from .output import staged_directory, write_atomic, write_json
 from .runner import Record, fly
@@ -29,6 +30,19 @@ COMPARISON = (
 """The four configurations of ``gcs compare``: the proposed scheme and one change each."""
 
 
+def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress) -> Record:
+    try:
+        rec = fly(mission, cfg, transport, progress=(lambda f: progress(cfg.name, f)) if progress else None)
+    finally:
+        transport.close()
+    rec.tlog = tlog
+    return rec
+
+
+def _tlog(tlog_dir: Path | None, cfg) -> Path | None:
+    return None if tlog_dir is None else Path(tlog_dir) / f"{cfg.name}.tlog"
+
+
 def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | None = None,
             tlog_dir: Path | None = None) -> dict[str, Record]:
     """Fly each configuration in lockstep against the embedded emulator, over MAVLink.
@@ -38,17 +52,22 @@ def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | 
     """
     records = {}
     for cfg in configs:
-        tlog = None if tlog_dir is None else Path(tlog_dir) / f"{cfg.name}.tlog"
-        transport = lockstep_transport(mission, tlog)
-        try:
-            rec = fly(mission, cfg, transport, progress=(lambda f, n=cfg.name: progress(n, f)) if progress else None)
-        finally:
-            transport.close()
-        rec.tlog = tlog
-        records[cfg.name] = rec
+        tlog = _tlog(tlog_dir, cfg)
+        records[cfg.name] = rec = _fly_one(mission, cfg, lockstep_transport(mission, tlog), tlog, progress)
         if not rec.complete:
             break
     return records
+
+
+def fly_connected(mission: Mission, cfg, urls: list[str], connect_timeout_s: float,
+                  progress: Callable[[str, float], None] | None = None, tlog_dir: Path | None = None,
+                  on_event: Callable[[str], None] | None = None) -> dict[str, Record]:
+    """Fly one configuration in real time against external vehicles on ``urls``; HOLD on the way out."""
+    tlog = _tlog(tlog_dir, cfg)
+    transport = connect(mission, urls, tlog, on_event=on_event, connect_timeout_s=connect_timeout_s)
+    if on_event is not None:
+        on_event("all vehicles heard; streaming set-points, then OFFBOARD and arm")
+    return {cfg.name: _fly_one(mission, cfg, transport, tlog, progress)}
 
 
 def metrics_document(mission: Mission, records: dict[str, Record]) -> dict:

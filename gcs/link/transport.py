@@ -239,7 +239,8 @@ class MavlinkTransport:
         """HOLD for every vehicle that flew, then close the connections."""
         try:
             if self.engaged:
-                for text in self.hold():
+                problems = self.hold()
+                for text in problems or ["vehicles sent to HOLD"]:
                     self.link.event(text)
         finally:
             self.link.close()

@@ -79,6 +79,13 @@ class VehicleStatus:
         return 1000 * self.state_boot_ms
 
 
+def _text(field) -> str:
+    """A MAVLink char[] field as str, without its padding (pymavlink gives str or bytes)."""
+    if isinstance(field, str):
+        return field.rstrip("\x00")
+    return bytes(field).rstrip(b"\x00").decode(errors="replace")
+
+
 class Link:
     """All vehicles of a mission over one or more connections.
 
@@ -152,8 +159,7 @@ class Link:
             v.lags.append(v.state_at - v.sample_us() * 1e-6)
 
     def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
-        name = msg.name.rstrip("\x00") if isinstance(msg.name, str) else bytes(msg.name).rstrip(b"\x00").decode()
-        if name == "DIST":
+        if _text(msg.name) == "DIST":
             v.disturbance = frames.enu_from_ned([msg.x, msg.y, msg.z])
             v.disturbance_us = msg.time_usec
             if v.state_at is not None and v.sample_complete():
@@ -163,7 +169,7 @@ class Link:
         v.acks[msg.command] = msg.result
 
     def _on_statustext(self, v: VehicleStatus, msg, conn) -> None:
-        text = msg.text.rstrip("\x00") if isinstance(msg.text, str) else bytes(msg.text).rstrip(b"\x00").decode()
+        text = _text(msg.text)
         v.messages.append(text)
         if msg.severity <= mavlink.MAV_SEVERITY_WARNING:
             self.event(f"{v.name} (sysid {v.sysid}) says: {text}")
