@@ -135,43 +135,32 @@ def test_non_finite_written_by_hand(write, gcs_check):
 
 
 # -- line numbers ---------------------------------------------------------------------------
-def test_line_of_a_type_error_in_a_flow_mapping(write, gcs_check):
-    text = replace_once(paper_text(), "{id: 2, name: UAV2,", "{id: 2, name: UAV2, mass_kg: heavy,")
+FLOW_UAV2 = "  - {id: 2, name: UAV2, offset_m: [0, -3, 5],  position_m: [-1.0, -5.0, 6.0]}\n"
+BLOCK_UAV2_HEAVY = ("  - id: 2\n"
+                    "    name: UAV2\n"
+                    "    offset_m: [0, -3, 5]\n"
+                    "    mass_kg: heavy\n"
+                    "    position_m: [-1.0, -5.0, 6.0]\n")
+
+
+@pytest.mark.parametrize("old, new, key, fragments, marker", [
+    ("{id: 2, name: UAV2,", "{id: 2, name: UAV2, mass_kg: heavy,", "vehicles[1].mass_kg", ["valid number", "'heavy'"],
+     "UAV2"),
+    (FLOW_UAV2, BLOCK_UAV2_HEAVY, "vehicles[1].mass_kg", ["valid number"], "mass_kg: heavy"),
+    ("{id: 1, name: UAV1,", "{id: 1, name: UAV1, colour: red,", "vehicles[0].colour", ["unknown key"], "UAV1"),
+    ("  mass_kg: 1.0 ", "  mass_kg: -1.0 ", "vehicle_defaults.mass_kg", ["greater than 0", "-1.0"], "mass_kg: -1.0"),
+], ids=["type-error-in-a-flow-mapping", "type-error-in-a-block-mapping", "nested-unknown-key",
+        "vehicle-defaults-error"])
+def test_line_of_a_problem(write, gcs_check, old, new, key, fragments, marker):
+    text = replace_once(paper_text(), old, new)
     path = write(text=text)
-    assert_problems(gcs_check(path), path, [
-        Expect("vehicles[1].mass_kg", ["valid number", "'heavy'"], line_of(text, "UAV2"))])
-
-
-def test_line_of_a_type_error_in_a_block_mapping(write, gcs_check):
-    flow = "  - {id: 2, name: UAV2, offset_m: [0, -3, 5],  position_m: [-1.0, -5.0, 6.0]}\n"
-    block = ("  - id: 2\n"
-             "    name: UAV2\n"
-             "    offset_m: [0, -3, 5]\n"
-             "    mass_kg: heavy\n"
-             "    position_m: [-1.0, -5.0, 6.0]\n")
-    text = replace_once(paper_text(), flow, block)
-    path = write(text=text)
-    assert_problems(gcs_check(path), path, [
-        Expect("vehicles[1].mass_kg", ["valid number"], line_of(text, "mass_kg: heavy"))])
-
-
-def test_line_of_a_nested_unknown_key(write, gcs_check):
-    text = replace_once(paper_text(), "{id: 1, name: UAV1,", "{id: 1, name: UAV1, colour: red,")
-    path = write(text=text)
-    assert_problems(gcs_check(path), path, [Expect("vehicles[0].colour", ["unknown key"], line_of(text, "UAV1"))])
+    assert_problems(gcs_check(path), path, [Expect(key, fragments, line_of(text, marker))])
 
 
 def test_line_of_a_top_level_unknown_key(write, gcs_check):
     text = paper_text() + "colour: red\n"
     path = write(text=text)
     assert_problems(gcs_check(path), path, [Expect("colour", ["unknown key"], line_of(text, "colour: red"))])
-
-
-def test_line_of_a_vehicle_defaults_error(write, gcs_check):
-    text = replace_once(paper_text(), "  mass_kg: 1.0 ", "  mass_kg: -1.0 ")
-    path = write(text=text)
-    assert_problems(gcs_check(path), path, [
-        Expect("vehicle_defaults.mass_kg", ["greater than 0", "-1.0"], line_of(text, "mass_kg: -1.0"))])
 
 
 def test_line_of_a_missing_key_is_in_its_section(write, gcs_check):
