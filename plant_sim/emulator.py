@@ -9,7 +9,12 @@ that streams with an interval that divides the step come exactly once per step.
 Each :meth:`Emulator.advance` applies the held commands of every armed
 vehicle in one vectorised call (OFFBOARD: its last set-point; HOLD: the
 loiter law of :mod:`plant_sim.loiter`), integrates the armed vehicles, runs
-the offboard-loss failsafe and emits the telemetry that became due.  Disarmed
+the offboard-loss failsafe and emits the telemetry that became due.  The
+endpoints' modes and set-points are mirrored in arrays after each input, and
+the streams' due times are one (vehicles x streams) array, so a step costs a
+few whole-fleet numpy operations and touches only the vehicles that lose
+their set-points or have a message due; each stream is packed for all its
+due vehicles at once (:class:`mavwire.RowPacker`).  Disarmed
 vehicles are frozen where they are, exosystem included; the dynamics' own
 clock, which drives the disturbance input w(t), runs only while at least one
 vehicle is armed.
@@ -18,17 +23,23 @@ vehicle is armed.
 from __future__ import annotations
 
 import math
-from functools import cache
 
 import numpy as np
 
+import mavwire
 from mission import Mission
 
 from .attitude import Airframe
 from .loiter import LoiterGuidance
-from .px4 import Px4Vehicle
+from .px4 import COMPONENT_ID, Px4Vehicle
 from .scenario import fleet_from_mission
-from .telemetry import Home, VehicleState
+from .telemetry import STREAM_CLASSES, STREAMS, FleetSchedule, Home, VehicleState
+
+_NEVER = np.iinfo(np.int64).min // 2
+"""The set-point time of a vehicle that has had none (older than any timeout)."""
+_PACKERS = {name: mavwire.RowPacker(cls) for name, cls in STREAM_CLASSES.items()}
+_VECTOR = [STREAMS.index("LOCAL_POSITION_NED"), STREAMS.index("DEBUG_VECT")]
+"""The streams at the control rate, built from the fleet's arrays in numpy (columns of the schedule)."""
 
 
 def airframe(mission: Mission, index: int) -> Airframe:
@@ -47,6 +58,12 @@ def system_ids(mission: Mission) -> list[int]:
     return [v.id for v in mission.vehicles]
 
 
+def _checked_ids(mission: Mission, sysids: list[int]) -> list[int]:
+    if len(sysids) != len(mission.vehicles) or not all(1 <= s <= 255 for s in sysids):
+        raise ValueError(f"sysids: need {len(mission.vehicles)} MAVLink system ids in 1..255, got {len(sysids)}")
+    return list(sysids)
+
+
 class Emulator:
     """All of a mission's vehicles: vectorised dynamics + one PX4-flavoured MAVLink endpoint each.
 
@@ -57,11 +74,19 @@ class Emulator:
     rates_hz : dict, optional
         Telemetry rates by message name (Hz, 0 disables), over the defaults of
         :data:`plant_sim.telemetry.DEFAULT_RATES_HZ`.
+    signing_key : bytes, optional
+        A 32-byte MAVLink 2 signing key: every vehicle signs what it sends and
+        rejects what is not signed with it (:class:`plant_sim.px4.Px4Vehicle`).
+    sysids : list of int, optional
+        The MAVLink system id of each vehicle instead of its mission id: a
+        fleet of more than 255 vehicles, each on a link of its own, must
+        reuse ids (the emulator-step benchmark does).
     """
 
-    def __init__(self, mission: Mission, rates_hz: dict[str, float] | None = None):
+    def __init__(self, mission: Mission, rates_hz: dict[str, float] | None = None,
+                 signing_key: bytes | None = None, sysids: list[int] | None = None):
         self.mission = mission
-        self.sysids: list[int] = system_ids(mission)
+        self.sysids: list[int] = system_ids(mission) if sysids is None else _checked_ids(mission, sysids)
         self.time_us: int = 0
         """Emulator uptime, integer microseconds."""
         self.fleet = fleet_from_mission(mission)
@@ -69,20 +94,42 @@ class Emulator:
         self.substep_s = mission.run.plant_substep_s
         d = mission.vehicle_defaults
         home = Home(mission.home.latitude_deg, mission.home.longitude_deg, mission.home.altitude_m)
-        self.vehicles = [Px4Vehicle(sysid, airframe(mission, i), home, d.offboard_loss_timeout_s, rates_hz)
-                         for i, sysid in enumerate(self.sysids)]
+        n = len(self.sysids)
+        self.schedule = FleetSchedule(n, rates_hz)
+        """Every vehicle's telemetry due times; row i is ``vehicles[i].schedule``."""
+        self.vehicles = [Px4Vehicle(sysid, airframe(mission, i), home, d.offboard_loss_timeout_s, rates_hz,
+                                    signing_key, schedule=self.schedule.rows[i]) for i, sysid in enumerate(self.sysids)]
         self.thrust_scale = np.array([v.airframe.thrust_scale_n for v in self.vehicles])
         f = self.fleet
         self.loiter = LoiterGuidance(f.mass, f.drag, [lim.bank_max_rad for lim in f.limits], d.loiter_radius_m,
                                      d.cruise_speed_mps, f.g, f.v_floor)
-        self._loitering = np.zeros(f.size, dtype=bool)
+        self._loitering = np.zeros(n, dtype=bool)
+        # The endpoints' state as arrays, copied from a vehicle whenever it has handled input (_sync), so that
+        # a step reads the fleet in a few vectorised operations and touches only the vehicles it must.
+        self._sysid = np.array(self.sysids)
+        self._armed = np.zeros(n, dtype=bool)
+        self._offboard = np.zeros(n, dtype=bool)
+        self._hold = np.zeros(n, dtype=bool)
+        self._set_point = np.full((n, 5), np.nan)
+        """Per vehicle its last set-point: thrust, lift, bank, course, flight path."""
+        self._set_point_us = np.full(n, _NEVER, dtype=np.int64)
+        self._loss_timeout_us = np.array([v.loss_timeout_us for v in self.vehicles], dtype=np.int64)
+        self._unsigned = np.array([not v.mav.signing.sign_outgoing for v in self.vehicles])
+        """Vehicles whose telemetry may be packed fleet-wide (a signing vehicle signs each packet itself)."""
+        self._commands_changed = True
+        for i in range(n):
+            self._sync(i)
 
     # -- the API of the ground station's lockstep run ------------------------------------------
-    def receive(self, index: int, data: bytes) -> None:
-        """Bytes from a ground station to vehicle ``index``, handled now with the current state."""
-        self.vehicles[index].receive(data, self.time_us, lambda: self._states([index])[0],
-                                     lambda: self._speed(index))
-        self._update_loiter([index])
+    def receive(self, index: int, data: bytes) -> bool:
+        """Bytes from a ground station to vehicle ``index``, handled now with the current state.
+
+        Returns whether they held a packet that passed every check (with a key: a signed one).
+        """
+        accepted = self.vehicles[index].receive(data, self.time_us, lambda: self._states([index])[0],
+                                                lambda: self._speed(index))
+        self._sync(index)
+        return accepted
 
     def advance(self, dt_s: float) -> None:
         """Run for ``dt_s`` seconds (rounded to whole us), then emit the telemetry due; 0 emits what is due now."""
@@ -92,12 +139,10 @@ class Emulator:
         if dt_us:
             self._integrate(dt_us * 1e-6)
             self.time_us += dt_us
-        for vehicle in self.vehicles:
-            vehicle.check_offboard_loss(self.time_us)
-        self._update_loiter()
-        states = cache(self._states)  # one snapshot of the fleet, taken when the first message is due
-        for i, vehicle in enumerate(self.vehicles):
-            vehicle.emit_due(self.time_us, lambda i=i: states()[i])
+        self._check_offboard_loss()
+        due = self.schedule.take_due(self.time_us)
+        if due is not None:
+            self._emit(due)
 
     def advance_until(self, time_us: int) -> None:
         """Advance to uptime ``time_us``, stopping at every telemetry due time on the way.
@@ -115,8 +160,7 @@ class Emulator:
 
     def next_due_us(self) -> int | None:
         """Uptime at which the next telemetry message of any vehicle is due, us."""
-        due = [d for d in (v.schedule.next_due_us() for v in self.vehicles) if d is not None]
-        return min(due) if due else None
+        return self.schedule.next_due_us()
 
     def outgoing(self, index: int) -> list[bytes]:
         """Packets vehicle ``index`` sent since the last call, in order, one MAVLink packet each."""
@@ -130,35 +174,50 @@ class Emulator:
         return self.vehicles[index].armed
 
     # -- inside ------------------------------------------------------------------------------
-    def _masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per vehicle: armed, flying its set-point (armed OFFBOARD), loitering (armed HOLD)."""
-        armed = np.array([v.armed for v in self.vehicles])
-        offboard = np.array([v.offboard and v.set_point is not None for v in self.vehicles]) & armed
-        return armed, offboard, armed & np.array([v.hold for v in self.vehicles])
-
-    def _update_loiter(self, indices=None) -> None:
-        """Place the circle of each vehicle (of ``indices``, default all) that has just started to loiter."""
-        started = np.zeros(self.fleet.size, dtype=bool)
-        for i in range(self.fleet.size) if indices is None else indices:
-            now = self.vehicles[i].armed and self.vehicles[i].hold
-            started[i] = now and not self._loitering[i]
-            self._loitering[i] = now
-        if started.any():
+    def _sync(self, i: int) -> None:
+        """Copy vehicle ``i``'s endpoint state (modes, set-point) into the arrays; start its loiter if it must."""
+        v = self.vehicles[i]
+        self._armed[i], self._offboard[i], self._hold[i] = v.armed, v.offboard, v.hold
+        if v.set_point is not None:
+            sp = v.set_point
+            self._set_point[i] = sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad
+            self._set_point_us[i] = v.set_point_us
+        self._commands_changed = True
+        loitering = v.armed and v.hold
+        if loitering and not self._loitering[i]:
+            started = np.zeros(self.fleet.size, dtype=bool)
+            started[i] = True
             _, course, _ = self.fleet.flight_path()
             self.loiter.enter(started, self.fleet.position, course)
+        self._loitering[i] = loitering
+
+    def _check_offboard_loss(self) -> None:
+        """The offboard-loss failsafe of every vehicle at once; only those that lose their set-points are touched."""
+        lost = self._offboard & (self.time_us - self._set_point_us > self._loss_timeout_us)
+        for i in np.flatnonzero(lost).tolist():
+            self.vehicles[i].check_offboard_loss(self.time_us)
+            self._sync(i)
+
+    def _masks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per vehicle: armed, flying its set-point (armed OFFBOARD), loitering (armed HOLD)."""
+        armed = self._armed
+        return armed, self._offboard & (self._set_point_us != _NEVER) & armed, armed & self._hold
 
     def _apply_commands(self, offboard: np.ndarray, loitering: np.ndarray) -> None:
-        """One vectorised set_command: set-points for OFFBOARD rows, the loiter law for HOLD rows."""
-        commands = np.full((5, self.fleet.size), np.nan)  # NaN rows keep their held command
-        for i in np.flatnonzero(offboard):
-            sp = self.vehicles[i].set_point
-            commands[:, i] = sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad
+        """One vectorised set_command: set-points for OFFBOARD rows, the loiter law for HOLD rows.
+
+        Skipped when no vehicle has had input since the last one and none loiters: the held command stands.
+        """
+        if not (self._commands_changed or loitering.any()):
+            return
+        commands = np.where(offboard[:, None], self._set_point, np.nan).T  # NaN rows keep their held command
         if loitering.any():
             speed, course, flight_path = self.fleet.flight_path()
             law = np.array(self.loiter.command(self.fleet.position, speed, course, flight_path))
             commands[:, loitering] = law[:, loitering]
         thrust, lift, bank, chi, gamma = commands
         self.fleet.set_command(thrust, lift, bank, chi=chi, gamma=gamma)
+        self._commands_changed = False
 
     def _integrate(self, dt_s: float) -> None:
         armed, offboard, loitering = self._masks()
@@ -184,13 +243,83 @@ class Emulator:
         vectorised dynamics give them) and handed out as plain floats.
         """
         f = self.fleet
-        indices = range(f.size) if indices is None else indices
-        speed, course, flight_path = (x.tolist() for x in f.flight_path())
-        disturbance = f.disturbance().tolist()
-        throttle = (f.thrust / self.thrust_scale).tolist()
-        bank = f.bank.tolist()
-        position, velocity = f.position.tolist(), f.velocity.tolist()
-        return [VehicleState(time_us=self.time_us, position=tuple(position[i]), velocity=tuple(velocity[i]),
-                             speed=speed[i], course=course[i], flight_path=flight_path[i],
-                             bank=bank[i], throttle=throttle[i], disturbance=tuple(disturbance[i]),
-                             armed=self.vehicles[i].armed) for i in indices]
+        rows = np.arange(f.size) if indices is None else np.asarray(indices, dtype=int)
+        speed, course, flight_path = (x[rows].tolist() for x in f.flight_path())
+        disturbance = f.disturbance()[rows].tolist()
+        throttle = (f.thrust / self.thrust_scale)[rows].tolist()
+        bank = f.bank[rows].tolist()
+        position, velocity = f.position[rows].tolist(), f.velocity[rows].tolist()
+        armed = [self.vehicles[i].armed for i in rows.tolist()]  # live: a command may have just changed it
+        t = self.time_us
+        return [VehicleState(t, *row) for row in zip(position, velocity, speed, course, flight_path, bank, throttle,
+                                                      disturbance, armed)]  # the vectors as lists of 3 floats
+
+    # -- telemetry ---------------------------------------------------------------------------
+    def _emit(self, due: np.ndarray) -> None:
+        """Send what ``due`` (vehicles x STREAMS) marks, each vehicle's messages in STREAMS order.
+
+        Each stream is packed for all its due vehicles at once (LOCAL_POSITION_NED
+        and DEBUG_VECT, the streams at the control rate, straight from the
+        fleet's arrays); a vehicle that signs, and HEARTBEAT, go one by one.
+        The per-vehicle state is taken once, for the vehicles that need it.
+        """
+        states: dict | None = None  # taken when first needed, for every vehicle that will need it
+        arrays = None
+        for k in np.flatnonzero(due.any(axis=0)).tolist():
+            name, rows = STREAMS[k], np.flatnonzero(due[:, k])
+            unsigned = self._unsigned[rows]
+            batch, single = (rows, rows[:0]) if unsigned.all() else (rows[unsigned], rows[~unsigned])
+            if name == "HEARTBEAT":
+                batch, single = rows[:0], rows
+            if states is None and (len(single) or (k not in _VECTOR and len(batch))):
+                states = self._due_states(due)
+            if k in _VECTOR and len(batch):
+                if arrays is None:
+                    arrays = self.fleet.position, self.fleet.velocity, self.fleet.disturbance()
+                self._emit_vector(name, batch, *arrays)
+            elif len(batch):
+                self._emit_rows(name, batch.tolist(), states)
+            for i in single.tolist():
+                self.vehicles[i].emit((name,), states.get(i))
+
+    def _due_states(self, due: np.ndarray) -> dict:
+        """The state of every vehicle with a message due that is built from its state, by index."""
+        need = due.copy()
+        need[:, _VECTOR] &= ~self._unsigned[:, None]
+        need[:, STREAMS.index("HEARTBEAT")] = False
+        rows = np.flatnonzero(need.any(axis=1))
+        return dict(zip(rows.tolist(), self._states(rows))) if len(rows) else {}
+
+    def _emit_rows(self, name: str, rows: list[int], states: dict) -> None:
+        """One stream for the vehicles ``rows``: each vehicle's own fields, packed together."""
+        cls, vehicles = STREAM_CLASSES[name], [self.vehicles[i] for i in rows]
+        values = [mavwire.wire_values(cls, v.encoder.fields(name, states[i])) for v, i in zip(vehicles, rows)]
+        packets = _PACKERS[name].pack_rows([v.mav.seq for v in vehicles], [v.sysid for v in vehicles], COMPONENT_ID,
+                                           values)
+        for vehicle, packet in zip(vehicles, packets):
+            vehicle.emit_packed(packet)
+
+    def _emit_vector(self, name: str, rows: np.ndarray, position, velocity, disturbance) -> None:
+        """A control-rate stream for the vehicles ``rows`` from the fleet's arrays; TelemetryEncoder's bytes."""
+        vehicles = [self.vehicles[i] for i in rows.tolist()]
+        seq, packer = [v.mav.seq for v in vehicles], _PACKERS[name]
+        if len(rows) < mavwire.NUMPY_ROWS:  # a few vehicles: plain floats, one struct call each
+            packets = packer.pack_rows(seq, [v.sysid for v in vehicles], COMPONENT_ID,
+                                       self._vector_rows(name, rows, position, velocity, disturbance))
+        elif name == "LOCAL_POSITION_NED":
+            (east, north, up), (ve, vn, vu) = position[rows].T, velocity[rows].T
+            packets = packer.pack(seq, self._sysid[rows], COMPONENT_ID,
+                                  (self.time_us // 1000, north, east, -up, vn, ve, -vu))
+        else:  # DEBUG_VECT "DIST", the true disturbance in NED
+            de, dn, du = disturbance[rows].T
+            packets = packer.pack(seq, self._sysid[rows], COMPONENT_ID, (self.time_us, dn, de, -du, b"DIST"))
+        for vehicle, packet in zip(vehicles, packets):
+            vehicle.emit_packed(packet)
+
+    def _vector_rows(self, name: str, rows: np.ndarray, position, velocity, disturbance) -> list[tuple]:
+        """The payload values (wire order) of a control-rate stream for a few vehicles."""
+        if name == "LOCAL_POSITION_NED":
+            ms = self.time_us // 1000
+            return [(ms, n, e, -u, vn, ve, -vu)
+                    for (e, n, u), (ve, vn, vu) in zip(position[rows].tolist(), velocity[rows].tolist())]
+        return [(self.time_us, n, e, -u, b"DIST") for e, n, u in disturbance[rows].tolist()]

@@ -11,15 +11,20 @@ set-points stop for the offboard-loss timeout (PX4's ``COM_OF_LOSS_T``).
 
 The endpoint knows nothing of the dynamics.  It is given the vehicle's
 state when it needs it and is transport-agnostic: bytes in, packets out.
-Encoding and parsing are pymavlink's; malformed input is skipped.
+Encoding and parsing are pymavlink's (framed by :mod:`mavwire`, byte for
+byte the same, with fewer Python steps); malformed input is skipped.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
+
+import mavwire
+from mission.signing import SignedLink
 
 from .attitude import Airframe, SetPoint, decode_set_point
 from .telemetry import DEFAULT_RATES_HZ, STREAM_IDS, Home, StreamSchedule, TelemetryEncoder, VehicleState
@@ -47,6 +52,23 @@ OFFBOARD_LOST_TEXT = b"Offboard lost: failsafe, switching to HOLD"
 
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 """Reported as PX4 v1.15.0, official release (FIRMWARE_VERSION_TYPE_OFFICIAL = 255)."""
+
+MIN_STREAM_INTERVAL_US = 1000
+"""SET_MESSAGE_INTERVAL asking for more than 1 kHz is accepted and clamped to it.  PX4 also accepts any rate
+and is bounded by its MAVLink loop, which runs at least 1500 us apart (MAVLINK_MIN_INTERVAL)."""
+MAX_STREAM_INTERVAL_US = 2 ** 31 - 1
+"""Longer intervals are refused: MESSAGE_INTERVAL.interval_us, which reports them, is an int32."""
+SET_POINT_NORM_TOLERANCE = 1e-3
+"""A set-point quaternion whose norm is further than this from 1 is refused (float32 rounding gives ~1e-7)."""
+MAX_BODY_PITCH_RATE_RADPS = 1000.0
+"""A set-point with a pitch-rate feed-forward beyond this is refused: finite, but no aircraft means it (the lift
+of load factor n at the 1 m/s speed floor is g (n - 1) rad/s, under 100 rad/s for |n| <= 9).  The bound is on
+the wire field, not on the decoded load factor, which in real time scales with the vehicle's own speed."""
+STATUSTEXT_LEN = 50
+REJECTION_REPORT_INTERVAL_US = 1_000_000
+"""At most one STATUSTEXT about rejected packets per this interval."""
+_REJECTION_WORDS = {"bad_signature": "badsig", "bad_setpoint": "setpoint", "unknown_message": "unknown",
+                    "bad_command": "command"}
 
 _STREAM_BY_ID = {msg_id: name for name, msg_id in STREAM_IDS.items()}
 
@@ -76,15 +98,24 @@ class Px4Vehicle:
         Set-points missing this long in OFFBOARD send the vehicle to HOLD.
     rates_hz : dict, optional
         Telemetry rates by message name, over the defaults.
+    signing_key : bytes, optional
+        A 32-byte MAVLink 2 signing key: sign every packet sent, and reject
+        every packet that is unsigned, signed with another key or replayed.
+
+    Rejected packets and set-points are counted by reason in :attr:`rejected`
+    and reported in a STATUSTEXT at most once per second; the vehicle flies
+    on with its last valid set-point until the offboard-loss failsafe.
     """
 
     def __init__(self, sysid: int, airframe: Airframe, home: Home, offboard_loss_timeout_s: float = 1.0,
-                 rates_hz: dict[str, float] | None = None):
+                 rates_hz: dict[str, float] | None = None, signing_key: bytes | None = None,
+                 schedule: StreamSchedule | None = None):
         self.sysid = sysid
         self.airframe = airframe
         self.home = home
         self.mav = mavlink.MAVLink(file=None, srcSystem=sysid, srcComponent=COMPONENT_ID)
         self.mav.robust_parsing = True  # bad CRCs become BAD_DATA messages, not exceptions
+        self._parser = mavwire.Parser(self.mav)  # pymavlink's parse_buffer, with whole valid frames decoded faster
         self.armed = False
         self.main_mode, self.sub_mode = HOLD
         self.set_point: SetPoint | None = None
@@ -92,11 +123,19 @@ class Px4Vehicle:
         self.set_point_us: int | None = None
         """Uptime at which it arrived."""
         self.loss_timeout_us = round(offboard_loss_timeout_s * 1e6)
-        self.schedule = StreamSchedule(rates_hz)
+        self.schedule = StreamSchedule(rates_hz) if schedule is None else schedule
+        """Its streams' due times; an emulator passes a row of its fleet-wide schedule."""
         self.encoder = TelemetryEncoder(self.mav, home)
         self._outbox: list[bytes] = []
+        self.rejected: Counter = Counter()
+        """Packets and set-points refused, by reason: unsigned, bad_signature, replay, bad_crc, malformed,
+        unknown_message, bad_setpoint, bad_command (a parameter that is not a whole number where one belongs)."""
+        self.signing = SignedLink(self.mav, signing_key, 0, self.rejected) if signing_key is not None else None
+        self._reported: Counter = Counter()
+        self._next_report_us = 0
         self._handlers = {"SET_ATTITUDE_TARGET": self._on_set_attitude_target, "PING": self._on_ping,
-                          "COMMAND_INT": self._on_command_int, "COMMAND_LONG": self._on_command_long}
+                          "COMMAND_INT": self._on_command_int, "COMMAND_LONG": self._on_command_long,
+                          "BAD_DATA": self._on_bad_data}
         self._commands = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             mavlink.MAV_CMD_DO_SET_MODE: self._set_mode,
@@ -124,32 +163,60 @@ class Px4Vehicle:
         return out
 
     def send(self, msg: mavlink.MAVLink_message) -> None:
-        self._outbox.append(msg.pack(self.mav))
+        if self.signing is not None:
+            self.signing.before_send()
+        self._outbox.append(mavwire.pack(self.mav, msg))
         self.mav.seq = (self.mav.seq + 1) % 256  # pack() alone does not count
 
     # -- input ----------------------------------------------------------------------------
     def receive(self, data: bytes, now_us: int, state: Callable[[], VehicleState],
-                speed: Callable[[], float] | None = None) -> None:
+                speed: Callable[[], float] | None = None) -> bool:
         """Handle bytes from a ground station now; ``state()`` gives the vehicle's current state.
 
         ``speed()``, if given, is ``state().speed`` without the rest of the
         state: a set-point needs only that.  Either is called only when needed.
         ``data`` is one datagram of whole packets: a packet cut off at its end
         is dropped, so that garbage never swallows the next datagram.
+        Returns whether it held a packet of a known message that passed every
+        check (its sender may be answered; with a key, it had the signature).
         """
         try:
-            messages = self.mav.parse_buffer(data) or []
+            messages = self._parser.parse(data)
         except Exception:  # noqa: BLE001 - malformed input must never stop the vehicle
             messages = []
+            self.rejected["malformed"] += 1
         self._reset_parser()
-        if not messages:
-            return
+        accepted = False
         if speed is None:
             speed = lambda: state().speed  # noqa: E731
         for msg in messages:
-            handler = self._handlers.get(msg.get_type())
+            kind = msg.get_type()
+            handler = self._handlers.get(kind)
             if handler is not None:
                 handler(msg, now_us, state, speed)
+            elif kind.startswith("UNKNOWN_"):  # neither CRC nor signature was checked: never act on it
+                self.rejected["unknown_message"] += 1
+                continue
+            accepted = accepted or kind != "BAD_DATA"
+        if self.rejected != self._reported:
+            self._report_rejections(now_us)
+        return accepted
+
+    def _on_bad_data(self, msg, now_us, state, speed) -> None:
+        if self.signing is not None and self.signing.count_bad_data(msg) is not None:
+            return  # counted by the signing check
+        self.rejected["bad_crc" if "CRC" in msg.reason else "malformed"] += 1
+
+    def _report_rejections(self, now_us: int) -> None:
+        """A STATUSTEXT with what was rejected since the last one, at most once per REJECTION_REPORT_INTERVAL_US."""
+        if now_us < self._next_report_us:
+            return
+        new = self.rejected - self._reported
+        self._reported = Counter(self.rejected)
+        self._next_report_us = now_us + REJECTION_REPORT_INTERVAL_US
+        parts = ", ".join(f"{n} {_REJECTION_WORDS.get(k, k)}" for k, n in new.most_common())
+        text = f"Rejected {sum(new.values())}: {parts}"[:STATUSTEXT_LEN]
+        self.send(self.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text.encode()))
 
     def _reset_parser(self) -> None:
         self.mav.buf, self.mav.buf_index = bytearray(), 0
@@ -159,8 +226,16 @@ class Px4Vehicle:
         if msg.target_system != self.sysid:
             return  # MAVSDK sends every packet to every vehicle on a connection
         sp = decode_set_point(msg.q, msg.body_pitch_rate, msg.thrust, msg.type_mask, speed, self.airframe)
-        if sp is not None:
-            self.set_point, self.set_point_us = sp, now_us
+        if sp is None or not self._flyable(msg.q, msg.body_pitch_rate):
+            self.rejected["bad_setpoint"] += 1  # the last valid set-point stays in force
+            return
+        self.set_point, self.set_point_us = sp, now_us
+
+    @staticmethod
+    def _flyable(q, body_pitch_rate: float) -> bool:
+        """A unit quaternion and a pitch rate an aircraft could mean (the decoder checked finiteness)."""
+        norm = math.sqrt(sum(c * c for c in q))
+        return abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE and abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS
 
     def _on_ping(self, msg, now_us, state, speed) -> None:
         if msg.target_system == 0 and msg.target_component == 0:  # a request; otherwise an answer to us
@@ -177,7 +252,11 @@ class Px4Vehicle:
         if handler is None:
             self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)
             return
-        result, then = handler(msg, now_us)
+        try:
+            result, then = handler(msg, now_us)
+        except (ValueError, OverflowError):  # a NaN, inf or huge parameter where a whole number belongs
+            self.rejected["bad_command"] += 1
+            result, then = mavlink.MAV_RESULT_DENIED, None
         self._ack(msg, result)
         if then is not None:  # a requested message follows its ACK, as on PX4
             self.send(then(state()))
@@ -220,12 +299,13 @@ class Px4Vehicle:
     def _set_message_interval(self, msg, now_us):
         name = _STREAM_BY_ID.get(int(msg.param1))
         interval = msg.param2
-        if name is None or not math.isfinite(interval) or (interval < 0 and interval != -1):
+        if name is None or not math.isfinite(interval) or (interval < 0 and interval != -1) \
+                or interval > MAX_STREAM_INTERVAL_US:
             return mavlink.MAV_RESULT_DENIED, None
         if interval == 0:
             us = StreamSchedule.interval_of(DEFAULT_RATES_HZ[name])
         else:
-            us = None if interval == -1 else max(1, round(interval))
+            us = None if interval == -1 else max(MIN_STREAM_INTERVAL_US, round(interval))
         self.schedule.set_interval(name, us, now_us)
         return mavlink.MAV_RESULT_ACCEPTED, None
 
@@ -241,14 +321,15 @@ class Px4Vehicle:
         self.send(self.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, OFFBOARD_LOST_TEXT))
         return True
 
-    def emit_due(self, now_us: int, state: Callable[[], VehicleState]) -> None:
-        """Send the telemetry due at ``now_us``."""
-        due = self.schedule.due(now_us)
-        if not due:
-            return
-        s = state()
-        for name in due:
+    def emit(self, names, s: VehicleState) -> None:
+        """Send the streamed messages ``names`` (in that order) for state ``s``; the emulator's schedule says which."""
+        for name in names:
             self.send(self.heartbeat() if name == "HEARTBEAT" else self.encoder.message(name, s))
+
+    def emit_packed(self, packet: bytes) -> None:
+        """Send a packet packed elsewhere (the emulator's fleet-wide telemetry) with this vehicle's ``mav.seq``."""
+        self._outbox.append(packet)
+        self.mav.seq = (self.mav.seq + 1) % 256
 
     # -- messages ----------------------------------------------------------------------------
     def heartbeat(self) -> mavlink.MAVLink_message:

@@ -18,6 +18,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from .attitude import euler_of, quaternion_zyx, relative_rotation_vector
@@ -40,6 +41,8 @@ DEFAULT_RATES_HZ = {
 
 STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_RATES_HZ}
 """MAVLink message id of each streamed message."""
+STREAM_CLASSES = {name: mavlink.mavlink_map[msg_id] for name, msg_id in STREAM_IDS.items() if name != "HEARTBEAT"}
+"""The pymavlink class of each streamed message that TelemetryEncoder builds (the endpoint sends HEARTBEAT)."""
 
 
 @dataclass(frozen=True)
@@ -91,23 +94,36 @@ def _int16(x: float) -> int:
     return min(max(round(x), -32768), 32767)
 
 
+STREAMS = tuple(DEFAULT_RATES_HZ)
+"""The streams in their fixed order: the columns of :class:`FleetSchedule` and the order messages due together go."""
+
+
 class StreamSchedule:
-    """Due times of the streamed messages on the integer-microsecond clock.
+    """Due times of one vehicle's streamed messages on the integer-microsecond clock.
 
     A stream is due at 0 and then every interval.  A stream that fell behind
     (an advance longer than its interval) sends once and skips the missed
-    slots, keeping its phase, as an autopilot's scheduler does.
+    slots, keeping its phase, as an autopilot's scheduler does.  The state is
+    two int64 rows in :data:`STREAMS` order (interval 0: disabled), its own
+    or, given ``next_us``/``interval_us``, a row of a :class:`FleetSchedule`.
     """
 
-    def __init__(self, rates_hz: dict[str, float] | None = None):
+    def __init__(self, rates_hz: dict[str, float] | None = None, next_us: np.ndarray | None = None,
+                 interval_us: np.ndarray | None = None):
         rates = dict(DEFAULT_RATES_HZ)
         unknown = set(rates_hz or {}) - set(rates)
         if unknown:
             raise ValueError(f"unknown telemetry stream(s) {sorted(unknown)}; known: {sorted(rates)}")
         rates.update(rates_hz or {})
-        self.interval_us = {name: self.interval_of(hz) for name, hz in rates.items()}
+        self._next = np.zeros(len(STREAMS), dtype=np.int64) if next_us is None else next_us
+        self._interval = np.zeros(len(STREAMS), dtype=np.int64) if interval_us is None else interval_us
+        self._next[:] = 0
+        self._interval[:] = [self.interval_of(rates[name]) or 0 for name in STREAMS]
+
+    @property
+    def interval_us(self) -> dict[str, int | None]:
         """Interval per stream, us; None for a disabled stream."""
-        self._next_us = {name: 0 for name in rates}
+        return {name: int(us) or None for name, us in zip(STREAMS, self._interval)}
 
     @staticmethod
     def interval_of(rate_hz: float) -> int | None:
@@ -123,24 +139,52 @@ class StreamSchedule:
         streams of equal interval sample at the same instants (a ground
         station pairs the DIST truth with the state it belongs to).
         """
-        self.interval_us[name] = interval_us
-        self._next_us[name] = -(-now_us // interval_us) * interval_us if interval_us else now_us
+        k = STREAMS.index(name)
+        self._interval[k] = interval_us or 0
+        self._next[k] = -(-now_us // interval_us) * interval_us if interval_us else now_us
 
     def next_due_us(self) -> int | None:
         """When the next stream is due, us; None if every stream is disabled."""
-        due = [self._next_us[name] for name, interval in self.interval_us.items() if interval is not None]
-        return min(due) if due else None
+        on = self._interval > 0
+        return int(self._next[on].min()) if on.any() else None
 
     def due(self, now_us: int) -> list[str]:
-        """Streams due at ``now_us``, in a fixed order; each is rescheduled past ``now_us``."""
-        out = []
-        for name, interval in self.interval_us.items():
-            if interval is None or self._next_us[name] > now_us:
-                continue
-            out.append(name)
-            behind = (now_us - self._next_us[name]) // interval
-            self._next_us[name] += (behind + 1) * interval
-        return out
+        """Streams due at ``now_us``, in :data:`STREAMS` order; each is rescheduled past ``now_us``."""
+        due = _take_due(self._next, self._interval, now_us)
+        return [name for name, d in zip(STREAMS, due) if d]
+
+
+def _take_due(next_us: np.ndarray, interval_us: np.ndarray, now_us: int) -> np.ndarray:
+    """Mask of the entries due at ``now_us``; those are moved to their first slot after it (missed slots skipped)."""
+    due = (next_us <= now_us) & (interval_us > 0)
+    if due.any():
+        interval = interval_us[due]
+        next_us[due] += ((now_us - next_us[due]) // interval + 1) * interval
+    return due
+
+
+class FleetSchedule:
+    """The stream schedules of N vehicles as (N, S) int64 arrays, S = len(STREAMS); row i is :attr:`rows` [i].
+
+    The emulator asks the whole fleet at once what is due, so a step with
+    nothing due costs the same for 1 vehicle as for 1000.
+    """
+
+    def __init__(self, n: int, rates_hz: dict[str, float] | None = None):
+        self.next_us = np.zeros((n, len(STREAMS)), dtype=np.int64)
+        self.interval_us = np.zeros((n, len(STREAMS)), dtype=np.int64)
+        """Per vehicle and stream, us; 0 for a disabled stream."""
+        self.rows = [StreamSchedule(rates_hz, self.next_us[i], self.interval_us[i]) for i in range(n)]
+
+    def next_due_us(self) -> int | None:
+        """When the next stream of any vehicle is due, us; None if every stream is disabled."""
+        on = self.interval_us > 0
+        return int(self.next_us[on].min()) if on.any() else None
+
+    def take_due(self, now_us: int) -> np.ndarray | None:
+        """(N, S) mask of what is due at ``now_us``, rescheduled past it; None if nothing is."""
+        due = _take_due(self.next_us, self.interval_us, now_us)
+        return due if due.any() else None
 
 
 class TelemetryEncoder:
@@ -148,7 +192,9 @@ class TelemetryEncoder:
 
     Body rates are the finite difference of the attitude between emissions
     (0 at the first one).  The messages stream at up to 50 Hz per vehicle,
-    so the conversions are scalar float maths.
+    so the conversions are scalar float maths.  :meth:`fields` gives a
+    message's constructor arguments (for the emulator to pack many vehicles'
+    at once), :meth:`message` the pymavlink message.
     """
 
     def __init__(self, mav: mavlink.MAVLink, home: Home):
@@ -157,16 +203,22 @@ class TelemetryEncoder:
         self._last_attitude: tuple[int, tuple[float, float, float, float]] | None = None
         """Uptime and quaternion (x, y, z, w) of the last attitude the rates were taken from."""
         self._rates = (0.0, 0.0, 0.0)
-        self._encoders = {name: getattr(self, f"_{name.lower()}") for name in DEFAULT_RATES_HZ if name != "HEARTBEAT"}
+        self._attitude_of: tuple[VehicleState, tuple] | None = None
+        """The last state's Euler angles, quaternion and rates (ATTITUDE and ATTITUDE_QUATERNION share them)."""
+        self._encoders = {name: getattr(self, f"_{name.lower()}") for name in STREAM_CLASSES}
 
     def message(self, name: str, s: VehicleState) -> mavlink.MAVLink_message:
         """The streamed message ``name`` (a key of :data:`DEFAULT_RATES_HZ` but HEARTBEAT) for state ``s``."""
+        return STREAM_CLASSES[name](*self._encoders[name](s))
+
+    def fields(self, name: str, s: VehicleState) -> tuple:
+        """The constructor arguments of :meth:`message`."""
         return self._encoders[name](s)
 
     def _local_position_ned(self, s):
         east, north, up = s.position
         ve, vn, vu = s.velocity
-        return self.mav.local_position_ned_encode(s.time_us // 1000, north, east, -up, vn, ve, -vu)
+        return s.time_us // 1000, north, east, -up, vn, ve, -vu
 
     def _global_position_int(self, s):
         lat, lon, alt = geodetic(self.home, s.position)
@@ -174,12 +226,13 @@ class TelemetryEncoder:
         ve, vn, vu = s.velocity
         vn, ve, vd = vn * 100.0, ve * 100.0, -vu * 100.0
         hdg = round(heading_deg(s.course) * 100.0) % 36000
-        return self.mav.global_position_int_encode(
-            s.time_us // 1000, round(lat * 1e7), round(lon * 1e7),
-            round(alt * 1000.0), round(up * 1000.0), _int16(vn), _int16(ve), _int16(vd), hdg)
+        return (s.time_us // 1000, round(lat * 1e7), round(lon * 1e7),
+                round(alt * 1000.0), round(up * 1000.0), _int16(vn), _int16(ve), _int16(vd), hdg)
 
     def _euler_and_rates(self, s):
         """Euler angles (roll, pitch, yaw), quaternion (x, y, z, w) and body rates of the state's attitude."""
+        if self._attitude_of is not None and self._attitude_of[0] is s:
+            return self._attitude_of[1]
         euler = euler_of(s.course, s.flight_path, s.bank)
         quat = quaternion_zyx(euler[2], euler[1], euler[0])
         last = self._last_attitude
@@ -188,38 +241,38 @@ class TelemetryEncoder:
                 dt = (s.time_us - last[0]) * 1e-6
                 self._rates = tuple(x / dt for x in relative_rotation_vector(last[1], quat))  # body FRD rates
             self._last_attitude = (s.time_us, quat)
+        self._attitude_of = s, (euler, quat, self._rates)
         return euler, quat, self._rates
 
     def _attitude(self, s):
         (roll, pitch, yaw), _, (p, q, r) = self._euler_and_rates(s)
-        return self.mav.attitude_encode(s.time_us // 1000, roll, pitch, yaw, p, q, r)
+        return s.time_us // 1000, roll, pitch, yaw, p, q, r
 
     def _attitude_quaternion(self, s):
         _, (x, y, z, w), (p, q, r) = self._euler_and_rates(s)
-        return self.mav.attitude_quaternion_encode(s.time_us // 1000, w, x, y, z, p, q, r)
+        return s.time_us // 1000, w, x, y, z, p, q, r
 
     def _vfr_hud(self, s):
         throttle = min(max(round(abs(s.throttle) * 100.0), 0), 100)
         up = float(s.position[2])
-        return self.mav.vfr_hud_encode(s.speed, s.speed, int(heading_deg(s.course)) % 360, throttle,
-                                       self.home.altitude_m + up, float(s.velocity[2]))
+        return (s.speed, s.speed, int(heading_deg(s.course)) % 360, throttle,
+                self.home.altitude_m + up, float(s.velocity[2]))
 
     def _sys_status(self, s):
         sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                    | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
         # A healthy 3S pack at 80 %: constant, the emulator has no battery model.
-        return self.mav.sys_status_encode(sensors, sensors, sensors, 200, 12100, 500, 80, 0, 0, 0, 0, 0, 0)
+        return sensors, sensors, sensors, 200, 12100, 500, 80, 0, 0, 0, 0, 0, 0
 
     def _extended_sys_state(self, s):
         landed = mavlink.MAV_LANDED_STATE_IN_AIR if s.armed else mavlink.MAV_LANDED_STATE_ON_GROUND
-        return self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
+        return mavlink.MAV_VTOL_STATE_UNDEFINED, landed
 
     def _home_position(self, s):
         h = self.home
-        return self.mav.home_position_encode(round(h.latitude_deg * 1e7), round(h.longitude_deg * 1e7),
-                                             round(h.altitude_m * 1000.0), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
-                                             0.0, 0.0, 0.0, s.time_us)
+        return (round(h.latitude_deg * 1e7), round(h.longitude_deg * 1e7), round(h.altitude_m * 1000.0),
+                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, s.time_us)
 
     def _debug_vect(self, s):
         east, north, up = s.disturbance
-        return self.mav.debug_vect_encode(b"DIST", s.time_us, north, east, -up)
+        return b"DIST", s.time_us, north, east, -up

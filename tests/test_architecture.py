@@ -56,3 +56,9 @@ def test_control_math_is_pure(path):
     assert not impure & imports(path)
     source = path.read_text()
     assert "print(" not in source and "open(" not in source
+
+
+@pytest.mark.parametrize("path", modules("mavwire"), ids=lambda p: str(p.relative_to(ROOT)))
+def test_mavwire_imports_none_of_the_programs(path):
+    """The MAVLink codec both ends share is a library: it knows no ground station, emulator or mission."""
+    assert not {"gcs", "plant_sim", "mission"} & imports(path)

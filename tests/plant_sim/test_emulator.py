@@ -242,3 +242,29 @@ def test_failsafe_hold_starts_where_offboard_was_lost():
     np.testing.assert_allclose(e.loiter.altitude[1], e.fleet.position[1, 2], atol=0.5)
     speed, distance = speed_and_centre_distance(e, 1)
     assert distance == pytest.approx(60.0, abs=1.0)
+
+
+def test_fleet_schedule_rows_are_the_vehicles_schedules():
+    e = Emulator(paper())
+    e.vehicles[2].schedule.set_interval("ATTITUDE", 30_000, 10_000)
+    k = e.schedule.rows[2]._interval  # the row of the fleet's arrays, not a copy
+    assert k.base is e.schedule.interval_us
+    assert e.schedule.interval_us[2].tolist() == [e.vehicles[2].schedule.interval_us[n] or 0 for n in DEFAULT_RATES_HZ]
+    assert e.schedule.next_us[2, list(DEFAULT_RATES_HZ).index("ATTITUDE")] == 30_000
+    assert e.next_due_us() == 0  # the rest is due at once
+    e.advance(0.0)
+    assert e.next_due_us() == 20_000
+    for v in e.vehicles:
+        for name in DEFAULT_RATES_HZ:
+            v.schedule.set_interval(name, None, 0)
+    assert e.next_due_us() is None
+
+
+def test_explicit_system_ids_for_a_fleet_beyond_255():
+    m = paper()
+    e = Emulator(m, sysids=[7, 7, 8, 9])
+    assert e.sysids == [7, 7, 8, 9] and e.vehicles[1].sysid == 7
+    with pytest.raises(ValueError, match=r"sysids: need 4 MAVLink system ids in 1\.\.255, got 3"):
+        Emulator(m, sysids=[1, 2, 3])
+    with pytest.raises(ValueError, match=r"sysids: need 4 MAVLink system ids in 1\.\.255"):
+        Emulator(m, sysids=[1, 2, 3, 256])

@@ -1,0 +1,325 @@
+"""MAVLink 2 packing and parsing, byte for byte pymavlink's, without its per-byte Python.
+
+pymavlink's ``MAVLink.parse_buffer`` walks each packet through two calls of
+its state machine, and ``msg.pack`` builds a header object and a bytearray
+per packet.  In a lockstep flight that is most of the wire's cost.  This
+module does the same work with fewer Python steps and uses pymavlink's own
+generated classes for everything that carries meaning: their ``struct``
+unpackers and field orders, their constructors and ``pack`` methods, their
+CRC_EXTRA bytes.  The CRC is fastcrc's CRC-16/MCRF4XX, the one pymavlink
+itself uses.
+
+- :func:`pack` is ``msg.pack(mav)``: identical bytes and the same state left
+  on the message.  With signing on it is pymavlink's own ``pack``.
+- :class:`Parser` is ``mav.parse_buffer``: it decodes whole, unsigned,
+  CRC-valid frames of known messages itself, and hands everything else (a
+  partial frame, garbage, a bad CRC, a signed or unknown packet, anything
+  while pymavlink's parser holds bytes) to pymavlink, from that byte on.
+  So its messages, errors and buffered state are pymavlink's.
+- :class:`RowPacker` packs one message type for many vehicles at once from
+  arrays, for an emulator's fleet-wide telemetry.
+
+It imports nothing of the ground station, the emulator or the mission: both
+ends use it (ARCHITECTURE.md).
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import operator
+import struct
+import types
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from fastcrc.crc16 import mcrf4xx
+from pymavlink.dialects.v20 import common as mavlink
+
+MAGIC_V2 = mavlink.PROTOCOL_MARKER_V2
+HEADER = struct.Struct("<BBBBBBBHB")
+"""magic, payload length, incompat flags, compat flags, seq, system, component, msgid (24 bits)."""
+HEADER_LEN = 10
+MIN_FRAME = HEADER_LEN + 2
+NUMPY_ROWS = 32
+"""From this many rows on, :class:`RowPacker` builds the payloads in numpy rather than row by row."""
+
+
+def frame(payload: bytes, msgid: int, extra: int, seq: int, system: int, component: int) -> tuple[bytes, int]:
+    """An unsigned MAVLink 2 frame of ``payload`` (trailing zeros trimmed as pymavlink does), and its CRC."""
+    trimmed = payload.rstrip(b"\x00") or payload[:1]  # pymavlink keeps at least one byte
+    core = _CORE.pack(len(trimmed), 0, 0, seq, system, component, msgid & 0xFFFF, msgid >> 16) + trimmed
+    crc = mcrf4xx(core + _BYTE[extra])  # the CRC covers all but the magic byte, then CRC_EXTRA
+    return _MAGIC + core + crc.to_bytes(2, "little"), crc
+
+
+_CORE = struct.Struct(HEADER.format.replace("<B", "<", 1))
+"""The header after its magic byte."""
+_MAGIC = bytes((MAGIC_V2,))
+_BYTE = [bytes((i,)) for i in range(256)]
+
+
+def pack(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
+    """``msg.pack(mav)``: the same bytes, and ``msg`` left with the same header, payload, buffer and CRC.
+
+    The message's own generated ``pack`` builds the payload (so special
+    fields such as STATUSTEXT's raw text are its business); only the framing
+    around it is done here.  ``mav.seq`` is not advanced, as with pymavlink.
+    """
+    if mav.signing.sign_outgoing or mav.protocol_marker != MAGIC_V2:
+        return msg.pack(mav)
+    msg._pack = types.MethodType(_frame_message, msg)  # an instance attribute, seen before the class's _pack
+    try:
+        return msg.pack(mav)
+    finally:
+        del msg._pack
+
+
+def _frame_message(msg, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
+    """What ``MAVLink_message._pack`` does for an unsigned MAVLink 2 packet."""
+    if force_mavlink1:
+        return mavlink.MAVLink_message._pack(msg, mav, crc_extra, payload, force_mavlink1)
+    msgid = msg._header.msgId
+    buf, crc = frame(payload, msgid, crc_extra, mav.seq, mav.srcSystem, mav.srcComponent)
+    mlen = buf[1]
+    msg._payload = payload[:mlen]
+    msg._header = mavlink.MAVLink_header(msgid, 0, 0, mlen, mav.seq, mav.srcSystem, mav.srcComponent)
+    msg._msgbuf = bytearray(buf)
+    msg._crc = crc
+    return buf
+
+
+def send(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
+    """``mav.send(msg)`` with :func:`pack`: written to ``mav.file``, counted, ``mav.seq`` advanced; the packet."""
+    buf = pack(mav, msg)
+    mav.file.write(buf)
+    mav.seq = (mav.seq + 1) % 256
+    mav.total_packets_sent += 1
+    mav.total_bytes_sent += len(buf)
+    if mav.send_callback is not None:
+        mav.send_callback(msg, *mav.send_callback_args, **mav.send_callback_kwargs)
+    return buf
+
+
+class _Decoder:
+    """Payload -> message for one generated class, as the end of ``MAVLink.decode`` builds it.
+
+    The message is the class's own constructor's, or, for the classes whose
+    constructor only stores the fields (checked on a sample at import),
+    the same attributes set in one step.
+    """
+
+    def __init__(self, cls):
+        self.cls = cls
+        self.extra = bytes((cls.crc_extra,))
+        self.unpacker = cls.unpacker
+        self.size = cls.unpacker.size
+        lengths, orders = cls.lengths, cls.orders
+        self.flat = sum(lengths) == len(lengths)
+        # (first tuple index, count) of each field in constructor order; count 1 also for char arrays
+        self.slices = [(sum(lengths[:o]), lengths[o]) for o in orders]
+        self.arrange = operator.itemgetter(*orders) if len(orders) > 1 else lambda t: (t[orders[0]],)
+        self.chars = [i for i, (tip, _) in enumerate(self.slices) if cls.unpacker.format.count("s") and
+                      isinstance(self._sample_tuple()[tip], bytes)]
+        self.names = cls.fieldnames
+        self.template = None
+        sample = self.fields(self._sample_tuple())
+        plain = cls(*sample)
+        template = {k: v for k, v in vars(plain).items() if k in _BASE_ATTRIBUTES and k != "_header"}
+        stored = all(getattr(plain, name) is value for name, value in zip(self.names, sample))
+        if stored and set(vars(plain)) == _BASE_ATTRIBUTES | set(self.names):
+            self.template = template
+
+    def _sample_tuple(self):
+        return self.unpacker.unpack(bytes(self.size))
+
+    def fields(self, t) -> list:
+        if self.flat:
+            fields = list(self.arrange(t))
+        else:
+            fields = [t[tip] if n == 1 or isinstance(t[tip], bytes) else list(t[tip:tip + n])
+                      for tip, n in self.slices]
+        for i in self.chars:
+            fields[i] = fields[i].rstrip(b"\x00")
+        return fields
+
+    def message(self, payload, msgid: int, header):
+        if len(payload) != self.size:
+            payload = payload[:self.size] if len(payload) > self.size else payload + bytes(self.size - len(payload))
+        fields = self.fields(self.unpacker.unpack(payload))
+        if self.template is None:
+            msg = self.cls(*fields)
+            msg._header.__dict__.update(header)
+            return msg
+        msg = _new(self.cls)
+        d = msg.__dict__
+        d.update(self.template)
+        d.update(zip(self.names, fields))
+        h = _new(mavlink.MAVLink_header)
+        h.__dict__.update(header)
+        d["_header"] = h
+        return msg
+
+
+_BASE_ATTRIBUTES = set(vars(mavlink.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 0))) - set(
+    mavlink.MAVLink_heartbeat_message.fieldnames)
+"""What every generated message object holds besides its fields."""
+
+
+def _new(cls):
+    return object.__new__(cls)
+
+
+_DECODERS = {msgid: _Decoder(cls) for msgid, cls in mavlink.mavlink_map.items()}
+
+
+class Parser:
+    """``mav.parse_buffer(data)``, decoding the frames it can itself and the rest with pymavlink.
+
+    Parameters
+    ----------
+    mav : pymavlink MAVLink
+        The protocol object whose parser state, counters and signing apply.
+        With a signing key set, or a callback, every byte goes to pymavlink.
+    """
+
+    def __init__(self, mav: mavlink.MAVLink):
+        self.mav = mav
+
+    def parse(self, data: bytes) -> list:
+        """The messages in ``data`` (any bytes: whole packets, parts of one, garbage), in order."""
+        mav = self.mav
+        if mav.buf_len() or mav.signing.secret_key is not None or mav.callback is not None:
+            return mav.parse_buffer(data) or []
+        data = bytes(data)  # slices are then the payload's bytes, whatever buffer came in
+        out, k, n = [], 0, len(data)
+        view = memoryview(data)
+        while n - k >= MIN_FRAME and data[k] == MAGIC_V2 and data[k + 2] == 0:
+            end = k + data[k + 1] + MIN_FRAME
+            msgid = data[k + 7] | data[k + 8] << 8 | data[k + 9] << 16
+            decoder = _DECODERS.get(msgid)
+            if end > n or decoder is None:
+                break
+            crc = data[end - 2] | data[end - 1] << 8
+            if crc != mcrf4xx(decoder.extra, mcrf4xx(view[k + 1:end - 2])):
+                break  # pymavlink's BAD_DATA, from here on
+            header = {"mlen": data[k + 1], "seq": data[k + 4], "srcSystem": data[k + 5], "srcComponent": data[k + 6],
+                      "msgId": msgid, "incompat_flags": 0, "compat_flags": data[k + 3]}
+            msg = decoder.message(data[k + HEADER_LEN:end - 2], msgid, header)
+            buf = bytearray(view[k:end])
+            msg._msgbuf = buf
+            msg._payload = buf[6:-2]  # sic: pymavlink's offset, kept so that the messages are equal in every field
+            msg._crc = crc
+            out.append(msg)
+            k = end
+        if k:
+            mav.total_bytes_received += k
+            mav.total_packets_received += len(out)
+            mav.have_prefix_error = False
+        if k < n:
+            out.extend(mav.parse_buffer(data[k:]) or ())
+        return out
+
+
+def _numpy_format(fmt: str) -> list[tuple[str, str]]:
+    """numpy dtype fields of a little-endian ``struct`` format: ``"<I4fB10s"`` -> [("f0", "<u4"), ...]."""
+    codes = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8", "q": "<i8",
+             "f": "<f4", "d": "<f8", "c": "S1"}
+    fields, count = [], ""
+    for ch in fmt.lstrip("<"):
+        if ch.isdigit():
+            count += ch
+            continue
+        n = int(count or 1)
+        count = ""
+        if ch == "s":
+            fields.append((f"f{len(fields)}", f"S{n}"))
+        else:
+            fields.extend((f"f{len(fields)}", codes[ch]) for _ in range(n))
+    return fields
+
+
+@functools.cache
+def _wire_plan(cls) -> tuple[list, list[int], list[int], Callable | None]:
+    """Constructor defaults; per payload field (struct order) its argument index and array length to expand;
+    and, for a message without arrays to expand, one itemgetter doing it all."""
+    defaults = [p.default for p in list(inspect.signature(cls.__init__).parameters.values())[1:]]
+    kinds = dict(zip(cls.fieldnames, cls.fieldtypes))
+    index = [cls.fieldnames.index(name) for name in cls.ordered_fieldnames]
+    expand = [n if kinds[name] != "char" else 0 for name, n in zip(cls.ordered_fieldnames, cls.array_lengths)]
+    getter = operator.itemgetter(*index) if not any(expand) and len(index) > 1 else None
+    return defaults, index, expand, getter
+
+
+def wire_values(cls, args: Sequence) -> Sequence:
+    """The payload's values in ``struct`` order of the message ``cls(*args)`` (its constructor's defaults
+    for the arguments not given), as its generated ``pack`` passes them; for :meth:`RowPacker.pack_rows`."""
+    defaults, index, expand, getter = _wire_plan(cls)
+    full = args if len(args) == len(defaults) else [*args, *defaults[len(args):]]
+    if getter is not None:
+        return getter(full)
+    out = []
+    for i, n in zip(index, expand):
+        if n:
+            out.extend(full[i][:n])
+        else:
+            out.append(full[i])
+    return out
+
+
+class RowPacker:
+    """Pack one message type for many senders at once: row r is one packet from system ``system[r]``.
+
+    The payloads are built in one numpy structured array (the wire layout of
+    the class's ``struct`` format); only the trimming, the CRC and the cut
+    into packets are per row.  Rows are the same bytes as :func:`pack` of the
+    message with the same fields, seq and ids.
+
+    Parameters
+    ----------
+    cls : pymavlink message class
+    """
+
+    def __init__(self, cls):
+        self.msgid, self.extra = cls.id, cls.crc_extra
+        self.unpacker = cls.unpacker
+        self.layout = np.dtype([("header", "u1", HEADER_LEN), *_numpy_format(cls.unpacker.format), ("tail", "u1", 2)])
+        self.size = cls.unpacker.size
+        assert self.layout.itemsize == HEADER_LEN + self.size + 2, cls
+
+    def pack(self, seq: Sequence[int], system: Sequence[int], component: int, columns: Sequence) -> list[bytes]:
+        """Packets of the rows: ``columns`` are the payload's values in wire order (``struct`` order), arrays
+        or scalars broadcast over the rows."""
+        if len(seq) < NUMPY_ROWS:
+            return self._pack_each(seq, system, component, columns)
+        n = len(seq)
+        rows = np.zeros(n, dtype=self.layout)
+        for name, column in zip(self.layout.names[1:-1], columns, strict=True):
+            rows[name] = column
+        raw = rows.view(np.uint8).reshape(n, -1)
+        nonzero = raw[:, HEADER_LEN:HEADER_LEN + self.size] != 0
+        mlen = np.where(nonzero.any(axis=1), self.size - np.argmax(nonzero[:, ::-1], axis=1), 1)
+        header = raw[:, :HEADER_LEN]
+        header[:, 0], header[:, 1], header[:, 4], header[:, 5], header[:, 6] = MAGIC_V2, mlen, seq, system, component
+        header[:, 7], header[:, 8], header[:, 9] = self.msgid & 0xFF, (self.msgid >> 8) & 0xFF, self.msgid >> 16
+        end = HEADER_LEN + mlen
+        raw[np.arange(n), end] = self.extra  # the CRC covers it; its place then takes the CRC
+        buf, stride = rows.tobytes(), self.layout.itemsize
+        view = memoryview(buf)
+        out = []
+        for start, stop in zip(range(0, n * stride, stride), (end + np.arange(0, n * stride, stride)).tolist()):
+            out.append(buf[start:stop] + mcrf4xx(view[start + 1:stop + 1]).to_bytes(2, "little"))
+        return out
+
+    def pack_rows(self, seq: Sequence[int], system: Sequence[int], component: int, rows: Sequence) -> list[bytes]:
+        """Packets of rows given as the payload's values in ``struct`` order (:func:`wire_values`)."""
+        return [frame(self.unpacker.pack(*row), self.msgid, self.extra, q, sysid, component)[0]
+                for row, q, sysid in zip(rows, seq, system)]
+
+    def _pack_each(self, seq, system, component, columns) -> list[bytes]:
+        """The same packets with one ``struct`` call per row: cheaper than numpy's set-up for a few rows."""
+        n = len(seq)
+        values = [np.broadcast_to(c, (n,)).tolist() if not isinstance(c, bytes) else [c] * n for c in columns]
+        system = np.broadcast_to(system, (n,)).tolist()
+        return [frame(self.unpacker.pack(*row), self.msgid, self.extra, s, sysid, component)[0]
+                for row, s, sysid in zip(zip(*values), seq, system)]
