@@ -2,13 +2,18 @@
 
 ::
 
-    plant-sim MISSION [--base-port 14540] [--gcs-url udpout:HOST:PORT] [--rate NAME=HZ ...] [--duration S] [-v]
+    plant-sim MISSION [--base-port 14540] [--gcs-url udpout:HOST:PORT] [--rate NAME=HZ ...] [--duration S]
+              [--signing-key-file PATH] [-v]
 
 Vehicle i (MAVLink system id = its mission id) sends to UDP
 127.0.0.1:(base_port + i) like PX4 SITL instance i, and answers whoever
 talks to it.  At start-up the vehicles are described on stderr.  SIGINT and
 SIGTERM stop it cleanly (exit 0).  A broken mission prints its problems one
-per line (exit 1); a bad port, URL or rate prints one line (exit 2).
+per line (exit 1), and so does an unusable signing key file (one line naming
+the file, never the key); a bad port, URL or rate prints one line (exit 2).
+With a key the vehicles sign what they send and reject every packet that is
+unsigned, signed with another key or replayed; what they rejected is listed
+when plant-sim stops.
 """
 
 from __future__ import annotations
@@ -20,11 +25,12 @@ import signal
 import sys
 import threading
 
-from mission import Mission, MissionError, load_mission
+from mission import Mission, MissionError, Problem, load_mission, locate
+from mission.signing import SigningKeyError, load_signing_key
 
 from .emulator import Emulator
 from .telemetry import DEFAULT_RATES_HZ
-from .udp import UdpVehicles, parse_udpout
+from .udp import UdpVehicles, resolve_udpout
 
 log = logging.getLogger("plant_sim")
 
@@ -90,6 +96,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", action="append", default=[], metavar="NAME=HZ",
                    help=f"telemetry rate of a stream (repeatable); streams: {', '.join(DEFAULT_RATES_HZ)}")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of real time")
+    p.add_argument("--signing-key-file", metavar="PATH",
+                   help="MAVLink 2 signing: a 32-byte key (raw, or 64 hex characters); the vehicles then sign "
+                        "everything and accept only packets signed with it")
     p.add_argument("-v", "--verbose", action="store_true", help="log debug detail")
     return p
 
@@ -100,12 +109,21 @@ def _check(args) -> dict[str, float]:
         raise UsageError(f"--base-port {args.base_port} is outside 1..{65535 - 255}")
     if args.gcs_url is not None:
         try:
-            parse_udpout(args.gcs_url)
+            resolve_udpout(args.gcs_url)
         except ValueError as exc:
             raise UsageError(f"--gcs-url {exc}") from None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
         raise UsageError(f"--duration {args.duration} must be a number of seconds >= 0")
     return parse_rates(args.rate)
+
+
+def _check_system_ids(path: str, mission: Mission) -> None:
+    """MissionError, in the loader's ``FILE:LINE: key: what`` shape, for ids that cannot be MAVLink system ids."""
+    problems = [Problem(path, key, f"{v.id} is not a MAVLink system id (1..255), and plant-sim serves each "
+                                   "vehicle over MAVLink", locate(path, key))
+                for key, v in ((f"vehicles[{k}].id", v) for k, v in enumerate(mission.vehicles)) if v.id > 255]
+    if problems:
+        raise MissionError(problems)
 
 
 def _log_to_stderr(verbose: bool) -> logging.Handler:
@@ -124,10 +142,10 @@ def _on_signals(callback) -> dict:
     return {sig: signal.signal(sig, lambda *_: callback()) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
-def serve(path: str, mission: Mission, args, rates: dict[str, float]) -> int:
+def serve(path: str, mission: Mission, args, rates: dict[str, float], signing_key: bytes | None = None) -> int:
     """Run the vehicles until a signal or the duration; the exit status."""
     try:
-        emulator = Emulator(mission, rates)
+        emulator = Emulator(mission, rates, signing_key)
     except ValueError as exc:
         print(f"{path}: {exc}", file=sys.stderr)
         return 1
@@ -146,6 +164,10 @@ def serve(path: str, mission: Mission, args, rates: dict[str, float]) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     log.info("plant-sim: stopped after %.1f s (%s)", ran, "signal" if stop.is_set() else "duration")
+    for sysid, vehicle in zip(emulator.sysids, emulator.vehicles):
+        if vehicle.rejected:
+            log.info("plant-sim: sysid %d rejected %s", sysid,
+                     ", ".join(f"{n} {reason}" for reason, n in sorted(vehicle.rejected.items())))
     return 0
 
 
@@ -155,7 +177,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rates = _check(args)
         mission = load_mission(args.mission)
-        return serve(args.mission, mission, args, rates)
+        _check_system_ids(args.mission, mission)
+        key = load_signing_key(args.signing_key_file) if args.signing_key_file is not None else None
+        return serve(args.mission, mission, args, rates, key)
+    except SigningKeyError as exc:
+        print(f"plant-sim: {exc}", file=sys.stderr)
+        return 1
     except UsageError as exc:
         print(f"plant-sim: {exc}", file=sys.stderr)
         return 2

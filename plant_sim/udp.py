@@ -1,8 +1,9 @@
 """The emulator in real time over UDP, laid out like PX4 SITL.
 
 Vehicle i has a UDP socket of its own, bound to an ephemeral port on
-127.0.0.1.  It sends to 127.0.0.1:(base_port + i) and, once a datagram
-arrives, answers whoever sent the last one; so a client listening on
+127.0.0.1.  It sends to 127.0.0.1:(base_port + i) and, once a valid packet
+arrives, answers whoever sent the last one (garbage, and with a signing key
+any packet without a good signature, never moves the link); so a client listening on
 ``udpin:0.0.0.0:14540`` finds vehicle 1 with no further setup.  An optional
 second link per vehicle (``udpout:HOST:PORT``, e.g. QGroundControl on 14550)
 gets the same telemetry and may command the vehicle too.
@@ -49,6 +50,17 @@ def parse_udpout(url: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def resolve_udpout(url: str) -> tuple[str, int]:
+    """:func:`parse_udpout` with the host resolved once to an IPv4 address, so that no send waits on a lookup;
+    ValueError naming a host that does not resolve."""
+    host, port = parse_udpout(url)
+    try:
+        return socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)[0][4][0], port
+    except (socket.gaierror, UnicodeError) as exc:
+        raise ValueError(f"{url!r}: cannot resolve the host {host!r} "
+                         f"({getattr(exc, 'strerror', None) or exc})") from None
+
+
 @dataclass
 class Link:
     """One UDP socket of one vehicle: it sends to its peer, or to its default address until a peer speaks."""
@@ -66,9 +78,9 @@ class Link:
             except OSError:  # e.g. ECONNREFUSED when nobody listens yet: UDP carries on
                 pass
 
-    def drain(self) -> list[tuple[float | None, bytes]]:
+    def drain(self) -> list[tuple[float | None, bytes, tuple]]:
         """Every datagram waiting on the socket, with its arrival time (``time.monotonic`` s, None if the
-        kernel gave no timestamp); remembers the last sender as the peer."""
+        kernel gave no timestamp) and its sender."""
         out = []
         to_monotonic = time.monotonic() - time.time()
         for _ in range(MAX_DATAGRAMS_PER_DRAIN):
@@ -78,8 +90,7 @@ class Link:
                 break
             except OSError:  # an ICMP error from an earlier send: not a datagram
                 continue
-            self.peer = addr
-            out.append((_arrival(ancillary, to_monotonic), data))
+            out.append((_arrival(ancillary, to_monotonic), data, addr))
         return out
 
 
@@ -116,7 +127,7 @@ class UdpVehicles:
             raise ValueError(f"base port {base_port} leaves no room for {len(emulator.sysids)} vehicles below 65536")
         self.emulator = emulator
         self.base_port = base_port
-        self.gcs = parse_udpout(gcs_url) if gcs_url else None
+        self.gcs = resolve_udpout(gcs_url) if gcs_url else None
         self.tick_s = tick_s
         self.links: list[Link] = []
         self._links_of: list[list[Link]] = []
@@ -172,12 +183,14 @@ class UdpVehicles:
             due = self.emulator.next_due_us()
             wake = min(now + self.tick_s, end, start + due * 1e-6 if due is not None else end)
             readable, _, _ = select.select(list(by_socket), [], [], max(0.0, wake - now))
-            arrivals = [(t, by_socket[sock], data) for sock in readable for t, data in by_socket[sock].drain()]
+            arrivals = [(t, by_socket[sock], data, addr) for sock in readable
+                        for t, data, addr in by_socket[sock].drain()]
             arrivals.sort(key=lambda a: math.inf if a[0] is None else a[0])
-            for t, link, data in arrivals:  # a set-point holds from its arrival, not from our wake
+            for t, link, data, addr in arrivals:  # a set-point holds from its arrival, not from our wake
                 if t is not None:
                     self.emulator.advance_until(round((t - start) * 1e6))
-                self.emulator.receive(link.vehicle, data)
+                if self.emulator.receive(link.vehicle, data):  # garbage or a forgery must not take the link
+                    link.peer = addr
             self._catch_up(start)
         return time.monotonic() - start
 

@@ -7,8 +7,6 @@ is terminated (then killed), a server thread is told to stop and joined.
 from __future__ import annotations
 
 import contextlib
-import random
-import socket
 import subprocess
 import sys
 import threading
@@ -16,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from gcs.bench.realtime import free_udp_ports  # noqa: F401 - the tests import it from here
 from mission import load_mission
 from plant_sim.emulator import Emulator
 from plant_sim.udp import UdpVehicles
@@ -24,26 +23,6 @@ MISSIONS = Path(__file__).resolve().parents[2] / "mission"
 PAPER = MISSIONS / "paper.yaml"
 SAFETY_NET_S = 30.0
 """plant-sim's --duration in these tests: it stops by itself even if a test leaks it."""
-
-
-def free_udp_ports(count: int, attempts: int = 50) -> int:
-    """A base port such that base .. base + count - 1 are all free for UDP on 0.0.0.0 right now."""
-    rng = random.Random()
-    for _ in range(attempts):
-        base = rng.randrange(20000, 60000 - count)
-        socks = []
-        try:
-            for port in range(base, base + count):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("0.0.0.0", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-    raise RuntimeError(f"no {count} consecutive free UDP ports found")
 
 
 @contextlib.contextmanager
@@ -71,9 +50,10 @@ def plant_sim_process(log: Path, *args, mission: Path = PAPER):
 
 
 @contextlib.contextmanager
-def plant_sim_thread(base_port: int, mission: Path = PAPER, gcs_url: str | None = None, rates_hz=None):
+def plant_sim_thread(base_port: int, mission: Path = PAPER, gcs_url: str | None = None, rates_hz=None,
+                     signing_key: bytes | None = None):
     """The UDP server in a thread of this process; yields it (its emulator is ``.emulator``)."""
-    server = UdpVehicles(Emulator(load_mission(mission), rates_hz), base_port, gcs_url)
+    server = UdpVehicles(Emulator(load_mission(mission), rates_hz, signing_key), base_port, gcs_url)
     stop = threading.Event()
     server.open()
     thread = threading.Thread(target=server.serve, args=(stop, SAFETY_NET_S), daemon=True)

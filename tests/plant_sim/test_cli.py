@@ -11,6 +11,7 @@ import time
 import pytest
 import yaml
 
+from mission import locate
 from plant_sim import cli
 
 from .support import MISSIONS
@@ -26,10 +27,13 @@ def run(capsys, *args) -> tuple[int, str, str]:
     (["--gcs-url", "udpout:localhost"], "--gcs-url 'udpout:localhost' is not udpout:HOST:PORT"),
     (["--gcs-url", "udpout:127.0.0.1:70000"], "port must be a number in 1..65535"),
     (["--gcs-url", "tcp:127.0.0.1:5760"], "is not udpout:HOST:PORT"),
+    (["--gcs-url", "udpout:no-such-host.invalid:14550"], "cannot resolve the host 'no-such-host.invalid'"),
     (["--rate", "ATTITUDE"], "expected NAME=HZ"),
     (["--rate", "RAW_IMU=5"], "expected NAME=HZ"),
     (["--rate", "ATTITUDE=-1"], "must be a number >= 0"),
     (["--rate", "ATTITUDE=fast"], "must be a number >= 0"),
+    (["--rate", "ATTITUDE=nan"], "must be a number >= 0"),
+    (["--rate", "=5"], "expected NAME=HZ"),
     (["--duration", "-1"], "--duration -1.0"),
     (["--base-port", "70000"], "--base-port 70000 is outside"),
 ])
@@ -51,16 +55,18 @@ def test_sysid_beyond_mavlink_is_one_line_and_exit_1(capsys, tmp_path):
     path.write_text(yaml.safe_dump(data))
     code, out, err = run(capsys, path, "--duration", 0)
     assert code == 1 and out == ""
-    assert err.strip() == f"{path}: vehicle UAV4 has id 256, but a MAVLink system id must be in 1..255"
+    line = locate(path, "vehicles[3].id")
+    assert err.strip() == (f"{path}:{line}: vehicles[3].id: 256 is not a MAVLink system id (1..255), "
+                           "and plant-sim serves each vehicle over MAVLink")
 
 
 def test_rate_option_reaches_the_emulator(capsys, monkeypatch):
     seen = {}
     real = cli.Emulator
 
-    def spy(mission, rates):
+    def spy(mission, rates, signing_key=None):
         seen.update(rates)
-        return real(mission, rates)
+        return real(mission, rates, signing_key)
 
     monkeypatch.setattr(cli, "Emulator", spy)
     code, _, err = run(capsys, MISSIONS / "paper.yaml", "--rate", "VFR_HUD=2", "--duration", 0)

@@ -217,5 +217,7 @@ def test_corrupted_packet_is_skipped(gcs):
     packet = bytearray(gcs.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(gcs.mav))
     packet[-1] ^= 0xFF  # break the CRC
     gcs.emulator.receive(0, bytes(packet))
-    assert gcs.read(0) == [] and not gcs.emulator.armed(0)
+    replies = gcs.read(0)  # no ACK, only the report of what was rejected
+    assert [(m.get_type(), m.text) for m in replies] == [("STATUSTEXT", "Rejected 1: 1 bad_crc")]
+    assert not gcs.emulator.armed(0) and gcs.emulator.vehicles[0].rejected == {"bad_crc": 1}
     assert gcs.ack(0, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED

@@ -1,0 +1,133 @@
+"""Fuzzing the vehicle's receive path: hostile bytes never crash it or leave a non-finite state.
+
+Each case feeds datagrams to a vehicle that flies OFFBOARD (the cases run in
+its receive path: parser, set-points, commands, rates), then flies on for
+0.2 s and checks that every position, velocity and held set-point is finite,
+that every stream interval is at least MIN_STREAM_INTERVAL_US, and that a
+valid command is still answered.  Counts per target are printed with ``-s``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import socket
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pymavlink.dialects.v20 import common as mavlink
+
+from mission.signing import SignedLink
+from plant_sim.emulator import Emulator
+from tests.fuzz_frames import FUZZ, hostile_datagram, to_vehicle
+from tests.interop.conftest import free_udp_ports, plant_sim_thread
+
+from .support import GroundStation, paper
+
+MISSION = paper()
+KEY = bytes(range(200, 232))
+MIN_STREAM_INTERVAL_US = 1000
+"""No stream faster than 1 kHz, whatever SET_MESSAGE_INTERVAL asks (plant_sim.px4.MIN_STREAM_INTERVAL_US)."""
+EXAMPLES: dict[str, int] = {}
+
+
+def flying(signing_key: bytes | None = None) -> tuple[Emulator, GroundStation]:
+    emulator = Emulator(MISSION, signing_key=signing_key)
+    gs = GroundStation(emulator)
+    if signing_key is not None:
+        SignedLink(gs.mav, signing_key)
+    for i in range(len(emulator.sysids)):
+        gs.offboard(i, roll=0.1, thrust=0.6)
+    return emulator, gs
+
+
+def assert_sane(emulator: Emulator) -> None:
+    f = emulator.fleet
+    assert np.isfinite(f.position).all() and np.isfinite(f.velocity).all()
+    for v in emulator.vehicles:
+        assert v.set_point is not None and all(math.isfinite(x) for x in dataclasses.astuple(v.set_point))
+        assert all(us is None or us >= MIN_STREAM_INTERVAL_US for us in v.schedule.interval_us.values())
+
+
+def still_answers(emulator: Emulator, gs: GroundStation) -> None:
+    gs.read(0)
+    assert gs.ack(0, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HEARTBEAT) == mavlink.MAV_RESULT_ACCEPTED
+
+
+@FUZZ
+@given(datagrams=st.lists(hostile_datagram(to_vehicle()), min_size=1, max_size=5))
+def test_fuzz_emulator_receive(datagrams):
+    EXAMPLES["Emulator.receive"] = EXAMPLES.get("Emulator.receive", 0) + 1
+    emulator, gs = flying()
+    for data in datagrams:
+        emulator.receive(0, data)
+        emulator.advance(0.01)
+    emulator.advance(0.2)
+    assert_sane(emulator)
+    still_answers(emulator, gs)
+
+
+@FUZZ
+@given(data=hostile_datagram(to_vehicle()))
+def test_fuzz_px4_vehicle_receive_with_a_key_acts_on_nothing(data):
+    """A signed vehicle given anything unsigned: nothing changes but the rejection counts."""
+    EXAMPLES["Px4Vehicle.receive (signed)"] = EXAMPLES.get("Px4Vehicle.receive (signed)", 0) + 1
+    emulator, gs = flying(KEY)
+    vehicle = emulator.vehicles[0]
+    before = (vehicle.armed, vehicle.mode, vehicle.set_point, vehicle.set_point_us, dict(vehicle.schedule.interval_us))
+    vehicle.receive(data, emulator.time_us + 1, lambda: pytest.fail("state asked for"), lambda: 10.0)
+    assert (vehicle.armed, vehicle.mode, vehicle.set_point, vehicle.set_point_us,
+            dict(vehicle.schedule.interval_us)) == before
+    emulator.advance(0.2)
+    assert_sane(emulator)
+
+
+def test_fuzz_udp_port_of_a_server_thread():
+    """The same hostile datagrams at the real UDP port of a UdpVehicles server: it serves on, state finite."""
+    base = free_udp_ports(4)
+    cases = []
+
+    @FUZZ
+    @given(data=hostile_datagram(to_vehicle()))
+    def collect(data):
+        cases.append(data)
+    collect()
+    with plant_sim_thread(base) as server:
+        attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            for data in cases:
+                attacker.sendto(data or b"\x00", ("127.0.0.1", server.ports(0)[0]))
+                time.sleep(0.001)
+            time.sleep(0.3)
+            listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            listener.bind(("127.0.0.1", 0))
+            listener.settimeout(0.5)
+            mav = mavlink.MAVLink(None, 255, 190)
+            listener.sendto(mav.command_long_encode(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 0, 0, 0, 0, 0)
+                            .pack(mav), ("127.0.0.1", server.ports(0)[0]))
+            parser = mavlink.MAVLink(None)
+            acks = []
+            deadline = time.monotonic() + 3.0
+            while not acks and time.monotonic() < deadline:
+                try:
+                    msgs = parser.parse_buffer(listener.recv(4096)) or []
+                except TimeoutError:
+                    continue
+                acks = [m for m in msgs if m.get_type() == "COMMAND_ACK"]
+            listener.close()
+        finally:
+            attacker.close()
+        f = server.emulator.fleet
+        assert acks and np.isfinite(f.position).all() and np.isfinite(f.velocity).all()
+        assert all(us is None or us >= MIN_STREAM_INTERVAL_US
+                   for v in server.emulator.vehicles for us in v.schedule.interval_us.values())
+    EXAMPLES["UdpVehicles UDP port"] = len(cases)
+
+
+def test_zz_print_fuzz_counts(capsys):
+    """Examples run per target in this session (for RELIABILITY.md)."""
+    with capsys.disabled():
+        print("\nfuzz examples:", ", ".join(f"{k}: {n}" for k, n in EXAMPLES.items()))
