@@ -94,6 +94,10 @@ def _clean_loc(loc: tuple) -> tuple:
         "polynomial", "straight", "min_jerk", "sine", "random", "constant"}))
 
 
+_KINDS = {"reference": "polynomial, straight or min_jerk", "input": "sine, random or constant"}
+"""The variants of each section that ``kind`` chooses between, by the section's key."""
+
+
 def _message(err: dict) -> str:
     msg = err["msg"]
     if msg.startswith("Value error, "):
@@ -104,6 +108,13 @@ def _message(err: dict) -> str:
         return f"must be a finite number, got {err.get('input')!r}"
     if err["type"] == "missing":
         return "required key is missing"
+    if err["type"] == "union_tag_not_found":  # pydantic: "Unable to extract tag using discriminator 'kind'"
+        kinds = _KINDS.get(next((p for p in reversed(err["loc"]) if isinstance(p, str)), ""))
+        return "required key kind is missing" + (f"; it is one of {kinds}" if kinds else "")
+    if err["type"] == "union_tag_invalid":
+        return f"kind {err['ctx']['tag']!r} is not one of {err['ctx']['expected_tags']}"
+    if err["type"] == "value_error" and "got " in msg:  # the validator already says what it got
+        return msg
     if "input" in err and err["type"] not in ("model_type",) and not isinstance(err["input"], (dict, list)):
         msg += f" (got {err['input']!r})"
     return msg
@@ -130,6 +141,17 @@ def read_text(path: Path) -> str:
         raise MissionError([Problem(name, "", f"is not UTF-8 text (bad byte at offset {exc.start})")]) from None
 
 
+def _syntax_problem(name: str, exc: yaml.YAMLError) -> Problem:
+    """``FILE:LINE: YAML syntax error at column C: what``, and where an unclosed construct opens."""
+    mark = getattr(exc, "problem_mark", None)
+    what = getattr(exc, "problem", None) or str(exc)
+    context, opened = getattr(exc, "context", None), getattr(exc, "context_mark", None)
+    if context and opened is not None and (mark is None or opened.line != mark.line):
+        what += f" ({context} that starts on line {opened.line + 1}, column {opened.column + 1})"
+    where = f" at column {mark.column + 1}" if mark else ""
+    return Problem(name, "", f"YAML syntax error{where}: {what}", mark.line + 1 if mark else None)
+
+
 def load_mission(path: str | Path) -> Mission:
     """Parse and validate a mission file; raise :class:`MissionError` listing every problem."""
     path = Path(path)
@@ -139,12 +161,7 @@ def load_mission(path: str | Path) -> Mission:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        what = getattr(exc, "problem", None) or str(exc)
-        context, opened = getattr(exc, "context", None), getattr(exc, "context_mark", None)
-        if context and opened is not None and (mark is None or opened.line != mark.line):
-            what += f" ({context} that starts on line {opened.line + 1})"
-        raise MissionError([Problem(name, "", f"YAML syntax error: {what}", mark.line + 1 if mark else None)]) from None
+        raise MissionError([_syntax_problem(name, exc)]) from None
     if data is None:
         raise MissionError([Problem(name, "", "the file is empty; a mission is a YAML mapping")])
     if not isinstance(data, dict):

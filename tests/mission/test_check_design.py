@@ -4,8 +4,18 @@ from __future__ import annotations
 
 import pytest
 
-from .support import (DELETE, PRINTED_Q, PRINTED_W, Expect, assert_problems, line_of, mutate, paper_data, paper_text,
-                      replace_once)
+from .support import (
+    DELETE,
+    PRINTED_Q,
+    PRINTED_W,
+    Expect,
+    assert_problems,
+    line_of,
+    mutate,
+    paper_data,
+    paper_text,
+    replace_once,
+)
 
 PAPER_EDGES = [[2, 1], [3, 1], [1, 2], [4, 2], [1, 3], [4, 3], [2, 4], [3, 4]]
 
@@ -173,3 +183,30 @@ def test_renumbered_vehicle_leaves_every_edge_to_it_reported(write, gcs_check):
         Expect("formation.edges[3]", ["from vehicle 4"]), Expect("formation.edges[5]", ["from vehicle 4"]),
         Expect("formation.edges[6]", ["to vehicle 4"]), Expect("formation.edges[7]", ["to vehicle 4"]),
     ])
+
+
+# -- start on top of each other ---------------------------------------------------------------------------------
+# paper.yaml: UAV1 starts at (-2, 4, 4); safety.min_separation_m is 2.
+@pytest.mark.parametrize("offset, gap", [([0, 0, 0], "0.00"), ([0, 1.5, 0], "1.50")], ids=["same-point", "1.5-m"])
+def test_vehicles_starting_closer_than_the_separation_are_rejected(write, gcs_check, offset, gap):
+    start = [a + b for a, b in zip([-2.0, 4.0, 4.0], offset)]
+    text = replace_once(paper_text(), "position_m: [-2.0, 2.0, -3.5]", f"position_m: {start}")
+    path = write(text=text)
+    assert_problems(gcs_check(path), path, [Expect(
+        "vehicles[2].position_m", [f"UAV3 starts {gap} m from UAV1 (vehicles[0])", "safety.min_separation_m 2.00 m"],
+        line_of(text, "UAV3"))])
+
+
+def test_each_close_pair_is_reported_once_on_the_later_vehicle(write, gcs_check):
+    path = write(mutate(paper_data(), {f"vehicles[{k}].position_m": [0, 0, 10] for k in range(3)}))
+    assert_problems(gcs_check(path), path, [
+        Expect("vehicles[1].position_m", ["UAV2 starts 0.00 m from UAV1"]),
+        Expect("vehicles[2].position_m", ["UAV3 starts 0.00 m from UAV1"]),
+        Expect("vehicles[2].position_m", ["UAV3 starts 0.00 m from UAV2"]),
+    ])
+
+
+def test_vehicles_just_outside_the_separation_are_accepted(write, gcs_check):
+    path = write(mutate(paper_data(), {"vehicles[2].position_m": [-2.0, 6.5, 4.0]}))  # 2.5 m from UAV1
+    result = gcs_check(path)
+    assert result.code == 0, result.err
