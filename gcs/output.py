@@ -1,8 +1,14 @@
-"""Writing results so that nothing is ever half-written.
+"""Writing results so that nothing is ever half-written, and nothing flown is lost.
 
 Every file is written to a temporary name and renamed into place.  A whole
 output folder is built beside its destination and renamed over it at the
 end, so an interrupted or failed run leaves no partial folder behind.
+
+During a flight the live logs (the tlog and the live telemetry table) go to
+a visible in-flight folder beside the destination, and are pushed out of the
+process's buffers at least every :data:`FLUSH_INTERVAL_S` of wall time
+(:class:`FlushPolicy`): the operating system keeps what a process has
+written when the process is killed, so a SIGKILL loses at most that much.
 """
 
 from __future__ import annotations
@@ -11,8 +17,16 @@ import json
 import os
 import shutil
 import tempfile
+import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
+
+FLUSH_INTERVAL_S = 0.5
+"""Live logs leave the process's buffers at least this often, s of wall time (the issue asks for 1 s)."""
+INFLIGHT_SUFFIX = ".inflight"
+"""``runs/paper`` flies with its live logs in ``runs/paper.inflight`` (``-2``, ``-3``... if that is taken)."""
+MAX_INFLIGHT_FOLDERS = 1000
 
 
 def _umask() -> int:
@@ -44,6 +58,59 @@ def write_json(path: Path, data) -> None:
 
 class OutputError(OSError):
     """The output folder cannot be created or replaced."""
+
+
+class FlushPolicy:
+    """Says when buffered data is due to be written out: once ``interval_s`` of wall time has passed.
+
+    A lockstep flight runs many times faster than real time, so the policy
+    goes by the wall clock, never by mission time.  A call costs a clock read
+    (about 0.15 us), cheap enough for every packet.
+
+    Parameters
+    ----------
+    interval_s : float
+        Wall time between flushes, s.
+    clock : callable, optional
+        Seconds, monotonic; ``time.monotonic`` by default (tests inject their own).
+    """
+
+    def __init__(self, interval_s: float = FLUSH_INTERVAL_S, clock: Callable[[], float] = time.monotonic):
+        if not interval_s > 0:
+            raise ValueError(f"flush interval must be positive, got {interval_s!r} s")
+        self.interval_s = interval_s
+        self._clock = clock
+        self._last = clock()
+
+    def due(self) -> bool:
+        """True at most once per interval; the interval restarts then."""
+        now = self._clock()
+        if now - self._last < self.interval_s:
+            return False
+        self._last = now
+        return True
+
+
+def inflight_directory(final: Path) -> Path:
+    """Create and return the visible folder beside ``final`` that holds a flight's live logs.
+
+    It is never one a previous run left behind (that one holds what a killed
+    run flew): ``NAME.inflight``, else ``NAME.inflight-2``, ``-3``, ...
+    """
+    final = Path(final).resolve()
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        for k in range(1, MAX_INFLIGHT_FOLDERS + 1):
+            path = final.with_name(final.name + INFLIGHT_SUFFIX + (f"-{k}" if k > 1 else ""))
+            try:
+                path.mkdir()
+                return path
+            except FileExistsError:
+                continue
+    except OSError as exc:
+        raise OutputError(f"cannot write beside {final}: {exc.strerror}") from None
+    raise OutputError(f"cannot write beside {final}: {MAX_INFLIGHT_FOLDERS} in-flight folders "
+                      f"{final.name}{INFLIGHT_SUFFIX}* already exist; remove the old ones")
 
 
 @contextmanager

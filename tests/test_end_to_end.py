@@ -51,6 +51,7 @@ def test_real_time_flight_over_udp_keeps_the_guarantees(short_paper, tmp_path):
                              capture_output=True, text=True, timeout=90)
     assert gcs.returncode == 0, gcs.stderr
     assert "all vehicles heard" in gcs.stderr and "vehicles sent to HOLD" in gcs.stderr
+    assert f"gcs: live log in {tmp_path / 'out.inflight'}" in gcs.stderr and not (tmp_path / "out.inflight").exists()
     doc = json.loads((out / "metrics.json").read_text())
     run = doc["runs"]["cbf_ido"]
     assert doc["complete"] is True and run["summary"]["collisions"] == 0
@@ -125,3 +126,4 @@ def test_ctrl_c_in_a_real_time_flight_holds_the_vehicles_and_keeps_what_was_flow
     assert doc["complete"] is False and doc["runs"]["cbf_ido"]["complete"] is False
     assert held_at_the_end(out / "cbf_ido.tlog") == {1, 2, 3, 4}
     assert "vehicles sent to HOLD" in err.read_text() and "Traceback" not in err.read_text()
+    assert not list(tmp_path.glob("out.inflight*"))  # the results hold what the live log had

@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from gcs import cli, flights
+from gcs.embedded import lockstep_pair
 from tests.conftest import MISSIONS, mission_variant
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -53,7 +54,7 @@ def test_compare_writes_the_report(short_paper, tmp_path, capsys):
     link = doc["runs"]["cbf_ido"]["link"]
     assert link["mode"] == "lockstep" and link["samples_skipped"] == 0 and link["setpoint_delay_ms"] is None
     assert link["packets_logged"] > 4 * samples * 3  # a set-point, a position and the truth per vehicle and tick
-    assert not list(tmp_path.glob(".*partial")) and not list(tmp_path.glob(".*tlogs"))
+    assert not list(tmp_path.glob(".*partial")) and not list(tmp_path.glob("*.inflight*"))
 
 
 def test_run_flies_one_configuration(short_paper, tmp_path):
@@ -74,7 +75,8 @@ def test_output_folder_is_replaced_whole(short_paper, tmp_path):
     assert (out / "metrics.json").exists()
 
 
-def test_failure_while_writing_leaves_no_partial_folder(short_paper, tmp_path, monkeypatch):
+def test_failure_while_writing_leaves_no_partial_folder(short_paper, tmp_path, monkeypatch, capsys):
+    """No results folder, whole or partial; what was flown stays in the in-flight folder, and gcs says where."""
     out = tmp_path / "out"
 
     def broken(*args, **kwargs):
@@ -84,7 +86,10 @@ def test_failure_while_writing_leaves_no_partial_folder(short_paper, tmp_path, m
     with pytest.raises(RuntimeError, match="disk on fire"):
         cli.main(["run", str(short_paper), "--out", str(out)])
     assert not out.exists()
-    assert list(tmp_path.iterdir()) == [short_paper]
+    live = tmp_path / "out.inflight"
+    assert sorted(tmp_path.iterdir()) == sorted([short_paper, live])
+    assert sorted(p.name for p in live.iterdir()) == ["cbf_ido.telemetry.csv", "cbf_ido.tlog"]
+    assert f"gcs: the live log of the flight stays in {live}" in capsys.readouterr().err
 
 
 def test_previous_results_survive_a_failed_run(short_paper, tmp_path, monkeypatch):
@@ -102,9 +107,9 @@ def test_interrupt_mid_flight_holds_the_vehicles_and_writes_an_incomplete_report
     """Ctrl-C during a flight: every vehicle goes to HOLD, and what was flown is written, marked incomplete."""
     made = []
 
-    def interrupted_after_40_ticks(mission, tlog=None):
-        transport = flights_lockstep(mission, tlog)
-        made.append(transport)
+    def interrupted_after_40_ticks(mission, tlog=None, **kwargs):
+        transport, emulator = lockstep_pair(mission, tlog, **kwargs)
+        made.append(emulator)
         advance, ticks = transport.advance, iter(range(40))
 
         def advance_or_interrupt(dt):
@@ -114,7 +119,6 @@ def test_interrupt_mid_flight_holds_the_vehicles_and_writes_an_incomplete_report
         transport.advance = advance_or_interrupt
         return transport
 
-    flights_lockstep = flights.lockstep_transport
     monkeypatch.setattr(flights, "lockstep_transport", interrupted_after_40_ticks)
     out = tmp_path / "out"
     assert cli.main(["compare", str(short_paper), "--out", str(out)]) == cli.EXIT_INTERRUPTED
@@ -123,7 +127,7 @@ def test_interrupt_mid_flight_holds_the_vehicles_and_writes_an_incomplete_report
     assert doc["complete"] is False and list(doc["runs"]) == ["cbf_ido"]  # the series stops at the interrupted run
     assert doc["runs"]["cbf_ido"]["complete"] is False
     assert "incomplete" in (out / "report.md").read_text()
-    emulator = made[0]._step_plant.__self__
+    emulator = made[0]
     assert [emulator.mode(i) for i in range(4)] == ["HOLD"] * 4
     assert (out / "cbf_ido.tlog").stat().st_size > 0
 
@@ -171,8 +175,10 @@ def test_lockstep_flight_is_deterministic(tmp_path):
 
 
 def test_quiet_when_not_a_terminal(short_paper, tmp_path, capsys):
+    """One line only: where the live log is while it flies (gone once the results are written)."""
     assert cli.main(["run", str(short_paper), "--out", str(tmp_path / "q")]) == 0
-    assert capsys.readouterr().err == ""
+    assert capsys.readouterr().err == f"gcs: live log in {tmp_path / 'q.inflight'}\n"
+    assert not (tmp_path / "q.inflight").exists()
 
 
 def test_stall_is_reported_when_crossed(tmp_path):
