@@ -4,7 +4,7 @@
 
 Each figure is the median over the repeats; the spread is min..max.  Every
 flight goes over MAVLink; the baseline, interleaved with it in this process,
-drives the same plant directly (tests/wire_baseline.py), so the difference is
+drives the same plant directly (gcs.embedded.DirectTransport; gcs.bench.lockstep), so the difference is
 what the wire costs.
 """
 
@@ -19,14 +19,11 @@ import time
 from pathlib import Path
 
 from gcs import assemble, cli
-from gcs.flights import fly_all
-from gcs.runner import fly
+from gcs.bench.lockstep import realtime_factor
 from mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "mission" / "paper.yaml"
-sys.path.insert(0, str(ROOT))
-from tests.wire_baseline import DirectTransport  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -37,18 +34,9 @@ def main(argv=None) -> int:
     print(f"# {platform.machine()}, Python {platform.python_version()}; paper mission {mission.run.duration_s} s "
           f"at {mission.run.control_rate_hz:g} Hz")
     for cfg in (assemble.Configuration("cbf", "ido"), assemble.Configuration("apf", "ido")):
-        walls, direct = [], []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            fly_all(mission, [cfg])
-            walls.append(time.perf_counter() - start)
-            start = time.perf_counter()
-            fly(mission, cfg, DirectTransport(mission))
-            direct.append(time.perf_counter() - start)
-        med, base = statistics.median(walls), statistics.median(direct)
-        print(f"{cfg.name}: {med:.3f} s wall (min {min(walls):.3f}, max {max(walls):.3f}), "
-              f"real-time factor {mission.run.duration_s / med:.1f}x; without the wire {base:.3f} s "
-              f"({mission.run.duration_s / base:.1f}x)")
+        r = realtime_factor(mission, args.repeats, cfg)
+        print(f"{cfg.name}: {r['mavlink_median_s']:.3f} s wall, real-time factor {r['mavlink_realtime_factor']:.1f}x; "
+              f"without the wire {r['direct_median_s']:.3f} s ({r['direct_realtime_factor']:.1f}x)")
     walls = []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeats):

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -21,44 +20,18 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gcs import assemble
-from gcs.link.transport import connect
+from gcs.bench.realtime import fly_over_udp
 from gcs.metrics import run_metrics
-from gcs.runner import fly
-from mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from tests.interop.conftest import free_udp_ports  # noqa: E402
 
 
 def one_flight(mission_path: Path) -> dict:
-    mission = load_mission(mission_path)
-    n = len(mission.vehicles)
-    base = free_udp_ports(n)
-    plant = subprocess.Popen([sys.executable, "-m", "plant_sim.cli", str(mission_path), "--base-port", str(base),
-                              "--duration", str(mission.run.duration_s + 30)], stderr=subprocess.DEVNULL)
-    try:
-        transport = connect(mission, [f"udpin:127.0.0.1:{base + i}" for i in range(n)])
-        delays, send = [], transport.send_commands
-
-        def recording(*args):
-            out = send(*args)
-            if transport.last_delay is not None:
-                delays.append(transport.last_delay[0])
-            return out
-        transport.send_commands = recording
-        try:
-            rec = fly(mission, assemble.Configuration("cbf", "ido"), transport)
-        finally:
-            transport.close()
-    finally:
-        plant.terminate()
-        plant.wait(timeout=5)
+    rec, transport = fly_over_udp(mission_path)
     metrics = run_metrics(rec)
-    period = 1.0 / mission.run.control_rate_hz
+    period = 1.0 / rec.mission.run.control_rate_hz
     skipped = int(np.sum(np.round(np.diff(rec.time) / period) - 1))
-    d = np.array(delays) * 1e3
+    d = np.array(transport._delays) * 1e3
     return {"coverage": min(min(f["ido_coverage"]) for f in metrics["followers"].values()),
             "collisions": metrics["summary"]["collisions"], "skipped": skipped, "steps": len(rec.time),
             "delay_ms": np.percentile(d, [50, 99, 100])}

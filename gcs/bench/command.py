@@ -1,0 +1,229 @@
+"""``gcs bench``: the control step, lockstep speed, wire throughput and real time over UDP, measured.
+
+Each figure is a median over repeats, and each comparison a ratio of
+medians against a baseline measured in the same process, interleaved with
+ours.  The table goes to stdout (rich), or JSON with ``--json``; progress
+goes to stderr when it is a terminal.  Units are in the JSON key names.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+from collections.abc import Callable
+from contextlib import contextmanager
+
+import numpy as np
+import osqp
+import pymavlink
+import scipy
+from rich.console import Console
+from rich.table import Table
+
+from mission import load_mission
+
+from . import control_step, lockstep, realtime, wire
+from .fleet import PAPER, fleet_mission
+
+PARTS = ("control", "lockstep", "wire", "realtime")
+DEFAULT_VEHICLES = (4, 10, 100, 1000)
+DEFAULT_OBSTACLES = (5, 20, 100)
+UDP_VEHICLES = 50
+MAX_SYSID = 255
+
+
+def _count(minimum: int, what: str, maximum: int | None = None):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of {what}") from None
+        if value < minimum or (maximum is not None and value > maximum):
+            bound = f"from {minimum} to {maximum}" if maximum is not None else f"at least {minimum}"
+            raise argparse.ArgumentTypeError(f"{text!r}: the number of {what} must be {bound}")
+        return value
+    return parse
+
+
+def _parts(text: str) -> tuple[str, ...]:
+    names = tuple(p.strip() for p in text.split(",") if p.strip())
+    bad = [p for p in names if p not in PARTS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a comma-separated list of {', '.join(PARTS)}")
+    return names
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not 0 < value <= 3600:
+        raise argparse.ArgumentTypeError(f"{text!r}: the duration must be more than 0 and at most 3600 s")
+    return value
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    """The ``bench`` subcommand of ``gcs``."""
+    b = sub.add_parser("bench", help="measure the control step, lockstep speed, wire throughput and real time",
+                       description=__doc__.splitlines()[0])
+    b.add_argument("--vehicles", type=_count(1, "vehicles"), nargs="+", default=list(DEFAULT_VEHICLES), metavar="N",
+                   help="control step: fleet sizes (default 4 10 100 1000)")
+    b.add_argument("--obstacles", type=_count(0, "obstacles"), nargs="+", default=list(DEFAULT_OBSTACLES),
+                   metavar="M", help="control step: obstacle counts (default 5 20 100)")
+    b.add_argument("--only", type=_parts, default=PARTS, metavar="PART[,PART]",
+                   help=f"measure only these of {', '.join(PARTS)} (default all)")
+    b.add_argument("--quick", action="store_true",
+                   help="fewer repeats and a 10 s real-time flight: a smoke test, not figures to quote")
+    b.add_argument("--repeats", type=_count(3, "repeats"), default=None, metavar="R",
+                   help="control steps timed per (N, M) (default 40; 10 with --quick)")
+    b.add_argument("--duration", type=_seconds, default=None, metavar="S",
+                   help="real time: seconds to fly (default 60; 10 with --quick)")
+    b.add_argument("--udp-vehicles", type=_count(1, "vehicles", MAX_SYSID), default=UDP_VEHICLES, metavar="N",
+                   help=f"real time: vehicles plant-sim serves (default {UDP_VEHICLES})")
+    b.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    b.set_defaults(func=run)
+    return b
+
+
+def machine() -> dict:
+    """What the figures were measured on."""
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            model = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), model)
+    except OSError:
+        pass
+    return {"cpu": model, "cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "osqp": osqp.__version__,
+            "pymavlink": getattr(pymavlink, "__version__", "unknown"),
+            "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
+
+
+@contextmanager
+def _status(err: Console):
+    """``say(text)`` shows what is being measured, on stderr when it is a terminal."""
+    if not err.is_terminal:
+        yield lambda text: None
+        return
+    with err.status("gcs bench") as status:
+        yield lambda text: status.update(f"gcs bench: {text}")
+
+
+def measure(args, say: Callable[[str], None]) -> dict:
+    """Every part asked for; the JSON document."""
+    quick = args.quick
+    doc = {"machine": machine(), "quick": quick}
+    if "control" in args.only:
+        repeats = args.repeats or (10 if quick else 40)
+        doc["control_step"] = control_step.measure_all(args.vehicles, args.obstacles, repeats, say)
+    if "lockstep" in args.only:
+        doc["lockstep"] = lockstep.measure(1 if quick else 5, 1, say)
+    if "wire" in args.only:
+        say("wire throughput")
+        doc["wire"] = {"paper": wire.measure(load_mission(PAPER), 5 if quick else 15),
+                       f"fleet_{args.udp_vehicles}": wire.measure(fleet_mission(args.udp_vehicles, 5),
+                                                                  5 if quick else 15)}
+    if "realtime" in args.only:
+        duration = args.duration or (10.0 if quick else 60.0)
+        say(f"real time over UDP: {args.udp_vehicles} vehicles for {duration:g} s")
+        doc["realtime"] = realtime.measure(duration, args.udp_vehicles)
+    return doc
+
+
+def run(args, out: Console, err: Console) -> int:
+    with _status(err) as say:
+        doc = measure(args, say)
+    if args.json:
+        print(_json(doc), flush=True)
+    else:
+        for table in tables(doc):
+            out.print(table)
+    return 0
+
+
+def _json(doc: dict) -> str:
+    return json.dumps(doc, indent=2, allow_nan=False)
+
+
+def _table(title: str, columns: list[str], rows: list[list[str]], caption: str | None = None) -> Table:
+    t = Table(title=title, caption=caption)
+    for k, col in enumerate(columns):
+        t.add_column(col, justify="left" if k == 0 else "right")
+    for row in rows:
+        t.add_row(*row)
+    return t
+
+
+def _control_table(rows: list[dict]) -> Table:
+    sampled = any(r["naive_scaled_by"] != 1 for r in rows)
+    caption = ("median of each; naive: a fresh OSQP problem per vehicle per step, every obstacle and vehicle a row"
+               + ("; * naive solved on a sample of vehicles and scaled by N / sample" if sampled else ""))
+    return _table("Control step (observer, formation law, CBF-QP, allocation)",
+                  ["N", "M", "ours ms", "p10..p90 ms", "per vehicle us", "QP rows", "naive ms", "naive / ours"],
+                  [[str(r["vehicles"]), str(r["obstacles"]), f"{r['ours_median_ms']:.3f}",
+                    f"{r['ours_p10_ms']:.2f}..{r['ours_p90_ms']:.2f}", f"{r['ours_per_vehicle_us']:.1f}",
+                    f"{r['qp_rows_median']:g}",
+                    f"{r['naive_median_ms']:.1f}" + ("*" if r["naive_scaled_by"] != 1 else ""),
+                    f"{r['naive_over_ours']:.0f}x"] for r in rows], caption)
+
+
+def _lockstep_tables(doc: dict) -> list[Table]:
+    speed = _table("Lockstep simulation speed", ["mission", "N", "flown s", "over MAVLink s", "real-time factor",
+                                                 "without the wire s", "factor", "direct / MAVLink"],
+                   [[d["mission"], str(d["vehicles"]), f"{d['flown_s']:g}", f"{d['mavlink_median_s']:.2f}",
+                     f"{d['mavlink_realtime_factor']:.1f}x", f"{d['direct_median_s']:.2f}",
+                     f"{d['direct_realtime_factor']:.1f}x", f"{d['direct_over_mavlink']:.2f}"] for d in doc.values()],
+                   "medians over repeats, interleaved")
+    keys = ("ground_station_link", "emulator_mavlink", "plant_dynamics", "control_and_runner")
+    share = _table("Where a lockstep tick goes (ms per tick, one profiled flight)",
+                   ["mission", "tick", *[k.replace("_", " ") for k in keys], "MAVLink I/O share"],
+                   [[d["mission"], f"{d['profile']['tick_ms']:.2f}",
+                     *[f"{d['profile'][k + '_ms_per_tick']:.2f}" for k in keys],
+                     f"{d['profile']['mavlink_io_share']:.0%}"] for d in doc.values()])
+    return [speed, share]
+
+
+def _wire_table(doc: dict) -> Table:
+    rows = []
+    for name, d in doc.items():
+        for op in ("encode", "decode"):
+            rows.append([f"{op}, {name}, N = {d['vehicles']}", f"{d[f'{op}_ours_us']:.1f}",
+                         f"{d[f'{op}_ours_per_s']:,.0f}", f"{d[f'{op}_pymavlink_us']:.1f}",
+                         f"{d[f'{op}_pymavlink_per_s']:,.0f}", f"{d[f'{op}_pymavlink_over_ours']:.2f}"])
+    return _table("Wire throughput (SET_ATTITUDE_TARGET)", ["", "ours us", "ours /s", "raw pymavlink us",
+                                                             "raw /s", "raw / ours"], rows,
+                  "encode: set-point fields + message + pack; decode: the vehicle's parser and decoder; "
+                  "raw: pymavlink alone on the same messages")
+
+
+def _realtime_table(d: dict) -> Table:
+    lat, delay = d["tick_latency_ms"] or {}, d["setpoint_delay_ms"] or {}
+    fmt = lambda p: " / ".join(f"{p[k]:.2f}" for k in ("p50", "p99", "max")) if p else "-"  # noqa: E731
+    return _table(f"Real time over UDP: plant-sim with {d['vehicles']} vehicles, {d['rate_hz']:g} Hz",
+                  ["flown s", "ticks", "samples skipped", "on time", "tick latency p50 / p99 / max ms",
+                   "set-point delay p50 / p99 / max ms", "GCS CPU ms per tick", "plant-sim CPU share",
+                   "load average"],
+                  [[f"{d['flown_s']:.1f}", str(d["ticks"]), str(d["samples_skipped"]), f"{d['on_time_fraction']:.1%}",
+                    fmt(lat), fmt(delay), f"{d['gcs_cpu_ms_per_tick']:.2f}", f"{d['plant_sim_cpu_share']:.0%}",
+                    f"{d['load_average_1min']:.1f}" if d.get("load_average_1min") is not None else "-"]],
+                  "tick latency: last sample message read -> last set-point sent; on time: set-points for "
+                  "sample k sent before sample k+1 is due")
+
+
+def tables(doc: dict) -> list[Table]:
+    """The rich tables of a ``gcs bench`` document."""
+    m = doc["machine"]
+    out = [_table("Machine", ["cpu", "cpus", "python", "numpy", "scipy", "osqp", "pymavlink"],
+                  [[m["cpu"], str(m["cpus"]), m["python"], m["numpy"], m["scipy"], m["osqp"], m["pymavlink"]]])]
+    if "control_step" in doc:
+        out.append(_control_table(doc["control_step"]))
+    if "lockstep" in doc:
+        out += _lockstep_tables(doc["lockstep"])
+    if "wire" in doc:
+        out.append(_wire_table(doc["wire"]))
+    if "realtime" in doc:
+        out.append(_realtime_table(doc["realtime"]))
+    return out

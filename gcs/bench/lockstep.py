@@ -1,0 +1,114 @@
+"""Lockstep simulation speed: real-time factor over the in-memory MAVLink path, and where a tick's time goes.
+
+A flight is :func:`gcs.runner.fly` against the embedded emulator (every
+set-point and every telemetry message packed and parsed by pymavlink).  The
+baseline, interleaved with it in this process, flies the same mission against
+the same plant driven directly (:class:`gcs.embedded.DirectTransport`), so
+baseline / ours of the wall times is what the wire leaves of the speed.
+
+The profile times sections of one MAVLink flight by wrapping the methods
+that bound them: the plant's integration (``fleet.advance``), the emulated
+vehicles' MAVLink work (``Emulator.advance`` and ``receive`` less the
+plant: parsing set-points, encoding telemetry, the PX4 logic), the ground
+station's link (the transport's read/send/advance less the emulator), and
+the rest of the loop (the controller and the recorder).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+
+from mission import Mission, load_mission
+
+from .. import assemble
+from ..embedded import DirectTransport, lockstep_pair, lockstep_transport
+from ..runner import fly
+from .fleet import PAPER, fleet_mission
+
+SWARM = PAPER.parent / "swarm-100.yaml"
+"""The 100-vehicle mission, once it exists; until then :func:`swarm_mission` builds a synthetic one."""
+CONFIG = assemble.Configuration("cbf", "ido")
+
+
+def swarm_mission() -> tuple[Mission, str]:
+    """The 100-vehicle mission and where it came from."""
+    if SWARM.exists():
+        return load_mission(SWARM), SWARM.name
+    return fleet_mission(100, 20), "fleet_mission(100, 20)"
+
+
+def _flight_seconds(mission: Mission, transport, config: assemble.Configuration = CONFIG) -> float:
+    start = time.perf_counter()
+    try:
+        fly(mission, config, transport)
+    finally:
+        transport.close()
+    return time.perf_counter() - start
+
+
+def realtime_factor(mission: Mission, repeats: int, config: assemble.Configuration = CONFIG) -> dict:
+    """Wall time of a flight over MAVLink and without the wire, interleaved; medians, s."""
+    wire, direct = [], []
+    for _ in range(repeats):
+        wire.append(_flight_seconds(mission, lockstep_transport(mission), config))
+        direct.append(_flight_seconds(mission, DirectTransport(mission), config))
+    med, base = statistics.median(wire), statistics.median(direct)
+    flown = mission.run.duration_s
+    return {"vehicles": len(mission.vehicles), "flown_s": flown, "repeats": repeats,
+            "mavlink_median_s": med, "mavlink_realtime_factor": flown / med,
+            "direct_median_s": base, "direct_realtime_factor": flown / base, "direct_over_mavlink": base / med}
+
+
+class _Timers:
+    """Cumulative seconds inside wrapped methods, by name."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = defaultdict(float)
+
+    def wrap(self, owner, method: str, name: str) -> None:
+        inner = getattr(owner, method)
+
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.seconds[name] += time.perf_counter() - start
+        setattr(owner, method, timed)  # on the instance: the class and other instances are untouched
+
+
+def profile(mission: Mission) -> dict:
+    """Per-tick time of the sections of one MAVLink lockstep flight, ms, and the share spent on MAVLink I/O."""
+    transport, emulator = lockstep_pair(mission)
+    timers = _Timers()
+    for method in ("read_states", "send_commands", "advance"):
+        timers.wrap(transport, method, "transport")
+    timers.wrap(emulator, "advance", "emulator")  # the plant and the telemetry it emits
+    timers.wrap(emulator, "receive", "emulator")  # set-points parsed and decoded
+    timers.wrap(emulator.fleet, "advance", "plant")
+    total = _flight_seconds(mission, transport)
+    s = timers.seconds
+    ticks = round(mission.run.duration_s * mission.run.control_rate_hz) + 1
+    parts = {"ground_station_link": s["transport"] - s["emulator"], "emulator_mavlink": s["emulator"] - s["plant"],
+             "plant_dynamics": s["plant"], "control_and_runner": total - s["transport"]}
+    out = {f"{key}_ms_per_tick": value / ticks * 1e3 for key, value in parts.items()}
+    out["tick_ms"] = total / ticks * 1e3
+    out["mavlink_io_share"] = (parts["ground_station_link"] + parts["emulator_mavlink"]) / total
+    return out
+
+
+def measure(repeats: int, swarm_repeats: int, progress: Callable[[str], None] | None = None) -> dict:
+    """The paper mission and the 100-vehicle mission: real-time factors and one profiled flight each."""
+    out = {}
+    swarm, source = swarm_mission()
+    for key, mission, count in (("paper", load_mission(PAPER), repeats), ("swarm", swarm, swarm_repeats)):
+        if progress is not None:
+            progress(f"lockstep {key} mission ({len(mission.vehicles)} vehicles), {count} x 2 flights + profile")
+        out[key] = {**realtime_factor(mission, count), "profile": profile(mission)}
+    out["swarm"]["mission"] = source
+    out["paper"]["mission"] = Path(PAPER).name
+    return out

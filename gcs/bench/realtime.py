@@ -1,0 +1,148 @@
+"""Real time over UDP: ``plant-sim`` with a fleet in one process, the ground station in this one.
+
+The fleet is :func:`gcs.bench.fleet.fleet_data` (50 followers by default)
+written to a temporary mission file; ``plant-sim`` serves it on 127.0.0.1,
+and this process flies it as ``gcs run --connect`` does (one ``udpin:``
+connection per vehicle), at the mission's 50 Hz, for ``duration_s``.
+
+Definitions (as :meth:`gcs.link.transport.MavlinkTransport._time_tick` records them):
+
+- tick latency: from the arrival, as the ground station's process reads it,
+  of the last message (LOCAL_POSITION_NED or DEBUG_VECT DIST) of the
+  samples a tick uses, to the last set-point of that tick leaving
+  (``sendto`` returned);
+- on time: the set-points answering sample k all left before sample k + 1
+  is due, on the ground station's clock (each vehicle's sample time plus its
+  least arrival lag, plus one period; the earliest vehicle);
+- fraction on time: ticks on time over the samples the vehicles took while
+  the loop flew (a sample the loop skipped counts as late).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import resource
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from mission import load_mission
+
+from .. import assemble
+from ..link.errors import LinkError
+from ..link.transport import connect
+from ..runner import fly
+from .fleet import fleet_data
+
+HOST = "127.0.0.1"
+CONNECT_TIMEOUT_S = 30.0
+"""50 vehicles' first heartbeats and positions on a loaded machine."""
+PLANT_SLACK_S = 60.0
+"""plant-sim's --duration beyond the flight: it stops by itself even if this process dies."""
+
+
+def free_udp_ports(count: int, attempts: int = 50) -> int:
+    """A base port such that base .. base + count - 1 are all free for UDP on 0.0.0.0 right now."""
+    rng = random.Random()
+    for _ in range(attempts):
+        base = rng.randrange(20000, 60000 - count)
+        socks = []
+        try:
+            for port in range(base, base + count):
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(sock)
+                sock.bind(("0.0.0.0", port))
+            return base
+        except OSError:
+            continue
+        finally:
+            for sock in socks:
+                sock.close()
+    raise RuntimeError(f"no {count} consecutive free UDP ports found")
+
+
+def _percentiles_ms(seconds) -> dict:
+    ms = np.asarray(seconds, dtype=float) * 1e3
+    return dict(zip(("p50", "p99", "max"), (float(x) for x in np.percentile(ms, [50, 99, 100]))))
+
+
+def fly_over_udp(mission_path: Path, progress: Callable[[float], None] | None = None,
+                 plant_log: Path | None = None) -> tuple[object, object]:
+    """plant-sim in a subprocess (its stderr to ``plant_log``), the ground station here.
+
+    Returns the record and the transport after the flight.
+    """
+    mission = load_mission(mission_path)
+    n = len(mission.vehicles)
+    base = free_udp_ports(n)
+    log = open(plant_log, "wb") if plant_log is not None else subprocess.DEVNULL
+    plant = subprocess.Popen([sys.executable, "-m", "plant_sim.cli", str(mission_path), "--base-port", str(base),
+                              "--duration", str(mission.run.duration_s + PLANT_SLACK_S)],
+                             stdout=subprocess.DEVNULL, stderr=log)
+    try:
+        transport = connect(mission, [f"udpin:{HOST}:{base + i}" for i in range(n)],
+                            connect_timeout_s=CONNECT_TIMEOUT_S)
+        try:
+            rec = fly(mission, assemble.Configuration("cbf", "ido"), transport, progress)
+        finally:
+            transport.close()
+    finally:
+        plant.terminate()
+        try:
+            plant.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            plant.kill()
+            plant.wait(timeout=5)
+        if plant_log is not None:
+            log.close()
+    return rec, transport
+
+
+def _last_line(path: Path) -> str:
+    lines = path.read_text(errors="replace").strip().splitlines() if path.exists() else []
+    return lines[-1] if lines else "nothing"
+
+
+def measure(duration_s: float = 60.0, vehicles: int = 50, obstacles: int = 20,
+            progress: Callable[[float], None] | None = None) -> dict:
+    """One real-time flight: on-time fraction and tick latency; set-point delay and CPU use beside them."""
+    data = fleet_data(vehicles, obstacles)
+    data["run"]["duration_s"] = float(duration_s)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    with tempfile.TemporaryDirectory(prefix="gcs-bench-") as tmp:
+        path, log = Path(tmp) / "fleet.yaml", Path(tmp) / "plant-sim.log"
+        path.write_text(yaml.safe_dump(data))
+        cpu, child = time.process_time(), _children_cpu()
+        try:
+            rec, transport = fly_over_udp(path, progress, log)
+        except LinkError as exc:
+            raise LinkError(f"bench, real time: {exc} (plant-sim's last words: {_last_line(log)})") from None
+        cpu, child = time.process_time() - cpu, _children_cpu() - child
+        crashed = _last_line(log) if "Traceback" in log.read_text(errors="replace") else None
+    period = 1.0 / data["run"]["control_rate_hz"]
+    index, latency, on_time = (np.array(x) for x in zip(*transport.ticks)) if transport.ticks else ([0], [], [])
+    samples = int(index.max() - index.min() + 1) if len(latency) else 0
+    skipped = int(np.sum(np.maximum(np.round(np.diff(rec.time) / period) - 1, 0)))
+    flown = float(rec.time[-1] - rec.time[0])
+    return {"vehicles": vehicles, "rate_hz": 1.0 / period, "flown_s": flown, "complete": rec.complete,
+            "ticks": int(len(latency)), "samples": samples, "samples_skipped": skipped,
+            "on_time_fraction": float(np.sum(on_time) / samples) if samples else 0.0,
+            "tick_latency_ms": _percentiles_ms(latency) if len(latency) else None,
+            "setpoint_delay_ms": _percentiles_ms(np.array(transport._delays)) if transport._delays else None,
+            "gcs_cpu_ms_per_tick": cpu / max(len(rec.time), 1) * 1e3,
+            "plant_sim_cpu_share": child / max(flown, period), "load_average_1min": load,
+            "vehicles_lost": transport.summary()["vehicles_lost"], "plant_sim_error": crashed}
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's waited-for children (plant-sim, once it has exited)."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime

@@ -1,0 +1,96 @@
+"""`gcs bench`: well-formed JSON and tables from short runs, ratios from the measured values, clear usage errors."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from gcs import cli
+from gcs.bench import naive, realtime
+from gcs.bench.fleet import fleet_mission
+
+
+def _bench(capsys, *args) -> str:
+    assert cli.main(["bench", *args]) == 0
+    return capsys.readouterr().out
+
+
+def _positive(*values):
+    for v in values:
+        assert math.isfinite(v) and v > 0, v
+
+
+def test_bench_json_control_and_wire(capsys):
+    doc = json.loads(_bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control,wire", "--quick",
+                            "--udp-vehicles", "10", "--json"))
+    assert set(doc) == {"machine", "quick", "control_step", "wire"}
+    assert doc["machine"]["cpus"] >= 1 and doc["machine"]["python"]
+    [row] = doc["control_step"]
+    assert (row["vehicles"], row["obstacles"], row["naive_vehicles_solved"], row["naive_scaled_by"]) == (4, 5, 4, 1)
+    _positive(row["ours_median_ms"], row["ours_p10_ms"], row["ours_p90_ms"], row["naive_median_ms"])
+    assert row["ours_p10_ms"] <= row["ours_median_ms"] <= row["ours_p90_ms"]
+    np.testing.assert_allclose(row["naive_over_ours"], row["naive_median_ms"] / row["ours_median_ms"], rtol=1e-12)
+    np.testing.assert_allclose(row["ours_per_vehicle_us"], row["ours_median_ms"] * 1e3 / 4, rtol=1e-12)
+    assert set(doc["wire"]) == {"paper", "fleet_10"}
+    assert doc["wire"]["fleet_10"]["vehicles"] == 10
+    for w in doc["wire"].values():
+        for op in ("encode", "decode"):
+            ours, raw = w[f"{op}_ours_us"], w[f"{op}_pymavlink_us"]
+            _positive(ours, raw)
+            np.testing.assert_allclose(w[f"{op}_pymavlink_over_ours"], raw / ours, rtol=1e-12)
+            np.testing.assert_allclose(w[f"{op}_ours_per_s"], 1e6 / ours, rtol=1e-12)
+
+
+def test_bench_prints_the_tables(capsys):
+    out = _bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control", "--repeats", "3")
+    assert "Machine" in out and "Control step" in out
+    assert re.search(r"│ 4 │ 5 │ +[0-9.]+ │.*│ +[0-9]+x │", out), out  # N, M, ours ms ... naive / ours
+    assert "Wire throughput" not in out and "Real time" not in out
+    assert not out.lstrip().startswith("{")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--vehicles", "0"], "the number of vehicles must be at least 1"),
+    (["--vehicles", "x"], "'x' is not a whole number of vehicles"),
+    (["--obstacles", "-1"], "the number of obstacles must be at least 0"),
+    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime"),
+    (["--duration", "0"], "the duration must be more than 0"),
+    (["--udp-vehicles", "300"], "the number of vehicles must be from 1 to 255"),
+    (["--repeats", "1"], "the number of repeats must be at least 3"),
+])
+def test_bench_bad_arguments_are_usage_errors(args, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["bench", *args])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "usage: gcs bench" in err and "Traceback" not in err
+
+
+def test_naive_baseline_satisfies_its_constraints_and_scales_a_sample():
+    mission = fleet_mission(6, 5)
+    step = naive.NaiveStep(mission)
+    safe = naive.naive_safety(step.position, step.nominal, step.centers, step.radii, step.margin,
+                              step.separation, step.alpha)
+    for i in range(len(safe)):  # the obstacle rows of (the docstring's) CBF constraints hold at the solution
+        diff = step.position[i] - step.centers
+        h = np.einsum("ij,ij->i", diff, diff) - (step.radii + step.margin) ** 2
+        assert np.all(2 * diff @ safe[i] >= -step.alpha * h - 1e-5)
+    sampled = naive.NaiveStep(mission, sample=3)
+    assert sampled.solved == 3 and sampled.scale == 2.0
+    assert list(sampled.vehicles) == [0, 2, 5]  # spread over the fleet
+    _positive(sampled.time_once())
+
+
+def test_realtime_flight_records_tick_timing():
+    """A 2-vehicle, 1-s flight over UDP: the tick figures are well formed (not a real-time target)."""
+    d = realtime.measure(duration_s=1.0, vehicles=2, obstacles=0)
+    assert d["complete"] and d["ticks"] > 0 and d["samples"] > 0
+    assert 0.0 <= d["on_time_fraction"] <= 1.0
+    lat = d["tick_latency_ms"]
+    assert 0 <= lat["p50"] <= lat["p99"] <= lat["max"]
+    _positive(d["gcs_cpu_ms_per_tick"], d["plant_sim_cpu_share"])
+    assert d["plant_sim_error"] is None
