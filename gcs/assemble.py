@@ -19,10 +19,12 @@ from .control.apf import APFConfig, PotentialFieldFilter
 from .control.cbf import CBFConfig, CBFSafetyFilter
 from .control.controller import FormationController
 from .control.eso import ExtendedStateObserver
+from .control.faults import FaultPolicy
 from .control.formation import FormationLaw
 from .control.graph import GraphError, build_graph
 from .control.ido import IDODesignError, IntervalObserver, design_ido
 from .control.reference import MinimumJerkReference, PolynomialReference, StraightReference
+from .control.tracking import StateTracker, TrackingConfig
 
 AVOIDANCE = ("cbf", "apf")
 
@@ -74,6 +76,35 @@ def check(mission: Mission, file: str) -> None:
         raise MissionError(problems)
 
 
+def input_hold_s(mission: Mission) -> float | None:
+    """How long a set-point may stay in effect after its latest arrival (see ``observer.ido.input_hold_s``);
+    None without link faults: the exact IDO step."""
+    faults = mission.link_faults
+    if not faults.active:
+        return None
+    if mission.observer.ido.input_hold_s is not None:
+        return mission.observer.ido.input_hold_s
+    if faults.loss or faults.burst_probability or faults.outages:
+        return mission.vehicle_defaults.offboard_loss_timeout_s
+    return 3.0 / mission.run.control_rate_hz + faults.jitter_ms * 1e-3
+
+
+def fault_policy(mission: Mission) -> FaultPolicy:
+    s = mission.safety
+    return FaultPolicy(stale_after_s=s.stale_after_s, speed_bound_mps=s.stale_speed_bound_mps,
+                       cruise_speed_mps=mission.vehicle_defaults.cruise_speed_mps, grow_max_m=s.stale_grow_max_m,
+                       repin_lost=mission.formation.repin_lost, input_hold_s=input_hold_s(mission))
+
+
+def tracker(mission: Mission) -> StateTracker | None:
+    spec = mission.observer.tracking
+    if not spec.enabled:
+        return None
+    return StateTracker(len(mission.vehicles), TrackingConfig(
+        jerk_noise_density=spec.jerk_noise_density_m2ps5, position_noise_m=spec.position_noise_m,
+        velocity_noise_mps=spec.velocity_noise_mps, initial_acceleration_std_mps2=spec.initial_acceleration_std_mps2))
+
+
 @dataclass(frozen=True)
 class Configuration:
     """One way of flying a mission: the safety layer and the observer."""
@@ -113,4 +144,5 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
         ido=IntervalObserver(ido_design(mission)), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
         command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
         g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
+        tracker=tracker(mission), faults=fault_policy(mission), names=[v.label for v in mission.vehicles],
     )

@@ -8,14 +8,18 @@ Exit status: 0 success, 1 a problem with the mission, the output folder, the
 link or the flight (one clear message each, no traceback), 2 a usage error,
 130 interrupted (the vehicles are sent to HOLD, and what was flown is
 written with ``"complete": false``).
+
+While a flight runs, its live log (each run's tlog and live telemetry table,
+:mod:`gcs.live`) is in a visible in-flight folder beside the results folder.
+It is removed once the results are written, and stays if gcs dies first.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
-import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -25,12 +29,17 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from mission import Mission, MissionError, load_mission
+from mission.signing import SigningKeyError, load_signing_key
 
 from . import __version__, assemble
+from .bench import command as bench
 from .control.controller import OBSERVERS
 from .flights import COMPARISON, fly_all, fly_connected, write_results
+from .link import faults
 from .link.errors import LinkError
-from .output import OutputError
+from .link.urls import check_url
+from .live import holds_flight
+from .output import OutputError, inflight_directory
 
 EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
 
@@ -95,23 +104,56 @@ def cmd_check(args, out: Console, err: Console) -> int:
     return status
 
 
+def _end_inflight(folder: Path, written: bool) -> None:
+    """Remove the in-flight folder once the results hold its logs, or if nothing was flown; else keep it."""
+    if written or not holds_flight(folder):
+        shutil.rmtree(folder, ignore_errors=True)
+    else:
+        _say(f"gcs: the live log of the flight stays in {folder}")
+
+
+def _check_out(dest: Path) -> None:
+    """OutputError now, not after the flight, for an ``--out`` that cannot become a results folder."""
+    if dest.exists() and not dest.is_dir():
+        raise OutputError(f"--out {dest}: exists and is not a folder")
+    base = next(p for p in dest.parents if p.exists())
+    if not base.is_dir():
+        raise OutputError(f"--out {dest}: {base} is a file, not a folder")
+    if not os.access(base, os.W_OK):
+        raise OutputError(f"--out {dest}: the folder {base} is not writable")
+
+
+def _with_faults(mission: Mission, args) -> Mission:
+    """The mission with ``--link-faults`` / ``--outage`` over its ``link_faults``."""
+    if args.link_faults is None and not args.outage:
+        return mission
+    spec = faults.from_cli(mission.link_faults, args.link_faults, args.outage or [])
+    ids = set(mission.ids)
+    for o in spec.outages:
+        if o.vehicle is not None and o.vehicle not in ids:
+            raise faults.FaultSpecError(f"--outage: vehicle {o.vehicle} is not in the mission")
+    return mission.model_copy(update={"link_faults": spec})
+
+
 def _fly(args, configs, out: Console, err: Console) -> int:
-    mission = _load(args.mission)
+    mission = _with_faults(_load(args.mission), args)
     dest = Path(args.out) if args.out else Path("runs") / mission.name
+    _check_out(dest)
+    for url in getattr(args, "connect", None) or ():
+        check_url(url)  # before anything is printed or created
+    key = load_signing_key(args.signing_key_file) if args.signing_key_file is not None else None
     start = time.perf_counter()
-    try:
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        scratch = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tlogs", dir=dest.parent))
-    except OSError as exc:
-        raise OutputError(f"cannot write beside {dest}: {exc.strerror}") from None
+    scratch = inflight_directory(dest)  # the live logs; kept if gcs dies before the results are written
+    _say(f"gcs: live log in {scratch}")
+    written = False
     try:
         with _progress(err, len(configs)) as progress:
             if getattr(args, "connect", None):
                 _say(f"gcs: waiting for {len(mission.vehicles)} vehicle(s) on {', '.join(args.connect)}")
                 records = fly_connected(mission, configs[0], args.connect, args.connect_timeout, progress, scratch,
-                                        on_event=lambda text: _say(f"gcs: {text}"))
+                                        on_event=lambda text: _say(f"gcs: {text}"), signing_key=key)
             else:
-                records = fly_all(mission, configs, progress, tlog_dir=scratch)
+                records = fly_all(mission, configs, progress, tlog_dir=scratch, signing_key=key)
         complete = all(r.complete for r in records.values())
         if not complete:
             _say(f"gcs: interrupted; writing what was flown to {dest} (\"complete\": false)")
@@ -120,8 +162,9 @@ def _fly(args, configs, out: Console, err: Console) -> int:
                 doc = write_results(dest, mission, args.mission, records)
         else:
             doc = write_results(dest, mission, args.mission, records)
+        written = True
     finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+        _end_inflight(scratch, written)
     _summary(out, doc, dest, time.perf_counter() - start)
     return 0 if complete else EXIT_INTERRUPTED
 
@@ -159,6 +202,16 @@ def parser() -> argparse.ArgumentParser:
         r = sub.add_parser(name, help=helptext, description=helptext[0].upper() + helptext[1:] + ".")
         r.add_argument("mission", metavar="MISSION")
         r.add_argument("--out", metavar="DIR", help="results folder (default runs/<mission name>); replaced whole")
+        r.add_argument("--link-faults", metavar="KEY=VALUE,...",
+                       help="inject link faults, over the mission's link_faults: loss, burst_probability, "
+                            "burst_length, latency_ms, jitter_ms, duplicate, reorder, seed "
+                            "(e.g. loss=0.2,latency_ms=50,jitter_ms=20)")
+        r.add_argument("--outage", action="append", metavar="VEHICLE:START_S:DURATION_S[:DIRECTION]",
+                       help="cut a vehicle's link (id or 'all') for a while, both ways or uplink/downlink; "
+                            "repeat for several")
+        r.add_argument("--signing-key-file", metavar="PATH",
+                       help="MAVLink 2 signing: a 32-byte key (raw, or 64 hex characters); sign everything sent and "
+                            "accept only packets signed with it")
         if name == "run":
             r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="cbf")
             r.add_argument("--observer", choices=OBSERVERS, default="ido")
@@ -170,6 +223,7 @@ def parser() -> argparse.ArgumentParser:
                            help="with --connect: how long to wait for every vehicle's heartbeat and position "
                                 "(default 10 s)")
         r.set_defaults(func=func)
+    bench.add_parser(sub)
     return p
 
 
@@ -182,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         for problem in exc.problems:
             _say(str(problem))
         return EXIT_PROBLEM
-    except (OutputError, LinkError) as exc:
+    except (OutputError, LinkError, SigningKeyError, faults.FaultSpecError) as exc:
         _say(f"gcs: {exc}")
         return EXIT_PROBLEM
     except KeyboardInterrupt:

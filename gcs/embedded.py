@@ -5,30 +5,100 @@ It starts the mission's emulated vehicles in this process and connects each
 to the ground station's link by an in-memory byte pipe.  The bytes are the
 MAVLink packets that would cross UDP; the plant advances exactly one control
 period per tick, so the run is deterministic and much faster than real time.
+For ``gcs bench`` and the tests it also gives the plant driven directly,
+without the wire (the baseline of the wire's cost), and a vehicle's
+set-point parser on its own.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
+import numpy as np
+
 from mission import Mission
 from plant_sim.emulator import Emulator
+from plant_sim.scenario import fleet_from_mission
 
+from .control.model import Allocation
 from .link.network import PipeConnection, Tlog
 from .link.transport import MavlinkTransport, SimClock
 from .link.vehicles import Link
+from .transport import Telemetry
 
 
-def lockstep_transport(mission: Mission, tlog_path: Path | None = None) -> MavlinkTransport:
-    """The embedded emulator behind byte pipes, one per vehicle; ``tlog_path`` logs every packet."""
-    emulator = Emulator(mission)
+def lockstep_transport(mission: Mission, tlog_path: Path | None = None,
+                       signing_key: bytes | None = None) -> MavlinkTransport:
+    """The embedded emulator behind byte pipes, one per vehicle; ``tlog_path`` logs every packet.
+
+    The mission's ``link_faults`` act on every packet once the flight starts.  With ``signing_key``
+    (32 bytes) both ends sign every packet and refuse what is not signed with it.
+    """
+    return lockstep_pair(mission, tlog_path, signing_key)[0]
+
+
+def lockstep_pair(mission: Mission, tlog_path: Path | None = None,
+                  signing_key: bytes | None = None) -> tuple[MavlinkTransport, Emulator]:
+    """:func:`lockstep_transport` and the emulator behind it (for ``gcs bench`` to time its parts)."""
+    emulator = Emulator(mission, signing_key=signing_key)
     clock = SimClock()
     start = time.time()
     tlog = Tlog(tlog_path, clock=lambda: start + clock()) if tlog_path is not None else None
-    pipes = [PipeConnection(f"pipe:{sysid}", partial(emulator.receive, i), partial(emulator.outgoing, i), tlog)
-             for i, sysid in enumerate(emulator.sysids)]
+    # looked up on each call, so that gcs bench can time the emulator's methods
+    pipes = [PipeConnection(f"pipe:{sysid}", lambda data, i=i: emulator.receive(i, data), partial(emulator.outgoing, i),
+                            tlog) for i, sysid in enumerate(emulator.sysids)]
+    for pipe, sysid in zip(pipes, emulator.sysids):
+        pipe.vehicle = sysid
+        if signing_key is not None:
+            pipe.sign(signing_key)
     link = Link(pipes, [(v.id, v.label) for v in mission.vehicles], clock=clock, sleep=lambda s: None)
     emulator.advance(0.0)  # what is due at t = 0: heartbeats and the first telemetry
-    return MavlinkTransport(mission, link, step_plant=emulator.advance, sim_clock=clock, tlog=tlog)
+    transport = MavlinkTransport(mission, link, step_plant=lambda dt: emulator.advance(dt), sim_clock=clock, tlog=tlog)
+    return transport, emulator
+
+
+def set_point_receiver(mission: Mission) -> Callable[[int, bytes], None]:
+    """``receive(index, packet)``: an emulated vehicle's parser and set-point decoder, for ``gcs bench``."""
+    return Emulator(mission).receive
+
+
+class DirectTransport:
+    """The plant without the wire: the emulated fleet driven directly, in lockstep.
+
+    Not a way to fly (every flight goes over MAVLink): the oracle the MAVLink
+    lockstep run is checked against (tests/test_wire_equivalence.py), and the
+    baseline its cost is measured against (``gcs bench``).  Commands cross as
+    float32, as MAVLink carries them.
+    """
+
+    last_delay = None
+    events: list = []
+
+    def __init__(self, mission: Mission):
+        self.fleet = fleet_from_mission(mission)
+        self.substep = mission.run.plant_substep_s
+
+    def read_states(self) -> Telemetry:
+        f = self.fleet
+        return Telemetry(time=f.time, position=f.position.copy(), velocity=f.velocity.copy(),
+                         disturbance=f.disturbance())
+
+    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
+        wire = [np.asarray(x, dtype=np.float32).astype(float) for x in (command.thrust, command.lift, command.bank)]
+        self.fleet.set_command(*wire, chi=np.float32(chi).astype(float), gamma=np.float32(gamma).astype(float))
+        return Allocation(*wire)
+
+    def engage(self) -> bool:
+        return False
+
+    def advance(self, dt: float) -> None:
+        self.fleet.advance(dt, self.substep)
+
+    def summary(self) -> None:
+        return None
+
+    def close(self) -> None:
+        pass

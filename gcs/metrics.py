@@ -4,10 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .runner import QP_STATUS, Record
+from .runner import QP_STATUS, Record, surface_distances
 
 DEFINITIONS = {
-    "ido_coverage": "fraction of samples, from t = 0, with lower <= d <= upper, per axis; null where the "
+    "lost_samples": "samples at which the link had lost the vehicle (no heartbeat for 3 s); they are left out of "
+                    "ido_coverage, which the IDO does not claim while it has no state of the vehicle",
+    "safety_events": "per run: steps on which the CBF-QP was infeasible and solved with slack (relaxed: the "
+                     "least-violating velocity, vehicle pairs giving before obstacles) or fell back to the previous "
+                     "safe velocity (fallback: solver failure or a non-finite state), and the first time of each; "
+                     "each such step is also a line in events",
+    "ido_coverage": "fraction of samples, from t = 0, with lower <= d <= upper, per axis, over the samples at which "
+                    "the vehicle was not lost; null where the "
                     "vehicles send no true disturbance (DEBUG_VECT DIST), as real aircraft do not",
     "disturbance_rmse": "RMS of (the estimate that fed (43)) - (true d), per axis; with no observer the "
                         "estimate is zero, so this is the RMS of d itself",
@@ -23,6 +30,9 @@ DEFINITIONS = {
                   "safety.min_separation_m to another follower",
     "formation_converged_s": "first time at which the slot error is within metrics.convergence_tolerance_m and "
                              "stays so for metrics.convergence_hold_s",
+    "formation_reconverged_s": "the same, counted from the end of the avoidance window: when the formation has "
+                               "closed up again after the obstacles (null without a window, or if it never does); "
+                               "per run, the latest follower's",
     "final_slot_error_m": "norm of the slot error at the last sample",
     "input_envelope": "what the scheme demanded: largest |bank|, load-factor range, thrust range (N and u_x), "
                       "smallest speed, samples below stall speed and samples saturated",
@@ -32,7 +42,10 @@ DEFINITIONS = {
     "link": "per run: lockstep (in-memory pipes, the plant steps one period per tick) or real time; the "
             "connections; MAVLink packets logged up to the end of the flight (the HOLD on the way out comes "
             "after); in real time, the delay from a vehicle's sample to the set-point answering it leaving the "
-            "ground station (the IDO is told it), the vehicles' samples the loop skipped, and the vehicles lost",
+            "ground station (the IDO is told it), the vehicles' samples the loop skipped, and the vehicles lost; "
+            "whether every connection was MAVLink 2 signed (signed), and the packets the ground station refused, "
+            "by reason (rejected_packets: unsigned, bad_signature, replay, bad_crc, malformed, non_finite; "
+            "unknown_message counts packets of unknown ids, passed on unchecked and never acted on)",
 }
 
 
@@ -54,8 +67,8 @@ def avoidance_window(rec: Record) -> tuple[float, float] | None:
         return None
     centers = np.array([o.center_m for o in m.obstacles])
     barrier = np.array([o.radius_m for o in m.obstacles]) + m.safety.margin_m
-    gap = np.linalg.norm(rec.slot[:, :, None, :] - centers[None, None], axis=3) - barrier
-    near = np.flatnonzero((gap <= m.metrics.avoidance_range_m).any(axis=(1, 2)))
+    gap, _ = surface_distances(rec.slot, centers, barrier)  # (K, N): the nearest barrier of each slot
+    near = np.flatnonzero((gap <= m.metrics.avoidance_range_m).any(axis=1))
     if len(near) == 0:
         return None
     return float(rec.time[near[0]]), float(rec.time[near[-1]])
@@ -71,6 +84,12 @@ def converged_time(time: np.ndarray, error: np.ndarray, tolerance: float, hold: 
     next_bad[has] = time[bad[pos[has]]]
     idx = np.flatnonzero(ok & (next_bad - time >= hold))
     return float(time[idx[0]]) if len(idx) else None
+
+
+def _latest(times) -> float | None:
+    """The latest of the followers' times; None if any follower never gets there."""
+    times = list(times)
+    return None if not times or None in times else max(times)
 
 
 def _percentiles_ms(x: np.ndarray) -> dict:
@@ -89,16 +108,30 @@ def _link(rec) -> dict | None:
     return {**rec.link, "samples_skipped": skipped}
 
 
+def _safety_events(rec: Record) -> dict | None:
+    """Steps on which the CBF-QP needed slack or fell back, and when (None with APF)."""
+    if (rec.qp_status == QP_STATUS["apf"]).all():
+        return None
+    out = {}
+    for status in ("relaxed", "fallback"):
+        hit = rec.qp_status == QP_STATUS[status]
+        out[f"{status}_steps"] = int(hit.sum())
+        out[f"{status}_first_s"] = _r(rec.time[hit][0]) if hit.any() else None
+    return out
+
+
 def run_metrics(rec: Record) -> dict:
     """Per-follower and fleet metrics of one flight."""
     m = rec.mission
     window = avoidance_window(rec)
     in_window = (rec.time >= window[0]) & (rec.time <= window[1]) if window else np.ones(len(rec.time), bool)
     radii = np.array([o.radius_m for o in m.obstacles])
-    clearance = rec.clearance  # (K, N, M)
+    nearest, closest = rec.obstacle_clearance, rec.min_clearance  # (K, N), (N, M)
     min_sep = rec.separation  # (K, N)
     d = rec.disturbance
     known = np.isfinite(d)  # a real vehicle sends no truth: coverage and errors are then None
+    lost = rec.lost if rec.lost is not None else np.zeros(d.shape[:2], bool)
+    known = known & ~lost[:, :, None]  # no IDO claim while the link has lost the vehicle
     hits = (rec.ido_lower <= d) & (d <= rec.ido_upper) & known
     coverage = np.where(known.any(axis=0), hits.sum(axis=0) / np.maximum(known.sum(axis=0), 1), np.nan)  # (N, 3)
     slot_err = rec.slot_error
@@ -106,13 +139,16 @@ def run_metrics(rec: Record) -> dict:
     weight = rec.mass * m.gravity_mps2
     n_factor = rec.load_factor
     stall = np.array([m.limits_si(v)["stall_speed_mps"] for v in m.vehicles])
+    tolerance, hold = m.metrics.convergence_tolerance_m, m.metrics.convergence_hold_s
+    after = rec.time >= window[1] if window else np.zeros(len(rec.time), bool)
     followers = {}
     for i, v in enumerate(m.vehicles):
         e = slot_err[in_window, i]
-        inside = (clearance[:, i, :] < 0).any(axis=1) if len(radii) else np.zeros(len(rec.time), bool)
+        inside = nearest[:, i] < 0
         too_close = min_sep[:, i] < m.safety.min_separation_m
         followers[v.label] = {
             "ido_coverage": _r(coverage[i]),
+            "lost_samples": int(lost[:, i].sum()),
             "disturbance_rmse": _r(np.sqrt(((rec.estimate[:, i] - d[:, i]) ** 2).mean(axis=0))),
             "estimator_rmse": {
                 "ido": _r(np.sqrt(((0.5 * (rec.ido_lower[:, i] + rec.ido_upper[:, i]) - d[:, i]) ** 2).mean(axis=0))),
@@ -121,11 +157,13 @@ def run_metrics(rec: Record) -> dict:
             "tracking_mae": _r(np.abs(e).mean(axis=0)),
             "tracking_rmse": _r(np.sqrt((e**2).mean(axis=0))),
             "avoidance_window_s": _r(window) if window else None,
-            "min_clearance_m": {o.name or f"obstacle{j}": _r(clearance[:, i, j].min()) for j, o in enumerate(m.obstacles)},
+            "min_clearance_m": {o.name or f"obstacle{j}": _r(closest[i, j]) for j, o in enumerate(m.obstacles)},
             "min_separation_m": _r(min_sep[:, i].min()),
             "collisions": int((inside | too_close).sum()),
             "formation_converged_s": _r(converged_time(rec.time, err_norm[:, i], m.metrics.convergence_tolerance_m,
                                                        m.metrics.convergence_hold_s)),
+            "formation_reconverged_s": _r(converged_time(rec.time[after], err_norm[after, i], tolerance, hold))
+                                       if after.any() else None,
             "final_slot_error_m": _r(err_norm[-1, i]),
             "input_envelope": {
                 "max_bank_deg": _r(np.degrees(np.abs(rec.bank[:, i]).max()), 3),
@@ -157,10 +195,11 @@ def run_metrics(rec: Record) -> dict:
     } if solved.any() else None
     summary = {
         "collisions": int(sum(f["collisions"] for f in followers.values())),
-        "min_clearance_m": _r(clearance.min()) if len(radii) else None,
+        "min_clearance_m": _r(nearest.min()) if len(radii) else None,
         "min_separation_m": _r(min_sep.min()),
         "ido_coverage_min": _r(coverage.min()) if np.isfinite(coverage).all() else None,
         "formation_converged_s": _r(max((f["formation_converged_s"] for f in followers.values()), key=lambda x: np.inf if x is None else x)),
+        "formation_reconverged_s": _latest(f["formation_reconverged_s"] for f in followers.values()),
         "final_slot_error_max_m": _r(err_norm[-1].max()),
     }
     return {
@@ -173,6 +212,7 @@ def run_metrics(rec: Record) -> dict:
         "summary": summary,
         "qp": qp,
         "link": _link(rec),
+        "safety_events": _safety_events(rec),
         "events": rec.events,
         "followers": followers,
     }

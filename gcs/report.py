@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import csv
 import io
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -16,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .metrics import DEFINITIONS  # noqa: E402
+from .metrics import DEFINITIONS, avoidance_window  # noqa: E402
 from .output import write_atomic  # noqa: E402
 from .runner import Record  # noqa: E402
 
@@ -27,35 +30,62 @@ PRINTED_RMSE = {"cbf": [1.40, 3.19, 4.71, 3.89, 4.67, 5.76], "apf": [5.29, 6.27,
 RUN_LABELS = {"cbf_ido": "CBF + IDO (proposed)", "apf_ido": "APF + IDO", "cbf_eso": "CBF + ESO", "cbf_none": "CBF, no observer"}
 COLORS = {"cbf": "tab:orange", "apf": "tab:blue", "ref": "black", "eso": "tab:blue", "ido": "tab:orange"}
 AXES = "xyz"
+LARGE_FLEET = 20
+"""Above this many followers a legend per vehicle is unreadable: figures draw thin tracks without one, and the
+swarm figure (fig14) is added."""
+DISTURBANCE_PANELS = 6
+"""Followers drawn in the disturbance grids (figs 4, 5); a larger fleet shows this many, spread over its ids."""
 
 
 # -- telemetry ------------------------------------------------------------------------
+_VECTORS = [("position", "pos", "m"), ("velocity", "vel", "mps"), ("slot", "slot", "m"),
+            ("disturbance", "d_true", "mps2"), ("ido_lower", "ido_lo", "mps2"), ("ido_upper", "ido_hi", "mps2"),
+            ("eso", "eso", "mps2"), ("estimate", "d_hat", "mps2"), ("virtual_velocity", "s_d", "mps"),
+            ("safe_velocity", "s_c", "mps"), ("requested_input", "u_req", "g")]
+TELEMETRY_COLUMNS = (["run", "t_s", "vehicle"] + [f"{short}_{a}_{unit}" for _, short, unit in _VECTORS for a in AXES]
+                     + ["thrust_n", "lift_n", "bank_deg", "load_factor", "speed_mps", "course_deg", "flight_path_deg",
+                        "qp_active", "saturated"])
+"""The columns of ``telemetry.csv`` and of the live telemetry table (gcs.live)."""
+_ROW_FORMAT = "%s,%.4f,%s," + ",".join(["%.6g"] * (len(TELEMETRY_COLUMNS) - 3)) + "\n"
+_CHUNK_ROWS = 4096
+
+
+def _csv_field(text: str) -> str:
+    """One CSV field as csv.writer quotes it (a name with a comma or a quote)."""
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow([text])
+    return buf.getvalue()
+
+
+def telemetry_header() -> str:
+    return ",".join(TELEMETRY_COLUMNS) + "\n"
+
+
+def telemetry_rows(name: str, rec: Record) -> str:
+    """The CSV rows of one run, one per (sample, vehicle), without the header."""
+    k, n = rec.position.shape[:2]
+    blocks = [np.repeat(rec.time, n)[:, None]]
+    blocks += [getattr(rec, attr).reshape(k * n, 3) for attr, _, _ in _VECTORS]
+    blocks += [x.reshape(k * n, 1) for x in (
+        rec.thrust, rec.lift, np.degrees(rec.bank), rec.load_factor, rec.speed, np.degrees(rec.course),
+        np.degrees(rec.flight_path_angle), rec.qp_active, rec.saturated.astype(int))]
+    table = np.hstack(blocks)
+    fields = np.empty((k * n, table.shape[1] + 2), dtype=object)
+    fields[:, 0] = _csv_field(name)
+    fields[:, 1] = table[:, 0]
+    fields[:, 2] = np.tile(np.array([_csv_field(v) for v in rec.names], dtype=object), k)
+    fields[:, 3:] = table[:, 1:]
+    # one % over many rows formats about three times faster than an f-string per value, to the same text
+    out = []
+    for lo in range(0, k * n, _CHUNK_ROWS):
+        chunk = fields[lo: lo + _CHUNK_ROWS]
+        out.append((_ROW_FORMAT * len(chunk)) % tuple(chunk.ravel().tolist()))
+    return "".join(out)
+
+
 def telemetry_csv(records: dict[str, Record]) -> str:
     """All runs' time series in one CSV: one row per (run, sample, vehicle)."""
-    cols = ["run", "t_s", "vehicle"]
-    vec = [("position", "pos", "m"), ("velocity", "vel", "mps"), ("slot", "slot", "m"),
-           ("disturbance", "d_true", "mps2"), ("ido_lower", "ido_lo", "mps2"), ("ido_upper", "ido_hi", "mps2"),
-           ("eso", "eso", "mps2"), ("estimate", "d_hat", "mps2"), ("virtual_velocity", "s_d", "mps"),
-           ("safe_velocity", "s_c", "mps"), ("requested_input", "u_req", "g")]
-    for _, short, unit in vec:
-        cols += [f"{short}_{a}_{unit}" for a in AXES]
-    cols += ["thrust_n", "lift_n", "bank_deg", "load_factor", "speed_mps", "course_deg", "flight_path_deg",
-             "qp_active", "saturated"]
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for name, rec in records.items():
-        k, n = rec.position.shape[:2]
-        blocks = [np.repeat(rec.time, n)[:, None]]
-        blocks += [getattr(rec, attr).reshape(k * n, 3) for attr, _, _ in vec]
-        blocks += [x.reshape(k * n, 1) for x in (
-            rec.thrust, rec.lift, np.degrees(rec.bank), rec.load_factor, rec.speed, np.degrees(rec.course),
-            np.degrees(rec.flight_path_angle), rec.qp_active, rec.saturated.astype(int))]
-        table = np.hstack(blocks)
-        labels = np.tile(np.array(rec.names, dtype=object), k)
-        for row, label in zip(table, labels):
-            w.writerow([name, f"{row[0]:.4f}", label] + [f"{x:.6g}" for x in row[1:]])
-    return buf.getvalue()
+    return telemetry_header() + "".join(telemetry_rows(name, rec) for name, rec in records.items())
 
 
 # -- figures ------------------------------------------------------------------------------
@@ -67,19 +97,23 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _sphere(ax, center, radius, color="gray"):
+def _sphere(ax, center, radius, color="gray", alpha=0.25):
     u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
     ax.plot_surface(center[0] + radius * np.cos(u) * np.sin(v), center[1] + radius * np.sin(u) * np.sin(v),
-                    center[2] + radius * np.cos(v), color=color, alpha=0.25, linewidth=0)
+                    center[2] + radius * np.cos(v), color=color, alpha=alpha, linewidth=0)
 
 
 def _disturbance_grid(rec: Record, path: Path, title: str, series, pad_fraction: float) -> Path:
     """A follower x axis grid of disturbance panels; ``series`` is [(data (K, N, 3), style, colour, label)]."""
     n = len(rec.names)
-    fig, axes = plt.subplots(n, 3, figsize=(12, 2.2 * n + 0.6), sharex=True, squeeze=False)
-    for i, name in enumerate(rec.names):
+    shown = np.unique(np.linspace(0, n - 1, min(n, DISTURBANCE_PANELS)).round().astype(int))
+    if len(shown) < n:
+        title += f" ({len(shown)} of {n} followers)"
+    fig, axes = plt.subplots(len(shown), 3, figsize=(12, 2.2 * len(shown) + 0.6), sharex=True, squeeze=False)
+    for row, i in enumerate(shown):
+        name = rec.names[i]
         for a in range(3):
-            ax = axes[i, a]
+            ax = axes[row, a]
             for data, style, colour, label in series:
                 ax.plot(rec.time, data[:, i, a], style, color=colour, lw=1.1, label=label)
             truth = rec.disturbance[:, i, a]
@@ -113,6 +147,8 @@ def fig_ido_vs_eso(rec: Record, path: Path, bandwidth: float) -> Path:
 
 
 def fig_3d(rec: Record, path: Path, title: str) -> Path:
+    if len(rec.names) > LARGE_FLEET:
+        return _fig_3d_swarm(rec, path, title)
     m = rec.mission
     fig = plt.figure(figsize=(8, 7))
     ax = fig.add_subplot(projection="3d")
@@ -122,10 +158,7 @@ def fig_3d(rec: Record, path: Path, title: str) -> Path:
     for i, name in enumerate(rec.names):
         ax.plot(*rec.position[:, i].T, lw=1.3, label=name)
         ax.scatter(*rec.position[0, i], s=12)
-    ax.set_xlabel("x east (m)")
-    ax.set_ylabel("y north (m)")
-    ax.set_zlabel("z up (m)")
-    ax.set_title(title)
+    _label_3d(ax, title)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_box_aspect((1, 1, 1))
     lo, hi = np.nanmin(rec.position, axis=(0, 1)), np.nanmax(rec.position, axis=(0, 1))
@@ -134,6 +167,48 @@ def fig_3d(rec: Record, path: Path, title: str) -> Path:
     for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
         setter(c - span, c + span)
     fig.tight_layout()
+    return _save(fig, path)
+
+
+def _label_3d(ax, title: str) -> None:
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_zlabel("z up (m)")
+    ax.set_title(title)
+
+
+def _fig_3d_swarm(rec: Record, path: Path, title: str) -> Path:
+    """Every track thin, coloured by vehicle index, over shaded obstacles; x compressed to at most 3:1."""
+    from matplotlib.lines import Line2D
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    m = rec.mission
+    n = len(rec.names)
+    lo, hi = np.nanmin(rec.position, axis=(0, 1)), np.nanmax(rec.position, axis=(0, 1))
+    span = np.maximum(hi - lo, 1.0)
+    across = span[1:].max()
+    squeeze = max(1.0, span[0] / (3 * across))  # a true-aspect box of a long flight is a thin stick
+    fig = plt.figure(figsize=(13, 7))
+    ax = fig.add_subplot(projection="3d", computed_zorder=False)
+    for o in m.obstacles:
+        _sphere(ax, o.center_m, o.radius_m, color="dimgray", alpha=0.6)
+    step = max(1, len(rec.time) // 600)  # ~600 points a track draw smoothly at this size
+    colours = plt.get_cmap("viridis")(np.linspace(0, 1, n))
+    ax.add_collection3d(Line3DCollection([rec.position[::step, i] for i in range(n)], colors=colours,
+                                         linewidths=0.5))
+    ax.scatter(*rec.position[0].T, s=2, color="black", depthshade=False)
+    ax.plot(*rec.leader[::step].T, "--", color="black", lw=1.0)
+    _label_3d(ax, f"{title}: {n} followers, {len(m.obstacles)} obstacles")
+    if squeeze > 1:
+        ax.set_xlabel(f"x east (m; axis compressed {squeeze:.1f}:1)")
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]))
+    ax.set_box_aspect((span[0] / squeeze, span[1], span[2]), zoom=1.2)
+    ax.view_init(elev=25, azim=-60)
+    ax.legend(handles=[Line2D([], [], color=colours[n // 2], lw=1, label=f"{n} tracks (colour: vehicle index)"),
+                       Line2D([], [], ls="--", color="black", lw=1, label="leader reference (virtual)"),
+                       Line2D([], [], color="dimgray", lw=4, alpha=0.6, label="obstacles")],
+              loc="upper left", fontsize=8)
+    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.95)
     return _save(fig, path)
 
 
@@ -164,10 +239,11 @@ def fig_tracking(records: dict[str, Record], index: int, path: Path, number: int
 
 def fig_positions(rec: Record, path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    large = len(rec.names) > LARGE_FLEET
     for a in range(3):
-        axes[a].plot(rec.time, rec.leader[:, a], "--", color="black", lw=1.2, label="leader (virtual)")
+        axes[a].plot(rec.time, rec.leader[:, a], "--", color="black", lw=1.2, label="leader (virtual)", zorder=3)
         for i, name in enumerate(rec.names):
-            axes[a].plot(rec.time, rec.position[:, i, a], lw=1, label=name)
+            axes[a].plot(rec.time, rec.position[:, i, a], lw=0.5 if large else 1, label=None if large else name)
         axes[a].set_ylabel(f"{AXES[a]} (m)")
         axes[a].grid(alpha=0.3)
     axes[0].legend(fontsize=8, ncol=3)
@@ -182,12 +258,14 @@ def fig_flight_path(rec: Record, path: Path) -> Path:
     course = np.degrees(np.unwrap(rec.course, axis=0))  # no jumps at +-180 deg
     series = ((course, "chi (deg, unwrapped)"), (np.degrees(rec.flight_path_angle), "gamma (deg)"),
               (rec.speed, "V (m/s)"))
+    large = len(rec.names) > LARGE_FLEET
     for ax, (data, label) in zip(axes, series):
         for i, name in enumerate(rec.names):
-            ax.plot(rec.time, data[:, i], lw=1, label=name)
+            ax.plot(rec.time, data[:, i], lw=0.5 if large else 1, label=name)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, ncol=4)
+    if not large:
+        axes[0].legend(fontsize=8, ncol=4)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("Fig. 11: course, flight-path angle and speed of the followers (CBF + IDO)")
     fig.tight_layout()
@@ -199,7 +277,7 @@ def fig_clearance(records: dict[str, Record], path: Path) -> Path:
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
     for name, rec in records.items():
         if m.obstacles:
-            axes[0].plot(rec.time, rec.clearance.min(axis=(1, 2)), lw=1, label=RUN_LABELS.get(name, name))
+            axes[0].plot(rec.time, rec.obstacle_clearance.min(axis=1), lw=1, label=RUN_LABELS.get(name, name))
         axes[1].plot(rec.time, rec.separation.min(axis=1), lw=1, label=RUN_LABELS.get(name, name))
     axes[0].axhline(m.safety.margin_m, color="gray", ls=":", label="barrier (safety margin)")
     axes[0].axhline(0.0, color="black", lw=1.2, label="obstacle surface")
@@ -216,16 +294,69 @@ def fig_clearance(records: dict[str, Record], path: Path) -> Path:
     return _save(fig, path)
 
 
-def figures(records: dict[str, Record], folder: Path) -> list[Path]:
-    """Every figure the records allow, as PNGs in ``folder``."""
+def fig_swarm(rec: Record, path: Path, title: str) -> Path:
+    """Fleet-wide series of a large fleet: nearest-neighbour distance, obstacle clearance and slot error."""
+    m = rec.mission
+    window = avoidance_window(rec)
+    sep = rec.separation
+    fig, axes = plt.subplots(3, 1, figsize=(13, 9), sharex=True)
+    ax = axes[0]
+    ax.fill_between(rec.time, *np.percentile(sep, [10, 90], axis=1), color="tab:blue", alpha=0.2,
+                    label="10-90 % of the followers")
+    ax.plot(rec.time, np.median(sep, axis=1), color="tab:blue", lw=1, label="median")
+    ax.plot(rec.time, sep.min(axis=1), color="black", lw=1.2, label="closest pair")
+    ax.axhline(m.safety.min_separation_m + m.safety.margin_m, color="gray", ls=":", label="pair barrier (+ margin)")
+    ax.axhline(m.safety.min_separation_m, color="tab:red", lw=1.2, label="minimum separation")
+    k = int(np.argmin(sep.min(axis=1)))
+    ax.annotate(f"{sep[k].min():.2f} m at t = {rec.time[k]:.1f} s", (rec.time[k], sep[k].min()),
+                xytext=(0, -14), textcoords="offset points", ha="center", fontsize=8)
+    ax.set_ylim(0, max(np.nanpercentile(sep, 99) * 1.15, 2 * m.safety.min_separation_m))
+    ax.set_ylabel("distance to the nearest\nother follower (m)")
+    if m.obstacles:
+        clear = rec.obstacle_clearance.min(axis=1)
+        axes[1].plot(rec.time, clear, color="black", lw=1.2, label="closest follower")
+        axes[1].axhline(m.safety.margin_m, color="gray", ls=":", label="barrier (safety margin)")
+        axes[1].axhline(0.0, color="tab:red", lw=1.2, label="obstacle surface")
+        axes[1].set_ylim(-1.0, max(4 * m.safety.margin_m, 10.0))
+    axes[1].set_ylabel("clearance to the nearest\nobstacle surface (m)")
+    err = np.linalg.norm(rec.slot_error, axis=2)
+    axes[2].plot(rec.time, err.max(axis=1), color="black", lw=1.2, label="largest")
+    axes[2].plot(rec.time, err.mean(axis=1), color="tab:blue", lw=1, label="mean")
+    axes[2].axhline(m.metrics.convergence_tolerance_m, color="gray", ls=":", label="convergence tolerance")
+    axes[2].set_ylabel("slot error (m)")
+    for ax in axes:
+        if window:
+            ax.axvspan(*window, color="tab:orange", alpha=0.08, label="avoidance window")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle(f"{title}: {len(rec.names)} followers")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def figures(records: dict[str, Record], folder: Path, workers: int | None = None) -> list[Path]:
+    """Every figure the records allow, as PNGs in ``folder``.
+
+    They render in up to ``workers`` forked processes (default: one per
+    core, at most :data:`FIGURE_WORKERS`), each figure by itself, so the
+    files are the same as rendered one after the other.
+    """
     folder.mkdir(parents=True, exist_ok=True)
+    return _render(_figure_jobs(records, folder), FIGURE_WORKERS if workers is None else workers)
+
+
+def _figure_jobs(records: dict[str, Record], folder: Path) -> list[tuple]:
+    """(function, arguments) of every figure, in the report's order."""
     main = records.get("cbf_ido") or next(iter(records.values()))
-    out = [fig_ido_bounds(main, folder / "fig04_ido_bounds.png"),
-           fig_ido_vs_eso(main, folder / "fig05_ido_vs_eso.png", main.mission.observer.eso.bandwidth_radps)]
+    out = [(fig_ido_bounds, main, folder / "fig04_ido_bounds.png"),
+           (fig_ido_vs_eso, main, folder / "fig05_ido_vs_eso.png", main.mission.observer.eso.bandwidth_radps)]
     if "apf_ido" in records:
-        out.append(fig_3d(records["apf_ido"], folder / "fig06_3d_apf.png", "Fig. 6: APF formation obstacle avoidance"))
+        out.append((fig_3d, records["apf_ido"], folder / "fig06_3d_apf.png",
+                    "Fig. 6: APF formation obstacle avoidance"))
     if "cbf_ido" in records:
-        out.append(fig_3d(records["cbf_ido"], folder / "fig07_3d_cbf.png", "Fig. 7: CBF formation obstacle avoidance"))
+        out.append((fig_3d, records["cbf_ido"], folder / "fig07_3d_cbf.png",
+                    "Fig. 7: CBF formation obstacle avoidance"))
     if "cbf_ido" in records or "apf_ido" in records:
         n = len(main.names)
         plots = [(number, index) for number, index in ((8, 2), (9, 3)) if index < n]
@@ -233,11 +364,40 @@ def figures(records: dict[str, Record], folder: Path) -> list[Path]:
         if trapped is not None and main.mission.index_of(trapped) not in {i for _, i in plots}:
             plots.append((13, main.mission.index_of(trapped)))  # the follower whose slot is beside an obstacle
         for number, index in plots:
-            out.append(fig_tracking(records, index, folder / f"fig{number:02d}_{main.names[index]}_tracking.png", number))
-    out.append(fig_positions(main, folder / "fig10_positions.png"))
-    out.append(fig_flight_path(main, folder / "fig11_chi_gamma_v.png"))
-    out.append(fig_clearance(records, folder / "fig12_clearance.png"))
+            out.append((fig_tracking, records, index, folder / f"fig{number:02d}_{main.names[index]}_tracking.png",
+                        number))
+    out.append((fig_positions, main, folder / "fig10_positions.png"))
+    out.append((fig_flight_path, main, folder / "fig11_chi_gamma_v.png"))
+    out.append((fig_clearance, records, folder / "fig12_clearance.png"))
+    if len(main.names) > LARGE_FLEET:
+        out.append((fig_swarm, main, folder / "fig14_swarm.png", "Fig. 14: separation, clearance and slot error, "
+                    f"{RUN_LABELS.get(main.config.name, main.config.name)}"))
     return out
+
+
+FIGURE_WORKERS = min(2, os.cpu_count() or 1)
+"""Processes that render figures at once; 2, the cores of the machine the targets are set on."""
+_JOBS: list[tuple] = []
+"""The figures being rendered, inherited by the forked workers (so the records are not pickled)."""
+
+
+def _render(jobs: list[tuple], workers: int) -> list[Path]:
+    """Run the figure jobs, in forked processes when there are several cores; the paths in job order."""
+    global _JOBS
+    workers = min(workers, len(jobs))
+    if workers < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return [job[0](*job[1:]) for job in jobs]
+    _JOBS = jobs
+    try:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+            return list(pool.map(_render_one, range(len(jobs))))
+    finally:
+        _JOBS = []
+
+
+def _render_one(index: int) -> Path:
+    job = _JOBS[index]
+    return job[0](*job[1:])
 
 
 # -- tables and report --------------------------------------------------------------------
@@ -310,6 +470,10 @@ def _link_lines(runs: dict) -> list[str]:
                      f"{link['samples_skipped']} vehicle samples skipped")
         if link.get("vehicles_lost"):
             text += f"; lost: {', '.join(link['vehicles_lost'])}"
+        if link.get("signed"):
+            text += "; MAVLink 2 signed"
+        if link.get("rejected_packets"):
+            text += "; refused: " + ", ".join(f"{n} {why}" for why, n in link["rejected_packets"].items())
         out.append(f"- {text}.")
     return (["## The link", ""] + out + [""]) if out else []
 

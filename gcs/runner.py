@@ -14,18 +14,78 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from mission import Mission
 
 from . import assemble
 from .control import model
 from .control.controller import ControlOutput
+from .control.graph import TopologyError
 from .transport import Telemetry, Transport
 
 QP_STATUS = {"inactive": 0, "solved": 1, "relaxed": 2, "fallback": 3, "apf": 4}
+CHUNK_DISTANCES = 1 << 20
+"""Vehicle-obstacle distances held at once by :func:`surface_distances`: memory stays bounded at any K, N, M."""
+
+
+def surface_distances(points: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances from points to sphere surfaces, a chunk of samples at a time.
+
+    Parameters
+    ----------
+    points : array_like, shape (K, N, 3)
+    centers : array_like, shape (M, 3)
+    radii : array_like, shape (M,)
+
+    Returns
+    -------
+    nearest : ndarray, shape (K, N)
+        Distance from each point to the nearest surface (negative inside; inf without spheres).
+    closest : ndarray, shape (N, M)
+        Smallest distance over the K samples from each point to each surface.
+    """
+    k, n = points.shape[:2]
+    m = len(radii)
+    nearest, closest = np.full((k, n), np.inf), np.full((n, m), np.inf)
+    if m == 0 or k == 0:
+        return nearest, closest
+    step = max(1, CHUNK_DISTANCES // max(n * m, 1))
+    for a in range(0, k, step):
+        chunk = points[a : a + step, :, None, :]
+        # np.linalg.norm's sum in its order, (x^2 + y^2) + z^2, in place and without its slow reduction over 3
+        gap = np.square(chunk[..., 0] - centers[:, 0])
+        for axis in (1, 2):
+            gap += np.square(chunk[..., axis] - centers[:, axis])
+        np.sqrt(gap, out=gap)
+        gap -= radii
+        nearest[a : a + step] = gap.min(axis=2)
+        closest = np.minimum(closest, gap.min(axis=0))  # NaN propagates, as a dense minimum would
+    return nearest, closest
+
+
+def nearest_neighbour_distance(points: np.ndarray) -> np.ndarray:
+    """Distance from each point to the nearest other point of its sample, (K, N) from (K, N, 3); inf alone.
+
+    One k-d tree per sample (O(N log N) each, not N^2); a sample with a
+    non-finite position, which a tree cannot hold, is computed densely.
+    """
+    k, n = points.shape[:2]
+    out = np.full((k, n), np.inf)
+    if n < 2:
+        return out
+    for s, p in enumerate(points):
+        if np.isfinite(p).all():
+            out[s] = cKDTree(p).query(p, k=2)[0][:, 1]  # the nearest is the point itself
+        else:
+            dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+            np.fill_diagonal(dist, np.inf)
+            out[s] = dist.min(axis=1)
+    return out
 
 
 @dataclass
@@ -58,6 +118,10 @@ class Record:
     qp_status: np.ndarray
     qp_time: np.ndarray
     qp_active: np.ndarray
+    lost: np.ndarray | None = None
+    """(K, N) bool: the link had lost the vehicle at that sample (Telemetry.lost)."""
+    state_age: np.ndarray | None = None
+    """(K, N) how old each state was at its control instant, s (Telemetry.age)."""
     complete: bool = True
     events: list[str] = field(default_factory=list)
     tlog: Path | None = None
@@ -78,20 +142,26 @@ class Record:
         """n = L / (m g), (K, N)."""
         return self.lift / (self.mass * self.mission.gravity_mps2)
 
-    @property
-    def clearance(self) -> np.ndarray:
-        """Distance from each vehicle to each obstacle's surface, (K, N, M), m."""
+    @cached_property
+    def _obstacle_distances(self) -> tuple[np.ndarray, np.ndarray]:
         centers = np.array([o.center_m for o in self.mission.obstacles]).reshape(-1, 3)
         radii = np.array([o.radius_m for o in self.mission.obstacles])
-        return np.linalg.norm(self.position[:, :, None, :] - centers[None, None], axis=3) - radii
+        return surface_distances(self.position, centers, radii)
 
     @property
+    def obstacle_clearance(self) -> np.ndarray:
+        """Distance from each vehicle to the nearest obstacle surface, (K, N), m (inf without obstacles)."""
+        return self._obstacle_distances[0]
+
+    @property
+    def min_clearance(self) -> np.ndarray:
+        """Smallest distance over the flight from each vehicle to each obstacle's surface, (N, M), m."""
+        return self._obstacle_distances[1]
+
+    @cached_property
     def separation(self) -> np.ndarray:
         """Distance from each vehicle to its nearest other follower, (K, N), m (inf alone)."""
-        sep = np.linalg.norm(self.position[:, :, None, :] - self.position[:, None, :, :], axis=3)
-        n = sep.shape[1]
-        sep[:, np.arange(n), np.arange(n)] = np.inf
-        return sep.min(axis=2)
+        return nearest_neighbour_distance(self.position)
 
     @property
     def slot_error(self) -> np.ndarray:
@@ -111,6 +181,7 @@ class _Recorder:
             thrust=sca(), lift=sca(), bank=sca(), speed=sca(), course=sca(), flight_path_angle=sca(),
             virtual_velocity=vec(), safe_velocity=vec(), saturated=np.zeros((k, n), bool),
             qp_rows=np.zeros(k, int), qp_status=np.zeros(k, int), qp_time=np.zeros(k), qp_active=np.zeros((k, n), int),
+            lost=np.zeros((k, n), bool), state_age=np.zeros((k, n)),
         )
         self.offsets = np.array([v.offset_m for v in mission.vehicles])
 
@@ -128,6 +199,9 @@ class _Recorder:
         if out.eso_estimate is not None:
             a["eso"][k] = out.eso_estimate
         a["estimate"][k] = out.disturbance_estimate
+        a["state_age"][k] = tel.age
+        if tel.lost is not None:
+            a["lost"][k] = tel.lost
         a["requested_input"][k] = out.requested_input
         a["thrust"][k], a["lift"][k], a["bank"][k] = out.command.thrust, out.command.lift, out.command.bank
         a["course"][k], a["flight_path_angle"][k] = out.frame_chi, out.frame_gamma  # fallbacks; see record()
@@ -142,8 +216,9 @@ class _Recorder:
             a["qp_time"][k], a["qp_active"][k] = s.solve_time_s, s.active
         self.k += 1
 
-    def record(self, mission: Mission, config, complete: bool, events: list[str]) -> Record:
-        arrays = {key: val[: self.k] for key, val in self.arrays.items()}
+    def record(self, mission: Mission, config, complete: bool, events: list[str], start: int = 0) -> Record:
+        """The ticks from ``start`` to now as a Record."""
+        arrays = {key: val[start: self.k] for key, val in self.arrays.items()}
         # V, chi, gamma of every sample at once; below v_floor the commanded direction stands
         vel = arrays["velocity"]
         speed, chi, gamma = model.flight_path(vel.reshape(-1, 3), arrays["course"].ravel(),
@@ -154,13 +229,18 @@ class _Recorder:
 
 
 def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
-        progress: Callable[[float], None] | None = None) -> Record:
+        progress: Callable[[float], None] | None = None,
+        sink: Callable[[int, Callable[[int], Record]], None] | None = None) -> Record:
     """Fly a mission through a transport and return what happened.
 
     Parameters
     ----------
     progress : callable, optional
         Called with the flown fraction (0..1) every few ticks.
+    sink : callable, optional
+        Called after every tick as ``sink(ticks, flown)``: the ticks recorded so far, and
+        ``flown(start)``, the Record of ticks ``start`` onwards, for the sink to take in batches
+        (:class:`gcs.live.LiveTable` writes them to disk).  It must be cheap: it runs in the loop.
     """
     ctrl = assemble.controller(mission, config)
     dt = 1.0 / mission.run.control_rate_hz
@@ -168,6 +248,7 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     bound = mission.disturbance.initial_state_bound
     reference = assemble.reference(mission)
     rec = _Recorder(mission, steps + 1)
+    flown = lambda start: rec.record(mission, config, True, [], start)  # noqa: E731
     events: list[tuple[float, str]] = []
     stall = np.array([mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles])
     names = [v.label for v in mission.vehicles]
@@ -180,7 +261,7 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
         return tel, *command(tel)
 
     def command(tel):
-        out = ctrl.step(tel.time, tel.position, tel.velocity)
+        out = ctrl.step(tel.time, tel.position, tel.velocity, sample_time=tel.sample_time, lost=tel.lost)
         applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma)
         ctrl.commit(applied, transport.last_delay)
         return out, (applied, (out.frame_chi, out.frame_gamma))
@@ -196,6 +277,8 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
                 tel = transport.read_states()
                 out, _ = command(tel)
             rec.add(tel, out, reference(tel.time).position)
+            if sink is not None:
+                sink(rec.k, flown)
             now = np.linalg.norm(tel.velocity, axis=1) < stall
             for i in np.flatnonzero(now != stalled):
                 state = "below" if now[i] else "back above"
@@ -210,6 +293,10 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
             raise  # before the flight began: nothing to report
         complete = False
         events.append((tel.time, "interrupted: the flight stops here"))
+    except TopologyError as exc:  # a lost vehicle cut followers off the leader and re-pinning is not allowed
+        complete = False
+        events.append((tel.time, f"stopped: {exc}"))
+    events += ctrl.events
     if progress is not None and complete:
         progress(1.0)
     lines = [f"t={t:.2f}s: {text}" for t, text in sorted(events + transport.events, key=lambda e: e[0])]

@@ -28,6 +28,19 @@ class Telemetry:
     """(N, 3), m/s."""
     disturbance: np.ndarray | None = None
     """True disturbance (N, 3), m/s^2, where the vehicle reports it (emulators); for evaluation only."""
+    sample_time: np.ndarray | None = None
+    """(N,) mission time at which each vehicle sampled its state, s; None: every state is from ``time``.
+    Under link faults a state can be older than the control instant ``time``: its age is
+    ``time - sample_time``."""
+    lost: np.ndarray | None = None
+    """(N,) bool: the link lost the vehicle (no heartbeat for 3 s); None: none lost."""
+
+    @property
+    def age(self) -> np.ndarray:
+        """(N,) how old each state is at the control instant, s."""
+        if self.sample_time is None:
+            return np.zeros(len(self.position))
+        return self.time - self.sample_time
 
 
 class Transport(Protocol):

@@ -71,6 +71,8 @@ observer:
 safety:
   margin_m: 1.0                 # choice: d_safe = obstacle radius + 1 m
   min_separation_m: 2.0         # choice: vehicles closer than 2 m collide
+  stale_grow_max_m: 3.0         # choice: a stale or lost vehicle's barrier grows by at most half the 6 m spacing,
+                                # so the others hold their slots (only matters under link faults)
   cbf:
     class_k_gain_per_s: 1.0     # choice: alpha(h) = 1.0 h in h_dot >= -alpha(h); (41) printed without it
     activation_range_m: 20.0    # choice: rows only within 20 m of a barrier

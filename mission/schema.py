@@ -172,6 +172,9 @@ class Formation(Strict):
     """Diagonal of lambda_zeta, per axis, 1/s."""
     command_filter_s: Positive = 0.05
     """Time constant of the first-order filter that differentiates s_c."""
+    repin_lost: bool = True
+    """A follower whose only path from the leader ran through a lost vehicle is pinned to the leader
+    (weight 1); false: the flight stops, since it cannot continue safely."""
 
 
 # -- disturbance and observers ----------------------------------------------------------
@@ -266,6 +269,11 @@ class IDOSpec(Strict):
     """Coordinate change of (9); omit it to compute W by Lemma 2 with H = diag(eig(A - Q C))."""
     H: Matrix | None = None
     """Target Metzler Hurwitz H for Lemma 2 (with W omitted)."""
+    input_hold_s: Positive | None = None
+    """Under link_faults, how long a set-point may stay in effect after its latest arrival, s: the IDO
+    bounds the applied input by the hull of the set-points within it.  Omitted: with loss, bursts or
+    outages the vehicle's offboard_loss_timeout_s (it cannot hold one longer); otherwise three control
+    periods plus the jitter (reordered or duplicated set-points)."""
 
 
 class ESOSpec(Strict):
@@ -273,9 +281,22 @@ class ESOSpec(Strict):
     """Both ESO poles sit at -bandwidth."""
 
 
+class TrackingSpec(Strict):
+    """Constant-acceleration Kalman filter that predicts each vehicle to the control instant."""
+
+    enabled: bool = False
+    """Off by default: the paper's results are those of the raw states."""
+    jerk_noise_density_m2ps5: Positive = 20.0
+    """Spectral density q of the white jerk of the model, m^2/s^5."""
+    position_noise_m: Positive = 0.05
+    velocity_noise_mps: Positive = 0.05
+    initial_acceleration_std_mps2: Positive = 10.0
+
+
 class Observer(Strict):
     ido: IDOSpec
     eso: ESOSpec
+    tracking: TrackingSpec = TrackingSpec()
 
 
 # -- safety ---------------------------------------------------------------------------
@@ -299,6 +320,14 @@ class Safety(Strict):
     """Added to every obstacle radius and to the separation to give the barrier surface."""
     min_separation_m: Positive = 2.0
     """Vehicles closer than this count as a collision."""
+    stale_after_s: Positive = 0.2
+    """A vehicle whose freshest state is older than this (or that is lost) is held out of the CBF-QP's
+    trusted set: the others keep clear of where it may be (gcs/control/faults.py)."""
+    stale_speed_bound_mps: Positive | None = None
+    """Speed bound of an untrusted vehicle, for the growth of its barrier; omitted: max(its last speed,
+    vehicle_defaults.cruise_speed_mps)."""
+    stale_grow_max_m: Positive = 20.0
+    """Cap on how far an untrusted vehicle's barrier radius grows, m."""
     cbf: CBFSpec = CBFSpec()
     apf: APFSpec = APFSpec()
 
@@ -336,6 +365,52 @@ class Metrics(Strict):
     """Id of a follower whose slot sits next to an obstacle (APF goal non-reachability)."""
 
 
+Probability = Annotated[Number, Field(ge=0, lt=1)]
+
+
+class Outage(Strict):
+    """A timed cut of one vehicle's link (or every vehicle's), in one direction or both."""
+
+    vehicle: Integer | None = None
+    """Vehicle id; omitted: every vehicle's link."""
+    start_s: NonNegative
+    """Mission time the outage begins, s."""
+    duration_s: Positive
+    direction: Literal["both", "uplink", "downlink"] = "both"
+    """uplink: ground station to vehicle; downlink: vehicle to ground station."""
+
+
+class LinkFaults(Strict):
+    """Faults injected into every packet between the ground station and each vehicle, per direction.
+
+    Applied on the ground station's side of every transport (the lockstep
+    pipes and real links alike), reproducible by seed.
+    """
+
+    seed: Integer | None = None
+    """Defaults to ``run.seed``."""
+    loss: Probability = 0.0
+    """Chance that a packet is dropped, independently."""
+    burst_probability: Probability = 0.0
+    """Chance, per packet, that a burst of losses begins (Gilbert model)."""
+    burst_length: Annotated[Number, Field(ge=1)] = 5.0
+    """Mean packets lost in a burst (geometric)."""
+    latency_ms: NonNegative = 0.0
+    """Added one-way delay, ms."""
+    jitter_ms: NonNegative = 0.0
+    """Extra delay, uniform in [0, jitter_ms], per packet, ms; packets may overtake each other."""
+    duplicate: Probability = 0.0
+    """Chance that a packet is delivered twice."""
+    reorder: Probability = 0.0
+    """Chance that a packet is held back behind the next one on its link."""
+    outages: list[Outage] = []
+
+    @property
+    def active(self) -> bool:
+        return bool(self.loss or self.burst_probability or self.latency_ms or self.jitter_ms or self.duplicate
+                    or self.reorder or self.outages)
+
+
 class Home(Strict):
     latitude_deg: Annotated[Number, Field(ge=-90, le=90)] = 47.397742
     longitude_deg: Annotated[Number, Field(ge=-180, le=180)] = 8.545594
@@ -357,6 +432,7 @@ class Mission(Strict):
     safety: Safety = Safety()
     obstacles: list[Obstacle] = []
     metrics: Metrics = Metrics()
+    link_faults: LinkFaults = LinkFaults()
 
     @field_validator("vehicles")
     @classmethod
@@ -396,6 +472,19 @@ class Mission(Strict):
     def delta0(self, v: Vehicle) -> list[float]:
         return v.disturbance_initial_state or self.disturbance.initial_state
 
+    def _start_collisions(self) -> list[tuple[str, str]]:
+        """Vehicles that start closer together than ``safety.min_separation_m``: collided before the first step."""
+        out = []
+        limit = self.safety.min_separation_m
+        for k, v in enumerate(self.vehicles):
+            for j, other in enumerate(self.vehicles[:k]):
+                gap = math.dist(v.position_m, other.position_m)
+                if gap < limit:
+                    out.append((f"vehicles[{k}].position_m",
+                                f"{v.label} starts {gap:.2f} m from {other.label} (vehicles[{j}]), closer than "
+                                f"safety.min_separation_m {limit:.2f} m: a collision at t = 0"))
+        return out
+
     def problems(self) -> list[tuple[str, str]]:
         """Cross-field problems as (key path, message); empty when the file is consistent."""
         out: list[tuple[str, str]] = [(f"run.{k}", m) for k, m in self.run.problems()]
@@ -427,6 +516,7 @@ class Mission(Strict):
             lim = self.limits(v)
             if lim is not None and lim.reverse_thrust and lim.thrust_max_n is None:
                 out.append((f"vehicles[{k}].limits", "reverse_thrust needs thrust_max_n"))
+        out += self._start_collisions()
         why = None if shape_problems else self.disturbance.check_state(self.disturbance.initial_state)
         if why:
             out.append(("disturbance.initial_state", why))
@@ -438,6 +528,9 @@ class Mission(Strict):
             for key, m in (("W", ido.W), ("H", ido.H)):
                 if m is not None and (len(m) != p or any(len(r) != p for r in m)):
                     out.append((f"observer.ido.{key}", f"must be {p} x {p}"))
+        for k, o in enumerate(self.link_faults.outages):
+            if o.vehicle is not None and o.vehicle not in ids:
+                out.append((f"link_faults.outages[{k}].vehicle", f"vehicle {o.vehicle} is not in vehicles"))
         tv = self.metrics.trapped_vehicle
         if tv is not None and tv not in ids:
             out.append(("metrics.trapped_vehicle", f"vehicle {tv} is not in vehicles"))

@@ -9,7 +9,27 @@ any obstacle at all)::
            2 (l_i - l_j)^T (s_i - s_j)  >= -alpha h_ij,  h_ij = |l_i - l_j|^2 - D_s^2
 
 One row per (vehicle, nearby obstacle), eq. (38)-(40), and one per nearby
-vehicle pair, which the paper claims but never writes.  ``D_o`` is the
+vehicle pair, which the paper claims but never writes.
+
+Vehicles the filter cannot trust (a state older than ``safety.stale_after_s``,
+or a vehicle the link lost) do not share pair rows: a joint row assumes both
+vehicles fly their decision, and an untrusted one may not receive it.  Each
+becomes a moving obstacle for the trusted vehicles near it: centred on its
+predicted position ``p_j = l_j + v_j age_j`` (its last state extrapolated),
+moving at its last velocity v_j, with the barrier radius grown by ``g_j =
+age_j V_j`` for a speed bound V_j on how fast it can leave that straight line
+(``gcs.control.controller``).  With ``h_ij = |l_i - p_j|^2 - (D_s + g_j)^2``,
+``h_dot = 2 (l_i - p_j)^T (s_i - v_j) - 2 (D_s + g_j) dg_j/dt >= -alpha h_ij``
+is the row of s_i alone::
+
+    2 (l_i - p_j)^T s_i >= -alpha h_ij + 2 (l_i - p_j)^T v_j + 2 (D_s + g_j) dg_j/dt
+
+(a neighbour flying away lets i come closer; a growing radius pushes i out at
+its growth rate).  The untrusted vehicle's own safe velocity is still
+computed, from its obstacle rows and pair rows with other untrusted vehicles,
+for when its link works; no trusted vehicle's decision depends on it.
+Moving-obstacle rows give way with the pair weight: they are vehicle
+separations, and the fixed obstacles are the certain ones.  ``D_o`` is the
 obstacle radius plus the safety margin and ``D_s`` the minimum separation
 plus the margin.  Obstacles farther than ``activation_range_m`` beyond their
 barrier, and pairs farther than ``pair_activation_range_m`` beyond theirs,
@@ -22,7 +42,9 @@ previous solution; when the set of rows is unchanged only the numbers are
 updated.  A problem that OSQP reports infeasible, or a solver failure, is
 re-solved with non-negative slacks on every row, penalised so that obstacle
 rows give last; if that fails too the previous safe velocity (or the nominal
-one) is kept.  The filter never returns a non-finite velocity.
+one) is kept.  The filter never returns a non-finite velocity and never
+raises for a failing solver; vehicles with a non-finite state are
+quarantined (no rows, last safe velocity) and the step counts as a fallback.
 """
 
 from __future__ import annotations
@@ -59,6 +81,26 @@ class CBFConfig:
     tolerance: float = 1e-7
     """OSQP absolute and relative tolerance.  Polishing stays off: OSQP 1.x prints an unguarded
     message on every solve with an empty active set (osqp/osqp#785)."""
+
+
+@dataclass(frozen=True)
+class MovingObstacles:
+    """Vehicles the QP does not decide for, as moving obstacles (module docstring)."""
+
+    index: np.ndarray
+    """(U,) the untrusted vehicles."""
+    center: np.ndarray
+    """(U, 3) predicted position p_j, m."""
+    velocity: np.ndarray
+    """(U, 3) velocity v_j, m/s."""
+    grow: np.ndarray
+    """(U,) growth g_j of the barrier radius, m."""
+    grow_rate: np.ndarray
+    """(U,) dg_j/dt, m/s."""
+
+    @classmethod
+    def none(cls) -> "MovingObstacles":
+        return cls(np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
 
 
 @dataclass
@@ -99,6 +141,8 @@ class Rows:
     indptr: np.ndarray
     key: tuple
     """Identifies the sparsity pattern: equal keys, equal patterns."""
+    moving: int = 0
+    """The last ``moving`` single-vehicle rows are moving-obstacle rows (obstacle index -1 - U)."""
 
     @property
     def count(self) -> int:
@@ -106,7 +150,13 @@ class Rows:
 
     @property
     def is_obstacle(self) -> np.ndarray:
-        return np.arange(self.count) < len(self.vehicles)
+        """Rows of a fixed obstacle (not a vehicle pair, not a moving obstacle)."""
+        return np.arange(self.count) < len(self.vehicles) - self.moving
+
+    @property
+    def slack_weight(self) -> np.ndarray:
+        """Penalty on each row's slack in the relaxed problem: fixed obstacles give last."""
+        return np.where(self.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
 
     def matrix(self) -> sp.csc_matrix:
         return sp.csc_matrix((self.data, self.indices, self.indptr), shape=(self.count, 3 * self.n))
@@ -190,23 +240,56 @@ class CBFSafetyFilter:
         pairs = cKDTree(position).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
         return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
-    def constraints(self, position: np.ndarray) -> "Rows":
-        """The QP's rows ``A s >= l`` at these positions."""
+    def _moving_rows(self, position: np.ndarray, moving: MovingObstacles,
+                     trusted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(trusted vehicle, moving obstacle) pairs within activation range of the grown barrier."""
+        candidates = np.flatnonzero(trusted)
+        if len(moving.index) == 0 or len(candidates) == 0:
+            return np.zeros(0, int), np.zeros(0, int)
+        reach = self.pair_distance + moving.grow + self.config.pair_activation_range_m
+        if len(candidates) * len(moving.index) <= BRUTE_FORCE_PAIRS:
+            dist = np.linalg.norm(position[candidates, None, :] - moving.center[None], axis=2)
+            veh, obs = np.nonzero(dist <= reach)
+            return candidates[veh], obs
+        hits = cKDTree(position[candidates]).query_ball_point(moving.center, reach)
+        obs = np.repeat(np.arange(len(hits)), [len(h) for h in hits])
+        veh = candidates[np.fromiter((i for h in hits for i in sorted(h)), dtype=int, count=len(obs))]
+        return veh, obs
+
+    def constraints(self, position: np.ndarray, moving: MovingObstacles | None = None) -> "Rows":
+        """The QP's rows ``A s >= l`` at these positions, with the untrusted vehicles as moving obstacles."""
         n = len(position)
         veh, obs = self._obstacle_rows(position)
         pairs = self._pair_rows(position)
         diff_o = position[veh] - self.centers[obs]
+        h_o = np.einsum("ij,ij->i", diff_o, diff_o) - self.barrier_radii[obs] ** 2
+        extra = np.zeros(len(veh))
+        k_moving = 0
+        if moving is not None and len(moving.index):
+            trusted = np.ones(n, bool)
+            trusted[moving.index] = False
+            pairs = pairs[trusted[pairs[:, 0]] == trusted[pairs[:, 1]]]  # no joint rows across the divide
+            mv, mo = self._moving_rows(position, moving, trusted)
+            diff_m = position[mv] - moving.center[mo]
+            radius = self.pair_distance + moving.grow[mo]
+            veh, obs = np.concatenate([veh, mv]), np.concatenate([obs, -1 - mo])
+            diff_o = np.concatenate([diff_o, diff_m])
+            h_o = np.concatenate([h_o, np.einsum("ij,ij->i", diff_m, diff_m) - radius**2])
+            extra = np.concatenate([extra, 2 * np.einsum("ij,ij->i", diff_m, moving.velocity[mo])
+                                    + 2 * radius * moving.grow_rate[mo]])
+            k_moving = len(mv)
         diff_p = position[pairs[:, 0]] - position[pairs[:, 1]]
-        h = np.concatenate([np.einsum("ij,ij->i", diff_o, diff_o) - self.barrier_radii[obs] ** 2,
-                            np.einsum("ij,ij->i", diff_p, diff_p) - self.pair_distance**2])
+        h = np.concatenate([h_o, np.einsum("ij,ij->i", diff_p, diff_p) - self.pair_distance**2])
         key = (n, veh.tobytes(), obs.tobytes(), pairs.tobytes())
         if key != self._structure_key:
             self._structure = _csc_structure(n, veh, pairs)
             self._structure_key = key
         perm, indices, indptr = self._structure
         data = np.concatenate([(2 * diff_o).ravel(), np.hstack([2 * diff_p, -2 * diff_p]).ravel()])[perm]
+        lower = -self.config.class_k_gain * h
+        lower[:len(extra)] += extra
         return Rows(n=n, vehicles=veh, obstacles=obs, pairs=pairs, diff_obstacle=diff_o, diff_pair=diff_p,
-                    lower=-self.config.class_k_gain * h, data=data, indices=indices, indptr=indptr, key=key)
+                    lower=lower, data=data, indices=indices, indptr=indptr, key=key, moving=k_moving)
 
     # -- solving -----------------------------------------------------------
     def _settings(self) -> dict:
@@ -233,34 +316,88 @@ class CBFSafetyFilter:
     def _solve_relaxed(self, rows: Rows, nominal: np.ndarray) -> tuple[np.ndarray | None, float, float]:
         """The QP with a penalised slack per row: (solution or None, largest slack, OSQP's run time)."""
         n, k = 3 * rows.n, rows.count
-        weights = np.where(rows.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
+        weights = rows.slack_weight
         p = sp.block_diag([sp.eye(n), sp.diags(2 * weights)], format="csc")
         big = sp.bmat([[rows.matrix(), sp.eye(k)], [None, sp.eye(k)]], format="csc")
         lo = np.concatenate([rows.lower, np.zeros(k)])
-        solver = osqp.OSQP()
-        solver.setup(p, np.concatenate([-nominal, np.zeros(k)]), big, lo, np.full(2 * k, np.inf),
-                     **self._settings())
-        res = solver.solve(raise_error=False)
-        if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
-            return None, 0.0, res.info.run_time
-        return res.x[:n], float(res.x[n:].max(initial=0.0)), res.info.run_time
+        run_time = 0.0
+        # The slack weights make P badly scaled; OSQP's Ruiz equilibration can then stall (a vehicle boxed in
+        # by symmetric barriers runs out of iterations), and the problem unscaled converges: try both.
+        for scaling in (10, 0):
+            solver = osqp.OSQP()
+            solver.setup(p, np.concatenate([-nominal, np.zeros(k)]), big, lo, np.full(2 * k, np.inf),
+                         **{**self._settings(), "scaling": scaling})
+            res = solver.solve(raise_error=False)
+            run_time += res.info.run_time
+            if res.info.status_val in (1, 2) and np.all(np.isfinite(res.x)):
+                return res.x[:n], float(res.x[n:].max(initial=0.0)), run_time
+        return None, 0.0, run_time
 
-    def filter(self, position: np.ndarray, nominal_velocity: np.ndarray) -> SafetyResult:
-        """Safe virtual velocity s_c of (41) nearest to ``nominal_velocity``."""
+    def _quarantine(self, position: np.ndarray, nominal: np.ndarray, bad: np.ndarray):
+        """Vehicles with a non-finite state or nominal velocity make no rows and keep a finite velocity.
+
+        They are placed far apart and far beyond every activation range, and
+        their nominal becomes their last safe velocity (zero if there is none).
+        """
+        position, nominal = position.copy(), nominal.copy()
+        far = 1e9 * (1.0 + np.abs(self.centers).max(initial=0.0))
+        position[bad] = far * np.outer(1.0 + np.arange(bad.sum()), [1.0, 0.0, 0.0])
+        last = self._last.reshape(-1, 3) if self._last is not None and self._last.size == nominal.size else None
+        keep = last[bad] if last is not None else np.zeros((bad.sum(), 3))
+        nominal[bad] = np.where(np.isfinite(keep), keep, 0.0)
+        return position, nominal
+
+    @staticmethod
+    def _usable(moving: MovingObstacles | None, bad: np.ndarray) -> MovingObstacles | None:
+        if moving is None:
+            return None
+        ok = (np.isfinite(moving.center).all(axis=1) & np.isfinite(moving.velocity).all(axis=1)
+              & np.isfinite(moving.grow) & np.isfinite(moving.grow_rate) & ~bad[moving.index])
+        if ok.all():
+            return moving
+        return MovingObstacles(moving.index[ok], moving.center[ok], moving.velocity[ok], moving.grow[ok],
+                               moving.grow_rate[ok])
+
+    def _guarded(self, solve, rows: Rows, nominal: np.ndarray) -> tuple:
+        """Run a solve; a solver that raises counts as a failed solve (the control loop must go on)."""
+        try:
+            return solve(rows, nominal)
+        except Exception:  # noqa: BLE001 - OSQP raises ValueError, RuntimeError or its own types
+            if solve == self._solve_plain:
+                self._solver, self._solver_key = None, None
+            return (None, 0.0) if solve == self._solve_plain else (None, 0.0, 0.0)
+
+    def filter(self, position: np.ndarray, nominal_velocity: np.ndarray,
+               moving: MovingObstacles | None = None) -> SafetyResult:
+        """Safe virtual velocity s_c of (41) nearest to ``nominal_velocity``.
+
+        ``moving``: the untrusted vehicles, which become moving obstacles for the others.  Never raises
+        for a failing solver and never returns a non-finite velocity: a vehicle whose position or nominal
+        velocity is not finite keeps its last safe velocity (or zero), and the step counts as 'fallback'.
+        """
         n = len(position)
-        nominal = np.asarray(nominal_velocity, dtype=float).ravel()
-        rows = self.constraints(position)
+        position = np.asarray(position, dtype=float)
+        nominal = np.asarray(nominal_velocity, dtype=float).reshape(n, 3)
+        bad = ~(np.isfinite(position).all(axis=1) & np.isfinite(nominal).all(axis=1))
+        if bad.any():
+            position, nominal = self._quarantine(position, nominal, bad)
+        moving = self._usable(moving, bad)
+        nominal = nominal.ravel()
+        rows = self.constraints(position, moving)
         active = np.zeros(n, int)
         if rows.count == 0:
             self._last = nominal.copy()
-            return SafetyResult(nominal.reshape(n, 3), active, 0, "inactive", 0.0, 0.0)
-        x, run_time = self._solve_plain(rows, nominal)
+            return SafetyResult(nominal.reshape(n, 3), active, 0, "fallback" if bad.any() else "inactive", 0.0, 0.0)
+        x, run_time = self._guarded(self._solve_plain, rows, nominal)
         status, slack = "solved", 0.0
         if x is None:
-            x, slack, extra = self._solve_relaxed(rows, nominal)
+            x, slack, extra = self._guarded(self._solve_relaxed, rows, nominal)
             status, run_time = "relaxed", run_time + extra
         if x is None:
-            x = self._last if self._last is not None and np.all(np.isfinite(self._last)) else nominal
+            last_ok = self._last is not None and self._last.shape == nominal.shape and np.all(np.isfinite(self._last))
+            x = self._last if last_ok else nominal
+            status = "fallback"
+        elif bad.any():
             status = "fallback"
         self._last = x.copy()
         tight = rows.values(x) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))

@@ -19,6 +19,25 @@ control period h.  The feed-forward is the exact mean of ds_f/dt over the
 period the command is held, ``(1 - exp(-h/tau)) / h (s_c - s_f)``: the
 instantaneous ``(s_c - s_f) / tau`` overshoots a ramp by 21% at h = 20 ms,
 tau = 50 ms.  The filter starts at s_c, so it adds no start-up transient.
+
+An imperfect link (``gcs.control.faults``).  ``step`` takes, beside the
+states, when each was sampled and which vehicles the link lost:
+
+- with a tracker (``gcs.control.tracking``), the formation law, the safety
+  filter and (43) act on the states predicted to the control instant;
+  the observers always take the states as sampled;
+- states older than ``stale_after_s`` and lost vehicles are untrusted: moving
+  obstacles for the others in the CBF-QP (the APF baseline ignores trust);
+- a lost vehicle leaves the formation graph (rebuilt once per change, with
+  the spanning-tree check and re-pinning); when it returns its IDO interval
+  restarts from the exosystem bound and its ESO and tracker from its state;
+- on a lossy link (``input_hold_s`` set) the observers advance each vehicle
+  from its last sample to its new one, with the applied input known only to
+  be one of the recent set-points (``gcs.control.ido``).  Without faults the
+  exact step of today runs, unchanged.
+
+Events (topology changes, re-pinning, restarts, trust) collect in ``events``
+as (mission time, text) for the runner's record.
 """
 
 from __future__ import annotations
@@ -32,9 +51,12 @@ from . import model
 from .apf import PotentialFieldFilter
 from .cbf import SafetyResult
 from .eso import ExtendedStateObserver
+from .faults import FaultPolicy, moving_obstacles, untrusted
 from .formation import FormationLaw
-from .ido import IntervalObserver, LateInput
+from .graph import without
+from .ido import IntervalObserver, LateInput, propagate_state_bound
 from .model import Allocation, InputLimits
+from .tracking import StateTracker
 
 OBSERVERS = ("ido", "eso", "none")
 
@@ -66,6 +88,8 @@ class ControlOutput:
     """ESO estimate (N, 3), if an ESO is run."""
     safety: SafetyResult | None
     """CBF-QP diagnostics (None with APF)."""
+    untrusted: np.ndarray | None = None
+    """(N,) bool: vehicles the safety filter held out of its trusted set (stale or lost)."""
 
 
 class FormationController:
@@ -92,12 +116,20 @@ class FormationController:
         Below this speed the wind axes follow the commanded direction, m/s.
     drag_per_m : float or array_like, shape (N,)
         Quadratic drag ``k`` of the drift F, 1/m (0 in the paper's model).
+    tracker : StateTracker, optional
+        Predicts the states to the control instant (telemetry latency); None: the states as given.
+    faults : FaultPolicy, optional
+        Trust, lost vehicles and lossy-link inputs; the default trusts states up to 0.2 s old.
+    names : list of str, optional
+        Vehicle names for the events.
     """
 
     def __init__(self, law: FormationLaw, velocity_gain, safety, reference, mass, limits: list[InputLimits],
                  observer: str = "ido", ido: IntervalObserver | None = None,
                  eso: ExtendedStateObserver | None = None, command_filter_s: float = 0.05,
-                 v_floor: float = 1.0, g: float = model.GRAVITY, drag_per_m=0.0):
+                 v_floor: float = 1.0, g: float = model.GRAVITY, drag_per_m=0.0,
+                 tracker: StateTracker | None = None, faults: FaultPolicy | None = None,
+                 names: list[str] | None = None):
         if observer not in OBSERVERS:
             raise ValueError(f"observer must be one of {OBSERVERS}, got {observer!r}")
         if observer == "ido" and ido is None or observer == "eso" and eso is None:
@@ -117,6 +149,11 @@ class FormationController:
         self.g = float(g)
         self.drag = np.broadcast_to(np.asarray(drag_per_m, dtype=float), (n,)).copy()
         self.uniform = law.uniform and bool(np.all(self.velocity_gain == self.velocity_gain[0]))
+        self.tracker = tracker
+        self.faults = FaultPolicy() if faults is None else faults
+        self.names = list(names) if names is not None else [f"vehicle {i}" for i in range(n)]
+        self._base_law = law
+        self.events: list[tuple[float, str]] = []
 
     def reset(self, t: float, velocity: np.ndarray, delta_bounds: tuple[np.ndarray, np.ndarray] | None = None,
               heading: tuple[float, float] = (0.0, 0.0),
@@ -144,6 +181,18 @@ class FormationController:
         self._held = None if held is None else (model.deallocate(held[0], self.mass, self.g), held[1])
         self._pending: list[tuple[np.ndarray, tuple, float, float]] = []
         self._uncommitted = None  # the last command, until commit() says what the vehicle applies
+        # the imperfect link: topology, trust, per-vehicle samples, and the candidate inputs of a lossy link
+        self.law = self._base_law
+        self._t0, self._delta_bounds = t, delta_bounds
+        self._lost = np.zeros(n, bool)
+        self._untrusted = np.zeros(n, bool)
+        self._sample = self._sampled_velocity = None
+        self._history: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, float]] = []
+        self._snapshot: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}  # IDO state bound at a loss
+        self._restarting: dict[int, float] = {}  # vehicles back, and the control instant they came back
+        self._restarted: set[int] = set()
+        if self.tracker is not None:
+            self.tracker.forget(slice(None))
 
     # -- observers ------------------------------------------------------------
     def _drift(self, velocity: np.ndarray) -> np.ndarray:
@@ -182,6 +231,119 @@ class FormationController:
             self.eso.update(dt, speeds, accel)
         while self._pending and self._pending[0][3] <= t:
             self._held = self._pending.pop(0)[:2]
+
+    # -- an imperfect link ------------------------------------------------------
+    def _candidate_accels(self, idx: np.ndarray, s0: np.ndarray, s1: np.ndarray, v0: np.ndarray, v1: np.ndarray):
+        """``F + G u_k`` of every recent set-point k for vehicles idx at their s0 and s1, (K, M, 3) each, and
+        whether k may be in effect in ``[s0, s1]`` (K, M): it may have arrived, and may still be held."""
+        hist = self._history
+        u = np.stack([h[0][idx] for h in hist])
+        chi, gamma = np.stack([h[1][idx] for h in hist]), np.stack([h[2][idx] for h in hist])
+        lo, hi = np.array([h[3] for h in hist])[:, None], np.array([h[4] for h in hist])[:, None]
+        mask = (lo <= s1[None]) & (hi + self.faults.input_hold_s >= s0[None])
+        mask[:, ~mask.any(axis=0)] = True  # nothing fits (a hold too short for the link): every one may
+        k, m = mask.shape
+        drag = np.broadcast_to(self.drag[idx], (k, m)).ravel()
+
+        def accel(v):
+            flat = np.broadcast_to(v, (k, m, 3)).reshape(-1, 3)
+            _, c, g = model.flight_path(flat, chi.ravel(), gamma.ravel(), self.v_floor)
+            return model.acceleration(u.reshape(-1, 3), c, g, self.g, self._drift_of(flat, drag)).reshape(k, m, 3)
+        return accel(v0), accel(v1), mask
+
+    def _drift_of(self, velocity: np.ndarray, drag: np.ndarray) -> np.ndarray:
+        return model.drift(velocity, self.g, drag)
+
+    def _update_observers_sampled(self, sample: np.ndarray, velocity: np.ndarray, skip: np.ndarray) -> None:
+        """Lossy link: advance each vehicle's observers from its last sample to its new one, over the hull of
+        the set-points that may have been in effect meanwhile (``gcs.control.ido``)."""
+        if self._uncommitted is not None:
+            self.commit(self._uncommitted)
+        if self._sample is None:
+            self._sample, self._sampled_velocity = sample.copy(), velocity.copy()
+            return
+        new = (sample > self._sample + 1e-9) & ~skip
+        idx = np.flatnonzero(new)
+        if len(idx) and self._history:
+            s0, s1 = self._sample[idx], sample[idx]
+            v0, v1 = self._sampled_velocity[idx], velocity[idx]
+            a0, a1, mask = self._candidate_accels(idx, s0, s1, v0, v1)
+            if self.ido is not None:
+                self.ido.update_hull(idx, s1 - s0, *self.ido.theta_hull((v0, v1), (a0, a1), mask))
+            if self.eso is not None:  # the baseline takes the newest set-point that may be in effect
+                latest, cols = len(mask) - 1 - np.argmax(mask[::-1], axis=0), np.arange(len(idx))
+                self.eso.update_vehicles(idx, s1 - s0, (v0, v1), (a0[latest, cols], a1[latest, cols]))
+        self._sample[new], self._sampled_velocity[new] = sample[new], velocity[new]
+        heard = ~(skip | self._lost)
+        oldest = self._sample[heard].min() if heard.any() else -np.inf
+        while len(self._history) > 1 and self._history[0][4] + self.faults.input_hold_s < oldest:
+            self._history.pop(0)  # no vehicle can still hold it
+
+    def _track_links(self, t: float, lost: np.ndarray) -> np.ndarray:
+        """Follow the lost set: rebuild the graph on a change, log it; return the vehicles back this step."""
+        gone, back = lost & ~self._lost, self._lost & ~lost
+        if not (gone.any() or back.any()):
+            return back
+        for j in np.flatnonzero(gone):
+            if self.faults.input_hold_s is not None and self.ido is not None and self._sample is not None:
+                lo, hi = self.ido.state_bounds(self._sampled_velocity[j:j + 1])  # valid at its last sample
+                self._snapshot[int(j)] = (float(self._sample[j]), lo[0], hi[0])
+        if self.tracker is not None and back.any():
+            self.tracker.forget(back)
+        self._lost = lost.copy()
+        graph, repinned = without(self._base_law.graph, lost, self.faults.repin_lost, names=self.names)
+        self.law = FormationLaw(graph, self._base_law.offsets, self._base_law.position_gain)
+        for j in np.flatnonzero(gone):
+            self.events.append((t, f"{self.names[j]} lost: taken out of the formation graph"))
+        for j in np.flatnonzero(back):
+            self.events.append((t, f"{self.names[j]} back: rejoins the formation graph"))
+        if repinned:
+            self.events.append((t, "re-pinned to the leader (no other path from it): "
+                                + ", ".join(self.names[i] for i in repinned)))
+        return back
+
+    def _restart_observers(self, sample: np.ndarray, velocity: np.ndarray) -> None:
+        """Vehicles back after a gap: their IDO intervals from the exosystem bound (``gcs.control.ido``).
+
+        The link reports a vehicle back once it flies the ground station's
+        set-points again, at the control instant t_r; a state sampled before
+        t_r may still be from its HOLD loiter, whose inputs are unknown.  So
+        each new sample re-starts the interval from the exosystem bound (which
+        holds whatever the inputs) until one is sampled at or after t_r; from
+        there the observer runs on.
+        """
+        for j, since in list(self._restarting.items()):
+            at = float(sample[j])
+            if self._sample is not None and at <= self._sample[j] + 1e-9 and j in self._restarted:
+                continue  # no new state of it yet
+            if self.ido is not None and self._delta_bounds is not None:
+                lo, hi = propagate_state_bound(self.ido.design, *self._delta_bounds, at - self._t0)
+                if j in self._snapshot:
+                    then, s_lo, s_hi = self._snapshot[j]
+                    g_lo, g_hi = propagate_state_bound(self.ido.design, s_lo, s_hi, at - then)
+                    lo, hi = np.maximum(lo, g_lo), np.minimum(hi, g_hi)
+                self.ido.reset_vehicles([j], velocity[j:j + 1], lo[None], hi[None])
+            if self.eso is not None:
+                self.eso.restart_vehicles([j], velocity[j:j + 1])
+            if self._sample is not None:
+                self._sample[j], self._sampled_velocity[j] = at, velocity[j]
+            self._restarted.add(j)
+            if at >= since - 1e-9:
+                del self._restarting[j]
+                self._restarted.discard(j)
+                self._snapshot.pop(j, None)
+                width = float(np.max(hi - lo)) if self.ido is not None and self._delta_bounds is not None else 0.0
+                self.events.append((at, f"{self.names[j]}: observers restarted from the exosystem bound "
+                                        f"(widest IDO state interval {width:.3g})"))
+
+    def _log_trust(self, t: float, distrust: np.ndarray, age: np.ndarray, lost: np.ndarray) -> None:
+        for j in np.flatnonzero(distrust != self._untrusted):
+            if distrust[j]:
+                why = "lost" if lost[j] else f"state {age[j]:.3f} s old, beyond {self.faults.stale_after_s:g} s"
+                self.events.append((t, f"{self.names[j]} untrusted by the safety filter ({why})"))
+            else:
+                self.events.append((t, f"{self.names[j]} trusted again by the safety filter"))
+        self._untrusted = distrust
 
     def _estimate(self, velocity: np.ndarray, ido_bounds) -> np.ndarray:
         if self.observer == "ido":
@@ -228,20 +390,46 @@ class FormationController:
         _, chi, gamma = model.flight_path(velocity, fb_chi, fb_gamma, self.v_floor)
         return chi, gamma
 
-    def step(self, t: float, position: np.ndarray, velocity: np.ndarray) -> ControlOutput:
-        """One control period at time t from the measured ENU position and velocity, (N, 3) each."""
+    def step(self, t: float, position: np.ndarray, velocity: np.ndarray, sample_time: np.ndarray | None = None,
+             lost: np.ndarray | None = None) -> ControlOutput:
+        """One control period at time t from the measured ENU position and velocity, (N, 3) each.
+
+        ``sample_time`` (N,): when each state was sampled (None: at t); ``lost`` (N,) bool: the vehicles the
+        link lost (None: none).  See the module docstring.
+        """
         position = np.asarray(position, dtype=float)
         velocity = np.asarray(velocity, dtype=float)
+        n = len(position)
+        sample = np.full(n, float(t)) if sample_time is None else np.asarray(sample_time, dtype=float)
+        lost = np.zeros(n, bool) if lost is None else np.asarray(lost, dtype=bool)
         dt = t - self._t
-        self._update_observers(t, velocity)
+        for j in np.flatnonzero(self._track_links(t, lost)):
+            self._restarting[int(j)] = t
+        restarting = np.zeros(n, bool)
+        restarting[list(self._restarting)] = True
+        if self.faults.input_hold_s is None:
+            self._update_observers(t, velocity)
+        else:
+            self._update_observers_sampled(sample, velocity, lost | restarting)
+        if self._restarting:
+            self._restart_observers(sample, velocity)
         ido_bounds = self.ido.disturbance_bounds(velocity) if self.ido is not None else None
         d_hat = self._estimate(velocity, ido_bounds)
+        measured_velocity, age = velocity, t - sample
+        distrust = untrusted(age, lost, self.faults)
+        self._log_trust(t, distrust, age, lost)
+        moving = moving_obstacles(np.flatnonzero(distrust), position, velocity, age, self.faults) \
+            if distrust.any() else None
+        if self.tracker is not None:
+            self.tracker.update(sample, position, velocity)
+            position, velocity = self.tracker.predict(t)
         ref = self.reference(t)
         virtual = self.law.virtual_velocity(position, ref.position, ref.velocity)
         if isinstance(self.safety, PotentialFieldFilter):
             safe, diag = self.safety.filter(position, virtual), None
         else:
-            diag = self.safety.filter(position, virtual)
+            diag = self.safety.filter(position, virtual) if moving is None else self.safety.filter(
+                position, virtual, moving)
             safe = diag.velocity
         filtered, filtered_rate = self._command_filter(safe, dt)
         accel = filtered_rate + self._feedback(position, velocity, ref.position, filtered) - d_hat
@@ -249,7 +437,7 @@ class FormationController:
         u = model.equivalent_input(accel, chi, gamma, self.g, self._drift(velocity))
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)
-        self._t, self._velocity, self._frame = t, velocity, (chi, gamma)
+        self._t, self._velocity, self._frame = t, measured_velocity, (chi, gamma)
         self._uncommitted = command  # what the observers assume is applied unless commit() says otherwise
         return ControlOutput(
             command=command, frame_chi=chi, frame_gamma=gamma, requested_input=u, saturation=sat,
@@ -257,7 +445,7 @@ class FormationController:
             disturbance_estimate=d_hat,
             ido_bounds=ido_bounds,
             eso_estimate=self.eso.estimate().copy() if self.eso is not None else None,
-            safety=diag,
+            safety=diag, untrusted=distrust,
         )
 
     def commit(self, applied: Allocation, delay: tuple[float, float] | None = None) -> None:
@@ -269,5 +457,11 @@ class FormationController:
         previous input holds until then); None: at the sample, as in lockstep.
         """
         lo, hi = (0.0, 0.0) if delay is None else delay
-        self._pending.append((model.deallocate(applied, self.mass, self.g), self._frame, self._t + lo, self._t + hi))
+        u = model.deallocate(applied, self.mass, self.g)
+        self._pending.append((u, self._frame, self._t + lo, self._t + hi))
         self._uncommitted = None
+        if self.faults.input_hold_s is not None:
+            if not self._history:  # what the vehicles held before: in effect until this one may have arrived
+                first = self._held if self._held is not None else (u, self._frame)
+                self._history.append((first[0], *first[1], -np.inf, self._t + hi))
+            self._history.append((u, *self._frame, self._t + lo, self._t + hi))

@@ -30,6 +30,7 @@ class ExtendedStateObserver:
         self._a = np.array([[-2 * w, 1.0], [-w * w, 0.0]])
         self._b = np.array([[2 * w, 1.0], [w * w, 0.0]])  # inputs (v, a)
         self._dt = None
+        self._by_dt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.velocity = self.disturbance = None
 
     def reset(self, velocity: np.ndarray) -> None:
@@ -55,6 +56,28 @@ class ExtendedStateObserver:
         v_hat, d_hat = self.velocity, self.disturbance
         self.velocity = ad[0, 0] * v_hat + ad[0, 1] * d_hat + bd[0, 0] * v_in + bd[0, 1] * a_in
         self.disturbance = ad[1, 0] * v_hat + ad[1, 1] * d_hat + bd[1, 0] * v_in + bd[1, 1] * a_in
+
+    def update_vehicles(self, index: np.ndarray, dt: np.ndarray, velocity: tuple[np.ndarray, np.ndarray],
+                        control_accel: tuple[np.ndarray, np.ndarray]) -> None:
+        """Advance some vehicles, each over its own period dt (M,); the other arguments are (M, 3) pairs."""
+        keys = np.round(np.asarray(dt, dtype=float) * 1e9).astype(np.int64)
+        for key in np.unique(keys).tolist():
+            sel = keys == key
+            if key not in self._by_dt:
+                self._discretise(key * 1e-9)
+                self._by_dt[key] = (self._ad, self._bd)
+            ad, bd = self._by_dt[key]
+            rows = np.asarray(index)[sel]
+            v_in = 0.5 * (velocity[0][sel] + velocity[1][sel])
+            a_in = 0.5 * (control_accel[0][sel] + control_accel[1][sel])
+            v_hat, d_hat = self.velocity[rows], self.disturbance[rows]
+            self.velocity[rows] = ad[0, 0] * v_hat + ad[0, 1] * d_hat + bd[0, 0] * v_in + bd[0, 1] * a_in
+            self.disturbance[rows] = ad[1, 0] * v_hat + ad[1, 1] * d_hat + bd[1, 0] * v_in + bd[1, 1] * a_in
+        self._dt = None  # _discretise above replaced the matrices of update()
+
+    def restart_vehicles(self, index, velocity: np.ndarray) -> None:
+        """After a gap: the velocity estimate jumps to the measured one; the disturbance estimate is kept."""
+        self.velocity[index] = velocity
 
     def estimate(self, velocity: np.ndarray | None = None) -> np.ndarray:
         """Disturbance estimate, shape (N, 3)."""

@@ -98,6 +98,46 @@ class PinnedSolver:
         return self._lu.solve(np.ascontiguousarray(x, dtype=float))
 
 
+class TopologyError(RuntimeError):
+    """The formation cannot go on safely without the vehicles it lost."""
+
+
+def without(graph: FormationGraph, lost: np.ndarray, repin: bool = True, pin_weight: float = 1.0,
+            names: list[str] | None = None) -> tuple[FormationGraph, list[int]]:
+    """The graph with the lost followers taken out, and who had to be re-pinned to the leader.
+
+    A lost follower keeps its index, so the state arrays keep their shape,
+    but loses every edge in and out and is pinned to the leader on its own:
+    ``L_r + S`` stays invertible, its row is decoupled, and for the others the
+    graph is the one without it.  The spanning-tree check (Assumption 2) then
+    runs again: every remaining follower that no longer has a path from the
+    leader is pinned with ``pin_weight``, or, without ``repin``,
+    :class:`TopologyError` names them.
+
+    Returns
+    -------
+    graph : FormationGraph
+    repinned : list of int
+        Followers pinned here that ``graph`` did not pin.
+    """
+    lost = np.asarray(lost, dtype=bool)
+    a = graph.adjacency.tocoo()
+    keep = ~(lost[a.row] | lost[a.col])
+    adjacency = sp.csr_matrix((a.data[keep], (a.row[keep], a.col[keep])), shape=a.shape)
+    pinning = np.where(lost, np.maximum(graph.pinning, 1.0), graph.pinning)
+    cut = FormationGraph(adjacency=adjacency, pinning=pinning)
+    missing = cut.unreachable()
+    if missing and not repin:
+        label = [names[i] if names else str(i) for i in missing]
+        raise TopologyError("the formation cannot continue safely: without "
+                            + ", ".join(names[i] if names else str(i) for i in np.flatnonzero(lost))
+                            + " no path from the leader reaches " + ", ".join(label)
+                            + " (formation.repin_lost is false)")
+    pinning = pinning.copy()
+    pinning[missing] = pin_weight
+    return FormationGraph(adjacency=adjacency, pinning=pinning), missing
+
+
 def build_graph(n: int, edges: list[tuple[int, int]], pinned: list[int], weights: list[float] | None = None,
                 pin_weights: list[float] | None = None) -> FormationGraph:
     """Build the graph from an edge list.

@@ -29,6 +29,41 @@ its end values is integrated exactly (a first-order hold, with ``Psi =
 int_0^dt expm(H r) (dt - r) dr``), and the interval is widened on each side
 by ``Phi |Theta(t1) - Theta(t0)|``: the bounds hold for any Theta(t) that
 stays within that distance of the line.
+
+Inputs known only to lie among candidates (a lossy link).  When set-points
+may be lost, duplicated or reordered, the vehicle holds at each instant the
+last set-point that reached it: the one before a lost one holds longer, an
+old one that arrives late replaces a newer one, and after its offboard-loss
+timeout T without any it leaves OFFBOARD.  At time r the applied input is
+therefore one of the candidates m, committed at t_m with an arrival window
+``[t_m + lo_m, t_m + hi_m]``, that could have arrived (``t_m + lo_m <= r``) and
+could still be held (``t_m + hi_m + T >= r``).  Over a step ``[t0, t1]``
+each candidate's Theta_m(r) lies, under the assumption of the exact step
+(within ``|Theta_m(t1) - Theta_m(t0)|`` of its chord), in the box
+``[min(Theta_m(t0), Theta_m(t1)) - |dTheta_m|, max(...) + |dTheta_m|]``.
+The applied Theta(r) switches among the candidates at unknown times, so it
+lies in the elementwise hull ``[Theta_lo, Theta_hi]`` of the boxes, and since
+``expm(H (t1 - r)) >= 0``::
+
+    psi_hi(t1) = E psi_hi(t0) + Phi (Theta_hi + |W^-1 B| w*)
+    psi_lo(t1) = E psi_lo(t0) + Phi (Theta_lo - |W^-1 B| w*)
+
+whatever the switching pattern (:meth:`IntervalObserver.update_hull`).  Each
+vehicle advances over its own interval between its samples (stale states
+are integrated to their sample time, not to the control instant), with E
+and Phi cached by interval length.
+
+Re-initialising after a gap.  A vehicle that was lost flew inputs the ground
+station does not know (its HOLD loiter), but the exosystem (8) does not
+depend on them.  From ``delta(t) in [c - rho, c + rho]`` and ``|w| <= w*``::
+
+    delta(t + tau) in expm(A tau) c +- (|expm(A tau)| rho + int_0^tau |expm(A s) B| ds w*)
+
+(:func:`propagate_state_bound`; the integral is bounded from above on a grid
+of step eta with ``|expm(A (s_i + sigma)) B| <= |expm(A s_i) B| + |expm(A s_i)|
+(exp(|A| eta) - 1) max|B|``).  The bound from the mission's delta(0) bound
+and the one from the vehicle's last valid interval both hold; their
+intersection re-starts its interval, with psi from the velocity measured then.
 """
 
 from __future__ import annotations
@@ -229,6 +264,41 @@ def integral_expm(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.
     return big[:n, :n], big[:n, n:2 * n], big[:n, 2 * n:]
 
 
+def input_integral_bound(a: np.ndarray, b: np.ndarray, duration: float, max_nodes: int = 20000) -> np.ndarray:
+    """An upper bound on ``int_0^duration |expm(A s) B| ds``, elementwise, shape (p, q).
+
+    On a grid of m steps eta: ``eta sum_i (|expm(A s_i) B| + |expm(A s_i)| 1 (exp(|A| eta) - 1) max|B|)``
+    with |A| the infinity norm: the second term bounds ``|expm(A s_i) (expm(A sigma) - I) B|`` for sigma in
+    [0, eta].
+    """
+    p, q = b.shape
+    if duration <= 0:
+        return np.zeros((p, q))
+    m = int(min(max_nodes, max(1000, np.ceil(duration / 1e-3))))
+    eta = duration / m
+    step = sla.expm(a * eta)
+    slack = np.expm1(np.abs(a).sum(axis=1).max() * eta) * np.abs(b).max()
+    total, power = np.zeros((p, q)), np.eye(p)
+    for _ in range(m):
+        total += np.abs(power @ b) + np.abs(power).sum(axis=1, keepdims=True) * slack
+        power = power @ step
+    return eta * total
+
+
+def propagate_state_bound(design: IDODesign, lower: np.ndarray, upper: np.ndarray,
+                          duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where the exosystem state can be ``duration`` s after it lay in [lower, upper], shape (..., p) each.
+
+    ``expm(A tau) c +- (|expm(A tau)| rho + int_0^tau |expm(A s) B| ds w*)`` (module docstring).
+    """
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    e = sla.expm(design.A * max(duration, 0.0))
+    centre, radius = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    spread = radius @ np.abs(e).T + input_integral_bound(design.A, design.B, duration) @ design.input_bound
+    mid = centre @ e.T
+    return mid - spread, mid + spread
+
+
 class IntervalObserver:
     """The runtime IDO (15)-(20) for N followers that share one design.
 
@@ -245,6 +315,7 @@ class IntervalObserver:
         self._w_pos, self._w_neg = positive_part(d.W), negative_part(d.W)
         self._c_pos, self._c_neg = positive_part(d.C), negative_part(d.C)
         self._dt = None
+        self._by_dt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.psi_hi = self.psi_lo = None
 
     def reset(self, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
@@ -259,6 +330,14 @@ class IntervalObserver:
         known = velocity @ (m @ self.design.Q).T
         self.psi_hi = hi @ m_pos.T - lo @ m_neg.T - known
         self.psi_lo = lo @ m_pos.T - hi @ m_neg.T - known
+
+    def reset_vehicles(self, index, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
+        """Re-start the intervals of some vehicles from bounds on their delta now, shape (M, p) each."""
+        m = self.design.W_inv
+        m_pos, m_neg = positive_part(m), negative_part(m)
+        known = velocity @ (m @ self.design.Q).T
+        self.psi_hi[index] = delta_upper @ m_pos.T - delta_lower @ m_neg.T - known
+        self.psi_lo[index] = delta_lower @ m_pos.T - delta_upper @ m_neg.T - known
 
     def theta(self, velocity: np.ndarray, control_accel: np.ndarray) -> np.ndarray:
         """Theta of (12) with ``control_accel = F + G u``, shape (N, p)."""
@@ -291,6 +370,45 @@ class IntervalObserver:
             centre, widen = centre + c, widen + w
         self.psi_hi = self.psi_hi @ self._e.T + centre + widen
         self.psi_lo = self.psi_lo @ self._e.T + centre - widen
+
+    def theta_hull(self, velocity: tuple[np.ndarray, np.ndarray], control_accel: tuple[np.ndarray, np.ndarray],
+                   candidate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``[Theta_lo, Theta_hi]`` over the candidate inputs of a step, each (M, p) (module docstring).
+
+        Parameters
+        ----------
+        velocity : (v(t0), v(t1)), each (M, 3)
+        control_accel : ``F + G u_k`` of each candidate k at t0 and at t1, each (K, M, 3)
+        candidate : (K, M) bool, whether input k may be applied to vehicle m within the step
+        """
+        th0 = self.theta(velocity[0][None], control_accel[0])
+        th1 = self.theta(velocity[1][None], control_accel[1])
+        spread = np.abs(th1 - th0)
+        mask = candidate[:, :, None]
+        lo = np.where(mask, np.minimum(th0, th1) - spread, np.inf).min(axis=0)
+        hi = np.where(mask, np.maximum(th0, th1) + spread, -np.inf).max(axis=0)
+        return lo, hi
+
+    def _step_matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        key = round(dt * 1e9)
+        if key not in self._by_dt:
+            self._by_dt[key] = integral_expm(self.design.H, key * 1e-9)[:2]
+        return self._by_dt[key]
+
+    def update_hull(self, index: np.ndarray, dt: np.ndarray, theta_lo: np.ndarray, theta_hi: np.ndarray) -> None:
+        """Advance the intervals of vehicles ``index`` each over its own period dt (M,), with Theta in a box.
+
+        ``psi_hi = E psi_hi + Phi (Theta_hi + |W^-1 B| w*)``, ``psi_lo = E psi_lo + Phi (Theta_lo - |W^-1 B| w*)``.
+        """
+        index, dt = np.asarray(index), np.asarray(dt, dtype=float)
+        gain = self.design.input_gain
+        keys = np.round(dt * 1e9).astype(np.int64)
+        for key in np.unique(keys).tolist():
+            sel = keys == key
+            e, phi = self._step_matrices(key * 1e-9)
+            rows = index[sel]
+            self.psi_hi[rows] = self.psi_hi[rows] @ e.T + (theta_hi[sel] + gain) @ phi.T
+            self.psi_lo[rows] = self.psi_lo[rows] @ e.T + (theta_lo[sel] - gain) @ phi.T
 
     def _late_input(self, dt: float, late: LateInput) -> tuple[np.ndarray, np.ndarray]:
         """What the input before a switch, held for a delay in [lo, hi] after t0, adds to psi(t0 + dt).

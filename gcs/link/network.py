@@ -8,21 +8,30 @@ may share one connection (a radio, a router), or each have their own; the
 
 from __future__ import annotations
 
+import contextlib
+import io
 import struct
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+import mavwire
+from mission.signing import SignedLink
+
+from ..output import FlushPolicy
 from .enums import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from .errors import LinkError
+from .faults import DOWNLINK, UPLINK, LinkFaultModel
+from .urls import check_url
 
 MAX_MESSAGES_PER_POLL = 10_000
-"""Bound on the messages one receive() takes from one connection."""
-
-URL_SCHEMES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "serial:")
+"""Bound on the reads one receive() makes on one connection."""
+READ_BYTES = 65_535
+"""Most bytes one read takes: a whole datagram (UDP), or what a stream (TCP, serial) holds."""
 
 
 class Tlog:
@@ -30,22 +39,38 @@ class Tlog:
     microsecond Unix timestamp, then the raw MAVLink packet.  pymavlink's
     ``mavlogdump.py`` and MAVProxy read it.
 
+    What is written leaves the process's buffer at least once per
+    ``flush_policy`` interval of wall time (checked on every packet, and
+    the ground station sends a heartbeat every second), so a killed run's
+    log parses up to its last whole packet and lacks at most that interval.
+
     Parameters
     ----------
     clock : callable, optional
         Seconds to stamp with; the wall clock by default.  A lockstep run
         stamps its simulated time from the start of the run.
+    flush_policy : FlushPolicy, optional
+        When to flush; every :data:`gcs.output.FLUSH_INTERVAL_S` of wall time by default.
     """
 
-    def __init__(self, path: Path, clock: Callable[[], float] | None = None):
+    def __init__(self, path: Path, clock: Callable[[], float] | None = None,
+                 flush_policy: FlushPolicy | None = None):
         self.path = Path(path)
         self._fh = open(self.path, "wb")
         self._clock = clock or time.time
+        self._flush_due = (flush_policy or FlushPolicy()).due
         self.packets = 0
 
     def write(self, packet: bytes) -> None:
         self._fh.write(struct.pack(">Q", int(self._clock() * 1e6)) + packet)
         self.packets += 1
+        if self._flush_due():
+            self._fh.flush()
+
+    def flush(self) -> None:
+        """Hand what is buffered to the operating system (where it survives the process)."""
+        if not self._fh.closed:
+            self._fh.flush()
 
     def close(self) -> None:
         if not self._fh.closed:
@@ -59,18 +84,78 @@ class Connection:
         self.name = name
         self.mav = mav
         self.tlog = tlog
+        self.faults: LinkFaultModel | None = None
+        """Injected faults between this end and the vehicles (tests, ``link_faults:``); None: a clean link."""
+        self.vehicle: int = 0
+        """The system id of the one vehicle on this connection, if known (whose uplink channel a broadcast takes)."""
+        self.shared = False
+        """Several vehicles were heard on this connection."""
+        self._arrived: list[mavlink.MAVLink_message] = []
+        self.signing: SignedLink | None = None
+        """MAVLink 2 signing, once :meth:`sign` switched it on."""
+        self.rejected: Counter = Counter()
+        """Packets refused on receipt, by reason: unsigned, bad_signature, replay, bad_crc, malformed;
+        and unknown_message (passed on, but neither its CRC nor its signature could be checked)."""
+
+    def sign(self, key: bytes, link_id: int = 0) -> None:
+        """Sign everything sent with ``key`` and refuse every packet not signed with it."""
+        self.signing = SignedLink(self.mav, key, link_id, self.rejected)
 
     def send(self, msg: mavlink.MAVLink_message) -> None:
-        self.mav.send(msg)
+        """Pack (and sign, where the link signs) and send, or hand the packet to the fault model."""
+        mav = self.mav
+        if self.signing is not None:
+            self.signing.before_send()
+        buf = mavwire.pack(mav, msg)  # msg.pack(mav), same bytes, fewer Python steps
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+        if self.faults is not None and self.faults.active:
+            self.faults.push(getattr(msg, "target_system", 0) or self.vehicle, UPLINK, buf)
+            self.release_faults()
+        else:
+            self._emit(buf)
+
+    def _emit(self, buf: bytes) -> None:
+        self._write_packet(buf)
         if self.tlog is not None:
-            self.tlog.write(msg.get_msgbuf())
+            self.tlog.write(bytes(buf))
+
+    def _write_packet(self, buf: bytes) -> None:
+        raise NotImplementedError
 
     def receive(self) -> list[mavlink.MAVLink_message]:
-        msgs = [m for m in self._read() if m.get_type() != "BAD_DATA"]
+        msgs = self._counted(self._read())
+        if self.faults is not None and self.faults.active:
+            for m in msgs:
+                self.faults.push(m.get_srcSystem(), DOWNLINK, m)
+            self.release_faults()
+            msgs, self._arrived = self._arrived, []
         if self.tlog is not None:
             for m in msgs:
                 self.tlog.write(m.get_msgbuf())
         return msgs
+
+    def _counted(self, messages) -> list[mavlink.MAVLink_message]:
+        """The messages without BAD_DATA; what was refused, and why, counted in :attr:`rejected`."""
+        out = []
+        for m in messages:
+            kind = m.get_type()
+            if kind != "BAD_DATA":
+                if kind.startswith("UNKNOWN_"):
+                    self.rejected["unknown_message"] += 1
+                out.append(m)
+            elif self.signing is None or self.signing.count_bad_data(m) is None:
+                self.rejected["bad_crc" if "CRC" in m.reason else "malformed"] += 1
+        return out
+
+    def release_faults(self, now: float | None = None) -> None:
+        """Send the uplink packets and keep the downlink messages that the fault model delivers by ``now``."""
+        for direction, item in self.faults.due(now):
+            if direction == UPLINK:
+                self._emit(item)
+            else:
+                self._arrived.append(item)
 
     def _read(self) -> Iterable[mavlink.MAVLink_message]:
         raise NotImplementedError
@@ -88,32 +173,37 @@ class UrlConnection(Connection):
     ``tcp:HOST:PORT``, ``tcpin:HOST:PORT`` or ``serial:DEVICE[:BAUD]`` (default 57600 baud)."""
 
     def __init__(self, url: str, tlog: Tlog | None = None):
-        if not url.startswith(URL_SCHEMES):
-            raise LinkError(f"connection URL {url!r}: expected one of {', '.join(s + '...' for s in URL_SCHEMES)}")
-        device, kwargs = url, {}
-        if url.startswith("serial:"):
-            device, _, baud = url[len("serial:"):].rpartition(":")
-            if not device or not baud.isdigit():
-                device, baud = url[len("serial:"):], "57600"
-            kwargs["baud"] = int(baud)
+        parsed = check_url(url)  # one LinkError line for what pymavlink would report badly or not at all
+        kwargs = {"baud": parsed.port} if parsed.scheme == "serial" else {}
         try:
-            self._file = mavutil.mavlink_connection(device, source_system=GCS_SYSTEM_ID,
-                                                    source_component=GCS_COMPONENT_ID, autoreconnect=False, **kwargs)
+            with contextlib.redirect_stdout(io.StringIO()):  # pymavlink prints "... sleeping" per TCP retry
+                self._file = mavutil.mavlink_connection(parsed.device, source_system=GCS_SYSTEM_ID,
+                                                        source_component=GCS_COMPONENT_ID, autoreconnect=False,
+                                                        **kwargs)
         except (OSError, ValueError, IndexError) as exc:
             raise LinkError(f"cannot open {url}: {getattr(exc, 'strerror', None) or exc}") from None
+        # mavutil starts in MAVLink 1 and replaces its parser on the first MAVLink 2 byte; switch now, so that
+        # the parser that receives is the one that signs and counts.
+        self._file.auto_mavlink_version(b"\xfd")
         self._file.mav.robust_parsing = True
+        self._parser = mavwire.Parser(self._file.mav)
         super().__init__(url, self._file.mav, tlog)
 
+    def _write_packet(self, buf: bytes) -> None:
+        self._file.write(buf)
+
     def _read(self):
+        # Raw reads and one parse of each whole read (mavwire), not mavutil's recv_msg: that parses byte by
+        # byte and copies every message into its own tables, about half of a real-time tick at 50 vehicles.
         out = []
         for _ in range(MAX_MESSAGES_PER_POLL):
             try:
-                m = self._file.recv_msg()
+                data = self._file.recv(READ_BYTES)
             except OSError:
                 break
-            if m is None:
+            if not data:
                 break
-            out.append(m)
+            out.extend(self._parser.parse(bytes(data)))
         return out
 
     def fileno(self) -> int | None:
@@ -132,14 +222,17 @@ class PipeConnection(Connection):
         self._write, self._read_bytes = write, read
         mav = mavlink.MAVLink(self, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID)
         mav.robust_parsing = True
+        self._parser = mavwire.Parser(mav)  # mav.parse_buffer, with whole valid frames decoded faster
         super().__init__(name, mav, tlog)
 
     def write(self, buf: bytes) -> None:
         """The pymavlink file interface: ``MAVLink.send`` writes the packed packet here."""
         self._write(bytes(buf))
 
+    _write_packet = write
+
     def _read(self):
         out = []
         for chunk in self._read_bytes():
-            out.extend(self.mav.parse_buffer(chunk) or ())
+            out.extend(self._parser.parse(chunk))
         return out

@@ -21,6 +21,7 @@ from ..transport import Telemetry
 from . import setpoint
 from .enums import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
 from .errors import LinkError
+from .faults import LinkFaultModel
 from .network import Tlog, UrlConnection
 from .vehicles import Link
 
@@ -28,7 +29,11 @@ CONNECT_TIMEOUT_S = 10.0
 LATENCY_MARGIN_S = 0.005
 """Real time: what the uplink may add to a set-point's delay beyond what the ground station sees."""
 STALE_WAIT_S = 0.5
-"""Real time: how long a step waits for every vehicle's next sample before it goes on without."""
+"""Real time: how long a step waits for the first vehicle's next sample before it goes on without."""
+STRAGGLER_WAIT_PERIODS = 0.5
+"""Real time: once one vehicle's next sample is in, how long (in control periods) a step waits for the rest."""
+REENGAGE_INTERVAL_S = 0.5
+"""How often a vehicle that is back but not flying OFFBOARD is asked to switch again."""
 PRESTREAM_S = 1.0
 """Set-points stream this long before the switch to OFFBOARD (PX4 refuses OFFBOARD without a stream)."""
 MSG_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
@@ -58,6 +63,7 @@ class MavlinkTransport:
         Without it the transport runs in real time.
     connect_timeout_s : float
         How long to wait for every vehicle's heartbeat and position.
+    The mission's ``link_faults`` are injected on every connection once the flight starts.
     """
 
     def __init__(self, mission: Mission, link: Link, step_plant: Callable[[float], None] | None = None,
@@ -79,6 +85,16 @@ class MavlinkTransport:
         self.last_delay: tuple[float, float] | None = None
         """How long after its sample the last command takes effect, bounds in s; None in lockstep (at once)."""
         self._delays: list[float] = []
+        self.ticks: list[tuple[int, float, bool]] = []
+        """Real time, per tick: (index of the sample, latency in s, on time); see :meth:`_time_tick`."""
+        spec = mission.link_faults
+        self.faults = [LinkFaultModel(spec, mission.run.seed, link.clock) for _ in link.connections] \
+            if spec.active else []
+        for conn, model in zip(link.connections, self.faults):
+            conn.faults = model
+        self.lossy = bool(spec.loss or spec.burst_probability or spec.outages or spec.reorder)
+        """Set-points may be lost or overtaken: the vehicle may apply any recent one."""
+        self._reengage_at: dict[int, float] = {}
         link.wait_for_vehicles(connect_timeout_s)
         interval_us = round(1e6 * self.period)
         link.require(self.sysids, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [MSG_LOCAL_POSITION_NED, interval_us],
@@ -95,30 +111,57 @@ class MavlinkTransport:
         return self.link.clock() - self._origin
 
     def read_states(self) -> Telemetry:
-        """The newest state of every vehicle, in the ENU control frame.
+        """The freshest state of every vehicle, in the ENU control frame, with its sample time.
 
-        Lockstep: the state of this tick, exactly.  Real time: waits (at most
-        STALE_WAIT_S, or 10 periods) until every heard vehicle has sent a
-        position newer than the last one used, with its DIST truth where it
-        sends one, and stamps the states with the vehicles' own clock, on
-        which they sample at the control rate.  The loop is thus paced by the
-        vehicles' telemetry.
+        Lockstep: the state of this tick, exactly (under injected faults: the
+        freshest that has arrived).  Real time: waits (at most STALE_WAIT_S,
+        or 10 periods) until a vehicle has sent a position newer than the
+        last one used, then half a period more for the others, with their
+        DIST truth where they send it, and stamps the states with the
+        vehicles' own clock, on which they sample at the control rate.  The
+        loop is thus paced by the vehicles' telemetry.  ``lost`` marks the
+        vehicles out of the ground station's control: no heartbeat for 3 s,
+        or (once engaged) not flying OFFBOARD armed.
         """
         vs = [self.link.vehicles[s] for s in self.sysids]
         if self.realtime:
             t = self._await_fresh(vs)
+            origin = self._origin_us or {}
+            sample_time = np.array([(v.sample_us() - origin.get(v.sysid, v.sample_us())) * 1e-6 for v in vs])
         else:
             self.link.poll()
             t = self._ticks * self.period
+            sample_time = np.array([v.sample_us() * 1e-6 for v in vs])
             due = self._ticks * round(1e6 * self.period) // 1000  # the emulator's clock is whole microseconds
             stale = [v.name for v in vs if v.state_boot_ms != due]
-            if stale:
+            if stale and not self.faults:
                 raise LinkError(f"lockstep: no position of time {due} ms from {', '.join(stale)}")
         position = np.array([v.position for v in vs])
         velocity = np.array([v.velocity for v in vs])
-        dist = None if any(v.disturbance is None for v in vs) else np.array([v.disturbance for v in vs])
+        truth = [v.state_truth() for v in vs]
+        dist = None if any(d is None for d in truth) else np.array(truth)
         self._speed = np.linalg.norm(velocity, axis=1)
-        return Telemetry(time=t, position=position, velocity=velocity, disturbance=dist)
+        lost = np.array([v.lost or (self.engaged and not (v.armed and v.mode == "OFFBOARD")) for v in vs])
+        if self.engaged:
+            self._reengage([v for v, out in zip(vs, lost) if out and not v.lost])
+        return Telemetry(time=t, position=position, velocity=velocity, disturbance=dist,
+                         sample_time=np.minimum(sample_time, t), lost=lost if lost.any() else None)
+
+    def _reengage(self, back) -> None:
+        """Ask each vehicle that is heard again, but not flying OFFBOARD armed, to switch back (no wait).
+
+        The set-points have streamed to it all along, so PX4 accepts OFFBOARD at once.
+        """
+        now = self.link.clock()
+        for v in back:
+            if now < self._reengage_at.get(v.sysid, -np.inf):
+                continue
+            self._reengage_at[v.sysid] = now + REENGAGE_INTERVAL_S
+            command = (mavlink.MAV_CMD_DO_SET_MODE, [CUSTOM_MODE, MAIN_OFFBOARD, 0]) if v.armed else \
+                (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1])
+            self.link.send_command(v.sysid, *command)
+            self.link.event(f"{v.name} (sysid {v.sysid}) is in {v.mode}{'' if v.armed else ', disarmed'}: "
+                            f"asking it to {'switch to OFFBOARD' if v.armed else 'arm'} again")
 
     def _await_fresh(self, vs) -> float:
         if not self.engaged:
@@ -128,12 +171,16 @@ class MavlinkTransport:
 
         def fresh(v):
             return v.state_boot_ms != used[v.sysid] and v.sample_complete()
-        self.link.wait(lambda: all(fresh(v) for v in vs if not v.lost), min(STALE_WAIT_S, 10 * self.period))
+        heard = [v for v in vs if not v.lost]
+        if self.link.wait(lambda: any(fresh(v) for v in heard), min(STALE_WAIT_S, 10 * self.period)):
+            self.link.wait(lambda: all(fresh(v) for v in heard), STRAGGLER_WAIT_PERIODS * self.period)
         new = [v for v in vs if fresh(v)]
         self._used_ms = {v.sysid: v.state_boot_ms for v in vs}
         if self._origin_us is None:  # the first states after arming are mission time 0
             self._origin_us = {v.sysid: v.sample_us() for v in vs}
             self._origin = self.link.clock()
+            for model in self.faults:
+                model.start(self._origin)
             return 0.0
         if not new:  # nothing new for a long while: the vehicles' time now, extrapolated from their last states
             now = self.link.clock()
@@ -146,10 +193,20 @@ class MavlinkTransport:
         before = self.link.clock()
         self._send_last()
         if self.realtime and self.engaged:
-            self.last_delay = self._delay_since_samples(before, self.link.clock())
+            sent = self.link.clock()
+            self.last_delay = self._delay_since_samples(before, sent)
             if self.last_delay is not None:
                 self._delays.append(self.last_delay[0])
+            self._time_tick(sent)
+        if self.faults and self.engaged:
+            self.last_delay = self._with_faults(self.last_delay if self.realtime and self.last_delay else (0.0, 0.0))
         return setpoint.held(self._last, self._speed, self.scales)
+
+    def _with_faults(self, delay: tuple[float, float]) -> tuple[float, float]:
+        """Delay bounds widened by the injected latency; a packet held back waits for its successor."""
+        lo, hi = self.faults[0].latency_s
+        extra = self.period + hi if self.faults[0].spec.reorder else 0.0
+        return delay[0] + lo, delay[1] + hi + extra
 
     def _delay_since_samples(self, sent_from: float, sent_to: float) -> tuple[float, float] | None:
         """Bounds on how long after their samples the set-points just sent take effect, s.
@@ -168,6 +225,23 @@ class MavlinkTransport:
             hi.append(sent_to - sampled + LATENCY_MARGIN_S)
         return (max(0.0, min(lo)), max(hi)) if lo else None
 
+    def _time_tick(self, sent: float) -> None:
+        """Record the tick just sent in :attr:`ticks`.
+
+        Tick latency: from the arrival (as this process reads it) of the last
+        message of the samples the tick used to its last set-point leaving.
+        On time: that set-point left before the vehicles' next sample is due,
+        on this clock (a vehicle's sample time plus its least arrival lag,
+        plus one control period; the earliest over the vehicles).
+        """
+        vs = [v for v in (self.link.vehicles[s] for s in self.sysids)
+              if not v.lost and v.lags and v.sample_at is not None and v.sysid in (self._origin_us or {})]
+        if not vs:
+            return
+        due_next = min(v.sample_us() * 1e-6 + min(v.lags) for v in vs) + self.period
+        index = round(float(np.median([(v.sample_us() - self._origin_us[v.sysid]) * 1e-6 for v in vs])) / self.period)
+        self.ticks.append((index, sent - max(v.sample_at for v in vs), sent <= due_next))
+
     def _send_last(self) -> None:
         ms = int(1e3 * (self.link.clock() - self._origin)) if self.realtime else round(1e3 * self._ticks * self.period)
         for i, sysid in enumerate(self.sysids):
@@ -185,6 +259,11 @@ class MavlinkTransport:
         self.link.require(self.sysids, mavlink.MAV_CMD_DO_SET_MODE, [CUSTOM_MODE, MAIN_OFFBOARD, 0], "OFFBOARD")
         self.link.require(self.sysids, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1], "arming")  # together: one start
         self.engaged = True
+        for sysid in self.sysids:  # accepted: so they fly, before their next heartbeat says so
+            self.link.vehicles[sysid].mode, self.link.vehicles[sysid].armed = "OFFBOARD", True
+        if not self.realtime:
+            for model in self.faults:
+                model.start(self._origin)
         if self.realtime:
             self._ticks = 0
             self._used_ms = {s: self.link.vehicles[s].state_boot_ms for s in self.sysids}  # from before arming
@@ -195,9 +274,25 @@ class MavlinkTransport:
         if self.realtime:  # read_states() then waits for the vehicles' next samples
             self._wait_until(self._origin + (self._ticks - 0.25) * self.period)
             return
-        self._step_plant(dt)
-        self._sim.t = self._origin + self._ticks * self.period
+        end = self._origin + self._ticks * self.period
+        for _ in range(10_000):  # deliver each delayed packet at its own time within the period
+            due = min((d for d in (m.next_due() for m in self.faults) if d is not None), default=None)
+            if due is None or due >= end:
+                break
+            step = max(0.0, due - self._sim.t)
+            self._step_plant(step)
+            self._sim.t += round(step * 1e6) * 1e-6
+            for conn in self.link.connections:
+                conn.release_faults(max(due, self._sim.t))
+        self._step_plant(max(0.0, end - self._sim.t))
+        self._sim.t = end
         self.link.service()
+
+    def _pass_time(self, seconds: float) -> None:
+        """Lockstep: a wait lets the emulated vehicles fly on (whole microseconds, at least one)."""
+        step = max(1, round(seconds * 1e6)) * 1e-6
+        self._step_plant(step)
+        self._sim.t += step
 
     def _wait_until(self, deadline: float) -> None:
         """Service the link until the wall clock reaches ``deadline``."""
@@ -218,8 +313,31 @@ class MavlinkTransport:
             "setpoint_delay_ms": {"p50": round(float(np.percentile(delays, 50)), 3),
                                   "p99": round(float(np.percentile(delays, 99)), 3),
                                   "max": round(float(delays.max()), 3)} if len(delays) else None,
+            **self._tick_summary(),
             "vehicles_lost": sorted(v.name for v in self.link.vehicles.values() if v.lost),
+            "signed": all(c.signing is not None for c in self.link.connections),
+            "rejected_packets": self.link.rejected_packets(),
+            "states_ignored": {v.name: v.ignored_states for v in self.link.vehicles.values() if v.ignored_states},
+            "faults": self._fault_summary(),
         }
+
+    def _tick_summary(self) -> dict:
+        """Real time: tick latency percentiles, ms, and the fraction of the samples answered on time."""
+        if not self.ticks:
+            return {}
+        index, latency, on_time = (np.array(x) for x in zip(*self.ticks))
+        ms = latency * 1e3
+        return {"tick_latency_ms": {"p50": round(float(np.percentile(ms, 50)), 3),
+                                    "p99": round(float(np.percentile(ms, 99)), 3), "max": round(float(ms.max()), 3)},
+                "ticks_on_time": round(float(on_time.sum() / (index.max() - index.min() + 1)), 5)}
+
+    def _fault_summary(self) -> dict | None:
+        if not self.faults:
+            return None
+        doc = self.faults[0].summary()
+        total = sum((m.counts for m in self.faults[1:]), self.faults[0].counts.copy())
+        doc["packets"] = dict(sorted(total.items()))
+        return doc
 
     def hold(self) -> list[str]:
         """Switch every vehicle that is still heard to HOLD; return the problems (never raises)."""
@@ -238,6 +356,8 @@ class MavlinkTransport:
     def close(self) -> None:
         """HOLD for every vehicle that flew, then close the connections."""
         try:
+            if self.engaged and not self.realtime and self.faults:
+                self.link.sleep = self._pass_time  # the commands and ACKs cross the faulty link: time must pass
             if self.engaged:
                 problems = self.hold()
                 for text in problems or ["vehicles sent to HOLD"]:
@@ -249,12 +369,19 @@ class MavlinkTransport:
 
 
 def connect(mission: Mission, urls: list[str], tlog_path=None, on_event: Callable[[str], None] | None = None,
-            connect_timeout_s: float = CONNECT_TIMEOUT_S) -> MavlinkTransport:
-    """A real-time transport to external vehicles over the given connection URLs."""
+            connect_timeout_s: float = CONNECT_TIMEOUT_S, signing_key: bytes | None = None) -> MavlinkTransport:
+    """A real-time transport to external vehicles over the given connection URLs.
+
+    With ``signing_key`` (32 bytes) every connection signs what it sends, with link id = its index, and
+    refuses every packet not signed with the key.
+    """
     tlog = Tlog(tlog_path) if tlog_path is not None else None
     conns = []
     try:
         conns = [UrlConnection(url, tlog) for url in urls]
+        if signing_key is not None:
+            for link_id, conn in enumerate(conns):
+                conn.sign(signing_key, min(link_id, 255))
         link = Link(conns, [(v.id, v.label) for v in mission.vehicles], on_event=on_event)
         return MavlinkTransport(mission, link, tlog=tlog, connect_timeout_s=connect_timeout_s)
     except BaseException:

@@ -12,9 +12,10 @@ time; every wait is bounded in count as well as in time.
 
 from __future__ import annotations
 
+import math
 import select
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -26,6 +27,10 @@ from .enums import AUTOPILOT_COMPONENT_ID, RESULT_NAMES, px4_mode_name
 from .errors import LinkError
 from .network import Connection
 
+TRUTH_WINDOW = 64
+"""DIST samples kept per vehicle to pair with a state that arrives after them (reordering, latency)."""
+REBOOT_BACKWARDS_MS = 10_000
+"""A state this much older than the newest is a rebooted vehicle, not a late packet."""
 LAG_WINDOW = 250
 """Samples over which a vehicle's clock offset is taken as its least arrival lag (5 s at 50 Hz)."""
 HEARTBEAT_LOST_S = 3.0
@@ -57,6 +62,8 @@ class VehicleStatus:
     """The vehicle's time_boot_ms of that state."""
     state_at: float | None = None
     """Link time when that state arrived, s."""
+    sample_at: float | None = None
+    """Link time when the last message of that state's sample (its position or its DIST) arrived, s."""
     disturbance: np.ndarray | None = None
     """ENU, m/s^2, the true disturbance from DEBUG_VECT 'DIST' (emulators only)."""
     disturbance_us: int | None = None
@@ -67,16 +74,28 @@ class VehicleStatus:
     """STATUSTEXTs received."""
     lags: deque = field(default_factory=lambda: deque(maxlen=LAG_WINDOW))
     """Recent arrival lags of complete samples (link time - the vehicle's sample time), s."""
+    truth: dict[int, tuple[int, np.ndarray]] = field(default_factory=dict)
+    """Recent DIST samples by their time in ms: (us, ENU disturbance)."""
+    ignored_states: int = 0
+    """Positions dropped as older than, or the same as, the newest (late, reordered or duplicated packets)."""
+    resync: bool = False
+    """Accept the next position whatever its time (after the vehicle was lost)."""
 
     def sample_complete(self) -> bool:
-        """Whether the truth (DIST), where the vehicle sends it, is from the same instant as the state."""
-        return self.disturbance_us is None or self.disturbance_us // 1000 == self.state_boot_ms
+        """Whether the truth (DIST), where the vehicle sends it, for the state's instant has arrived."""
+        return self.disturbance_us is None or self.state_boot_ms in self.truth
 
     def sample_us(self) -> int:
         """The vehicle's time of its state, us: DIST's microseconds where they match, else time_boot_ms."""
-        if self.disturbance_us is not None and self.disturbance_us // 1000 == self.state_boot_ms:
-            return self.disturbance_us
-        return 1000 * self.state_boot_ms
+        hit = self.truth.get(self.state_boot_ms)
+        return hit[0] if hit is not None else 1000 * self.state_boot_ms
+
+    def state_truth(self) -> np.ndarray | None:
+        """The true disturbance at the state's instant (NaN if its DIST is missing), or None without DIST."""
+        if self.disturbance_us is None:
+            return None
+        hit = self.truth.get(self.state_boot_ms)
+        return hit[1] if hit is not None else np.full(3, np.nan)
 
 
 def _text(field) -> str:
@@ -115,6 +134,9 @@ class Link:
         self.clock, self.sleep = clock, sleep or self._block
         self.on_event = on_event
         self.events: list[tuple[float, str]] = []
+        self.rejected: Counter = Counter()
+        """Telemetry refused by content: ``non_finite`` (a NaN or inf position, velocity or DIST; the
+        previous state stands, and an unknown state stays NaN)."""
         self._next_heartbeat = -np.inf
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat, "LOCAL_POSITION_NED": self._on_local_position,
@@ -143,27 +165,49 @@ class Link:
         if msg.get_srcComponent() != AUTOPILOT_COMPONENT_ID or msg.type == mavlink.MAV_TYPE_GCS:
             return
         v.connection = conn
+        if conn.vehicle == 0 and not conn.shared:
+            conn.vehicle = v.sysid
+        elif conn.vehicle != v.sysid:  # several vehicles on it: broadcasts take no one vehicle's channel
+            conn.vehicle, conn.shared = 0, True
         v.heartbeat_at = self.clock()
         px4 = msg.autopilot == mavlink.MAV_AUTOPILOT_PX4
         v.mode = px4_mode_name(msg.custom_mode) if px4 else f"mode {msg.custom_mode}"
         v.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         if v.lost:
             v.lost = False
+            v.resync = True
             self.event(f"{v.name} (sysid {v.sysid}) is back: heartbeat received")
 
     def _on_local_position(self, v: VehicleStatus, msg, conn) -> None:
+        if not all(map(math.isfinite, (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))):
+            self.rejected["non_finite"] += 1
+            return
+        newest = v.state_boot_ms
+        if newest is not None and not v.resync and newest - REBOOT_BACKWARDS_MS < msg.time_boot_ms <= newest:
+            v.ignored_states += 1  # the freshest state stands
+            return
+        v.resync = False
         v.position = frames.enu_from_ned([msg.x, msg.y, msg.z])
         v.velocity = frames.enu_from_ned([msg.vx, msg.vy, msg.vz])
         v.state_boot_ms, v.state_at = msg.time_boot_ms, self.clock()
+        if v.sample_complete():
+            v.sample_at = v.state_at
         if v.disturbance_us is None:  # a vehicle without the DIST stream: the sample is complete
             v.lags.append(v.state_at - v.sample_us() * 1e-6)
 
     def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
         if _text(msg.name) == "DIST":
+            if not all(map(math.isfinite, (msg.x, msg.y, msg.z))):
+                self.rejected["non_finite"] += 1
+                return
             v.disturbance = frames.enu_from_ned([msg.x, msg.y, msg.z])
             v.disturbance_us = msg.time_usec
-            if v.state_at is not None and v.sample_complete():
+            v.truth[msg.time_usec // 1000] = (msg.time_usec, v.disturbance)
+            if len(v.truth) > TRUTH_WINDOW:
+                del v.truth[min(v.truth)]
+            if v.state_at is not None and v.state_boot_ms == msg.time_usec // 1000:
                 v.lags.append(v.state_at - v.sample_us() * 1e-6)
+                v.sample_at = self.clock()
 
     def _on_ack(self, v: VehicleStatus, msg, conn) -> None:
         v.acks[msg.command] = msg.result
@@ -201,6 +245,12 @@ class Link:
         conn = self.vehicles[sysid].connection
         for c in ([conn] if conn is not None else self.connections):
             c.send(msg)
+
+    def send_command(self, sysid: int, command: int, params: Sequence[float]) -> None:
+        """COMMAND_LONG to one autopilot without waiting: its ACK lands in ``acks`` when it comes."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.vehicles[sysid].acks.pop(command, None)
+        self.send(sysid, mavlink.MAVLink_command_long_message(sysid, AUTOPILOT_COMPONENT_ID, command, 0, *p))
 
     def wait(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         """Service the link until ``condition()`` holds or ``timeout_s`` passes; bounded in polls too."""
@@ -267,6 +317,11 @@ class Link:
             if result != mavlink.MAV_RESULT_ACCEPTED:
                 v = self.vehicles[sysid]
                 raise LinkError(f"{v.name} (sysid {sysid}) refused {what}: {RESULT_NAMES.get(result, result)}")
+
+    def rejected_packets(self) -> dict[str, int]:
+        """What was refused on every connection and by content, by reason (empty: nothing)."""
+        total = sum((c.rejected for c in self.connections), Counter(self.rejected))
+        return dict(sorted(total.items()))
 
     def close(self) -> None:
         for conn in self.connections:

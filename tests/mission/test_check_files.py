@@ -10,8 +10,17 @@ import pytest
 
 from mission import MissionError, Problem, load_mission
 
-from .support import (MISSION_DIR, Expect, assert_problems, line_of, mutate, paper_data, paper_text, parse_problem,
-                      replace_once)
+from .support import (
+    MISSION_DIR,
+    Expect,
+    assert_problems,
+    line_of,
+    mutate,
+    paper_data,
+    paper_text,
+    parse_problem,
+    replace_once,
+)
 
 
 # -- YAML syntax --------------------------------------------------------------------------------------

@@ -8,8 +8,17 @@ from __future__ import annotations
 
 import pytest
 
-from .support import (DELETE, Expect, assert_problems, line_of, mutate, paper_data, paper_text, parse_problem,
-                      replace_once)
+from .support import (
+    DELETE,
+    Expect,
+    assert_problems,
+    line_of,
+    mutate,
+    paper_data,
+    paper_text,
+    parse_problem,
+    replace_once,
+)
 
 NAN, INF = float("nan"), float("inf")
 
