@@ -14,6 +14,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs.link.enums import px4_mode_name
 from gcs.link.network import UrlConnection
 from gcs.link.vehicles import Link
 from tests.conftest import mission_variant, tlog_messages
@@ -69,6 +70,29 @@ def test_real_time_flight_over_udp_keeps_the_guarantees(short_paper, tmp_path):
     assert counts["SET_ATTITUDE_TARGET"] >= 4 * rate * (FLIGHT_S + 1.0)  # the flight and the 1 s before OFFBOARD
     assert counts["LOCAL_POSITION_NED"] >= 4 * rate * FLIGHT_S
     assert held_at_the_end(out / "cbf_ido.tlog") == {1, 2, 3, 4}
+
+
+def test_link_faults_act_on_a_real_udp_link_too(short_paper, tmp_path):
+    """--link-faults and --outage over UDP: packets drop both ways, the cut vehicle fails safe into HOLD
+    (seen from the ground station, whose downlink still works) and is asked back into OFFBOARD."""
+    base = free_udp_ports(4)
+    out = tmp_path / "out"
+    urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
+    with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper):
+        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(out), *urls,
+                              "--link-faults", "loss=0.05,seed=3", "--outage", "3:1:1.5:uplink"],
+                             capture_output=True, text=True, timeout=90)
+    assert gcs.returncode == 0, gcs.stderr
+    run = json.loads((out / "metrics.json").read_text())["runs"]["cbf_ido"]
+    packets = run["link"]["faults"]["packets"]
+    assert packets["uplink dropped (loss)"] > 20 and packets["downlink dropped (loss)"] > 50
+    assert packets["uplink dropped (outage)"] >= 50  # 1.5 s of UAV3's set-points at 50 Hz
+    assert "UAV3 (sysid 3) is in HOLD: asking it to switch to OFFBOARD again" in gcs.stderr
+    modes = [px4_mode_name(m.custom_mode) for m in tlog_messages(out / "cbf_ido.tlog")
+             if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 3]
+    held = modes.index("HOLD", modes.index("OFFBOARD"))  # the failsafe, after the flight began
+    assert "OFFBOARD" in modes[held:]  # and back
+    assert run["summary"]["collisions"] == 0
 
 
 def test_a_silenced_vehicle_is_marked_lost_within_3_5_s(short_paper, tmp_path):

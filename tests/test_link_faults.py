@@ -103,6 +103,21 @@ def test_when_the_link_returns_the_vehicle_rejoins_and_reaches_its_slot(cut):
     assert err[-1] < 0.5
 
 
+@pytest.mark.parametrize("faults", [
+    LinkFaults(loss=0.2, seed=1),
+    LinkFaults(loss=0.05, burst_probability=0.005, burst_length=5, latency_ms=10, jitter_ms=5, duplicate=0.02,
+               reorder=0.02, seed=1),
+], ids=["loss-20pc", "every-kind-mild"])
+def test_loss_and_mild_faults_of_every_kind_keep_the_scheme_safe_converged_and_bounded(faults):
+    mission, rec, doc, _ = _fly(faults)
+    s = doc["summary"]
+    dropped = sum(n for fate, n in rec.link["faults"]["packets"].items() if "dropped" in fate)
+    assert dropped > 1500
+    assert s["collisions"] == 0 and s["min_separation_m"] > mission.safety.min_separation_m
+    assert s["formation_converged_s"] is not None and s["final_slot_error_max_m"] < 0.5
+    assert s["ido_coverage_min"] == 1.0
+
+
 def test_a_burst_outage_of_every_link_in_the_obstacle_field_leaves_no_collision():
     mission, rec, doc, _ = _fly(LinkFaults(outages=[{"start_s": 19.75, "duration_s": 0.5}]))
     assert rec.link["faults"]["packets"]["uplink dropped (outage)"] >= 4 * 25  # set-points, and heartbeats
