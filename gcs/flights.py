@@ -10,8 +10,12 @@ in-flight folder.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
+import queue as queue_module
 import shutil
+import signal
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -55,20 +59,125 @@ def _tlog(tlog_dir: Path | None, cfg) -> Path | None:
     return None if tlog_dir is None else Path(tlog_dir) / f"{cfg.name}.tlog"
 
 
+FLIGHT_WORKERS = max(1, min(2, os.cpu_count() or 1))
+"""Lockstep flights of a series flown at once, each in a forked process of its own."""
+WORKER_WAIT_S = 60.0
+"""After Ctrl-C, how long the flights still running get to send their records back."""
+
+
 def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | None = None,
-            tlog_dir: Path | None = None, signing_key: bytes | None = None) -> dict[str, Record]:
+            tlog_dir: Path | None = None, signing_key: bytes | None = None,
+            workers: int | None = None) -> dict[str, Record]:
     """Fly each configuration in lockstep against the embedded emulator, over MAVLink.
 
     With ``tlog_dir``, each run's packets go to ``tlog_dir/<run>.tlog`` (``Record.tlog``), and its
-    live telemetry table to ``tlog_dir/<run>.telemetry.csv``.
+    live telemetry table to ``tlog_dir/<run>.telemetry.csv``.  Up to ``workers`` (default
+    FLIGHT_WORKERS) flights run at once, each in a forked process; each is deterministic, so the
+    records are those of flying them one after another.
     An interrupted run ends the series: the records so far are returned, the last incomplete.
     """
+    workers = FLIGHT_WORKERS if workers is None else workers
+    configs = list(configs)
+    if workers > 1 and len(configs) > 1 and "fork" in mp.get_all_start_methods():
+        return _fly_forked(mission, configs, progress, tlog_dir, signing_key, workers)
     records = {}
     for cfg in configs:
         tlog = _tlog(tlog_dir, cfg)
         records[cfg.name] = rec = _fly_one(mission, cfg, lockstep_transport(mission, tlog, signing_key=signing_key),
                                                  tlog, progress)
         if not rec.complete:
+            break
+    return records
+
+
+def _flight_process(mission: Mission, cfg, tlog: Path | None, signing_key, queue) -> None:
+    """In a forked child: fly one configuration and send back its progress and its record (or what stopped it).
+
+    The first Ctrl-C ends the flight (the record comes back incomplete); later ones, from the terminal
+    and from the parent both, must not break off the HOLD that follows.
+    """
+    def interrupt_once(signum, frame):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGINT, interrupt_once)
+    try:
+        rec = _fly_one(mission, cfg, lockstep_transport(mission, tlog, signing_key=signing_key), tlog,
+                       lambda name, f: queue.put(("progress", name, f)))
+        queue.put(("record", cfg.name, rec))
+    except KeyboardInterrupt:
+        queue.put(("interrupted", cfg.name, None))
+    except BaseException as exc:  # sent to the parent, which raises it
+        queue.put(("error", cfg.name, exc))
+
+
+def _fly_forked(mission: Mission, configs, progress, tlog_dir, signing_key, workers: int) -> dict[str, Record]:
+    """:func:`fly_all` with the flights in forked processes, ``workers`` at a time, in order.
+
+    Ctrl-C reaches the parent; it passes it on to the flights running, starts no more, and waits
+    (at most WORKER_WAIT_S) for their records, which come back marked incomplete.
+    """
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    pending, running, results = list(configs), {}, {}
+    interrupted = False
+
+    def start_next():
+        cfg = pending.pop(0)
+        proc = ctx.Process(target=_flight_process, args=(mission, cfg, _tlog(tlog_dir, cfg), signing_key, queue),
+                           daemon=True)
+        proc.start()
+        running[cfg.name] = proc
+
+    def take(timeout):
+        kind, name, value = queue.get(timeout=timeout)
+        if kind == "progress":
+            if progress is not None:
+                progress(name, value)
+            return
+        running.pop(name).join(timeout=WORKER_WAIT_S)
+        results[name] = (kind, value)
+        if kind != "record" or not value.complete:
+            pending.clear()  # the series ends here
+
+    try:
+        while pending or running:
+            while pending and len(running) < workers:
+                start_next()
+            try:
+                take(timeout=1.0)
+            except queue_module.Empty:
+                if not any(p.is_alive() for p in running.values()):
+                    raise RuntimeError("a flight process ended without sending its record") from None
+            if any(k == "error" for k, _ in results.values()):
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+        pending.clear()
+        for proc in running.values():
+            if proc.is_alive():
+                os.kill(proc.pid, signal.SIGINT)
+        deadline = time.monotonic() + WORKER_WAIT_S
+        while running and time.monotonic() < deadline:
+            try:
+                take(timeout=max(0.0, deadline - time.monotonic()))
+            except queue_module.Empty:
+                break
+    finally:
+        for proc in running.values():
+            proc.kill()
+            proc.join(timeout=5.0)
+    for kind, value in results.values():
+        if kind == "error":
+            raise value
+    records = {}
+    for cfg in configs:  # in order, up to the first run that did not finish
+        kind, value = results.get(cfg.name, ("not flown", None))
+        if kind != "record":
+            if not records and (interrupted or kind == "interrupted"):
+                raise KeyboardInterrupt  # before anything was flown, as in one process
+            break
+        records[cfg.name] = value
+        if not value.complete:
             break
     return records
 

@@ -120,6 +120,7 @@ def test_interrupt_mid_flight_holds_the_vehicles_and_writes_an_incomplete_report
         return transport
 
     monkeypatch.setattr(flights, "lockstep_transport", interrupted_after_40_ticks)
+    monkeypatch.setattr(flights, "FLIGHT_WORKERS", 1)  # in this process, where the test sees the emulators
     out = tmp_path / "out"
     assert cli.main(["compare", str(short_paper), "--out", str(out)]) == cli.EXIT_INTERRUPTED
     assert "interrupted; writing what was flown" in capsys.readouterr().err
