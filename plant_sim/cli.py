@@ -25,6 +25,8 @@ import signal
 import sys
 import threading
 
+import threadpoolctl
+
 from mission import Mission, MissionError, Problem, load_mission, locate
 from mission.signing import SigningKeyError, load_signing_key
 
@@ -151,6 +153,7 @@ def serve(path: str, mission: Mission, args, rates: dict[str, float], signing_ke
         return 1
     stop = threading.Event()
     previous = _on_signals(stop.set)
+    threadpoolctl.threadpool_limits(1, user_api="blas")  # small arrays: spinning BLAS threads only steal the CPU
     try:
         with UdpVehicles(emulator, args.base_port, args.gcs_url) as server:
             log.info(describe(path, mission, args.base_port))

@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 HOST = "127.0.0.1"
 TICK_S = 0.004
 MAX_DATAGRAM = 65535
+DATAGRAM_BYTES = 1200
+"""Most bytes of MAVLink packets sent in one datagram, well below a path MTU (1500 on Ethernet)."""
 MAX_DATAGRAMS_PER_DRAIN = 1000
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", None)
 ANCILLARY_SPACE = socket.CMSG_SPACE(16) if SO_TIMESTAMPNS is not None else 0
@@ -71,10 +73,12 @@ class Link:
     peer: tuple[str, int] | None = field(default=None)
 
     def send(self, packets: list[bytes]) -> None:
+        """The packets in as few datagrams as fit DATAGRAM_BYTES (MAVLink over UDP allows several a
+        datagram): a wake's position and DIST cost the ground station one read, not two."""
         target = self.peer or self.default
-        for packet in packets:
+        for datagram in _batches(packets):
             try:
-                self.sock.sendto(packet, target)
+                self.sock.sendto(datagram, target)
             except OSError:  # e.g. ECONNREFUSED when nobody listens yet: UDP carries on
                 pass
 
@@ -92,6 +96,20 @@ class Link:
                 continue
             out.append((_arrival(ancillary, to_monotonic), data, addr))
         return out
+
+
+def _batches(packets: list[bytes]) -> list[bytes]:
+    """Whole packets joined, in order, into datagrams of at most DATAGRAM_BYTES (a longer packet alone)."""
+    out, batch, size = [], [], 0
+    for packet in packets:
+        if batch and size + len(packet) > DATAGRAM_BYTES:
+            out.append(b"".join(batch))
+            batch, size = [], 0
+        batch.append(packet)
+        size += len(packet)
+    if batch:
+        out.append(b"".join(batch))
+    return out
 
 
 def _arrival(ancillary, to_monotonic: float) -> float | None:

@@ -87,11 +87,12 @@ def test_link_faults_act_on_a_real_udp_link_too(short_paper, tmp_path):
     packets = run["link"]["faults"]["packets"]
     assert packets["uplink dropped (loss)"] > 20 and packets["downlink dropped (loss)"] > 50
     assert packets["uplink dropped (outage)"] >= 50  # 1.5 s of UAV3's set-points at 50 Hz
-    assert "UAV3 (sysid 3) is in HOLD: asking it to switch to OFFBOARD again" in gcs.stderr
+    assert "UAV3 (sysid 3) is in HOLD: asking it to switch to OFFBOARD again" in gcs.stderr, gcs.stderr
     modes = [px4_mode_name(m.custom_mode) for m in tlog_messages(out / "cbf_ido.tlog")
              if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 3]
-    held = modes.index("HOLD", modes.index("OFFBOARD"))  # the failsafe, after the flight began
-    assert "OFFBOARD" in modes[held:]  # and back
+    first = modes.index("OFFBOARD")
+    assert "HOLD" in modes[first:], modes  # the failsafe, after the flight began
+    assert "OFFBOARD" in modes[modes.index("HOLD", first):], (modes, gcs.stderr)  # and back
     assert run["summary"]["collisions"] == 0
 
 

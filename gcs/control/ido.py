@@ -68,11 +68,16 @@ intersection re-starts its interval, with psi from the velocity measured then.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
+
+LATE_GRID_S = 1e-4
+"""Grid the delay window of a late input is widened to (0.1 ms), so its matrices can be cached."""
+LATE_CACHE_SIZE = 20_000
 
 
 @dataclass(frozen=True)
@@ -316,6 +321,7 @@ class IntervalObserver:
         self._c_pos, self._c_neg = positive_part(d.C), negative_part(d.C)
         self._dt = None
         self._by_dt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._late_cache: dict[tuple[int, int], np.ndarray] = {}
         self.psi_hi = self.psi_lo = None
 
     def reset(self, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
@@ -419,19 +425,32 @@ class IntervalObserver:
         ``M(s_j) J_j``, with ``M(s) = int_0^s expm(H (dt - r)) dr
         = expm(H (dt - s)) Phi(s)``, non-negative and growing in s for a Metzler
         H, so a delay in [lo, hi] lies within ``M(lo) J + (M(hi) - M(lo)) [min(J, 0), max(J, 0)]``.
+
+        The window is widened to the grid of LATE_GRID_S (lo down, hi up): M
+        grows in s, so the bound stays sound, and M is computed once per
+        (dt, grid point) instead of four matrix exponentials per switch.
         """
         jump = -late.accel_change @ self._theta_a.T
-        m_lo, m_hi = (self._held_for(dt, s) for s in (late.delay_lo_s, late.delay_hi_s))
+        m_lo = self._held_for(dt, math.floor(late.delay_lo_s / LATE_GRID_S + 1e-9))
+        m_hi = self._held_for(dt, math.ceil(late.delay_hi_s / LATE_GRID_S - 1e-9))
         spread = m_hi - m_lo
         return jump @ (m_lo + 0.5 * spread).T, np.abs(jump) @ (0.5 * spread).T
 
-    def _held_for(self, dt: float, s: float) -> np.ndarray:
-        s = min(max(s, 0.0), dt)
-        if s == 0.0:
-            return np.zeros_like(self.design.H)
-        e_rest, _, _ = integral_expm(self.design.H, dt - s)
-        _, phi_s, _ = integral_expm(self.design.H, s)
-        return e_rest @ phi_s
+    def _held_for(self, dt: float, k: int) -> np.ndarray:
+        """M(s) of :meth:`_late_input` at s = k LATE_GRID_S (clipped to [0, dt]), cached."""
+        key = (round(dt * 1e9), k)
+        if key not in self._late_cache:
+            if len(self._late_cache) > LATE_CACHE_SIZE:
+                self._late_cache.clear()
+            s = min(max(k * LATE_GRID_S, 0.0), dt)
+            if s == 0.0:
+                m = np.zeros_like(self.design.H)
+            else:
+                e_rest, _, _ = integral_expm(self.design.H, dt - s)
+                _, phi_s, _ = integral_expm(self.design.H, s)
+                m = e_rest @ phi_s
+            self._late_cache[key] = m
+        return self._late_cache[key]
 
     def state_bounds(self, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on the exosystem state delta, shape (N, p) each."""

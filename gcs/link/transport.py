@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import threadpoolctl
 from pymavlink.dialects.v20 import common as mavlink
 
 from mission import Mission
@@ -220,7 +221,7 @@ class MavlinkTransport:
             v = self.link.vehicles[sysid]
             if not v.lags or v.lost:
                 continue
-            sampled = v.sample_us() * 1e-6 + min(v.lags)
+            sampled = v.sample_us() * 1e-6 + v.least_lag
             lo.append(sent_from - sampled)
             hi.append(sent_to - sampled + LATENCY_MARGIN_S)
         return (max(0.0, min(lo)), max(hi)) if lo else None
@@ -238,7 +239,7 @@ class MavlinkTransport:
               if not v.lost and v.lags and v.sample_at is not None and v.sysid in (self._origin_us or {})]
         if not vs:
             return
-        due_next = min(v.sample_us() * 1e-6 + min(v.lags) for v in vs) + self.period
+        due_next = min(v.sample_us() * 1e-6 + v.least_lag for v in vs) + self.period
         index = round(float(np.median([(v.sample_us() - self._origin_us[v.sysid]) * 1e-6 for v in vs])) / self.period)
         self.ticks.append((index, sent - max(v.sample_at for v in vs), sent <= due_next))
 
@@ -368,6 +369,17 @@ class MavlinkTransport:
                 self.tlog.close()
 
 
+def single_threaded_blas() -> None:
+    """Limit numpy's and scipy's BLAS to one thread, for the rest of the process.
+
+    The controller's matrices are small (N x 3); OpenBLAS's worker threads gain nothing on them, but
+    spin after each call and took two thirds of the ground station's CPU at 50 vehicles (34 ms per
+    20 ms tick against 10 ms single-threaded), starving the real-time loop and the vehicles.
+    """
+    import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit reaches it too)
+    threadpoolctl.threadpool_limits(1, user_api="blas")
+
+
 def connect(mission: Mission, urls: list[str], tlog_path=None, on_event: Callable[[str], None] | None = None,
             connect_timeout_s: float = CONNECT_TIMEOUT_S, signing_key: bytes | None = None) -> MavlinkTransport:
     """A real-time transport to external vehicles over the given connection URLs.
@@ -375,6 +387,7 @@ def connect(mission: Mission, urls: list[str], tlog_path=None, on_event: Callabl
     With ``signing_key`` (32 bytes) every connection signs what it sends, with link id = its index, and
     refuses every packet not signed with the key.
     """
+    single_threaded_blas()
     tlog = Tlog(tlog_path) if tlog_path is not None else None
     conns = []
     try:

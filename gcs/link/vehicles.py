@@ -73,13 +73,24 @@ class VehicleStatus:
     messages: list[str] = field(default_factory=list)
     """STATUSTEXTs received."""
     lags: deque = field(default_factory=lambda: deque(maxlen=LAG_WINDOW))
-    """Recent arrival lags of complete samples (link time - the vehicle's sample time), s."""
+    """Recent arrival lags of complete samples (link time - the vehicle's sample time), s (:meth:`add_lag`)."""
+    least_lag: float = math.inf
+    """``min(lags)``, kept up to date by :meth:`add_lag` (read twice a tick for every vehicle)."""
     truth: dict[int, tuple[int, np.ndarray]] = field(default_factory=dict)
     """Recent DIST samples by their time in ms: (us, ENU disturbance)."""
     ignored_states: int = 0
     """Positions dropped as older than, or the same as, the newest (late, reordered or duplicated packets)."""
     resync: bool = False
     """Accept the next position whatever its time (after the vehicle was lost)."""
+
+    def add_lag(self, lag: float) -> None:
+        """Append to :attr:`lags` and keep :attr:`least_lag`; a full scan only when the least lag leaves."""
+        dropped = self.lags[0] if len(self.lags) == self.lags.maxlen else math.inf
+        self.lags.append(lag)
+        if lag <= self.least_lag:
+            self.least_lag = lag
+        elif dropped <= self.least_lag:
+            self.least_lag = min(self.lags)
 
     def sample_complete(self) -> bool:
         """Whether the truth (DIST), where the vehicle sends it, for the state's instant has arrived."""
@@ -138,6 +149,8 @@ class Link:
         """Telemetry refused by content: ``non_finite`` (a NaN or inf position, velocity or DIST; the
         previous state stands, and an unknown state stays NaN)."""
         self._next_heartbeat = -np.inf
+        self._poller_fds: list[int] | None = None
+        self._poll_set: select.poll | None = None
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat, "LOCAL_POSITION_NED": self._on_local_position,
             "DEBUG_VECT": self._on_debug_vect, "COMMAND_ACK": self._on_ack, "STATUSTEXT": self._on_statustext,
@@ -147,14 +160,31 @@ class Link:
         """Wait up to ``seconds`` for a packet on any connection."""
         fds = [c.fileno() for c in self.connections]
         if fds and None not in fds:
-            select.select(fds, [], [], max(0.0, seconds))
+            self._poller(fds).poll(1e3 * max(0.0, seconds))
         else:
             time.sleep(max(0.0, seconds))
+
+    def _poller(self, fds: list[int]) -> select.poll:
+        """One ``select.poll`` over ``fds``, kept while the descriptors stay the same (one syscall a wake)."""
+        if fds != self._poller_fds:
+            self._poll_set, self._poller_fds = select.poll(), fds
+            for fd in fds:
+                self._poll_set.register(fd, select.POLLIN)
+        return self._poll_set
+
+    def _ready(self) -> list[Connection]:
+        """The connections worth reading: a socket with data (one zero-timeout poll, not a read per socket),
+        and every connection without a descriptor or whose fault model may have packets due."""
+        fds = [c.fileno() for c in self.connections]
+        known = [fd for fd in fds if fd is not None]
+        ready = {fd for fd, _ in self._poller(known).poll(0)} if known else set()
+        return [c for c, fd in zip(self.connections, fds)
+                if fd is None or fd in ready or (c.faults is not None and c.faults.active)]
 
     # -- receiving ---------------------------------------------------------------------
     def poll(self) -> None:
         """Take everything waiting on every connection."""
-        for conn in self.connections:
+        for conn in self._ready():
             for msg in conn.receive():
                 vehicle = self.vehicles.get(msg.get_srcSystem())
                 handler = self._handlers.get(msg.get_type())
@@ -193,7 +223,7 @@ class Link:
         if v.sample_complete():
             v.sample_at = v.state_at
         if v.disturbance_us is None:  # a vehicle without the DIST stream: the sample is complete
-            v.lags.append(v.state_at - v.sample_us() * 1e-6)
+            v.add_lag(v.state_at - v.sample_us() * 1e-6)
 
     def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
         if _text(msg.name) == "DIST":
@@ -206,7 +236,7 @@ class Link:
             if len(v.truth) > TRUTH_WINDOW:
                 del v.truth[min(v.truth)]
             if v.state_at is not None and v.state_boot_ms == msg.time_usec // 1000:
-                v.lags.append(v.state_at - v.sample_us() * 1e-6)
+                v.add_lag(v.state_at - v.sample_us() * 1e-6)
                 v.sample_at = self.clock()
 
     def _on_ack(self, v: VehicleStatus, msg, conn) -> None:

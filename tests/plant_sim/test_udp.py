@@ -115,3 +115,15 @@ def test_serve_runs_in_real_time(listener):
     assert ran == pytest.approx(0.5, abs=0.1)
     assert server.emulator.time_us == pytest.approx(500_000, abs=20_000)
     assert server.links == []
+
+
+def test_packets_share_datagrams_whole_and_in_order_up_to_the_size_bound():
+    from plant_sim.udp import DATAGRAM_BYTES, _batches
+    small = [bytes([i]) * 100 for i in range(30)]
+    datagrams = _batches(small)
+    assert b"".join(datagrams) == b"".join(small)
+    assert all(len(d) <= DATAGRAM_BYTES for d in datagrams)
+    assert [len(d) for d in datagrams] == [1200, 1200, 600]
+    big = b"x" * (DATAGRAM_BYTES + 1)  # never split: a packet that does not fit goes alone
+    assert _batches([b"a", big, b"b"]) == [b"a", big, b"b"]
+    assert _batches([]) == []

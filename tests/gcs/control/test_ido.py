@@ -356,3 +356,29 @@ def test_a_late_input_with_no_delay_changes_nothing(design):
     zero.update(0.02, (v0, v1), (a0, a1), [LateInput(0.0, 0.0, rng.normal(size=(2, 3)))])
     np.testing.assert_allclose(zero.psi_hi, plain.psi_hi, atol=1e-12)
     np.testing.assert_allclose(zero.psi_lo, plain.psi_lo, atol=1e-12)
+
+
+def test_a_late_input_window_off_the_grid_is_widened_outward_and_computed_once(design, monkeypatch):
+    """The window [lo, hi] becomes [floor, ceil] on the 0.1 ms grid: the interval contains the exact one, is
+    barely wider, and the matrices of a window seen before cost no matrix exponential."""
+    from gcs.control import ido
+
+    rng = np.random.default_rng(9)
+    v0, v1, a0, a1 = (rng.normal(size=(2, 3)) for _ in range(4))
+    jump = rng.normal(size=(2, 3)) * 30
+
+    def width(grid, lo=0.01234, hi=0.01456):
+        monkeypatch.setattr(ido, "LATE_GRID_S", grid)
+        obs = IntervalObserver(design)
+        obs.reset(v0, DELTA0_LO, DELTA0_HI)
+        obs.update(0.02, (v0, v1), (a0, a1), [LateInput(lo, hi, jump)])
+        return obs.psi_lo.copy(), obs.psi_hi.copy(), obs
+
+    exact_lo, exact_hi, _ = width(1e-9)
+    lo, hi, obs = width(1e-4)
+    assert np.all(lo <= exact_lo + 1e-12) and np.all(hi >= exact_hi - 1e-12)
+    assert np.max((hi - lo) - (exact_hi - exact_lo)) < 0.02 * np.max(exact_hi - exact_lo)
+    calls = []
+    monkeypatch.setattr(ido, "integral_expm", lambda *a: calls.append(a) or (_ for _ in ()).throw(AssertionError))
+    obs.update(0.02, (v0, v1), (a0, a1), [LateInput(0.01231, 0.01452, jump)])  # the same grid points
+    assert calls == []

@@ -151,3 +151,15 @@ def test_lockstep_at_a_rate_that_is_not_whole_milliseconds(tmp_path):
     transport.close()
     assert rec.complete and len(rec.time) == 61
     np.testing.assert_allclose(np.diff(rec.time), 1 / 30, atol=1e-9)
+
+
+def test_least_lag_is_the_minimum_of_the_lag_window_as_lags_come_and_go():
+    from gcs.link.vehicles import LAG_WINDOW, VehicleStatus
+    v = VehicleStatus(1, "UAV1")
+    rng = np.random.default_rng(5)
+    lags = np.concatenate([rng.uniform(0.001, 0.05, 3 * LAG_WINDOW), np.linspace(0.0, 0.1, LAG_WINDOW),
+                           np.linspace(0.1, 0.0, 2 * LAG_WINDOW)])  # the least leaves the window, again and again
+    for k, lag in enumerate(lags):
+        v.add_lag(float(lag))
+        np.testing.assert_allclose(v.least_lag, lags[max(0, k + 1 - LAG_WINDOW):k + 1].min(), rtol=0, atol=0)
+    assert len(v.lags) == LAG_WINDOW

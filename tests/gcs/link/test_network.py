@@ -87,3 +87,60 @@ def test_serial_reaches_a_vehicle_on_a_pseudo_terminal():
 def test_a_bad_url_is_one_clear_error(url, fragment):
     with pytest.raises(LinkError, match=fragment.replace(".", r"\.")):
         UrlConnection(url)
+
+
+class _Counting(UrlConnection):
+    """A udpin connection that counts its reads of the socket."""
+
+    def __init__(self, url):
+        super().__init__(url)
+        self.reads = 0
+
+    def _read(self):
+        self.reads += 1
+        return super()._read()
+
+
+class _Due:
+    """A fault model stand-in with packets possibly due: the connection must be read to release them."""
+
+    active = True
+
+    def push(self, sysid, direction, item):
+        pass
+
+    def due(self, now=None):
+        return []
+
+
+def test_poll_reads_only_the_connections_with_a_datagram_waiting():
+    ports = [_free_port() for _ in range(3)]
+    conns = [_Counting(f"udpin:127.0.0.1:{p}") for p in ports]
+    link = Link(conns, [(1, "UAV1"), (2, "UAV2")])
+    try:
+        link.poll()
+        assert [c.reads for c in conns] == [0, 0, 0]  # nothing waiting: not one read
+        vehicle = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.sendto(_heartbeat(vehicle), ("127.0.0.1", ports[1]))
+            end = time.monotonic() + 5.0
+            while link.vehicles[2].heartbeat_at is None and time.monotonic() < end:
+                link.poll()
+                time.sleep(0.001)
+        assert link.vehicles[2].mode == "HOLD" and link.vehicles[1].heartbeat_at is None
+        assert conns[0].reads == 0 and conns[2].reads == 0 and conns[1].reads >= 1
+        conns[2].faults = _Due()  # delayed packets may be due without a datagram: read it anyway
+        before = [c.reads for c in conns]
+        link.poll()
+        assert [c.reads - b for c, b in zip(conns, before)] == [0, 0, 1]
+    finally:
+        link.close()
+
+
+def test_real_time_ground_station_runs_blas_on_one_thread():
+    import threadpoolctl
+
+    from gcs.link.transport import single_threaded_blas
+    single_threaded_blas()
+    blas = [pool for pool in threadpoolctl.threadpool_info() if pool["user_api"] == "blas"]
+    assert blas and all(pool["num_threads"] == 1 for pool in blas)
