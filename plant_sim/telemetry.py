@@ -90,8 +90,19 @@ def heading_deg(course: float) -> float:
     return math.degrees(math.pi / 2 - course) % 360.0
 
 
+def _clamped(x: float, lo: int, hi: int) -> int:
+    """The nearest integer in [lo, hi]; 0 for NaN.  A vehicle that flew off the map must not stop the emulator."""
+    if x != x:
+        return 0
+    return lo if x <= lo else hi if x >= hi else round(x)
+
+
 def _int16(x: float) -> int:
-    return min(max(round(x), -32768), 32767)
+    return _clamped(x, -32768, 32767)
+
+
+def _int32(x: float) -> int:
+    return _clamped(x, -2**31, 2**31 - 1)
 
 
 STREAMS = tuple(DEFAULT_RATES_HZ)
@@ -225,9 +236,9 @@ class TelemetryEncoder:
         up = float(s.position[2])
         ve, vn, vu = s.velocity
         vn, ve, vd = vn * 100.0, ve * 100.0, -vu * 100.0
-        hdg = round(heading_deg(s.course) * 100.0) % 36000
-        return (s.time_us // 1000, round(lat * 1e7), round(lon * 1e7),
-                round(alt * 1000.0), round(up * 1000.0), _int16(vn), _int16(ve), _int16(vd), hdg)
+        hdg = _clamped(heading_deg(s.course) * 100.0, 0, 2**16 - 1) % 36000
+        return (s.time_us // 1000, _int32(lat * 1e7), _int32(lon * 1e7),
+                _int32(alt * 1000.0), _int32(up * 1000.0), _int16(vn), _int16(ve), _int16(vd), hdg)
 
     def _euler_and_rates(self, s):
         """Euler angles (roll, pitch, yaw), quaternion (x, y, z, w) and body rates of the state's attitude."""
@@ -253,9 +264,10 @@ class TelemetryEncoder:
         return s.time_us // 1000, w, x, y, z, p, q, r
 
     def _vfr_hud(self, s):
-        throttle = min(max(round(abs(s.throttle) * 100.0), 0), 100)
+        throttle = _clamped(abs(s.throttle) * 100.0, 0, 100)
         up = float(s.position[2])
-        return (s.speed, s.speed, int(heading_deg(s.course)) % 360, throttle,
+        return (s.speed, s.speed, _clamped(math.floor(heading_deg(s.course)) if s.course == s.course else 0,
+                                           -32768, 32767) % 360, throttle,
                 self.home.altitude_m + up, float(s.velocity[2]))
 
     def _sys_status(self, s):

@@ -268,3 +268,19 @@ def test_explicit_system_ids_for_a_fleet_beyond_255():
         Emulator(m, sysids=[1, 2, 3])
     with pytest.raises(ValueError, match=r"sysids: need 4 MAVLink system ids in 1\.\.255"):
         Emulator(m, sysids=[1, 2, 3, 256])
+
+
+@pytest.mark.parametrize("position, velocity", [
+    ([3e7, -3e7, 5e6], [4e4, -4e4, 1e4]),  # flown off the map: beyond int32 mm and int16 cm/s
+    ([math.nan, 0.0, 0.0], [math.nan, 1.0, 0.0]),
+    ([math.inf, 0.0, -math.inf], [0.0, -math.inf, 0.0]),
+])
+def test_a_vehicle_far_off_the_map_still_gets_its_telemetry_out(position, velocity):
+    """A diverged flight must not stop the emulator: integer fields saturate, and every stream still goes."""
+    gcs = GroundStation(Emulator(paper()))
+    fleet = gcs.emulator.fleet
+    fleet.position[1], fleet.velocity[1] = position, velocity
+    gcs.emulator.advance(0.0)
+    counts = counts_over(gcs, 1, 2.0)
+    assert set(counts) >= set(DEFAULT_RATES_HZ) - {"HOME_POSITION"}
+    assert counts["GLOBAL_POSITION_INT"] >= 20 and counts["VFR_HUD"] >= 8
