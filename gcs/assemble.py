@@ -93,7 +93,8 @@ def fault_policy(mission: Mission) -> FaultPolicy:
     s = mission.safety
     return FaultPolicy(stale_after_s=s.stale_after_s, speed_bound_mps=s.stale_speed_bound_mps,
                        cruise_speed_mps=mission.vehicle_defaults.cruise_speed_mps, grow_max_m=s.stale_grow_max_m,
-                       repin_lost=mission.formation.repin_lost, input_hold_s=input_hold_s(mission))
+                       repin_lost=mission.formation.repin_lost, input_hold_s=input_hold_s(mission),
+                       predict_commands=mission.observer.tracking.predict_commands)
 
 
 def tracker(mission: Mission) -> StateTracker | None:

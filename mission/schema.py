@@ -286,6 +286,9 @@ class TrackingSpec(Strict):
 
     enabled: bool = False
     """Off by default: the paper's results are those of the raw states."""
+    predict_commands: bool = True
+    """Under link_faults: carry each state to the instant the coming command takes effect, through the
+    set-points already sent (a Smith predictor, ``gcs.control.prediction``), whether or not the filter runs."""
     jerk_noise_density_m2ps5: Positive = 20.0
     """Spectral density q of the white jerk of the model, m^2/s^5."""
     position_noise_m: Positive = 0.05

@@ -34,7 +34,15 @@ states, when each was sampled and which vehicles the link lost:
 - on a lossy link (``input_hold_s`` set) the observers advance each vehicle
   from its last sample to its new one, with the applied input known only to
   be one of the recent set-points (``gcs.control.ido``).  Without faults the
-  exact step of today runs, unchanged.
+  exact step of today runs, unchanged;
+- on a lossy link the formation law, the safety filter and (43) act on each
+  vehicle's state carried from its sample to the instant the command takes
+  effect, through the set-points already sent (``gcs.control.prediction``,
+  a Smith predictor; it replaces the tracker's prediction, which then only
+  smooths the samples), and (43) takes as d_hat the point of the IDO's
+  guaranteed interval nearest zero: under lost set-points any sharper
+  estimate mistakes a set-point that never arrived for disturbance, and its
+  midpoint is as wide as the hull of the candidate inputs.
 
 Events (topology changes, re-pinning, restarts, trust) collect in ``events``
 as (mission time, text) for the runner's record.
@@ -56,6 +64,7 @@ from .formation import FormationLaw
 from .graph import without
 from .ido import IntervalObserver, LateInput, propagate_state_bound
 from .model import Allocation, InputLimits
+from .prediction import effect_times, input_at, predict
 from .tracking import StateTracker
 
 OBSERVERS = ("ido", "eso", "none")
@@ -181,6 +190,7 @@ class FormationController:
         self._held = None if held is None else (model.deallocate(held[0], self.mass, self.g), held[1])
         self._pending: list[tuple[np.ndarray, tuple, float, float]] = []
         self._uncommitted = None  # the last command, until commit() says what the vehicle applies
+        self._last_delay = (0.0, 0.0)  # the window of the last command committed, after its control instant
         # the imperfect link: topology, trust, per-vehicle samples, and the candidate inputs of a lossy link
         self.law = self._base_law
         self._t0, self._delta_bounds = t, delta_bounds
@@ -250,6 +260,28 @@ class FormationController:
             _, c, g = model.flight_path(flat, chi.ravel(), gamma.ravel(), self.v_floor)
             return model.acceleration(u.reshape(-1, 3), c, g, self.g, self._drift_of(flat, drag)).reshape(k, m, 3)
         return accel(v0), accel(v1), mask
+
+    def _history_arrays(self, idx) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The likeliest effect time c_m of every recent set-point (K,), and (u, chi, gamma) of vehicles idx."""
+        hist = self._history
+        effect = effect_times([h[3] for h in hist], [h[4] for h in hist])
+        return effect, tuple(np.stack([h[i][idx] for h in hist]) for i in range(3))
+
+    def _predicted(self, t: float, position: np.ndarray, velocity: np.ndarray, sample: np.ndarray,
+                   lost: np.ndarray, d_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """The states at the instant the coming command takes effect, and that instant
+        (``gcs.control.prediction``); lost vehicles stay as sampled."""
+        until = t + 0.5 * (self._last_delay[0] + self._last_delay[1])
+        if self.tracker is not None:  # its smoothed states at their sample times
+            position, velocity, sample = self.tracker.state[:, 0], self.tracker.state[:, 1], self.tracker.time
+        position, velocity = position.copy(), velocity.copy()
+        idx = np.flatnonzero(~lost)
+        if len(idx) and self._history:
+            effect, inputs = self._history_arrays(idx)
+            held = input_at(effect, sample[idx])
+            position[idx], velocity[idx] = predict(position[idx], velocity[idx], sample[idx], until, effect, inputs,
+                                                   d_hat[idx], self.g, self.drag[idx], self.v_floor, held=held)
+        return position, velocity, until
 
     def _drift_of(self, velocity: np.ndarray, drag: np.ndarray) -> np.ndarray:
         return model.drift(velocity, self.g, drag)
@@ -346,6 +378,8 @@ class FormationController:
         self._untrusted = distrust
 
     def _estimate(self, velocity: np.ndarray, ido_bounds) -> np.ndarray:
+        if self.observer == "ido" and self.faults.input_hold_s is not None:  # lossy: no more than is proven
+            return np.clip(0.0, *ido_bounds)
         if self.observer == "ido":
             return 0.5 * (ido_bounds[0] + ido_bounds[1])
         if self.observer == "eso":
@@ -422,8 +456,12 @@ class FormationController:
             if distrust.any() else None
         if self.tracker is not None:
             self.tracker.update(sample, position, velocity)
+        when = t
+        if self.faults.input_hold_s is not None and self.faults.predict_commands:
+            position, velocity, when = self._predicted(t, position, velocity, sample, lost, d_hat)
+        elif self.tracker is not None:
             position, velocity = self.tracker.predict(t)
-        ref = self.reference(t)
+        ref = self.reference(when)
         virtual = self.law.virtual_velocity(position, ref.position, ref.velocity)
         if isinstance(self.safety, PotentialFieldFilter):
             safe, diag = self.safety.filter(position, virtual), None
@@ -457,6 +495,7 @@ class FormationController:
         previous input holds until then); None: at the sample, as in lockstep.
         """
         lo, hi = (0.0, 0.0) if delay is None else delay
+        self._last_delay = (lo, hi)
         u = model.deallocate(applied, self.mass, self.g)
         self._pending.append((u, self._frame, self._t + lo, self._t + hi))
         self._uncommitted = None

@@ -43,6 +43,8 @@ class FaultPolicy:
     """Cap on the growth of an untrusted vehicle's barrier radius, m."""
     repin_lost: bool = True
     """Re-pin followers cut off from the leader by a lost vehicle; False: stop the flight instead."""
+    predict_commands: bool = True
+    """On a lossy link, act on the states carried to when the command takes effect (``gcs.control.prediction``)."""
     input_hold_s: float | None = None
     """How long a set-point can stay in effect after its latest arrival (lost, reordered set-points); None:
     every set-point arrives in its delay window and the exact IDO step applies (no lossy link)."""

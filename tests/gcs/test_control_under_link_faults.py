@@ -20,11 +20,11 @@ from tests.gcs.faulty_link import FaultyPlant
 LOSSY = {"loss": 0.2, "latency_ms": 50, "jitter_ms": 20}
 
 
-def flight(tmp_path, name, duration, faults, tracking=None, config=("cbf", "ido"), **plant):
+def flight(tmp_path, name, duration, faults, tracking=None, config=("cbf", "ido"), predict=True, **plant):
     changes = {"run": {"duration_s": duration}, "link_faults": faults}
-    if tracking is not None:
+    if tracking is not None or not predict:
         observer = load_mission(MISSIONS / name).observer.model_dump(exclude_none=True)
-        changes["observer"] = {**observer, "tracking": {"enabled": tracking}}
+        changes["observer"] = {**observer, "tracking": {"enabled": bool(tracking), "predict_commands": predict}}
     mission = load_mission(mission_variant(tmp_path, name, **changes))
     link = FaultyPlant(mission, **plant)
     return fly(mission, assemble.Configuration(*config), link), link
@@ -58,13 +58,15 @@ def test_tracker_reduces_true_formation_error_under_100ms_latency(tmp_path):
     stale telemetry, which lags by the speed times the latency).
     """
     errors = {}
-    for tracking in (False, True):
-        rec, link = flight(tmp_path, "cruise.yaml", 12.0, {"latency_ms": 100}, tracking=tracking, latency_s=0.1)
+    for tracking, predict in ((False, False), (True, False), (False, True)):
+        rec, link = flight(tmp_path, "cruise.yaml", 12.0, {"latency_ms": 100}, tracking=tracking, latency_s=0.1,
+                           predict=predict)
         truth = np.array([s[1] for s in link.samples[:len(rec.time)]])
         late = rec.time > 6.0
-        errors[tracking] = np.sqrt((np.linalg.norm(truth - rec.slot, axis=2)[late] ** 2).mean())
+        errors[tracking, predict] = np.sqrt((np.linalg.norm(truth - rec.slot, axis=2)[late] ** 2).mean())
         assert inside(rec).all()
-    assert errors[True] < 0.5 * errors[False], errors
+    assert errors[True, False] < 0.5 * errors[False, False], errors  # the Kalman filter against raw telemetry
+    assert errors[False, True] < 0.5 * errors[False, False], errors  # the Smith predictor likewise
 
 
 def test_outage_takes_a_vehicle_out_and_back(tmp_path):
