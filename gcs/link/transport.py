@@ -64,6 +64,9 @@ class MavlinkTransport:
         Without it the transport runs in real time.
     connect_timeout_s : float
         How long to wait for every vehicle's heartbeat and position.
+
+    Notes
+    -----
     The mission's ``link_faults`` are injected on every connection once the flight starts.
     """
 
@@ -93,8 +96,6 @@ class MavlinkTransport:
             if spec.active else []
         for conn, model in zip(link.connections, self.faults):
             conn.faults = model
-        self.lossy = bool(spec.loss or spec.burst_probability or spec.outages or spec.reorder)
-        """Set-points may be lost or overtaken: the vehicle may apply any recent one."""
         self._reengage_at: dict[int, float] = {}
         link.wait_for_vehicles(connect_timeout_s)
         interval_us = round(1e6 * self.period)

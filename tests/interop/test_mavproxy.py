@@ -34,6 +34,9 @@ def test_mavproxy_detects_the_vehicle_and_its_mode(tmp_path, base_port):
     log = tmp_path / "mavproxy.log"
     with plant_sim_thread(base_port), process(log, mavproxy_command(base_port, tmp_path), cwd=tmp_path):
         text = wait_for_text(log, ["Detected vehicle 1:1", "LOITER"], DEADLINE_S)
+        tlog, end = tmp_path / "mav.tlog", time.monotonic() + DEADLINE_S
+        while time.monotonic() < end and not (tlog.exists() and tlog.stat().st_size > 0):
+            time.sleep(0.2)  # MAVProxy writes its tlog from a buffer: give it a moment before it is stopped
     assert "Detected vehicle 1:1 on link 0" in text, text
     assert "LOITER" in text, text
-    assert (tmp_path / "mav.tlog").stat().st_size > 0
+    assert tlog.stat().st_size > 0
