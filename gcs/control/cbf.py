@@ -78,6 +78,10 @@ class CBFConfig:
     """Obstacle rows are built only within this distance of their barrier surface, m."""
     pair_activation_range_m: float = 5.0
     """Vehicle-pair rows likewise; a shorter range, since pairs are many and close, m."""
+    activation_hysteresis_m: float = 1.0
+    """A row stays until its gap exceeds its range by this much, m: without it, a pair or obstacle that
+    hovers at its range flips in and out, the QP's sparsity changes, and OSQP is set up again every step
+    (it was, on every step of a 50-vehicle real-time flight).  A row that far out is never active."""
     tolerance: float = 1e-7
     """OSQP absolute and relative tolerance.  Polishing stays off: OSQP 1.x prints an unguarded
     message on every solve with an empty active set (osqp/osqp#785)."""
@@ -206,23 +210,34 @@ class CBFSafetyFilter:
         self._solver_key = None
         self._structure_key = None
         self._triu = None
+        self._kept: dict[str, np.ndarray] = {}  # the rows of the last step, by kind, as codes
         self._last = None
 
     # -- constraint rows -------------------------------------------------
+    def _hysteresis(self, name: str, codes: np.ndarray, gap: np.ndarray, limit: float) -> np.ndarray:
+        """Which candidate rows to keep: within ``limit``, or within it plus the hysteresis if kept last step."""
+        keep = gap <= limit
+        previous = self._kept.get(name)
+        if previous is not None and len(previous):
+            keep |= (gap <= limit + self.config.activation_hysteresis_m) & np.isin(codes, previous)
+        self._kept[name] = codes[keep]
+        return keep
+
     def _obstacle_rows(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(vehicle, obstacle) index pairs within activation range, sorted by vehicle."""
+        """(vehicle, obstacle) index pairs within activation range (with hysteresis), sorted by vehicle."""
         m = len(self.centers)
         if m == 0:
             return np.zeros(0, int), np.zeros(0, int)
         if len(position) * m <= BRUTE_FORCE_PAIRS:
             dist = np.linalg.norm(position[:, None, :] - self.centers[None, :, :], axis=2)
-            veh, obs = np.nonzero(dist - self.barrier_radii <= self.config.activation_range_m)
-            return veh, obs
-        hits = self._tree.query_ball_point(position, self._reach)
-        veh = np.repeat(np.arange(len(position)), [len(h) for h in hits])
-        obs = np.fromiter((o for h in hits for o in sorted(h)), dtype=int, count=len(veh))
+            veh, obs = np.nonzero(dist - self.barrier_radii <= self.config.activation_range_m
+                                  + self.config.activation_hysteresis_m)
+        else:
+            hits = self._tree.query_ball_point(position, self._reach + self.config.activation_hysteresis_m)
+            veh = np.repeat(np.arange(len(position)), [len(h) for h in hits])
+            obs = np.fromiter((o for h in hits for o in sorted(h)), dtype=int, count=len(veh))
         gap = np.linalg.norm(position[veh] - self.centers[obs], axis=1) - self.barrier_radii[obs]
-        keep = gap <= self.config.activation_range_m
+        keep = self._hysteresis("obstacle", veh * m + obs, gap, self.config.activation_range_m)
         return veh[keep], obs[keep]
 
     def _pair_rows(self, position: np.ndarray) -> np.ndarray:
@@ -231,14 +246,18 @@ class CBFSafetyFilter:
         reach = self.pair_distance + self.config.pair_activation_range_m
         if n < 2:
             return np.zeros((0, 2), int)
+        wide = reach + self.config.activation_hysteresis_m
         if n * n <= BRUTE_FORCE_PAIRS:
             if self._triu is None or self._triu[0] != n:
                 self._triu = (n, *np.triu_indices(n, 1))
             _, i, j = self._triu
-            near = np.linalg.norm(position[i] - position[j], axis=1) <= reach
-            return np.stack([i[near], j[near]], axis=1)
-        pairs = cKDTree(position).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
-        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+            pairs = np.stack([i, j], axis=1)
+        else:
+            pairs = cKDTree(position).query_pairs(wide, output_type="ndarray").reshape(-1, 2)
+            pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+        dist = np.linalg.norm(position[pairs[:, 0]] - position[pairs[:, 1]], axis=1)
+        keep = self._hysteresis("pair", pairs[:, 0] * n + pairs[:, 1], dist, reach)
+        return pairs[keep]
 
     def _moving_rows(self, position: np.ndarray, moving: MovingObstacles,
                      trusted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

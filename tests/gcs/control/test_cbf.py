@@ -289,3 +289,20 @@ class TestLargeFleet:
         a, lower = build_rows(position, centers, radii, config, culled=True)
         if results["brute"].status == "solved":
             assert np.all(a @ results["brute"].velocity.ravel() >= lower - 1e-4 * np.maximum(1, np.abs(lower)))
+
+
+def test_a_pair_hovering_at_its_activation_range_keeps_its_row_and_the_solver():
+    """Hysteresis: a row, once in, stays until its gap passes the range by activation_hysteresis_m; so a pair
+    that jitters about the range does not change the QP's sparsity, and OSQP is set up once, then updated."""
+    cfg = CBFConfig()
+    f = CBFSafetyFilter(np.zeros((0, 3)), np.zeros(0), cfg)
+    reach = cfg.min_separation_m + cfg.margin_m + cfg.pair_activation_range_m
+    nominal = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    setups = []
+    for k, d in enumerate([reach - 0.1, reach + 0.1, reach - 0.05, reach + 0.5, reach + 0.9]):
+        res = f.filter(np.array([[0.0, 0.0, 0.0], [d, 0.0, 0.0]]), nominal)
+        assert res.rows == 1, (k, d)
+        setups.append(id(f._solver))
+    assert len(set(setups)) == 1
+    assert f.filter(np.array([[0.0, 0.0, 0.0], [reach + 1.1, 0.0, 0.0]]), nominal).rows == 0
+    assert f.filter(np.array([[0.0, 0.0, 0.0], [reach + 0.5, 0.0, 0.0]]), nominal).rows == 0  # not back in
