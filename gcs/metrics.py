@@ -45,7 +45,11 @@ DEFINITIONS = {
             "ground station (the IDO is told it), the vehicles' samples the loop skipped, and the vehicles lost; "
             "whether every connection was MAVLink 2 signed (signed), and the packets the ground station refused, "
             "by reason (rejected_packets: unsigned, bad_signature, replay, bad_crc, malformed, non_finite; "
-            "unknown_message counts packets of unknown ids, passed on unchecked and never acted on)",
+            "unknown_message counts packets of unknown ids, passed on unchecked and never acted on); "
+            "positions ignored as late, duplicated or reordered (states_ignored); in real time, the tick "
+            "latency (from the last message of the samples a tick uses to its last set-point leaving, ms) and "
+            "the fraction of the vehicles' samples answered before the next was due (ticks_on_time); under "
+            "injected link faults (faults), their seed, spec and every packet's fate by direction",
 }
 
 
