@@ -80,19 +80,23 @@ def test_link_faults_act_on_a_real_udp_link_too(short_paper, tmp_path):
     urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
     with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper):
         gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(out), *urls,
-                              "--link-faults", "loss=0.05,seed=3", "--outage", "3:1:1.5:uplink"],
+                              "--link-faults", "loss=0.05,seed=3", "--outage", "3:1:2.5:uplink"],
                              capture_output=True, text=True, timeout=90)
     assert gcs.returncode == 0, gcs.stderr
     run = json.loads((out / "metrics.json").read_text())["runs"]["cbf_ido"]
     packets = run["link"]["faults"]["packets"]
     assert packets["uplink dropped (loss)"] > 20 and packets["downlink dropped (loss)"] > 50
-    assert packets["uplink dropped (outage)"] >= 50  # 1.5 s of UAV3's set-points at 50 Hz
+    assert packets["uplink dropped (outage)"] > 50  # UAV3's set-points and commands of those 2.5 s
     assert "UAV3 (sysid 3) is in HOLD: asking it to switch to OFFBOARD again" in gcs.stderr, gcs.stderr
     modes = [px4_mode_name(m.custom_mode) for m in tlog_messages(out / "cbf_ido.tlog")
              if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 3]
     first = modes.index("OFFBOARD")
-    assert "HOLD" in modes[first:], modes  # the failsafe, after the flight began
-    assert "OFFBOARD" in modes[modes.index("HOLD", first):], (modes, gcs.stderr)  # and back
+    failsafe = "UAV3 (sysid 3) says: Offboard lost" in gcs.stderr
+    assert failsafe or "HOLD" in modes[first:], (modes, gcs.stderr)  # in HOLD for 1.5 s: a heartbeat or the text
+    events = run["events"]
+    assert any("UAV3 lost: taken out of the formation graph" in e for e in events), events
+    assert any("UAV3 back: rejoins the formation graph" in e for e in events), events
+    assert not [e for e in events if "taken out of the formation graph" in e and "UAV3" not in e], events
     assert run["summary"]["collisions"] == 0
 
 

@@ -35,6 +35,9 @@ STRAGGLER_WAIT_PERIODS = 0.5
 """Real time: once one vehicle's next sample is in, how long (in control periods) a step waits for the rest."""
 REENGAGE_INTERVAL_S = 0.5
 """How often a vehicle that is back but not flying OFFBOARD is asked to switch again."""
+MODE_SETTLE_S = 1.5
+"""After the accepted switch to OFFBOARD, a heartbeat saying otherwise may have left before it (they come at
+1 Hz): it is not taken as the vehicle falling out of OFFBOARD until this long after."""
 PRESTREAM_S = 1.0
 """Set-points stream this long before the switch to OFFBOARD (PX4 refuses OFFBOARD without a stream)."""
 MSG_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
@@ -143,7 +146,8 @@ class MavlinkTransport:
         truth = [v.state_truth() for v in vs]
         dist = None if any(d is None for d in truth) else np.array(truth)
         self._speed = np.linalg.norm(velocity, axis=1)
-        lost = np.array([v.lost or (self.engaged and not (v.armed and v.mode == "OFFBOARD")) for v in vs])
+        settled = self.engaged and self.link.clock() - self._engaged_at > MODE_SETTLE_S
+        lost = np.array([v.lost or (settled and not (v.armed and v.mode == "OFFBOARD")) for v in vs])
         if self.engaged:
             self._reengage([v for v, out in zip(vs, lost) if out and not v.lost])
         return Telemetry(time=t, position=position, velocity=velocity, disturbance=dist,
@@ -261,6 +265,7 @@ class MavlinkTransport:
         self.link.require(self.sysids, mavlink.MAV_CMD_DO_SET_MODE, [CUSTOM_MODE, MAIN_OFFBOARD, 0], "OFFBOARD")
         self.link.require(self.sysids, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1], "arming")  # together: one start
         self.engaged = True
+        self._engaged_at = self.link.clock()
         for sysid in self.sysids:  # accepted: so they fly, before their next heartbeat says so
             self.link.vehicles[sysid].mode, self.link.vehicles[sysid].armed = "OFFBOARD", True
         if not self.realtime:
