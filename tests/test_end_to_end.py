@@ -18,7 +18,7 @@ from gcs.link.enums import px4_mode_name
 from gcs.link.network import UrlConnection
 from gcs.link.vehicles import Link
 from tests.conftest import mission_variant, tlog_messages
-from tests.interop.conftest import free_udp_ports, plant_sim_process
+from tests.interop.conftest import free_udp_ports, plant_sim_process, stop
 
 FLIGHT_S = 6.0
 
@@ -147,9 +147,7 @@ def test_ctrl_c_in_a_real_time_flight_holds_the_vehicles_and_keeps_what_was_flow
             gcs.send_signal(signal.SIGINT)
             status = gcs.wait(timeout=60)
         finally:
-            if gcs.poll() is None:
-                gcs.kill()
-                gcs.wait(timeout=5)
+            stop(gcs)
     assert status == 130, err.read_text()
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["complete"] is False and doc["runs"]["cbf_ido"]["complete"] is False

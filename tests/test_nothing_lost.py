@@ -23,6 +23,7 @@ import pytest
 import yaml
 
 from gcs import assemble, report
+from gcs.bench.realtime import stop
 from gcs.embedded import lockstep_transport
 from gcs.flights import fly_all, write_results
 from gcs.link.network import Tlog
@@ -255,9 +256,7 @@ def test_sigkill_in_lockstep_leaves_readable_live_logs_lacking_at_most_a_second(
     try:
         seen = _watch_then_kill(gcs, err)
     finally:
-        if gcs.poll() is None:
-            gcs.kill()
-            gcs.wait(timeout=10)
+        stop(gcs)
     pace = _check_after_kill(seen, "lockstep")
     # a lockstep tlog is stamped in mission time: it reaches as far as the table, give or take a flush interval
     messages = tlog_messages(seen["tlog"])
@@ -282,9 +281,7 @@ def test_sigkill_in_real_time_leaves_readable_live_logs_lacking_at_most_a_second
         try:
             seen = _watch_then_kill(gcs, err)
         finally:
-            if gcs.poll() is None:
-                gcs.kill()
-                gcs.wait(timeout=10)
+            stop(gcs)
     pace = _check_after_kill(seen, "real time")
     assert 0.5 < pace < 1.5  # paced by the vehicles' clock
     assert seen["live"].is_dir() and not out.exists()
@@ -302,9 +299,7 @@ def test_ctrl_c_in_lockstep_holds_writes_incomplete_results_and_removes_the_live
         gcs.send_signal(signal.SIGINT)
         status = gcs.wait(timeout=120)
     finally:
-        if gcs.poll() is None:
-            gcs.kill()
-            gcs.wait(timeout=10)
+        stop(gcs)
     text = err.read_text()
     assert status == 130, text
     assert "interrupted; writing what was flown" in text and "Traceback" not in text

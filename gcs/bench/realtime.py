@@ -49,6 +49,18 @@ PLANT_SLACK_S = 60.0
 """plant-sim's --duration beyond the flight: it stops by itself even if this process dies."""
 
 
+def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
+    """End a child process: SIGTERM, then SIGKILL if it is still there after ``timeout_s``; nothing if it ended."""
+    if proc.poll() is not None:
+        return
+    proc.terminate()
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=timeout_s)
+
+
 def free_udp_ports(count: int, attempts: int = 50) -> int:
     """A base port such that base .. base + count - 1 are all free for UDP on 0.0.0.0 right now."""
     rng = random.Random()
@@ -95,12 +107,7 @@ def fly_over_udp(mission_path: Path, progress: Callable[[float], None] | None = 
         finally:
             transport.close()
     finally:
-        plant.terminate()
-        try:
-            plant.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            plant.kill()
-            plant.wait(timeout=5)
+        stop(plant)
         if plant_log is not None:
             log.close()
     return rec, transport

@@ -94,3 +94,20 @@ def test_realtime_flight_records_tick_timing():
     assert 0 <= lat["p50"] <= lat["p99"] <= lat["max"]
     _positive(d["gcs_cpu_ms_per_tick"], d["plant_sim_cpu_share"])
     assert d["plant_sim_error"] is None
+
+
+def test_stop_ends_a_child_and_kills_one_that_ignores_sigterm():
+    import subprocess
+    import sys
+
+    from gcs.bench.realtime import stop
+
+    polite = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    stubborn = subprocess.Popen([sys.executable, "-c", "import signal, sys, time; "
+                                 "signal.signal(signal.SIGTERM, signal.SIG_IGN); print(flush=True); time.sleep(60)"],
+                                stdout=subprocess.PIPE)
+    stubborn.stdout.readline()  # its handler is in place
+    stop(polite)
+    stop(stubborn, timeout_s=0.5)
+    assert polite.returncode == -15 and stubborn.returncode == -9
+    stop(polite)  # already ended: nothing to do

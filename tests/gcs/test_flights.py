@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from gcs import assemble, flights
+from gcs.bench.realtime import stop
 from gcs.link.errors import LinkError
 from mission import load_mission
 from tests.conftest import mission_variant
@@ -62,9 +63,7 @@ def test_ctrl_c_stops_the_forked_series_holds_and_writes_what_was_flown(tmp_path
             gcs.send_signal(signal.SIGINT)  # to the parent only, as `kill -INT` does
             status = gcs.wait(timeout=90)
         finally:
-            if gcs.poll() is None:
-                gcs.kill()
-                gcs.wait()
+            stop(gcs)
     assert status == 130, err.read_text()
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["complete"] is False and list(doc["runs"]) == ["cbf_ido"]  # the series ends at its first stop

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.bench.realtime import free_udp_ports  # noqa: F401 - the tests import it from here
+from gcs.bench.realtime import free_udp_ports, stop  # noqa: F401 - the tests import them from here
 from mission import load_mission
 from plant_sim.emulator import Emulator
 from plant_sim.udp import UdpVehicles
@@ -33,12 +33,7 @@ def process(log: Path, command: list, **kwargs):
         try:
             yield proc
         finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
+            stop(proc)
 
 
 @contextlib.contextmanager
