@@ -218,8 +218,10 @@ class CBFSafetyFilter:
         """Which candidate rows to keep: within ``limit``, or within it plus the hysteresis if kept last step."""
         keep = gap <= limit
         previous = self._kept.get(name)
-        if previous is not None and len(previous):
-            keep |= (gap <= limit + self.config.activation_hysteresis_m) & np.isin(codes, previous)
+        if previous is not None and len(previous) and len(codes):
+            # codes and previous are increasing (rows come sorted): a binary search, not np.isin's sort
+            at = np.minimum(np.searchsorted(previous, codes), len(previous) - 1)
+            keep |= (gap <= limit + self.config.activation_hysteresis_m) & (previous[at] == codes)
         self._kept[name] = codes[keep]
         return keep
 
@@ -229,14 +231,15 @@ class CBFSafetyFilter:
         if m == 0:
             return np.zeros(0, int), np.zeros(0, int)
         if len(position) * m <= BRUTE_FORCE_PAIRS:
-            dist = np.linalg.norm(position[:, None, :] - self.centers[None, :, :], axis=2)
-            veh, obs = np.nonzero(dist - self.barrier_radii <= self.config.activation_range_m
-                                  + self.config.activation_hysteresis_m)
+            d = position[:, None, :] - self.centers[None, :, :]
+            gaps = np.sqrt(np.einsum("ijk,ijk->ij", d, d)) - self.barrier_radii
+            veh, obs = np.nonzero(gaps <= self.config.activation_range_m + self.config.activation_hysteresis_m)
+            gap = gaps[veh, obs]
         else:
             hits = self._tree.query_ball_point(position, self._reach + self.config.activation_hysteresis_m)
             veh = np.repeat(np.arange(len(position)), [len(h) for h in hits])
             obs = np.fromiter((o for h in hits for o in sorted(h)), dtype=int, count=len(veh))
-        gap = np.linalg.norm(position[veh] - self.centers[obs], axis=1) - self.barrier_radii[obs]
+            gap = np.linalg.norm(position[veh] - self.centers[obs], axis=1) - self.barrier_radii[obs]
         keep = self._hysteresis("obstacle", veh * m + obs, gap, self.config.activation_range_m)
         return veh[keep], obs[keep]
 
