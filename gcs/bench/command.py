@@ -201,16 +201,23 @@ def _wire_table(doc: dict) -> Table:
 
 def _realtime_table(d: dict) -> Table:
     lat, delay = d["tick_latency_ms"] or {}, d["setpoint_delay_ms"] or {}
+    empty = d.get("empty_loop") or {}
     fmt = lambda p: " / ".join(f"{p[k]:.2f}" for k in ("p50", "p99", "max")) if p else "-"  # noqa: E731
+    load = d.get("load_average_1min")
+    rows = [["flown s", f"{d['flown_s']:.1f}", ""],
+            ["ticks / wakes", str(d["ticks"]), str(empty.get("wakes", "failed"))],
+            ["samples skipped", str(d["samples_skipped"]), ""],
+            ["on time", f"{d['on_time_fraction']:.1%}", f"{empty['on_time_fraction']:.1%}" if empty else "-"],
+            ["tick latency / wake lateness, p50 / p99 / max ms", fmt(lat), fmt(empty.get("late_ms"))],
+            ["set-point delay, p50 / p99 / max ms", fmt(delay), ""],
+            ["CPU", f"{d['gcs_cpu_ms_per_tick']:.2f} ms per tick; plant-sim {d['plant_sim_cpu_share']:.0%} of a core",
+             ""],
+            ["load average at the start", f"{load:.1f}" if load is not None else "-", ""]]
     return _table(f"Real time over UDP: plant-sim with {d['vehicles']} vehicles, {d['rate_hz']:g} Hz",
-                  ["flown s", "ticks", "samples skipped", "on time", "tick latency p50 / p99 / max ms",
-                   "set-point delay p50 / p99 / max ms", "GCS CPU ms per tick", "plant-sim CPU share",
-                   "load average"],
-                  [[f"{d['flown_s']:.1f}", str(d["ticks"]), str(d["samples_skipped"]), f"{d['on_time_fraction']:.1%}",
-                    fmt(lat), fmt(delay), f"{d['gcs_cpu_ms_per_tick']:.2f}", f"{d['plant_sim_cpu_share']:.0%}",
-                    f"{d['load_average_1min']:.1f}" if d.get("load_average_1min") is not None else "-"]],
+                  ["", "ground station", "empty loop (baseline)"], rows,
                   "tick latency: last sample message read -> last set-point sent; on time: set-points for "
-                  "sample k sent before sample k+1 is due")
+                  "sample k sent before sample k+1 is due.  The empty loop sleeps to each period's deadline "
+                  "in a third process during the flight; on time: woken less than a period late")
 
 
 def tables(doc: dict) -> list[Table]:

@@ -16,10 +16,16 @@ Definitions (as :meth:`gcs.link.transport.MavlinkTransport._time_tick` records t
   least arrival lag, plus one period; the earliest vehicle);
 - fraction on time: ticks on time over the samples the vehicles took while
   the loop flew (a sample the loop skipped counts as late).
+
+The baseline, in the same run: an empty loop at the control rate in a third
+process (:mod:`gcs.bench.empty_loop`), for as long as the flight.  The share
+of its wakes that come less than a period late is what the machine allowed
+any loop at that rate; its p99 lateness is a floor under the tick latency.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import resource
@@ -45,6 +51,8 @@ from .fleet import fleet_data
 HOST = "127.0.0.1"
 CONNECT_TIMEOUT_S = 30.0
 """50 vehicles' first heartbeats and positions on a loaded machine."""
+ENGAGE_S = 1.5
+"""From the vehicles' answer to the flight's start (set-points stream 1 s, then OFFBOARD and arming)."""
 PLANT_SLACK_S = 60.0
 """plant-sim's --duration beyond the flight: it stops by itself even if this process dies."""
 
@@ -87,9 +95,11 @@ def _percentiles_ms(seconds) -> dict:
 
 
 def fly_over_udp(mission_path: Path, progress: Callable[[float], None] | None = None,
-                 plant_log: Path | None = None) -> tuple[object, object]:
+                 plant_log: Path | None = None,
+                 on_connected: Callable[[], None] | None = None) -> tuple[object, object]:
     """plant-sim in a subprocess (its stderr to ``plant_log``), the ground station here.
 
+    ``on_connected`` is called once every vehicle answered, just before the flight.
     Returns the record and the transport after the flight.
     """
     mission = load_mission(mission_path)
@@ -103,6 +113,8 @@ def fly_over_udp(mission_path: Path, progress: Callable[[float], None] | None = 
         transport = connect(mission, [f"udpin:{HOST}:{base + i}" for i in range(n)],
                             connect_timeout_s=CONNECT_TIMEOUT_S)
         try:
+            if on_connected is not None:
+                on_connected()
             rec = fly(mission, assemble.Configuration("cbf", "ido"), transport, progress)
         finally:
             transport.close()
@@ -120,21 +132,35 @@ def _last_line(path: Path) -> str:
 
 def measure(duration_s: float = 60.0, vehicles: int = 50, obstacles: int = 20,
             progress: Callable[[float], None] | None = None) -> dict:
-    """One real-time flight: on-time fraction and tick latency; set-point delay and CPU use beside them."""
+    """One real-time flight: on-time fraction and tick latency; set-point delay and CPU use beside them.
+
+    ``empty_loop``: the baseline, :mod:`gcs.bench.empty_loop` at the control rate in a third process
+    for the length of the flight.
+    """
     data = fleet_data(vehicles, obstacles)
     data["run"]["duration_s"] = float(duration_s)
+    period = 1.0 / data["run"]["control_rate_hz"]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    baseline: list[subprocess.Popen] = []
+
+    def start_baseline():
+        baseline.append(subprocess.Popen([sys.executable, "-m", "gcs.bench.empty_loop",
+                                          str(duration_s + ENGAGE_S), str(period)],
+                                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL))
     with tempfile.TemporaryDirectory(prefix="gcs-bench-") as tmp:
         path, log = Path(tmp) / "fleet.yaml", Path(tmp) / "plant-sim.log"
         path.write_text(yaml.safe_dump(data))
         cpu, child = time.process_time(), _children_cpu()
         try:
-            rec, transport = fly_over_udp(path, progress, log)
+            rec, transport = fly_over_udp(path, progress, log, on_connected=start_baseline)
+            empty = _baseline_result(baseline[0]) if baseline else None
         except LinkError as exc:
             raise LinkError(f"bench, real time: {exc} (plant-sim's last words: {_last_line(log)})") from None
+        finally:
+            for proc in baseline:
+                stop(proc)
         cpu, child = time.process_time() - cpu, _children_cpu() - child
         crashed = _last_line(log) if "Traceback" in log.read_text(errors="replace") else None
-    period = 1.0 / data["run"]["control_rate_hz"]
     index, latency, on_time = (np.array(x) for x in zip(*transport.ticks)) if transport.ticks else ([0], [], [])
     samples = int(index.max() - index.min() + 1) if len(latency) else 0
     skipped = int(np.sum(np.maximum(np.round(np.diff(rec.time) / period) - 1, 0)))
@@ -146,7 +172,17 @@ def measure(duration_s: float = 60.0, vehicles: int = 50, obstacles: int = 20,
             "setpoint_delay_ms": _percentiles_ms(np.array(transport._delays)) if transport._delays else None,
             "gcs_cpu_ms_per_tick": cpu / max(len(rec.time), 1) * 1e3,
             "plant_sim_cpu_share": child / max(flown, period), "load_average_1min": load,
-            "vehicles_lost": transport.summary()["vehicles_lost"], "plant_sim_error": crashed}
+            "vehicles_lost": transport.summary()["vehicles_lost"], "plant_sim_error": crashed,
+            "empty_loop": empty}
+
+
+def _baseline_result(proc: subprocess.Popen) -> dict | None:
+    """The empty loop's JSON, once it ends (it runs as long as the flight); None if it failed."""
+    try:
+        out, _ = proc.communicate(timeout=ENGAGE_S + 10.0)
+        return json.loads(out)
+    except (subprocess.TimeoutExpired, ValueError):
+        return None
 
 
 def _children_cpu() -> float:

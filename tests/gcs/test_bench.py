@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import time
 
 import numpy as np
 import pytest
@@ -94,6 +95,27 @@ def test_realtime_flight_records_tick_timing():
     assert 0 <= lat["p50"] <= lat["p99"] <= lat["max"]
     _positive(d["gcs_cpu_ms_per_tick"], d["plant_sim_cpu_share"])
     assert d["plant_sim_error"] is None
+    empty = d["empty_loop"]  # the baseline ran beside the flight, at the control rate
+    assert empty is not None and 0.8 * (1.0 + 1.5) * 50 <= empty["wakes"] <= (1.0 + 1.5) * 50
+    assert 0.0 <= empty["on_time_fraction"] <= 1.0 and 0 <= empty["late_ms"]["p50"] <= empty["late_ms"]["max"]
+
+
+def test_empty_loop_wakes_at_its_deadlines_and_reports_lateness():
+    from gcs.bench import empty_loop
+
+    start = time.monotonic()
+    d = empty_loop.run(0.5, 0.01)
+    took = time.monotonic() - start
+    assert d["wakes"] == 50 and 0.5 <= took < 2.0  # sleeps to deadlines: neither early nor free-running
+    assert d["late_ms"]["p50"] >= 0 and 0.0 <= d["within_5ms_fraction"] <= 1.0
+
+
+def test_empty_loop_command_line_errors_are_one_line(capsys):
+    from gcs.bench import empty_loop
+
+    assert empty_loop.main(["1"]) == 2
+    assert empty_loop.main(["x", "0.02"]) == 2 and "seconds" in capsys.readouterr().err
+    assert empty_loop.main(["1", "-1"]) == 2 and "positive" in capsys.readouterr().err
 
 
 def test_stop_ends_a_child_and_kills_one_that_ignores_sigterm():
