@@ -212,6 +212,15 @@ class FormationController:
         """Known part ``F + G u`` of the acceleration for an applied u."""
         return model.acceleration(u, chi, gamma, self.g, self._drift(velocity))
 
+    def _angles_at(self, velocity: np.ndarray):
+        """``frame -> (chi, gamma)`` of :func:`model.flight_path` at ``velocity`` with that fallback frame,
+        the velocity's angles computed once for all frames."""
+        speed, chi, gamma = model.flight_path(velocity, 0.0, 0.0, self.v_floor)
+        slow = speed < self.v_floor
+        if not slow.any():
+            return lambda frame: (chi, gamma)
+        return lambda frame: (np.where(slow, frame[0], chi), np.where(slow, frame[1], gamma))
+
     def _update_observers(self, t: float, velocity: np.ndarray) -> None:
         """Advance the observers over [self._t, t] with the inputs the vehicles held in it.
 
@@ -228,8 +237,8 @@ class FormationController:
             self._held = self._pending.pop(0)[:2]
         window = list(itertools.takewhile(lambda p: p[2] < t, self._pending))  # in effect before t, perhaps
         chain = [self._held] + [p[:2] for p in window]
-        at_t0 = [self._control_accel(u, *model.flight_path(self._velocity, *frame, self.v_floor)[1:], self._velocity)
-                 for u, frame in chain]
+        angles, drift0 = self._angles_at(self._velocity), self._drift(self._velocity)
+        at_t0 = [model.acceleration(u, *angles(frame), self.g, drift0) for u, frame in chain]
         u, frame = chain[-1]
         accel = (at_t0[-1], self._control_accel(u, *model.flight_path(velocity, *frame, self.v_floor)[1:], velocity))
         late = [LateInput(min(max(lo - t0, 0.0), dt), min(max(hi - t0, 0.0), dt), before - after)
@@ -416,6 +425,9 @@ class FormationController:
 
     def _frame_for(self, velocity: np.ndarray, safe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Wind axes of the command: the velocity's, or at low speed the safe velocity's direction."""
+        speed, chi, gamma = model.flight_path(velocity, 0.0, 0.0, self.v_floor)
+        if not (speed < self.v_floor).any():  # the fallback is needed only below the floor
+            return chi, gamma
         prev_chi, prev_gamma = self._frame
         moving = np.linalg.norm(safe, axis=1) > 1e-3
         _, s_chi, s_gamma = model.flight_path(safe, prev_chi, prev_gamma, v_floor=0.0)

@@ -113,22 +113,39 @@ def drift(velocity: np.ndarray, g: float = GRAVITY, drag_per_m=0.0) -> np.ndarra
     with thrust limited to ``T >= 0``; ``k`` (1/m) lumps ``rho S C_D / (2 m)``.
     """
     v = np.asarray(velocity, dtype=float)
+    if not np.ndim(drag_per_m) and drag_per_m == 0:  # the paper's model: gravity alone, no norm to take
+        out = np.zeros(v.shape)
+        out[..., 2] = -g
+        return out
     k = np.asarray(drag_per_m, dtype=float).reshape(-1, 1) if np.ndim(drag_per_m) else drag_per_m
     return gravity_vector(g) - k * np.linalg.norm(v, axis=-1, keepdims=True) * v
 
 
 def acceleration(u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY,
                  drift: np.ndarray | None = None) -> np.ndarray:
-    """Acceleration ``F + G u`` without disturbance, shape (N, 3); F defaults to gravity alone."""
+    """Acceleration ``F + G u`` without disturbance, shape (N, 3); F defaults to gravity alone.
+
+    ``G u = g (u_1 e_V + u_2 e_chi + u_3 e_gamma)`` with the columns of :func:`wind_axes`, written out
+    (the (N, 3, 3) matrix and an einsum cost more than the sum on a few vehicles).
+    """
     f = gravity_vector(g) if drift is None else drift
-    return np.einsum("nij,nj->ni", input_matrix(chi, gamma, g), u) + f
+    u = np.asarray(u, dtype=float)
+    cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gamma), np.sin(gamma)
+    a, b, c = g * u[..., 0], g * u[..., 1], g * u[..., 2]
+    horizontal = a * cg - c * sg  # along (cos chi, sin chi, 0)
+    return np.stack([horizontal * cc - b * sc, horizontal * sc + b * cc, a * sg + c * cg], axis=-1) + f
 
 
 def equivalent_input(accel: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY,
                      drift: np.ndarray | None = None) -> np.ndarray:
-    """Equivalent input u that produces ``accel = F + G u``: ``u = G^-1 (accel - F)``."""
+    """Equivalent input u that produces ``accel = F + G u``: ``u = G^-1 (accel - F) = G^T (accel - F) / g^2``,
+    i.e. the components of ``(accel - F) / g`` along e_V, e_chi and e_gamma (written out)."""
     f = gravity_vector(g) if drift is None else drift
-    return np.einsum("nij,nj->ni", input_matrix_inverse(chi, gamma, g), accel - f)
+    w = (np.asarray(accel, dtype=float) - f) / g
+    cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gamma), np.sin(gamma)
+    along = w[..., 0] * cc + w[..., 1] * sc  # horizontal component along the course
+    return np.stack([along * cg + w[..., 2] * sg, w[..., 1] * cc - w[..., 0] * sc, w[..., 2] * cg - along * sg],
+                    axis=-1)
 
 
 @dataclass(frozen=True)
@@ -253,9 +270,10 @@ def saturate(
     """
     lim = limits if isinstance(limits, FleetLimits) else FleetLimits.of(limits)
     mg = np.asarray(mass, dtype=float) * g
-    thrust = np.clip(alloc.thrust, lim.thrust_min, lim.thrust_max)
-    bank = np.clip(alloc.bank, -lim.bank_max, lim.bank_max)
-    lift = np.clip(alloc.lift / mg, lim.load_factor_min, lim.load_factor_max) * mg
+    # np.minimum(np.maximum()) is np.clip (NaN included) at a fraction of its call overhead
+    thrust = np.minimum(np.maximum(alloc.thrust, lim.thrust_min), lim.thrust_max)
+    bank = np.minimum(np.maximum(alloc.bank, -lim.bank_max), lim.bank_max)
+    lift = np.minimum(np.maximum(alloc.lift / mg, lim.load_factor_min), lim.load_factor_max) * mg
     # Tolerances keep values that are on a limit after float32 rounding from
     # being reported as saturated.
     sat = Saturation(

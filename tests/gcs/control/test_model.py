@@ -150,6 +150,21 @@ class TestInputMatrix:
         accel = np.einsum("nij,nj->ni", corrected_g(chi, gamma), u) + [0.0, 0.0, -G]
         np.testing.assert_allclose(model.equivalent_input(accel, chi, gamma), u, atol=1e-12)
 
+    def test_written_out_forms_equal_the_matrix_forms(self, rng):
+        """acceleration and equivalent_input (summed out) equal G u + F and G^-1 (a - F) with the matrices."""
+        chi, gamma = rng.uniform(-np.pi, np.pi, 40), rng.uniform(-1.5, 1.5, 40)
+        u, v = rng.normal(size=(40, 3)), rng.normal(scale=20.0, size=(40, 3))
+        for k in (0.0, 0.003, rng.uniform(0, 0.01, 40)):
+            f = model.drift(v, G, k)
+            np.testing.assert_allclose(f, [0.0, 0.0, -G] - np.reshape(k, (-1, 1)) * np.linalg.norm(v, axis=1,
+                                                                                                 keepdims=True) * v)
+            a = model.acceleration(u, chi, gamma, G, f)
+            np.testing.assert_allclose(a, np.einsum("nij,nj->ni", model.input_matrix(chi, gamma, G), u) + f,
+                                       rtol=1e-13, atol=1e-12)
+            np.testing.assert_allclose(model.equivalent_input(a, chi, gamma, G, f),
+                                       np.einsum("nij,nj->ni", model.input_matrix_inverse(chi, gamma, G), a - f),
+                                       rtol=1e-12, atol=1e-12)
+
     @pytest.mark.parametrize("sign", [1.0, -1.0])
     def test_printed_g7_is_singular_at_90_degrees(self, rng, sign):
         """The printed (7) is singular at chi - gamma = +-90 deg; the corrected G is not."""
