@@ -160,14 +160,16 @@ def _table(title: str, columns: list[str], rows: list[list[str]], caption: str |
 def _control_table(rows: list[dict]) -> Table:
     sampled = any(r["naive_scaled_by"] != 1 for r in rows)
     caption = ("median of each; naive: a fresh OSQP problem per vehicle per step, every obstacle and vehicle a row"
-               + ("; * naive solved on a sample of vehicles and scaled by N / sample" if sampled else ""))
+               + ("; * naive solved on a sample of vehicles and scaled by N / sample" if sampled else "")
+               + "; naive / QP: against our safety filter alone, timed inside the same steps")
     return _table("Control step (observer, formation law, CBF-QP, allocation)",
-                  ["N", "M", "ours ms", "p10..p90 ms", "per vehicle us", "QP rows", "naive ms", "naive / ours"],
+                  ["N", "M", "ours ms", "p10..p90 ms", "per vehicle us", "QP rows", "naive ms", "naive / ours",
+                   "naive / QP"],
                   [[str(r["vehicles"]), str(r["obstacles"]), f"{r['ours_median_ms']:.3f}",
                     f"{r['ours_p10_ms']:.2f}..{r['ours_p90_ms']:.2f}", f"{r['ours_per_vehicle_us']:.1f}",
                     f"{r['qp_rows_median']:g}",
                     f"{r['naive_median_ms']:.1f}" + ("*" if r["naive_scaled_by"] != 1 else ""),
-                    f"{r['naive_over_ours']:.0f}x"] for r in rows], caption)
+                    f"{r['naive_over_ours']:.0f}x", f"{r['naive_over_ours_safety']:.0f}x"] for r in rows], caption)
 
 
 def _lockstep_tables(doc: dict) -> list[Table]:

@@ -4,7 +4,10 @@ Ours is :meth:`gcs.control.controller.FormationController.step` on the
 synthetic fleet of :mod:`gcs.bench.fleet`, the formation moving with the
 leader between calls (so the QP's rows change as they would in flight).  The
 baseline is :mod:`gcs.bench.naive`.  Both run in this process on the same
-states, interleaved; the ratio is baseline / ours of the medians.
+states, interleaved; the ratio is baseline / ours of the medians.  The
+baseline is the safety filter alone, so two ratios are given: against our
+whole step (observers, law, QP, allocation) and against our safety filter
+alone (the like-for-like part, timed inside the same steps).
 """
 
 from __future__ import annotations
@@ -37,8 +40,20 @@ class OurStep:
         self.ctrl.reset(BENCH_TIME_S, self.velocity, (np.asarray(b.lower), np.asarray(b.upper)))
         self.k = 0
         self.rows: list[int] = []
+        self.safety_s: list[float] = []
+        """Seconds of the safety filter alone in each step (the part the naive baseline does)."""
+        inner = self.ctrl.safety.filter
+
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.safety_s.append(time.perf_counter() - start)
+        self.ctrl.safety.filter = timed  # on the instance only
         self.time_once()  # warm up: the first factorisations and the OSQP setup
         self.rows.clear()
+        self.safety_s.clear()
 
     def time_once(self) -> float:
         """Seconds of one controller step."""
@@ -78,7 +93,9 @@ def measure(n: int, m: int, repeats: int = 30, naive_count: int | None = None,
             "qp_rows_median": statistics.median(ours.rows) if ours.rows else 0,
             "naive_median_ms": med_naive * 1e3, "naive_repeats": len(naive_s),
             "naive_vehicles_solved": naive.solved, "naive_scaled_by": naive.scale,
-            "naive_over_ours": med_naive / med}
+            "naive_over_ours": med_naive / med,
+            "ours_safety_median_ms": statistics.median(ours.safety_s) * 1e3,
+            "naive_over_ours_safety": med_naive / statistics.median(ours.safety_s)}
 
 
 def measure_all(vehicles, obstacles, repeats: int = 30,

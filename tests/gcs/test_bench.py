@@ -36,6 +36,9 @@ def test_bench_json_control_and_wire(capsys):
     assert row["ours_p10_ms"] <= row["ours_median_ms"] <= row["ours_p90_ms"]
     np.testing.assert_allclose(row["naive_over_ours"], row["naive_median_ms"] / row["ours_median_ms"], rtol=1e-12)
     np.testing.assert_allclose(row["ours_per_vehicle_us"], row["ours_median_ms"] * 1e3 / 4, rtol=1e-12)
+    assert 0 < row["ours_safety_median_ms"] < row["ours_median_ms"]  # the filter is a part of the step
+    np.testing.assert_allclose(row["naive_over_ours_safety"], row["naive_median_ms"] / row["ours_safety_median_ms"],
+                               rtol=1e-12)
     assert set(doc["wire"]) == {"paper", "fleet_10"}
     assert doc["wire"]["fleet_10"]["vehicles"] == 10
     for w in doc["wire"].values():
