@@ -12,12 +12,12 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import osqp
 import scipy.sparse as sp
 
 from mission import Mission
 
 from .. import assemble
+from ..control.cbf import new_solver
 from .fleet import scatter_state
 
 BENCH_TIME_S = 20.0
@@ -49,7 +49,7 @@ def naive_safety(position: np.ndarray, nominal: np.ndarray, centers: np.ndarray,
         h_p = np.einsum("ij,ij->i", diff_p, diff_p) - separation**2
         a = sp.csc_matrix(np.vstack([2 * diff_o, 2 * diff_p]))
         lower = np.concatenate([-alpha * h_o, -alpha * h_p + 2 * np.einsum("ij,ij->i", diff_p, nominal[others])])
-        prob = osqp.OSQP()
+        prob = new_solver()  # as ours: no backend lookup per object
         prob.setup(sp.eye(3, format="csc"), -nominal[i], a, lower, np.full(len(lower), np.inf), verbose=False,
                    eps_abs=1e-7, eps_rel=1e-7, polishing=False)
         res = prob.solve(raise_error=False)

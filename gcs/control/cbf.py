@@ -62,6 +62,14 @@ PAIR_SLACK_WEIGHT = 1e4
 """Penalty on a vehicle-pair row's slack: pairs give way before obstacles."""
 BRUTE_FORCE_PAIRS = 4096
 """Below this many candidate pairs, distances are computed directly; above, a k-d tree culls them."""
+OSQP_ALGEBRA = osqp.default_algebra()
+"""OSQP's linear-algebra backend, chosen once: an OSQP object made without it tries to import every
+backend (CUDA, MKL) on construction, and a failed import is not cached (0.39 ms of each 0.9 ms re-setup)."""
+
+
+def new_solver() -> osqp.OSQP:
+    """An OSQP object on the backend OSQP itself would pick, without looking it up again."""
+    return osqp.OSQP(algebra=OSQP_ALGEBRA)
 
 
 @dataclass(frozen=True)
@@ -325,7 +333,7 @@ class CBFSafetyFilter:
             # the solver warm-starts from its own last solution and duals
             self._solver.update(q=-nominal, Ax=rows.data, l=rows.lower)
         else:
-            self._solver = osqp.OSQP()
+            self._solver = new_solver()
             self._solver.setup(sp.eye(3 * rows.n, format="csc"), -nominal, rows.matrix(), rows.lower,
                                np.full(rows.count, np.inf), **self._settings())
             self._solver_key = rows.key
@@ -346,7 +354,7 @@ class CBFSafetyFilter:
         # The slack weights make P badly scaled; OSQP's Ruiz equilibration can then stall (a vehicle boxed in
         # by symmetric barriers runs out of iterations), and the problem unscaled converges: try both.
         for scaling in (10, 0):
-            solver = osqp.OSQP()
+            solver = new_solver()
             solver.setup(p, np.concatenate([-nominal, np.zeros(k)]), big, lo, np.full(2 * k, np.inf),
                          **{**self._settings(), "scaling": scaling})
             res = solver.solve(raise_error=False)
