@@ -62,6 +62,12 @@ PAIR_SLACK_WEIGHT = 1e4
 """Penalty on a vehicle-pair row's slack: pairs give way before obstacles."""
 BRUTE_FORCE_PAIRS = 4096
 """Below this many candidate pairs, distances are computed directly; above, a k-d tree culls them."""
+OBSTACLE_SKIN_M = 4.0
+"""Obstacle rows: the neighbour list holds every (vehicle, obstacle) within range plus this, and stands until
+a vehicle has moved this far (10 control periods at 20 m/s and 50 Hz)."""
+PAIR_SKIN_M = 2.0
+"""Pair rows: likewise, until a vehicle has moved half this far relative to the fleet's mean motion (a common
+translation moves no pair: a formation keeps its list for long)."""
 OSQP_ALGEBRA = osqp.default_algebra()
 """OSQP's linear-algebra backend, chosen once: an OSQP object made without it tries to import every
 backend (CUDA, MKL) on construction, and a failed import is not cached (0.39 ms of each 0.9 ms re-setup)."""
@@ -113,6 +119,32 @@ class MovingObstacles:
     @classmethod
     def none(cls) -> "MovingObstacles":
         return cls(np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+
+
+@dataclass(frozen=True)
+class NeighbourList:
+    """Candidate rows (a Verlet list): every (first, second) within some range plus ``skin`` at ``position``.
+
+    While :meth:`holds`, every row within that range now is among them, so culling the candidates
+    by their distances now gives the rows that culling everything would.  Obstacles stand still: a
+    vehicle that moved d changed its obstacle distances by at most d.  A pair's distance changes by
+    at most twice the largest motion relative to any common translation (``relative``).
+    """
+
+    position: np.ndarray
+    skin: float
+    relative: bool
+    first: np.ndarray
+    second: np.ndarray
+
+    def holds(self, position: np.ndarray) -> bool:
+        if position.shape != self.position.shape:
+            return False
+        moved = position - self.position
+        if self.relative:
+            moved = moved - moved.mean(axis=0)
+        limit = 0.5 * self.skin if self.relative else self.skin
+        return bool(np.einsum("ij,ij->i", moved, moved).max(initial=0.0) <= limit * limit)  # False for NaN
 
 
 @dataclass
@@ -213,12 +245,12 @@ class CBFSafetyFilter:
         self.barrier_radii = np.asarray(radii, dtype=float).reshape(-1) + config.margin_m
         self.pair_distance = config.min_separation_m + config.margin_m
         self._tree = cKDTree(self.centers) if len(self.centers) else None
-        self._reach = config.activation_range_m + (self.barrier_radii.max() if len(self.centers) else 0.0)
         self._solver = None
         self._solver_key = None
         self._structure_key = None
         self._triu = None
         self._kept: dict[str, np.ndarray] = {}  # the rows of the last step, by kind, as codes
+        self._lists: dict[str, NeighbourList] = {}  # candidate rows by kind, while they hold
         self._last = None
 
     # -- constraint rows -------------------------------------------------
@@ -238,18 +270,29 @@ class CBFSafetyFilter:
         m = len(self.centers)
         if m == 0:
             return np.zeros(0, int), np.zeros(0, int)
-        if len(position) * m <= BRUTE_FORCE_PAIRS:
-            d = position[:, None, :] - self.centers[None, :, :]
-            gaps = np.sqrt(np.einsum("ijk,ijk->ij", d, d)) - self.barrier_radii
-            veh, obs = np.nonzero(gaps <= self.config.activation_range_m + self.config.activation_hysteresis_m)
-            gap = gaps[veh, obs]
-        else:
-            hits = self._tree.query_ball_point(position, self._reach + self.config.activation_hysteresis_m)
-            veh = np.repeat(np.arange(len(position)), [len(h) for h in hits])
-            obs = np.fromiter((o for h in hits for o in sorted(h)), dtype=int, count=len(veh))
-            gap = np.linalg.norm(position[veh] - self.centers[obs], axis=1) - self.barrier_radii[obs]
+        wide = self.config.activation_range_m + self.config.activation_hysteresis_m
+        near = self._lists.get("obstacle")
+        if near is None or not near.holds(position):
+            near = self._lists["obstacle"] = NeighbourList(position.copy(), OBSTACLE_SKIN_M, False,
+                                                           *self._obstacles_within(position, wide + OBSTACLE_SKIN_M))
+        veh, obs = near.first, near.second
+        d = position[veh] - self.centers[obs]
+        gap = np.sqrt(np.einsum("ij,ij->i", d, d)) - self.barrier_radii[obs]
+        within = gap <= wide  # rows beyond can never be kept
+        veh, obs, gap = veh[within], obs[within], gap[within]
         keep = self._hysteresis("obstacle", veh * m + obs, gap, self.config.activation_range_m)
         return veh[keep], obs[keep]
+
+    def _obstacles_within(self, position: np.ndarray, gap: float) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle, obstacle) with a barrier gap of at most ``gap``, sorted; all pairs or a k-d tree."""
+        m = len(self.centers)
+        if len(position) * m <= BRUTE_FORCE_PAIRS:
+            d = position[:, None, :] - self.centers[None, :, :]
+            return np.nonzero(np.sqrt(np.einsum("ijk,ijk->ij", d, d)) - self.barrier_radii <= gap)
+        reach = gap + (self.barrier_radii.max() if m else 0.0)
+        hits = self._tree.query_ball_point(position, reach)
+        veh = np.repeat(np.arange(len(position)), [len(h) for h in hits])
+        return veh, np.fromiter((o for h in hits for o in sorted(h)), dtype=int, count=len(veh))
 
     def _pair_rows(self, position: np.ndarray) -> np.ndarray:
         """Vehicle pairs (i < j) within activation range, shape (K, 2), sorted."""
@@ -258,17 +301,23 @@ class CBFSafetyFilter:
         if n < 2:
             return np.zeros((0, 2), int)
         wide = reach + self.config.activation_hysteresis_m
-        if n * n <= BRUTE_FORCE_PAIRS:
+        if n * n <= BRUTE_FORCE_PAIRS:  # every pair is a candidate
             if self._triu is None or self._triu[0] != n:
                 self._triu = (n, *np.triu_indices(n, 1))
             _, i, j = self._triu
-            pairs = np.stack([i, j], axis=1)
         else:
-            pairs = cKDTree(position).query_pairs(wide, output_type="ndarray").reshape(-1, 2)
-            pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-        dist = np.linalg.norm(position[pairs[:, 0]] - position[pairs[:, 1]], axis=1)
-        keep = self._hysteresis("pair", pairs[:, 0] * n + pairs[:, 1], dist, reach)
-        return pairs[keep]
+            near = self._lists.get("pair")
+            if near is None or not near.holds(position):
+                pairs = cKDTree(position).query_pairs(wide + PAIR_SKIN_M, output_type="ndarray").reshape(-1, 2)
+                pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+                near = self._lists["pair"] = NeighbourList(position.copy(), PAIR_SKIN_M, True, pairs[:, 0], pairs[:, 1])
+            i, j = near.first, near.second
+        d = position[i] - position[j]
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        within = dist <= wide
+        i, j, dist = i[within], j[within], dist[within]
+        keep = self._hysteresis("pair", i * n + j, dist, reach)
+        return np.stack([i[keep], j[keep]], axis=1)
 
     def _moving_rows(self, position: np.ndarray, moving: MovingObstacles,
                      trusted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

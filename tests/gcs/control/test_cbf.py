@@ -306,3 +306,52 @@ def test_a_pair_hovering_at_its_activation_range_keeps_its_row_and_the_solver():
     assert len(set(setups)) == 1
     assert f.filter(np.array([[0.0, 0.0, 0.0], [reach + 1.1, 0.0, 0.0]]), nominal).rows == 0
     assert f.filter(np.array([[0.0, 0.0, 0.0], [reach + 0.5, 0.0, 0.0]]), nominal).rows == 0  # not back in
+
+
+class TestNeighbourLists:
+    """The candidate lists kept between steps give exactly the rows that culling everything gives."""
+
+    @pytest.mark.parametrize("n, m", [(8, 5), (100, 20), (300, 30)])  # all pairs / k-d trees
+    def test_rows_equal_those_of_a_list_built_afresh_every_step(self, n, m):
+        rng = np.random.default_rng(n + m)
+        side = 8.0 * np.sqrt(n)
+        centers = np.column_stack([rng.uniform(0, 3 * side, m), rng.uniform(0, side, m), np.zeros(m)])
+        radii = rng.uniform(1.0, 4.0, m)
+        config = CBFConfig(activation_range_m=10.0, pair_activation_range_m=3.0)
+        kept, fresh = CBFSafetyFilter(centers, radii, config), CBFSafetyFilter(centers, radii, config)
+        grid = np.column_stack([np.arange(n) % int(np.sqrt(n)) * 5.0, np.arange(n) // int(np.sqrt(n)) * 5.0,
+                                np.zeros(n)])
+        position = grid.copy()
+        kinds = ("obstacle", "pair") if n * n > cbf.BRUTE_FORCE_PAIRS else ("obstacle",)
+        rebuilt = dict.fromkeys(kinds, 0)
+        for step in range(150):
+            # a formation flying along x at 20 m/s (0.4 m a step), its members wandering, one a step jolted
+            position = position + [0.4, 0.0, 0.0] + rng.normal(0.0, 0.05, (n, 3))
+            position[step % n] += rng.normal(0.0, 0.3, 3)
+            lists = dict(kept._lists)
+            fresh._lists.clear()
+            a, b = kept.constraints(position), fresh.constraints(position)
+            for kind in kinds:
+                rebuilt[kind] += kept._lists[kind] is not lists.get(kind)
+            np.testing.assert_array_equal(a.vehicles, b.vehicles)
+            np.testing.assert_array_equal(a.obstacles, b.obstacles)
+            np.testing.assert_array_equal(a.pairs, b.pairs)
+            np.testing.assert_array_equal(a.lower, b.lower)
+        for kind in kinds:  # each list was both kept and rebuilt, or the test shows nothing
+            assert 1 < rebuilt[kind] < 100, rebuilt
+
+    def test_a_common_translation_keeps_the_pair_list_but_not_the_obstacle_list(self):
+        p = np.random.default_rng(0).uniform(0, 50, (20, 3))
+        pairs = cbf.NeighbourList(p.copy(), 2.0, True, np.zeros(0, int), np.zeros(0, int))
+        obstacles = cbf.NeighbourList(p.copy(), 4.0, False, np.zeros(0, int), np.zeros(0, int))
+        moved = p + [100.0, -30.0, 5.0]
+        assert pairs.holds(moved) and not obstacles.holds(moved)
+        assert obstacles.holds(p + [3.9, 0.0, 0.0]) and not obstacles.holds(p + [4.1, 0.0, 0.0])
+        one = p.copy()
+        one[3] += [1.2, 0.0, 0.0]  # relative to the mean: about 1.14 m, beyond half the skin
+        assert not pairs.holds(one)
+        one[3] -= [0.3, 0.0, 0.0]
+        assert pairs.holds(one)
+        nan = p.copy()
+        nan[0, 0] = np.nan
+        assert not pairs.holds(nan) and not obstacles.holds(nan) and not pairs.holds(p[:10])
