@@ -33,7 +33,9 @@ separations, and the fixed obstacles are the certain ones.  ``D_o`` is the
 obstacle radius plus the safety margin and ``D_s`` the minimum separation
 plus the margin.  Obstacles farther than ``activation_range_m`` beyond their
 barrier, and pairs farther than ``pair_activation_range_m`` beyond theirs,
-are culled (with k-d trees for large fleets) before they become rows.  The
+are culled before they become rows: from neighbour lists (every row
+within range plus a skin, kept while no vehicle has moved far enough to
+leave it; :class:`NeighbourList`), built with k-d trees for large fleets.  The
 QP's cost grows with its rows: at N = 100 on a grid 8 m apart, a 20 m pair
 range gives 930 rows and 2.1 ms per solve, a 5 m range 79 rows and 0.3 ms.
 
