@@ -19,6 +19,7 @@ import numpy as np
 import osqp
 import pymavlink
 import scipy
+from rich import box
 from rich.console import Console
 from rich.table import Table
 
@@ -148,10 +149,13 @@ def _json(doc: dict) -> str:
     return json.dumps(doc, indent=2, allow_nan=False)
 
 
-def _table(title: str, columns: list[str], rows: list[list[str]], caption: str | None = None) -> Table:
-    t = Table(title=title, caption=caption)
+def _table(title: str, columns: list[str], rows: list[list[str]], caption: str | None = None,
+           compact: bool = False) -> Table:
+    """A rich table; ``compact``: without vertical rules, so that many numeric columns fit 80 characters."""
+    t = Table(title=title, caption=caption, box=box.SIMPLE_HEAD if compact else box.HEAVY_HEAD)
     for k, col in enumerate(columns):
-        t.add_column(col, justify="left" if k == 0 else "right")
+        first = max((len(row[0]) for row in rows), default=0) if compact and k == 0 else None
+        t.add_column(col, justify="left" if k == 0 else "right", min_width=first)  # names whole; headers wrap
     for row in rows:
         t.add_row(*row)
     return t
@@ -161,30 +165,35 @@ def _control_table(rows: list[dict]) -> Table:
     sampled = any(r["naive_scaled_by"] != 1 for r in rows)
     caption = ("median of each; naive: a fresh OSQP problem per vehicle per step, every obstacle and vehicle a row"
                + ("; * naive solved on a sample of vehicles and scaled by N / sample" if sampled else "")
-               + "; naive / QP: against our safety filter alone, timed inside the same steps")
+               + "; vs ours: naive / ours; vs QP: naive / our safety filter alone, timed inside the same steps; "
+               "times in ms, per vehicle in us")
     return _table("Control step (observer, formation law, CBF-QP, allocation)",
-                  ["N", "M", "ours ms", "p10..p90 ms", "per vehicle us", "QP rows", "naive ms", "naive / ours",
-                   "naive / QP"],
+                  ["N", "M", "ours", "p10..p90", "us/veh", "rows", "naive", "vs ours", "vs QP"],
                   [[str(r["vehicles"]), str(r["obstacles"]), f"{r['ours_median_ms']:.3f}",
                     f"{r['ours_p10_ms']:.2f}..{r['ours_p90_ms']:.2f}", f"{r['ours_per_vehicle_us']:.1f}",
                     f"{r['qp_rows_median']:g}",
-                    f"{r['naive_median_ms']:.1f}" + ("*" if r["naive_scaled_by"] != 1 else ""),
-                    f"{r['naive_over_ours']:.0f}x", f"{r['naive_over_ours_safety']:.0f}x"] for r in rows], caption)
+                    f"{r['naive_median_ms']:.{1 if r['naive_median_ms'] < 1000 else 0}f}"
+                    + ("*" if r["naive_scaled_by"] != 1 else ""),
+                    f"{r['naive_over_ours']:.0f}x", f"{r['naive_over_ours_safety']:.0f}x"] for r in rows], caption,
+                  compact=True)
 
 
 def _lockstep_tables(doc: dict) -> list[Table]:
-    speed = _table("Lockstep simulation speed", ["mission", "N", "flown s", "over MAVLink s", "real-time factor",
-                                                 "without the wire s", "factor", "direct / MAVLink"],
+    speed = _table("Lockstep simulation speed", ["mission", "N", "flown s", "wire s", "factor",
+                                                 "no wire s", "factor", "ratio"],
                    [[d["mission"], str(d["vehicles"]), f"{d['flown_s']:g}", f"{d['mavlink_median_s']:.2f}",
                      f"{d['mavlink_realtime_factor']:.1f}x", f"{d['direct_median_s']:.2f}",
                      f"{d['direct_realtime_factor']:.1f}x", f"{d['direct_over_mavlink']:.2f}"] for d in doc.values()],
-                   "medians over repeats, interleaved")
+                   "medians over repeats, interleaved; wire: over the in-memory MAVLink path; no wire: the same "
+                   "plant driven directly; factor: real-time factor; ratio: no wire / wire", compact=True)
     keys = ("ground_station_link", "emulator_mavlink", "plant_dynamics", "control_and_runner")
     share = _table("Where a lockstep tick goes (ms per tick, one profiled flight)",
-                   ["mission", "tick", *[k.replace("_", " ") for k in keys], "MAVLink I/O share"],
+                   ["mission", "tick", "GCS link", "emulator", "plant", "control", "I/O share"],
                    [[d["mission"], f"{d['profile']['tick_ms']:.2f}",
                      *[f"{d['profile'][k + '_ms_per_tick']:.2f}" for k in keys],
-                     f"{d['profile']['mavlink_io_share']:.0%}"] for d in doc.values()])
+                     f"{d['profile']['mavlink_io_share']:.0%}"] for d in doc.values()],
+                   "GCS link: the ground station's MAVLink; emulator: the emulated vehicles' MAVLink; plant: the "
+                   "dynamics; control: the controller and the runner; I/O share: the two links' share", compact=True)
     return [speed, share]
 
 
@@ -192,13 +201,13 @@ def _wire_table(doc: dict) -> Table:
     rows = []
     for name, d in doc.items():
         for op in ("encode", "decode"):
-            rows.append([f"{op}, {name}, N = {d['vehicles']}", f"{d[f'{op}_ours_us']:.1f}",
+            rows.append([f"{op}, N = {d['vehicles']}", f"{d[f'{op}_ours_us']:.1f}",
                          f"{d[f'{op}_ours_per_s']:,.0f}", f"{d[f'{op}_pymavlink_us']:.1f}",
                          f"{d[f'{op}_pymavlink_per_s']:,.0f}", f"{d[f'{op}_pymavlink_over_ours']:.2f}"])
-    return _table("Wire throughput (SET_ATTITUDE_TARGET)", ["", "ours us", "ours /s", "raw pymavlink us",
+    return _table("Wire throughput (SET_ATTITUDE_TARGET)", ["", "ours us", "ours /s", "raw us",
                                                              "raw /s", "raw / ours"], rows,
                   "encode: set-point fields + message + pack; decode: the vehicle's parser and decoder; "
-                  "raw: pymavlink alone on the same messages")
+                  "raw: pymavlink alone on the same messages", compact=True)
 
 
 def _realtime_table(d: dict) -> Table:

@@ -52,7 +52,9 @@ def test_bench_json_control_and_wire(capsys):
 def test_bench_prints_the_tables(capsys):
     out = _bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control", "--repeats", "3")
     assert "Machine" in out and "Control step" in out
-    assert re.search(r"│ 4 │ 5 │ +[0-9.]+ │.*│ +[0-9]+x │", out), out  # N, M, ours ms ... naive / ours
+    # N, M, ours ms, p10..p90, ..., naive / ours, naive / our filter: every number whole on an 80-column terminal
+    assert re.search(r"^ +4 +5 +[0-9.]+ +[0-9.]+\.\.[0-9.]+ .* [0-9]+x +[0-9]+x *$", out, re.MULTILINE), out
+    assert all(len(line) <= 80 for line in out.splitlines())
     assert "Wire throughput" not in out and "Real time" not in out
     assert not out.lstrip().startswith("{")
 
