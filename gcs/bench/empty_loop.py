@@ -24,7 +24,8 @@ def run(duration_s: float, period_s: float) -> dict:
     """Sleep to ``period_s`` deadlines for ``duration_s``; how late each wake came, ms, and the share on time.
 
     On time: woken less than one period late (its next deadline not yet due), as a ground station's tick
-    must answer sample k before sample k + 1; ``within_5ms``: woken less than 5 ms late.
+    must answer sample k before sample k + 1; ``within_5ms``: woken less than 5 ms late; ``cpu_s``: this
+    process's CPU seconds, imports included.
     """
     start = time.monotonic()
     late = []
@@ -39,7 +40,8 @@ def run(duration_s: float, period_s: float) -> dict:
     ms = np.array(late) * 1e3 if late else np.zeros(1)
     p50, p99, top = (float(x) for x in np.percentile(ms, [50, 99, 100]))
     return {"wakes": len(late), "late_ms": {"p50": p50, "p99": p99, "max": top},
-            "on_time_fraction": float(np.mean(ms < period_s * 1e3)), "within_5ms_fraction": float(np.mean(ms < 5.0))}
+            "on_time_fraction": float(np.mean(ms < period_s * 1e3)), "within_5ms_fraction": float(np.mean(ms < 5.0)),
+            "cpu_s": time.process_time()}
 
 
 def main(argv: list[str] | None = None) -> int:

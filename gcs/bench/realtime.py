@@ -171,7 +171,8 @@ def measure(duration_s: float = 60.0, vehicles: int = 50, obstacles: int = 20,
             "tick_latency_ms": _percentiles_ms(latency) if len(latency) else None,
             "setpoint_delay_ms": _percentiles_ms(np.array(transport._delays)) if transport._delays else None,
             "gcs_cpu_ms_per_tick": cpu / max(len(rec.time), 1) * 1e3,
-            "plant_sim_cpu_share": child / max(flown, period), "load_average_1min": load,
+            "plant_sim_cpu_share": (child - (empty or {}).get("cpu_s", 0.0)) / max(flown, period),
+            "load_average_1min": load,
             "vehicles_lost": transport.summary()["vehicles_lost"], "plant_sim_error": crashed,
             "empty_loop": empty}
 

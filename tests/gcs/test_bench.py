@@ -113,6 +113,7 @@ def test_empty_loop_wakes_at_its_deadlines_and_reports_lateness():
     took = time.monotonic() - start
     assert d["wakes"] == 50 and 0.5 <= took < 2.0  # sleeps to deadlines: neither early nor free-running
     assert d["late_ms"]["p50"] >= 0 and 0.0 <= d["within_5ms_fraction"] <= 1.0
+    assert d["cpu_s"] > 0  # the process's CPU, which the bench takes off plant-sim's share
 
 
 def test_empty_loop_command_line_errors_are_one_line(capsys):
