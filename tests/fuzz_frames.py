@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -117,3 +117,16 @@ def hostile_datagram(frames):
     valid = st.lists(frames, min_size=1, max_size=6).map(b"".join)
     return st.one_of(valid, valid, valid, st.binary(max_size=300), truncated(frames), bad_crc(frames),
                      unknown_id(frames))
+
+
+def examples(strategy) -> list:
+    """The FUZZ examples of ``strategy`` as a list, for a target that must see them all at once
+    (a real socket, sent in a row) rather than one hypothesis call each."""
+    out = []
+
+    @FUZZ
+    @given(data=strategy)
+    def collect(data):
+        out.append(data)
+    collect()
+    return out

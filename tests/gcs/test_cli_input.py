@@ -13,6 +13,7 @@ import pytest
 
 from gcs import cli
 from tests.conftest import MISSIONS
+from tests.ports import free_port
 
 PAPER = MISSIONS / "paper.yaml"
 
@@ -43,12 +44,6 @@ def one_line(capsys, argv: list[str]) -> str:
     assert len(lines) == 1, err
     assert lines[0].startswith("gcs: "), lines[0]
     return lines[0]
-
-
-def free_port(kind: int = socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # -- --connect URLs ---------------------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from mission.signing import SignedLink
 from plant_sim.emulator import Emulator
-from tests.fuzz_frames import FUZZ, hostile_datagram, to_vehicle
+from tests.fuzz_frames import FUZZ, examples, hostile_datagram, to_vehicle
 from tests.interop.conftest import free_udp_ports, plant_sim_thread
 
 from .support import GroundStation, paper
@@ -88,13 +88,7 @@ def test_fuzz_px4_vehicle_receive_with_a_key_acts_on_nothing(data):
 def test_fuzz_udp_port_of_a_server_thread():
     """The same hostile datagrams at the real UDP port of a UdpVehicles server: it serves on, state finite."""
     base = free_udp_ports(4)
-    cases = []
-
-    @FUZZ
-    @given(data=hostile_datagram(to_vehicle()))
-    def collect(data):
-        cases.append(data)
-    collect()
+    cases = examples(hostile_datagram(to_vehicle()))
     with plant_sim_thread(base) as server:
         attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:

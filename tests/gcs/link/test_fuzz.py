@@ -18,7 +18,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.link.network import PipeConnection, UrlConnection
 from gcs.link.vehicles import Link
-from tests.fuzz_frames import FUZZ, hostile_datagram, to_ground_station
+from tests.fuzz_frames import FUZZ, examples, hostile_datagram, to_ground_station
+from tests.ports import free_port
 
 KEY = bytes(range(90, 122))
 VEHICLES = [(s, f"UAV{s}") for s in (1, 2, 3, 4)]
@@ -94,17 +95,8 @@ def test_non_finite_telemetry_is_refused_counted_and_the_previous_state_stands()
 
 def test_fuzz_url_connection_over_udp():
     """The same hostile datagrams at a real udpin connection, read by Link.poll."""
-    cases = []
-
-    @FUZZ
-    @given(data=hostile_datagram(to_ground_station()))
-    def collect(data):
-        cases.append(data)
-    collect()
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    cases = examples(hostile_datagram(to_ground_station()))
+    port = free_port()
     conn = UrlConnection(f"udpin:127.0.0.1:{port}")
     link = Link([conn], VEHICLES)
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -11,12 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from gcs.link.errors import LinkError
 from gcs.link.network import UrlConnection
 from gcs.link.vehicles import Link
-
-
-def _free_port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.ports import free_port
 
 
 def _heartbeat(mav: mavlink.MAVLink) -> bytes:
@@ -39,7 +34,7 @@ def _hears_the_vehicle(link: Link, vehicle_sends, timeout=5.0) -> bool:
 @pytest.mark.parametrize("ours, theirs", [("udpout:127.0.0.1:{port}", "udpin:127.0.0.1:{port}"),
                                           ("tcp:127.0.0.1:{port}", "tcpin:127.0.0.1:{port}")])
 def test_udpout_and_tcp_reach_a_vehicle_and_it_hears_us(ours, theirs):
-    port = _free_port(socket.SOCK_STREAM if ours.startswith("tcp") else socket.SOCK_DGRAM)
+    port = free_port(socket.SOCK_STREAM if ours.startswith("tcp") else socket.SOCK_DGRAM)
     vehicle = mavutil.mavlink_connection(theirs.format(port=port), source_system=1, source_component=1)
     link = None
     try:
@@ -114,7 +109,7 @@ class _Due:
 
 
 def test_poll_reads_only_the_connections_with_a_datagram_waiting():
-    ports = [_free_port() for _ in range(3)]
+    ports = [free_port() for _ in range(3)]
     conns = [_Counting(f"udpin:127.0.0.1:{p}") for p in ports]
     link = Link(conns, [(1, "UAV1"), (2, "UAV2")])
     try:

@@ -9,6 +9,7 @@ import pytest
 from gcs.link.errors import LinkError
 from gcs.link.network import UrlConnection
 from gcs.link.urls import Url, check_url, parse_url
+from tests.ports import free_port
 
 
 @pytest.mark.parametrize("url, expected", [
@@ -91,10 +92,7 @@ def test_tcp_port_held_by_a_listener():
 
 
 def test_a_free_port_opens_and_is_released_by_the_check():
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_port()
     assert check_url(f"udpin:127.0.0.1:{port}") == Url("udpin", "127.0.0.1", port)
     conn = UrlConnection(f"udpin:127.0.0.1:{port}")  # the check let go of the port
     try:
@@ -105,10 +103,7 @@ def test_a_free_port_opens_and_is_released_by_the_check():
 
 def test_refused_tcp_prints_nothing_of_pymavlink(capfd):
     """pymavlink prints '[Errno 111] Connection refused sleeping' per retry; the user gets one line, ours."""
-    probe = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()  # nobody listens there now
+    port = free_port(socket.SOCK_STREAM)  # nobody listens there now
     with pytest.raises(LinkError, match=f"cannot open tcp:127.0.0.1:{port}: Connection refused"):
         UrlConnection(f"tcp:127.0.0.1:{port}")
     out, err = capfd.readouterr()
