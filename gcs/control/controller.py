@@ -64,7 +64,7 @@ from .formation import FormationLaw
 from .graph import without
 from .ido import IntervalObserver, LateInput, propagate_state_bound
 from .model import Allocation, InputLimits
-from .prediction import effect_times, input_at, predict
+from .prediction import effect_times, predict
 from .tracking import StateTracker
 
 OBSERVERS = ("ido", "eso", "none")
@@ -205,8 +205,9 @@ class FormationController:
             self.tracker.forget(slice(None))
 
     # -- observers ------------------------------------------------------------
-    def _drift(self, velocity: np.ndarray) -> np.ndarray:
-        return model.drift(velocity, self.g, self.drag)
+    def _drift(self, velocity: np.ndarray, drag: np.ndarray | None = None) -> np.ndarray:
+        """F of (6) at ``velocity`` with the vehicles' drag, or ``drag`` for rows that are not one per vehicle."""
+        return model.drift(velocity, self.g, self.drag if drag is None else drag)
 
     def _control_accel(self, u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """Known part ``F + G u`` of the acceleration for an applied u."""
@@ -267,7 +268,7 @@ class FormationController:
         def accel(v):
             flat = np.broadcast_to(v, (k, m, 3)).reshape(-1, 3)
             _, c, g = model.flight_path(flat, chi.ravel(), gamma.ravel(), self.v_floor)
-            return model.acceleration(u.reshape(-1, 3), c, g, self.g, self._drift_of(flat, drag)).reshape(k, m, 3)
+            return model.acceleration(u.reshape(-1, 3), c, g, self.g, self._drift(flat, drag)).reshape(k, m, 3)
         return accel(v0), accel(v1), mask
 
     def _history_arrays(self, idx) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -287,13 +288,9 @@ class FormationController:
         idx = np.flatnonzero(~lost)
         if len(idx) and self._history:
             effect, inputs = self._history_arrays(idx)
-            held = input_at(effect, sample[idx])
             position[idx], velocity[idx] = predict(position[idx], velocity[idx], sample[idx], until, effect, inputs,
-                                                   d_hat[idx], self.g, self.drag[idx], self.v_floor, held=held)
+                                                   d_hat[idx], self.g, self.drag[idx], self.v_floor)
         return position, velocity, until
-
-    def _drift_of(self, velocity: np.ndarray, drag: np.ndarray) -> np.ndarray:
-        return model.drift(velocity, self.g, drag)
 
     def _update_observers_sampled(self, sample: np.ndarray, velocity: np.ndarray, skip: np.ndarray) -> None:
         """Lossy link: advance each vehicle's observers from its last sample to its new one, over the hull of

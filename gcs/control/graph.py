@@ -128,11 +128,10 @@ def without(graph: FormationGraph, lost: np.ndarray, repin: bool = True, pin_wei
     cut = FormationGraph(adjacency=adjacency, pinning=pinning)
     missing = cut.unreachable()
     if missing and not repin:
-        label = [names[i] if names else str(i) for i in missing]
-        raise TopologyError("the formation cannot continue safely: without "
-                            + ", ".join(names[i] if names else str(i) for i in np.flatnonzero(lost))
-                            + " no path from the leader reaches " + ", ".join(label)
-                            + " (formation.repin_lost is false)")
+        def label(indices):
+            return ", ".join(names[i] if names else str(i) for i in indices)
+        raise TopologyError(f"the formation cannot continue safely: without {label(np.flatnonzero(lost))} no path "
+                            f"from the leader reaches {label(missing)} (formation.repin_lost is false)")
     pinning = pinning.copy()
     pinning[missing] = pin_weight
     return FormationGraph(adjacency=adjacency, pinning=pinning), missing

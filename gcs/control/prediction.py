@@ -47,12 +47,11 @@ def input_at(effect: np.ndarray, time) -> np.ndarray:
 
 def predict(position: np.ndarray, velocity: np.ndarray, sample: np.ndarray, until: float, effect: np.ndarray,
             inputs: tuple[np.ndarray, np.ndarray, np.ndarray], disturbance: np.ndarray, g: float, drag: np.ndarray,
-            v_floor: float, max_step_s: float = 0.01, held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+            v_floor: float, max_step_s: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """Each vehicle's state carried from its sample time to ``until`` with the likeliest inputs, (M, 3) each.
 
     ``inputs``: (u, chi, gamma) of every set-point, (K, M, 3), (K, M), (K, M); ``effect``: their c_m (K,);
-    ``disturbance``: d_hat, (M, 3), held.  ``held`` (M,): the set-point known to be in effect at each sample,
-    until the next likeliest one takes over (None: the likeliest).  A sample at or after ``until`` is kept.
+    ``disturbance``: d_hat, (M, 3), held.  A sample at or after ``until`` is kept.
     """
     u, chi, gamma = inputs
     horizon = np.maximum(until - np.asarray(sample, float), 0.0)
@@ -61,8 +60,6 @@ def predict(position: np.ndarray, velocity: np.ndarray, sample: np.ndarray, unti
         return position.copy(), velocity.copy()
     h = (horizon / steps)[:, None]
     cols = np.arange(len(position))
-    first = input_at(effect, sample)
-    held = first if held is None else np.asarray(held)
     p, v = position.astype(float), velocity.astype(float)
 
     def accel(vel, k):
@@ -71,7 +68,6 @@ def predict(position: np.ndarray, velocity: np.ndarray, sample: np.ndarray, unti
 
     for i in range(steps):
         k = input_at(effect, sample + (i + 0.5) * h[:, 0])
-        k = np.where(k == first, held, k)
         a = accel(v + 0.5 * h * accel(v, k), k)
         p, v = p + h * v + 0.5 * h * h * a, v + h * a
     return p, v
