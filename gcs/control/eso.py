@@ -38,24 +38,28 @@ class ExtendedStateObserver:
         self.velocity = np.array(velocity, dtype=float)
         self.disturbance = np.zeros_like(self.velocity)
 
-    def _discretise(self, dt: float) -> None:
+    def _discretised(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The zero-order-hold matrices (A_d, B_d) of a period dt."""
         aug = np.zeros((4, 4))
         aug[:2, :2], aug[:2, 2:] = self._a, self._b
         big = sla.expm(aug * dt)
-        self._ad, self._bd = big[:2, :2], big[:2, 2:]
-        self._dt = dt
+        return big[:2, :2], big[:2, 2:]
+
+    @staticmethod
+    def _advance(ad, bd, v_hat, d_hat, velocity, control_accel):
+        """(v_hat, d_hat) one period on, with the inputs' means over it."""
+        v_in = 0.5 * (velocity[0] + velocity[1])
+        a_in = 0.5 * (control_accel[0] + control_accel[1])
+        return (ad[0, 0] * v_hat + ad[0, 1] * d_hat + bd[0, 0] * v_in + bd[0, 1] * a_in,
+                ad[1, 0] * v_hat + ad[1, 1] * d_hat + bd[1, 0] * v_in + bd[1, 1] * a_in)
 
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
                control_accel: tuple[np.ndarray, np.ndarray]) -> None:
         """Advance one period, with the same arguments as the IDO's update."""
         if self._dt is None or abs(dt - self._dt) > 1e-12:
-            self._discretise(dt)
-        v_in = 0.5 * (velocity[0] + velocity[1])
-        a_in = 0.5 * (control_accel[0] + control_accel[1])
-        ad, bd = self._ad, self._bd
-        v_hat, d_hat = self.velocity, self.disturbance
-        self.velocity = ad[0, 0] * v_hat + ad[0, 1] * d_hat + bd[0, 0] * v_in + bd[0, 1] * a_in
-        self.disturbance = ad[1, 0] * v_hat + ad[1, 1] * d_hat + bd[1, 0] * v_in + bd[1, 1] * a_in
+            (self._ad, self._bd), self._dt = self._discretised(dt), dt
+        self.velocity, self.disturbance = self._advance(self._ad, self._bd, self.velocity, self.disturbance,
+                                                        velocity, control_accel)
 
     def update_vehicles(self, index: np.ndarray, dt: np.ndarray, velocity: tuple[np.ndarray, np.ndarray],
                         control_accel: tuple[np.ndarray, np.ndarray]) -> None:
@@ -64,16 +68,11 @@ class ExtendedStateObserver:
         for key in np.unique(keys).tolist():
             sel = keys == key
             if key not in self._by_dt:
-                self._discretise(key * 1e-9)
-                self._by_dt[key] = (self._ad, self._bd)
-            ad, bd = self._by_dt[key]
+                self._by_dt[key] = self._discretised(key * 1e-9)
             rows = np.asarray(index)[sel]
-            v_in = 0.5 * (velocity[0][sel] + velocity[1][sel])
-            a_in = 0.5 * (control_accel[0][sel] + control_accel[1][sel])
-            v_hat, d_hat = self.velocity[rows], self.disturbance[rows]
-            self.velocity[rows] = ad[0, 0] * v_hat + ad[0, 1] * d_hat + bd[0, 0] * v_in + bd[0, 1] * a_in
-            self.disturbance[rows] = ad[1, 0] * v_hat + ad[1, 1] * d_hat + bd[1, 0] * v_in + bd[1, 1] * a_in
-        self._dt = None  # _discretise above replaced the matrices of update()
+            self.velocity[rows], self.disturbance[rows] = self._advance(
+                *self._by_dt[key], self.velocity[rows], self.disturbance[rows],
+                (velocity[0][sel], velocity[1][sel]), (control_accel[0][sel], control_accel[1][sel]))
 
     def restart_vehicles(self, index, velocity: np.ndarray) -> None:
         """After a gap: the velocity estimate jumps to the measured one; the disturbance estimate is kept."""
