@@ -15,20 +15,16 @@ difference is the MAVLink endpoints, the failsafe and the telemetry.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
-from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from benchmarks.fleet import fleet_mission  # noqa: E402
-from plant_sim.emulator import Emulator  # noqa: E402
-from plant_sim.scenario import fleet_from_mission  # noqa: E402
+from gcs.bench.command import machine
+from gcs.bench.fleet import fleet_mission
+from plant_sim.emulator import Emulator
+from plant_sim.scenario import fleet_from_mission
 
 STEP_S = 0.001
 SETPOINT_PERIOD_STEPS = 20
@@ -92,9 +88,8 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=1.0, help="simulated time per block")
     args = p.parse_args(argv)
     steps = round(args.seconds / STEP_S)
-    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                if line.startswith("model name")), platform.processor())
-    print(f"# {os.cpu_count()} cores of {cpu}, Python {platform.python_version()}; {steps} steps of "
+    m = machine()
+    print(f"# {m['cpus']} cores of {m['cpu']}, Python {m['python']}; {steps} steps of "
           f"{STEP_S * 1e3:g} ms per block, {args.repeats} blocks")
     print("| N | emulator step, wall: median (min..max) (us) | CPU (us) | dynamics alone, wall (us) | CPU (us) | "
           "endpoints + telemetry, wall (us) | emulator / dynamics | packets per step |")

@@ -27,7 +27,7 @@ from .link.transport import connect
 from .live import SUFFIX as LIVE_SUFFIX
 from .live import LiveTable
 from .metrics import DEFINITIONS, run_metrics
-from .output import staged_directory, write_atomic, write_json
+from .output import WORKERS, can_fork, staged_directory, write_atomic, write_json
 from .runner import Record, fly
 
 COMPARISON = (
@@ -59,7 +59,7 @@ def _tlog(tlog_dir: Path | None, cfg) -> Path | None:
     return None if tlog_dir is None else Path(tlog_dir) / f"{cfg.name}.tlog"
 
 
-FLIGHT_WORKERS = max(1, min(2, os.cpu_count() or 1))
+FLIGHT_WORKERS = WORKERS
 """Lockstep flights of a series flown at once, each in a forked process of its own."""
 WORKER_WAIT_S = 60.0
 """After Ctrl-C, how long the flights still running get to send their records back."""
@@ -78,7 +78,7 @@ def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | 
     """
     workers = FLIGHT_WORKERS if workers is None else workers
     configs = list(configs)
-    if workers > 1 and len(configs) > 1 and "fork" in mp.get_all_start_methods():
+    if workers > 1 and len(configs) > 1 and can_fork():
         return _fly_forked(mission, configs, progress, tlog_dir, signing_key, workers)
     records = {}
     for cfg in configs:

@@ -44,7 +44,7 @@ class LiveTable:
         self.written = 0
         """Ticks on disk."""
         self._ticks, self._flown = 0, None
-        self._fh = open(self.path, "wb", buffering=0)  # unbuffered: each flush is one write straight to the OS
+        self._fh = open(self.path, "wb")
         self._write(report.telemetry_header())
 
     def __call__(self, ticks: int, flown: Callable[[int], Record]) -> None:
@@ -62,11 +62,9 @@ class LiveTable:
         self._write(text)
 
     def _write(self, text: str) -> None:
-        data = memoryview(text.encode())
-        for _ in range(len(data) + 1):  # a raw write may take less than all; each takes at least a byte
-            if not data:
-                return
-            data = data[self._fh.write(data):]
+        """Append ``text`` and hand it to the operating system (where it survives the process)."""
+        self._fh.write(text.encode())
+        self._fh.flush()
 
     def close(self) -> None:
         """Write what is left, then close (the end of the flight)."""

@@ -129,13 +129,11 @@ def run_metrics(rec: Record) -> dict:
     m = rec.mission
     window = avoidance_window(rec)
     in_window = (rec.time >= window[0]) & (rec.time <= window[1]) if window else np.ones(len(rec.time), bool)
-    radii = np.array([o.radius_m for o in m.obstacles])
     nearest, closest = rec.obstacle_clearance, rec.min_clearance  # (K, N), (N, M)
     min_sep = rec.separation  # (K, N)
     d = rec.disturbance
     known = np.isfinite(d)  # a real vehicle sends no truth: coverage and errors are then None
-    lost = rec.lost if rec.lost is not None else np.zeros(d.shape[:2], bool)
-    known = known & ~lost[:, :, None]  # no IDO claim while the link has lost the vehicle
+    known = known & ~rec.lost[:, :, None]  # no IDO claim while the link has lost the vehicle
     hits = (rec.ido_lower <= d) & (d <= rec.ido_upper) & known
     coverage = np.where(known.any(axis=0), hits.sum(axis=0) / np.maximum(known.sum(axis=0), 1), np.nan)  # (N, 3)
     slot_err = rec.slot_error
@@ -152,7 +150,7 @@ def run_metrics(rec: Record) -> dict:
         too_close = min_sep[:, i] < m.safety.min_separation_m
         followers[v.label] = {
             "ido_coverage": _r(coverage[i]),
-            "lost_samples": int(lost[:, i].sum()),
+            "lost_samples": int(rec.lost[:, i].sum()),
             "disturbance_rmse": _r(np.sqrt(((rec.estimate[:, i] - d[:, i]) ** 2).mean(axis=0))),
             "estimator_rmse": {
                 "ido": _r(np.sqrt(((0.5 * (rec.ido_lower[:, i] + rec.ido_upper[:, i]) - d[:, i]) ** 2).mean(axis=0))),
@@ -199,10 +197,10 @@ def run_metrics(rec: Record) -> dict:
     } if solved.any() else None
     summary = {
         "collisions": int(sum(f["collisions"] for f in followers.values())),
-        "min_clearance_m": _r(nearest.min()) if len(radii) else None,
+        "min_clearance_m": _r(nearest.min()) if m.obstacles else None,
         "min_separation_m": _r(min_sep.min()),
         "ido_coverage_min": _r(coverage.min()) if np.isfinite(coverage).all() else None,
-        "formation_converged_s": _r(max((f["formation_converged_s"] for f in followers.values()), key=lambda x: np.inf if x is None else x)),
+        "formation_converged_s": _latest(f["formation_converged_s"] for f in followers.values()),
         "formation_reconverged_s": _latest(f["formation_reconverged_s"] for f in followers.values()),
         "final_slot_error_max_m": _r(err_norm[-1].max()),
     }

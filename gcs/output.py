@@ -14,6 +14,7 @@ written when the process is killed, so a SIGKILL loses at most that much.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import shutil
 import tempfile
@@ -21,6 +22,14 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
+
+WORKERS = min(2, os.cpu_count() or 1)
+"""Processes a series of flights or of figures uses at once: 2, the cores of the machine the targets are set on."""
+
+
+def can_fork() -> bool:
+    """Whether worker processes can be forked here (they inherit the work instead of having it pickled)."""
+    return "fork" in multiprocessing.get_all_start_methods()
 
 FLUSH_INTERVAL_S = 0.5
 """Live logs leave the process's buffers at least this often, s of wall time (the issue asks for 1 s)."""

@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import io
 import multiprocessing
-import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -20,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .metrics import DEFINITIONS, avoidance_window  # noqa: E402
-from .output import write_atomic  # noqa: E402
+from .output import WORKERS, can_fork, write_atomic  # noqa: E402
 from .runner import Record  # noqa: E402
 
 PRINTED_MAE = {"cbf": [1.00, 3.19, 4.71, 3.07, 4.40, 5.74], "apf": [4.15, 6.23, 8.41, 2.74, 3.73, 11.92]}
@@ -375,8 +374,8 @@ def _figure_jobs(records: dict[str, Record], folder: Path) -> list[tuple]:
     return out
 
 
-FIGURE_WORKERS = min(2, os.cpu_count() or 1)
-"""Processes that render figures at once; 2, the cores of the machine the targets are set on."""
+FIGURE_WORKERS = WORKERS
+"""Processes that render figures at once."""
 _JOBS: list[tuple] = []
 """The figures being rendered, inherited by the forked workers (so the records are not pickled)."""
 
@@ -385,7 +384,7 @@ def _render(jobs: list[tuple], workers: int) -> list[Path]:
     """Run the figure jobs, in forked processes when there are several cores; the paths in job order."""
     global _JOBS
     workers = min(workers, len(jobs))
-    if workers < 2 or "fork" not in multiprocessing.get_all_start_methods():
+    if workers < 2 or not can_fork():
         return [job[0](*job[1:]) for job in jobs]
     _JOBS = jobs
     try:

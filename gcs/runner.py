@@ -118,9 +118,9 @@ class Record:
     qp_status: np.ndarray
     qp_time: np.ndarray
     qp_active: np.ndarray
-    lost: np.ndarray | None = None
+    lost: np.ndarray
     """(K, N) bool: the link had lost the vehicle at that sample (Telemetry.lost)."""
-    state_age: np.ndarray | None = None
+    state_age: np.ndarray
     """(K, N) how old each state was at its control instant, s (Telemetry.age)."""
     complete: bool = True
     events: list[str] = field(default_factory=list)

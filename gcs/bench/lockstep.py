@@ -27,18 +27,11 @@ from mission import Mission, load_mission
 from .. import assemble
 from ..embedded import DirectTransport, lockstep_pair, lockstep_transport
 from ..runner import fly
-from .fleet import PAPER, fleet_mission
+from .fleet import PAPER
 
 SWARM = PAPER.parent / "swarm-100.yaml"
-"""The 100-vehicle mission, once it exists; until then :func:`swarm_mission` builds a synthetic one."""
+"""The 100-vehicle mission (shipped with the package, like paper.yaml)."""
 CONFIG = assemble.Configuration("cbf", "ido")
-
-
-def swarm_mission() -> tuple[Mission, str]:
-    """The 100-vehicle mission and where it came from."""
-    if SWARM.exists():
-        return load_mission(SWARM), SWARM.name
-    return fleet_mission(100, 20), "fleet_mission(100, 20)"
 
 
 def _flight_seconds(mission: Mission, transport, config: assemble.Configuration = CONFIG) -> float:
@@ -104,11 +97,10 @@ def profile(mission: Mission) -> dict:
 def measure(repeats: int, swarm_repeats: int, progress: Callable[[str], None] | None = None) -> dict:
     """The paper mission and the 100-vehicle mission: real-time factors and one profiled flight each."""
     out = {}
-    swarm, source = swarm_mission()
-    for key, mission, count in (("paper", load_mission(PAPER), repeats), ("swarm", swarm, swarm_repeats)):
+    for key, mission, count in (("paper", load_mission(PAPER), repeats), ("swarm", load_mission(SWARM), swarm_repeats)):
         if progress is not None:
             progress(f"lockstep {key} mission ({len(mission.vehicles)} vehicles), {count} x 2 flights + profile")
         out[key] = {**realtime_factor(mission, count), "profile": profile(mission)}
-    out["swarm"]["mission"] = source
+    out["swarm"]["mission"] = SWARM.name
     out["paper"]["mission"] = Path(PAPER).name
     return out
