@@ -89,18 +89,6 @@ def _frame_message(msg, mav, crc_extra: int, payload: bytes, force_mavlink1: boo
     return buf
 
 
-def send(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
-    """``mav.send(msg)`` with :func:`pack`: written to ``mav.file``, counted, ``mav.seq`` advanced; the packet."""
-    buf = pack(mav, msg)
-    mav.file.write(buf)
-    mav.seq = (mav.seq + 1) % 256
-    mav.total_packets_sent += 1
-    mav.total_bytes_sent += len(buf)
-    if mav.send_callback is not None:
-        mav.send_callback(msg, *mav.send_callback_args, **mav.send_callback_kwargs)
-    return buf
-
-
 class _Decoder:
     """Payload -> message for one generated class, as the end of ``MAVLink.decode`` builds it.
 
@@ -143,7 +131,7 @@ class _Decoder:
             fields[i] = fields[i].rstrip(b"\x00")
         return fields
 
-    def message(self, payload, msgid: int, header):
+    def message(self, payload, header):
         if len(payload) != self.size:
             payload = payload[:self.size] if len(payload) > self.size else payload + bytes(self.size - len(payload))
         fields = self.fields(self.unpacker.unpack(payload))
@@ -205,7 +193,7 @@ class Parser:
                 break  # pymavlink's BAD_DATA, from here on
             header = {"mlen": data[k + 1], "seq": data[k + 4], "srcSystem": data[k + 5], "srcComponent": data[k + 6],
                       "msgId": msgid, "incompat_flags": 0, "compat_flags": data[k + 3]}
-            msg = decoder.message(data[k + HEADER_LEN:end - 2], msgid, header)
+            msg = decoder.message(data[k + HEADER_LEN:end - 2], header)
             buf = bytearray(view[k:end])
             msg._msgbuf = buf
             msg._payload = buf[6:-2]  # sic: pymavlink's offset, kept so that the messages are equal in every field

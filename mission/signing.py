@@ -159,3 +159,21 @@ class SignedLink:
         now = timestamp_now()
         if now > s.timestamp:
             s.timestamp = now
+
+
+def count_refused(msg, rejected: Counter, signing: SignedLink | None) -> str | None:
+    """Count a parsed message that neither end may act on, by reason, in ``rejected``; say which kind it was.
+
+    ``"bad"``: a BAD_DATA (bad CRC, malformed, or refused by the signing check, which counts its own);
+    ``"unknown"``: an id outside the dialect, whose CRC and signature could not be checked
+    (``unknown_message``); None: a message to act on.
+    """
+    kind = msg.get_type()
+    if kind == "BAD_DATA":
+        if signing is None or signing.count_bad_data(msg) is None:
+            rejected["bad_crc" if "CRC" in msg.reason else "malformed"] += 1
+        return "bad"
+    if kind.startswith("UNKNOWN_"):
+        rejected["unknown_message"] += 1
+        return "unknown"
+    return None

@@ -97,8 +97,8 @@ class Emulator:
         n = len(self.sysids)
         self.schedule = FleetSchedule(n, rates_hz)
         """Every vehicle's telemetry due times; row i is ``vehicles[i].schedule``."""
-        self.vehicles = [Px4Vehicle(sysid, airframe(mission, i), home, d.offboard_loss_timeout_s, rates_hz,
-                                    signing_key, schedule=self.schedule.rows[i]) for i, sysid in enumerate(self.sysids)]
+        self.vehicles = [Px4Vehicle(sysid, airframe(mission, i), home, d.offboard_loss_timeout_s, self.schedule.rows[i],
+                                    signing_key) for i, sysid in enumerate(self.sysids)]
         self.thrust_scale = np.array([v.airframe.thrust_scale_n for v in self.vehicles])
         f = self.fleet
         self.loiter = LoiterGuidance(f.mass, f.drag, [lim.bank_max_rad for lim in f.limits], d.loiter_radius_m,
@@ -280,7 +280,7 @@ class Emulator:
             elif len(batch):
                 self._emit_rows(name, batch.tolist(), states)
             for i in single.tolist():
-                self.vehicles[i].emit((name,), states.get(i))
+                self.vehicles[i].emit(name, states.get(i))
 
     def _due_states(self, due: np.ndarray) -> dict:
         """The state of every vehicle with a message due that is built from its state, by index."""

@@ -24,7 +24,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink
 
 import mavwire
-from mission.signing import SignedLink
+from mission.signing import SignedLink, count_refused
 
 from .attitude import Airframe, SetPoint, decode_set_point
 from .telemetry import DEFAULT_RATES_HZ, STREAM_IDS, Home, StreamSchedule, TelemetryEncoder, VehicleState
@@ -96,8 +96,8 @@ class Px4Vehicle:
         Origin of the local ENU frame.
     offboard_loss_timeout_s : float
         Set-points missing this long in OFFBOARD send the vehicle to HOLD.
-    rates_hz : dict, optional
-        Telemetry rates by message name, over the defaults.
+    schedule : StreamSchedule
+        Its streams' due times: a row of the emulator's fleet-wide schedule, which decides when it emits.
     signing_key : bytes, optional
         A 32-byte MAVLink 2 signing key: sign every packet sent, and reject
         every packet that is unsigned, signed with another key or replayed.
@@ -107,9 +107,8 @@ class Px4Vehicle:
     on with its last valid set-point until the offboard-loss failsafe.
     """
 
-    def __init__(self, sysid: int, airframe: Airframe, home: Home, offboard_loss_timeout_s: float = 1.0,
-                 rates_hz: dict[str, float] | None = None, signing_key: bytes | None = None,
-                 schedule: StreamSchedule | None = None):
+    def __init__(self, sysid: int, airframe: Airframe, home: Home, offboard_loss_timeout_s: float,
+                 schedule: StreamSchedule, signing_key: bytes | None = None):
         self.sysid = sysid
         self.airframe = airframe
         self.home = home
@@ -123,8 +122,8 @@ class Px4Vehicle:
         self.set_point_us: int | None = None
         """Uptime at which it arrived."""
         self.loss_timeout_us = round(offboard_loss_timeout_s * 1e6)
-        self.schedule = StreamSchedule(rates_hz) if schedule is None else schedule
-        """Its streams' due times; an emulator passes a row of its fleet-wide schedule."""
+        self.schedule = schedule
+        """Its streams' due times (a row of the emulator's fleet-wide schedule)."""
         self.encoder = TelemetryEncoder(self.mav, home)
         self._outbox: list[bytes] = []
         self.rejected: Counter = Counter()
@@ -134,8 +133,7 @@ class Px4Vehicle:
         self._reported: Counter = Counter()
         self._next_report_us = 0
         self._handlers = {"SET_ATTITUDE_TARGET": self._on_set_attitude_target, "PING": self._on_ping,
-                          "COMMAND_INT": self._on_command_int, "COMMAND_LONG": self._on_command_long,
-                          "BAD_DATA": self._on_bad_data}
+                          "COMMAND_INT": self._on_command_int, "COMMAND_LONG": self._on_command_long}
         self._commands = {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             mavlink.MAV_CMD_DO_SET_MODE: self._set_mode,
@@ -165,8 +163,7 @@ class Px4Vehicle:
     def send(self, msg: mavlink.MAVLink_message) -> None:
         if self.signing is not None:
             self.signing.before_send()
-        self._outbox.append(mavwire.pack(self.mav, msg))
-        self.mav.seq = (self.mav.seq + 1) % 256  # pack() alone does not count
+        self.emit_packed(mavwire.pack(self.mav, msg))
 
     # -- input ----------------------------------------------------------------------------
     def receive(self, data: bytes, now_us: int, state: Callable[[], VehicleState],
@@ -190,22 +187,15 @@ class Px4Vehicle:
         if speed is None:
             speed = lambda: state().speed  # noqa: E731
         for msg in messages:
-            kind = msg.get_type()
-            handler = self._handlers.get(kind)
+            if count_refused(msg, self.rejected, self.signing) is not None:
+                continue  # bad, or an unknown id whose CRC and signature were not checked: never act on it
+            handler = self._handlers.get(msg.get_type())
             if handler is not None:
                 handler(msg, now_us, state, speed)
-            elif kind.startswith("UNKNOWN_"):  # neither CRC nor signature was checked: never act on it
-                self.rejected["unknown_message"] += 1
-                continue
-            accepted = accepted or kind != "BAD_DATA"
+            accepted = True
         if self.rejected != self._reported:
             self._report_rejections(now_us)
         return accepted
-
-    def _on_bad_data(self, msg, now_us, state, speed) -> None:
-        if self.signing is not None and self.signing.count_bad_data(msg) is not None:
-            return  # counted by the signing check
-        self.rejected["bad_crc" if "CRC" in msg.reason else "malformed"] += 1
 
     def _report_rejections(self, now_us: int) -> None:
         """A STATUSTEXT with what was rejected since the last one, at most once per REJECTION_REPORT_INTERVAL_US."""
@@ -321,10 +311,10 @@ class Px4Vehicle:
         self.send(self.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, OFFBOARD_LOST_TEXT))
         return True
 
-    def emit(self, names, s: VehicleState) -> None:
-        """Send the streamed messages ``names`` (in that order) for state ``s``; the emulator's schedule says which."""
-        for name in names:
-            self.send(self.heartbeat() if name == "HEARTBEAT" else self.encoder.message(name, s))
+    def emit(self, name: str, s: VehicleState | None) -> None:
+        """Send the streamed message ``name`` for state ``s`` (None for HEARTBEAT); the emulator's schedule says
+        when."""
+        self.send(self.heartbeat() if name == "HEARTBEAT" else self.encoder.message(name, s))
 
     def emit_packed(self, packet: bytes) -> None:
         """Send a packet packed elsewhere (the emulator's fleet-wide telemetry) with this vehicle's ``mav.seq``."""

@@ -115,19 +115,17 @@ class StreamSchedule:
     A stream is due at 0 and then every interval.  A stream that fell behind
     (an advance longer than its interval) sends once and skips the missed
     slots, keeping its phase, as an autopilot's scheduler does.  The state is
-    two int64 rows in :data:`STREAMS` order (interval 0: disabled), its own
-    or, given ``next_us``/``interval_us``, a row of a :class:`FleetSchedule`.
+    two int64 rows in :data:`STREAMS` order (interval 0: disabled): a row of
+    a :class:`FleetSchedule`, which takes what is due for the whole fleet.
     """
 
-    def __init__(self, rates_hz: dict[str, float] | None = None, next_us: np.ndarray | None = None,
-                 interval_us: np.ndarray | None = None):
+    def __init__(self, rates_hz: dict[str, float] | None, next_us: np.ndarray, interval_us: np.ndarray):
         rates = dict(DEFAULT_RATES_HZ)
         unknown = set(rates_hz or {}) - set(rates)
         if unknown:
             raise ValueError(f"unknown telemetry stream(s) {sorted(unknown)}; known: {sorted(rates)}")
         rates.update(rates_hz or {})
-        self._next = np.zeros(len(STREAMS), dtype=np.int64) if next_us is None else next_us
-        self._interval = np.zeros(len(STREAMS), dtype=np.int64) if interval_us is None else interval_us
+        self._next, self._interval = next_us, interval_us
         self._next[:] = 0
         self._interval[:] = [self.interval_of(rates[name]) or 0 for name in STREAMS]
 
@@ -154,25 +152,6 @@ class StreamSchedule:
         self._interval[k] = interval_us or 0
         self._next[k] = -(-now_us // interval_us) * interval_us if interval_us else now_us
 
-    def next_due_us(self) -> int | None:
-        """When the next stream is due, us; None if every stream is disabled."""
-        on = self._interval > 0
-        return int(self._next[on].min()) if on.any() else None
-
-    def due(self, now_us: int) -> list[str]:
-        """Streams due at ``now_us``, in :data:`STREAMS` order; each is rescheduled past ``now_us``."""
-        due = _take_due(self._next, self._interval, now_us)
-        return [name for name, d in zip(STREAMS, due) if d]
-
-
-def _take_due(next_us: np.ndarray, interval_us: np.ndarray, now_us: int) -> np.ndarray:
-    """Mask of the entries due at ``now_us``; those are moved to their first slot after it (missed slots skipped)."""
-    due = (next_us <= now_us) & (interval_us > 0)
-    if due.any():
-        interval = interval_us[due]
-        next_us[due] += ((now_us - next_us[due]) // interval + 1) * interval
-    return due
-
 
 class FleetSchedule:
     """The stream schedules of N vehicles as (N, S) int64 arrays, S = len(STREAMS); row i is :attr:`rows` [i].
@@ -193,9 +172,14 @@ class FleetSchedule:
         return int(self.next_us[on].min()) if on.any() else None
 
     def take_due(self, now_us: int) -> np.ndarray | None:
-        """(N, S) mask of what is due at ``now_us``, rescheduled past it; None if nothing is."""
-        due = _take_due(self.next_us, self.interval_us, now_us)
-        return due if due.any() else None
+        """(N, S) mask of what is due at ``now_us``, rescheduled to its first slot after it (missed slots
+        skipped); None if nothing is."""
+        due = (self.next_us <= now_us) & (self.interval_us > 0)
+        if not due.any():
+            return None
+        interval = self.interval_us[due]
+        self.next_us[due] += ((now_us - self.next_us[due]) // interval + 1) * interval
+        return due
 
 
 class TelemetryEncoder:

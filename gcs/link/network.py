@@ -20,7 +20,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 import mavwire
-from mission.signing import SignedLink
+from mission.signing import SignedLink, count_refused
 
 from ..output import FlushPolicy
 from .enums import GCS_COMPONENT_ID, GCS_SYSTEM_ID
@@ -137,17 +137,9 @@ class Connection:
         return msgs
 
     def _counted(self, messages) -> list[mavlink.MAVLink_message]:
-        """The messages without BAD_DATA; what was refused, and why, counted in :attr:`rejected`."""
-        out = []
-        for m in messages:
-            kind = m.get_type()
-            if kind != "BAD_DATA":
-                if kind.startswith("UNKNOWN_"):
-                    self.rejected["unknown_message"] += 1
-                out.append(m)
-            elif self.signing is None or self.signing.count_bad_data(m) is None:
-                self.rejected["bad_crc" if "CRC" in m.reason else "malformed"] += 1
-        return out
+        """The messages without BAD_DATA (unknown ids are passed on); what was refused, and why, counted in
+        :attr:`rejected`."""
+        return [m for m in messages if count_refused(m, self.rejected, self.signing) != "bad"]
 
     def release_faults(self, now: float | None = None) -> None:
         """Send the uplink packets and keep the downlink messages that the fault model delivers by ``now``."""
