@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mission.load import format_loc
 from mission.schema import LinkFaults
 
 UPLINK, DOWNLINK = "uplink", "downlink"
@@ -191,7 +192,7 @@ def from_cli(base: LinkFaults, faults: str | None, outages: list[str]) -> LinkFa
         return LinkFaults.model_validate(data)
     except ValueError as exc:  # pydantic's ValidationError
         first = exc.errors()[0]
-        where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in first["loc"]).lstrip(".")
+        where = format_loc(first["loc"])
         arg = "--outage" if where.startswith("outages") else "--link-faults"
         raise FaultSpecError(f"{arg}: {where}: {first['msg']}") from None
 

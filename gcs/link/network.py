@@ -67,11 +67,6 @@ class Tlog:
         if self._flush_due():
             self._fh.flush()
 
-    def flush(self) -> None:
-        """Hand what is buffered to the operating system (where it survives the process)."""
-        if not self._fh.closed:
-            self._fh.flush()
-
     def close(self) -> None:
         if not self._fh.closed:
             self._fh.close()
@@ -83,6 +78,8 @@ class Connection:
     def __init__(self, name: str, mav: mavlink.MAVLink, tlog: Tlog | None):
         self.name = name
         self.mav = mav
+        mav.robust_parsing = True  # bad CRCs become BAD_DATA messages (counted), not exceptions
+        self._parser = mavwire.Parser(mav)  # mav.parse_buffer, with whole valid frames decoded faster
         self.tlog = tlog
         self.faults: LinkFaultModel | None = None
         """Injected faults between this end and the vehicles (tests, ``link_faults:``); None: a clean link."""
@@ -177,8 +174,6 @@ class UrlConnection(Connection):
         # mavutil starts in MAVLink 1 and replaces its parser on the first MAVLink 2 byte; switch now, so that
         # the parser that receives is the one that signs and counts.
         self._file.auto_mavlink_version(b"\xfd")
-        self._file.mav.robust_parsing = True
-        self._parser = mavwire.Parser(self._file.mav)
         super().__init__(url, self._file.mav, tlog)
 
     def _write_packet(self, buf: bytes) -> None:
@@ -213,8 +208,6 @@ class PipeConnection(Connection):
                  tlog: Tlog | None = None):
         self._write, self._read_bytes = write, read
         mav = mavlink.MAVLink(self, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID)
-        mav.robust_parsing = True
-        self._parser = mavwire.Parser(mav)  # mav.parse_buffer, with whole valid frames decoded faster
         super().__init__(name, mav, tlog)
 
     def write(self, buf: bytes) -> None:

@@ -138,8 +138,8 @@ class MavlinkTransport:
             t = self._ticks * self.period
             sample_time = np.array([v.sample_us() * 1e-6 for v in vs])
             due = self._ticks * round(1e6 * self.period) // 1000  # the emulator's clock is whole microseconds
-            stale = [v.name for v in vs if v.state_boot_ms != due]
-            if stale and not self.faults:
+            stale = [] if self.faults else [v.name for v in vs if v.state_boot_ms != due]  # faults: freshest
+            if stale:
                 raise LinkError(f"lockstep: no position of time {due} ms from {', '.join(stale)}")
         position = np.array([v.position for v in vs])
         velocity = np.array([v.velocity for v in vs])
@@ -271,7 +271,7 @@ class MavlinkTransport:
         if not self.realtime:
             for model in self.faults:
                 model.start(self._origin)
-        if self.realtime:
+        else:
             self._ticks = 0
             self._used_ms = {s: self.link.vehicles[s].state_boot_ms for s in self.sysids}  # from before arming
         return self.realtime

@@ -276,11 +276,12 @@ class Link:
         for c in ([conn] if conn is not None else self.connections):
             c.send(msg)
 
-    def send_command(self, sysid: int, command: int, params: Sequence[float]) -> None:
+    def send_command(self, sysid: int, command: int, params: Sequence[float], confirmation: int = 0) -> None:
         """COMMAND_LONG to one autopilot without waiting: its ACK lands in ``acks`` when it comes."""
         p = list(params) + [0.0] * (7 - len(params))
         self.vehicles[sysid].acks.pop(command, None)
-        self.send(sysid, mavlink.MAVLink_command_long_message(sysid, AUTOPILOT_COMPONENT_ID, command, 0, *p))
+        self.send(sysid, mavlink.MAVLink_command_long_message(sysid, AUTOPILOT_COMPONENT_ID, command, confirmation,
+                                                              *p))
 
     def wait(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         """Service the link until ``condition()`` holds or ``timeout_s`` passes; bounded in polls too."""
@@ -317,7 +318,6 @@ class Link:
         Returns the MAV_RESULT per system id.  Raises LinkError naming the
         first vehicle that sent no ACK after ``retries`` repeats.
         """
-        p = list(params) + [0.0] * (7 - len(params))
         results: dict[int, int] = {}
         pending = list(sysids)
 
@@ -327,9 +327,7 @@ class Link:
 
         for attempt in range(retries + 1):
             for sysid in pending:
-                self.vehicles[sysid].acks.pop(command, None)
-                self.send(sysid, mavlink.MAVLink_command_long_message(sysid, AUTOPILOT_COMPONENT_ID, command,
-                                                                      attempt, *p))
+                self.send_command(sysid, command, params, confirmation=attempt)
             self.wait(lambda: all(answered(s) for s in pending), timeout_s)
             results.update({s: self.vehicles[s].acks[command] for s in pending if answered(s)})
             pending = [s for s in pending if s not in results]
