@@ -52,6 +52,7 @@ def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress) -> R
             if live is not None:
                 live.close()
     rec.tlog = tlog
+    rec.telemetry = live.path if live is not None and live.written == len(rec.time) else None
     return rec
 
 
@@ -223,12 +224,23 @@ def write_results(out: Path, mission: Mission, mission_file: str, records: dict[
         tables = report.tables_md(doc)
         write_json(stage / "metrics.json", doc)
         write_atomic(stage / "tables.md", tables)
-        write_atomic(stage / "telemetry.csv", report.telemetry_csv(records))
+        write_atomic(stage / "telemetry.csv", _telemetry_csv(records))
         write_atomic(stage / "report.md", report.report_md(doc, figs, tables, mission_file))
         for name, rec in records.items():
             if rec.tlog is not None and rec.tlog.exists():
                 _link_or_copy(rec.tlog, stage / f"{name}.tlog")
     return doc
+
+
+def _telemetry_csv(records: dict[str, Record]) -> bytes:
+    """``report.telemetry_csv(records)``, taking each run's rows from its live table where it holds them all:
+    the same bytes, which the flight has formatted already (9 s of the swarm's 102 MB)."""
+    header = report.telemetry_header().encode()
+    parts = [header]
+    for name, rec in records.items():
+        table = rec.telemetry.read_bytes() if rec.telemetry is not None and rec.telemetry.exists() else b""
+        parts.append(table[len(header):] if table.startswith(header) else report.telemetry_rows(name, rec).encode())
+    return b"".join(parts)
 
 
 def _link_or_copy(source: Path, target: Path) -> None:

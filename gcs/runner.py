@@ -126,6 +126,9 @@ class Record:
     events: list[str] = field(default_factory=list)
     tlog: Path | None = None
     """The run's MAVLink log, while it waits to be written into the results folder."""
+    telemetry: Path | None = None
+    """The run's live telemetry table (:mod:`gcs.live`), holding every tick of this record, while it waits to be
+    written into the results folder; None if there is none, or it lacks ticks."""
     link: dict | None = None
     """How the flight went over the link (Transport.summary)."""
 

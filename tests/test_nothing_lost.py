@@ -139,6 +139,21 @@ def test_live_logs_stay_in_the_folder_until_the_results_are_in_place(short_missi
     assert (tmp_path / "out" / "telemetry.csv").read_text() == (live / f"{RUN}{SUFFIX}").read_text()
 
 
+def test_results_telemetry_is_the_same_from_the_live_tables_or_formatted_afresh(short_mission, tmp_path):
+    """write_results takes each run's rows from its live table where that holds every tick, else formats them."""
+    live = tmp_path / "live"
+    live.mkdir()
+    records = fly_all(short_mission, [assemble.Configuration("cbf", "ido")], tlog_dir=live)
+    [rec] = records.values()
+    assert rec.telemetry == live / f"{RUN}{SUFFIX}"
+    expected = report.telemetry_csv(records)
+    write_results(tmp_path / "from-live", short_mission, "m.yaml", records)
+    assert (tmp_path / "from-live" / "telemetry.csv").read_text() == expected
+    rec.telemetry = None  # as for a run whose live table missed ticks (a flight interrupted between the two)
+    write_results(tmp_path / "formatted", short_mission, "m.yaml", records)
+    assert (tmp_path / "formatted" / "telemetry.csv").read_text() == expected
+
+
 def test_inflight_folders_are_visible_and_never_reuse_a_left_one(tmp_path):
     first = inflight_directory(tmp_path / "runs" / "paper")
     second = inflight_directory(tmp_path / "runs" / "paper")

@@ -96,7 +96,7 @@ def test_previous_results_survive_a_failed_run(short_paper, tmp_path, monkeypatc
     out = tmp_path / "out"
     assert cli.main(["run", str(short_paper), "--out", str(out)]) == 0
     before = (out / "metrics.json").read_text()
-    monkeypatch.setattr(flights.report, "telemetry_csv", lambda records: 1 / 0)
+    monkeypatch.setattr(flights, "_telemetry_csv", lambda records: 1 / 0)  # writing the results fails
     with pytest.raises(ZeroDivisionError):
         cli.main(["run", str(short_paper), "--out", str(out)])
     assert (out / "metrics.json").read_text() == before
