@@ -17,11 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from gcs.bench.realtime import fly_over_udp
-from gcs.metrics import run_metrics
+from gcs.metrics import run_metrics, samples_skipped
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,12 +28,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def one_flight(mission_path: Path) -> dict:
     rec, transport = fly_over_udp(mission_path)
     metrics = run_metrics(rec)
-    period = 1.0 / rec.mission.run.control_rate_hz
-    skipped = int(np.sum(np.round(np.diff(rec.time) / period) - 1))
-    d = np.array(transport._delays) * 1e3
+    delay = transport.timing()["setpoint_delay_ms"]
     return {"coverage": min(min(f["ido_coverage"]) for f in metrics["followers"].values()),
-            "collisions": metrics["summary"]["collisions"], "skipped": skipped, "steps": len(rec.time),
-            "delay_ms": np.percentile(d, [50, 99, 100])}
+            "collisions": metrics["summary"]["collisions"], "skipped": samples_skipped(rec), "steps": len(rec.time),
+            "delay_ms": [delay[k] for k in ("p50", "p99", "max")]}
 
 
 def main(argv=None) -> int:

@@ -103,13 +103,18 @@ def _percentiles_ms(x: np.ndarray) -> dict:
     return {"p50": _r(p[0], 4), "p90": _r(p[1], 4), "p99": _r(p[2], 4), "max": _r(p[3], 4)}
 
 
+def samples_skipped(rec: Record) -> int:
+    """Control periods between consecutive samples of the record beyond the first: the samples a real-time loop
+    skipped (0 in lockstep)."""
+    period = 1.0 / rec.mission.run.control_rate_hz
+    return int(np.sum(np.maximum(np.round(np.diff(rec.time) / period) - 1, 0))) if len(rec.time) > 1 else 0
+
+
 def _link(rec) -> dict | None:
     """The transport's account, with the samples a real-time loop skipped."""
     if rec.link is None:
         return None
-    period = 1.0 / rec.mission.run.control_rate_hz
-    skipped = int(np.sum(np.maximum(np.round(np.diff(rec.time) / period) - 1, 0))) if len(rec.time) > 1 else 0
-    return {**rec.link, "samples_skipped": skipped}
+    return {**rec.link, "samples_skipped": samples_skipped(rec)}
 
 
 def _safety_events(rec: Record) -> dict | None:

@@ -37,7 +37,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from mission import load_mission
@@ -45,6 +44,7 @@ from mission import load_mission
 from .. import assemble
 from ..link.errors import LinkError
 from ..link.transport import connect
+from ..metrics import samples_skipped
 from ..runner import fly
 from .fleet import fleet_data
 
@@ -87,11 +87,6 @@ def free_udp_ports(count: int, attempts: int = 50) -> int:
             for sock in socks:
                 sock.close()
     raise RuntimeError(f"no {count} consecutive free UDP ports found")
-
-
-def _percentiles_ms(seconds) -> dict:
-    ms = np.asarray(seconds, dtype=float) * 1e3
-    return dict(zip(("p50", "p99", "max"), (float(x) for x in np.percentile(ms, [50, 99, 100]))))
 
 
 def fly_over_udp(mission_path: Path, progress: Callable[[float], None] | None = None,
@@ -161,15 +156,12 @@ def measure(duration_s: float = 60.0, vehicles: int = 50, obstacles: int = 20,
                 stop(proc)
         cpu, child = time.process_time() - cpu, _children_cpu() - child
         crashed = _last_line(log) if "Traceback" in log.read_text(errors="replace") else None
-    index, latency, on_time = (np.array(x) for x in zip(*transport.ticks)) if transport.ticks else ([0], [], [])
-    samples = int(index.max() - index.min() + 1) if len(latency) else 0
-    skipped = int(np.sum(np.maximum(np.round(np.diff(rec.time) / period) - 1, 0)))
+    timing = transport.timing()
     flown = float(rec.time[-1] - rec.time[0])
     return {"vehicles": vehicles, "rate_hz": 1.0 / period, "flown_s": flown, "complete": rec.complete,
-            "ticks": int(len(latency)), "samples": samples, "samples_skipped": skipped,
-            "on_time_fraction": float(np.sum(on_time) / samples) if samples else 0.0,
-            "tick_latency_ms": _percentiles_ms(latency) if len(latency) else None,
-            "setpoint_delay_ms": _percentiles_ms(np.array(transport._delays)) if transport._delays else None,
+            "ticks": len(transport.ticks), "samples": timing["samples"], "samples_skipped": samples_skipped(rec),
+            "on_time_fraction": timing["ticks_on_time"], "tick_latency_ms": timing["tick_latency_ms"],
+            "setpoint_delay_ms": timing["setpoint_delay_ms"],
             "gcs_cpu_ms_per_tick": cpu / max(len(rec.time), 1) * 1e3,
             "plant_sim_cpu_share": (child - (empty or {}).get("cpu_s", 0.0)) / max(flown, period),
             "load_average_1min": load,

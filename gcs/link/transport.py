@@ -310,33 +310,34 @@ class MavlinkTransport:
                 return
             self.link.sleep(left)
 
+    def timing(self, digits: int | None = None) -> dict:
+        """Real time: set-point delay and tick latency (:func:`percentiles_ms`, None without any), how many
+        samples the vehicles took while the loop flew, and the fraction of them answered on time (0 without)."""
+        out = {"setpoint_delay_ms": percentiles_ms(self._delays, digits), "tick_latency_ms": None, "samples": 0,
+               "ticks_on_time": 0.0}
+        if self.ticks:
+            index, latency, on_time = (np.array(x) for x in zip(*self.ticks))
+            samples = int(index.max() - index.min() + 1)
+            fraction = float(on_time.sum() / samples)
+            out.update(tick_latency_ms=percentiles_ms(latency, digits), samples=samples,
+                       ticks_on_time=fraction if digits is None else round(fraction, digits + 2))
+        return out
+
     def summary(self) -> dict:
         """How the flight went over the link, for metrics.json and the report."""
-        delays = np.array(self._delays) * 1e3
+        timing = self.timing(digits=3)
         return {
             "mode": "real time" if self.realtime else "lockstep",
             "connections": [c.name for c in self.link.connections],
             "packets_logged": self.tlog.packets if self.tlog is not None else None,
-            "setpoint_delay_ms": {"p50": round(float(np.percentile(delays, 50)), 3),
-                                  "p99": round(float(np.percentile(delays, 99)), 3),
-                                  "max": round(float(delays.max()), 3)} if len(delays) else None,
-            **self._tick_summary(),
+            "setpoint_delay_ms": timing["setpoint_delay_ms"],
+            **({k: timing[k] for k in ("tick_latency_ms", "ticks_on_time")} if self.ticks else {}),
             "vehicles_lost": sorted(v.name for v in self.link.vehicles.values() if v.lost),
             "signed": all(c.signing is not None for c in self.link.connections),
             "rejected_packets": self.link.rejected_packets(),
             "states_ignored": {v.name: v.ignored_states for v in self.link.vehicles.values() if v.ignored_states},
             "faults": self._fault_summary(),
         }
-
-    def _tick_summary(self) -> dict:
-        """Real time: tick latency percentiles, ms, and the fraction of the samples answered on time."""
-        if not self.ticks:
-            return {}
-        index, latency, on_time = (np.array(x) for x in zip(*self.ticks))
-        ms = latency * 1e3
-        return {"tick_latency_ms": {"p50": round(float(np.percentile(ms, 50)), 3),
-                                    "p99": round(float(np.percentile(ms, 99)), 3), "max": round(float(ms.max()), 3)},
-                "ticks_on_time": round(float(on_time.sum() / (index.max() - index.min() + 1)), 5)}
 
     def _fault_summary(self) -> dict | None:
         if not self.faults:
@@ -373,6 +374,15 @@ class MavlinkTransport:
             self.link.close()
             if self.tlog is not None:
                 self.tlog.close()
+
+
+def percentiles_ms(seconds, digits: int | None = None) -> dict | None:
+    """p50, p99 and max of durations given in seconds, in ms (rounded to ``digits``); None for none."""
+    ms = np.asarray(seconds, dtype=float) * 1e3
+    if not ms.size:
+        return None
+    values = (float(np.percentile(ms, 50)), float(np.percentile(ms, 99)), float(ms.max()))
+    return dict(zip(("p50", "p99", "max"), values if digits is None else (round(v, digits) for v in values)))
 
 
 def single_threaded_blas() -> None:
