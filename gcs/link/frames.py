@@ -20,7 +20,6 @@ from __future__ import annotations
 import numpy as np
 
 _SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # its own inverse
-_SEQUENCES, _NESTED = (list, tuple), (list, tuple, np.ndarray)
 
 
 def ned_from_enu(vec) -> np.ndarray:
@@ -30,10 +29,12 @@ def ned_from_enu(vec) -> np.ndarray:
 
 def enu_from_ned(vec) -> np.ndarray:
     """(north, east, down) -> (x east, y north, z up), for any (..., 3) array."""
-    if type(vec) in _SEQUENCES and len(vec) == 3 and type(vec[0]) not in _NESTED:
-        north, east, down = vec  # one telemetry vector: a swap and a sign, not a matrix product
-        return np.array((east, north, -down), dtype=float)
     return np.asarray(vec, dtype=float) @ _SWAP
+
+
+def enu_of_ned(north: float, east: float, down: float) -> np.ndarray:
+    """One telemetry vector's components -> its ENU array: a swap and a sign, not a matrix product."""
+    return np.array((east, north, -down), dtype=float)
 
 
 def wrap_pi(angle):

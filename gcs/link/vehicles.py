@@ -217,8 +217,8 @@ class Link:
             v.ignored_states += 1  # the freshest state stands
             return
         v.resync = False
-        v.position = frames.enu_from_ned([msg.x, msg.y, msg.z])
-        v.velocity = frames.enu_from_ned([msg.vx, msg.vy, msg.vz])
+        v.position = frames.enu_of_ned(msg.x, msg.y, msg.z)
+        v.velocity = frames.enu_of_ned(msg.vx, msg.vy, msg.vz)
         v.state_boot_ms, v.state_at = msg.time_boot_ms, self.clock()
         if v.sample_complete():
             v.sample_at = v.state_at
@@ -230,7 +230,7 @@ class Link:
             if not all(map(math.isfinite, (msg.x, msg.y, msg.z))):
                 self.rejected["non_finite"] += 1
                 return
-            v.disturbance = frames.enu_from_ned([msg.x, msg.y, msg.z])
+            v.disturbance = frames.enu_of_ned(msg.x, msg.y, msg.z)
             v.disturbance_us = msg.time_usec
             v.truth[msg.time_usec // 1000] = (msg.time_usec, v.disturbance)
             if len(v.truth) > TRUTH_WINDOW:
