@@ -283,14 +283,18 @@ class MavlinkTransport:
             return
         end = self._origin + self._ticks * self.period
         for _ in range(10_000):  # deliver each delayed packet at its own time within the period
-            due = min((d for d in (m.next_due() for m in self.faults) if d is not None), default=None)
+            pending = [(d, conn) for d, conn in zip((m.next_due() for m in self.faults), self.link.connections)
+                       if d is not None]
+            due = min((d for d, _ in pending), default=None)
             if due is None or due >= end:
                 break
             step = max(0.0, due - self._sim.t)
             self._step_plant(step)
             self._sim.t += round(step * 1e6) * 1e-6
-            for conn in self.link.connections:
-                conn.release_faults(max(due, self._sim.t))
+            now = max(due, self._sim.t)
+            for d, conn in pending:  # a connection with nothing due by now has nothing to release
+                if d <= now:
+                    conn.release_faults(now)
         self._step_plant(max(0.0, end - self._sim.t))
         self._sim.t = end
         self.link.service()
