@@ -128,10 +128,9 @@ def _with_faults(mission: Mission, args) -> Mission:
     if args.link_faults is None and not args.outage:
         return mission
     spec = faults.from_cli(mission.link_faults, args.link_faults, args.outage or [])
-    ids = set(mission.ids)
-    for o in spec.outages:
-        if o.vehicle is not None and o.vehicle not in ids:
-            raise faults.FaultSpecError(f"--outage: vehicle {o.vehicle} is not in the mission")
+    unknown = spec.unknown_outage_vehicles(set(mission.ids))
+    if unknown:
+        raise faults.FaultSpecError(f"--outage: vehicle {unknown[0][1]} is not in the mission")
     return mission.model_copy(update={"link_faults": spec})
 
 

@@ -413,6 +413,10 @@ class LinkFaults(Strict):
         return bool(self.loss or self.burst_probability or self.latency_ms or self.jitter_ms or self.duplicate
                     or self.reorder or self.outages)
 
+    def unknown_outage_vehicles(self, ids) -> list[tuple[int, int]]:
+        """(index, vehicle) of each outage naming a vehicle not among ``ids``."""
+        return [(k, o.vehicle) for k, o in enumerate(self.outages) if o.vehicle is not None and o.vehicle not in ids]
+
 
 class Home(Strict):
     latitude_deg: Annotated[Number, Field(ge=-90, le=90)] = 47.397742
@@ -531,9 +535,8 @@ class Mission(Strict):
             for key, m in (("W", ido.W), ("H", ido.H)):
                 if m is not None and (len(m) != p or any(len(r) != p for r in m)):
                     out.append((f"observer.ido.{key}", f"must be {p} x {p}"))
-        for k, o in enumerate(self.link_faults.outages):
-            if o.vehicle is not None and o.vehicle not in ids:
-                out.append((f"link_faults.outages[{k}].vehicle", f"vehicle {o.vehicle} is not in vehicles"))
+        for k, vehicle in self.link_faults.unknown_outage_vehicles(ids):
+            out.append((f"link_faults.outages[{k}].vehicle", f"vehicle {vehicle} is not in vehicles"))
         tv = self.metrics.trapped_vehicle
         if tv is not None and tv not in ids:
             out.append(("metrics.trapped_vehicle", f"vehicle {tv} is not in vehicles"))
