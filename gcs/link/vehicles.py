@@ -149,8 +149,14 @@ class Link:
         """Telemetry refused by content: ``non_finite`` (a NaN or inf position, velocity or DIST; the
         previous state stands, and an unknown state stays NaN)."""
         self._next_heartbeat = -np.inf
-        self._poller_fds: list[int] | None = None
-        self._poll_set: select.poll | None = None
+        self._fds = [c.fileno() for c in self.connections]
+        """Each connection's descriptor (None: nothing to wait on), fixed once it is open."""
+        self._poll_set = select.poll()
+        """One poll set over the descriptors, for every wait and every zero-timeout readiness check."""
+        for fd in self._fds:
+            if fd is not None:
+                self._poll_set.register(fd, select.POLLIN)
+        self._pollable = any(fd is not None for fd in self._fds)
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat, "LOCAL_POSITION_NED": self._on_local_position,
             "DEBUG_VECT": self._on_debug_vect, "COMMAND_ACK": self._on_ack, "STATUSTEXT": self._on_statustext,
@@ -158,27 +164,16 @@ class Link:
 
     def _block(self, seconds: float) -> None:
         """Wait up to ``seconds`` for a packet on any connection."""
-        fds = [c.fileno() for c in self.connections]
-        if fds and None not in fds:
-            self._poller(fds).poll(1e3 * max(0.0, seconds))
+        if self._fds and None not in self._fds:
+            self._poll_set.poll(1e3 * max(0.0, seconds))
         else:
             time.sleep(max(0.0, seconds))
-
-    def _poller(self, fds: list[int]) -> select.poll:
-        """One ``select.poll`` over ``fds``, kept while the descriptors stay the same (one syscall a wake)."""
-        if fds != self._poller_fds:
-            self._poll_set, self._poller_fds = select.poll(), fds
-            for fd in fds:
-                self._poll_set.register(fd, select.POLLIN)
-        return self._poll_set
 
     def _ready(self) -> list[Connection]:
         """The connections worth reading: a socket with data (one zero-timeout poll, not a read per socket),
         and every connection without a descriptor or whose fault model may have packets due."""
-        fds = [c.fileno() for c in self.connections]
-        known = [fd for fd in fds if fd is not None]
-        ready = {fd for fd, _ in self._poller(known).poll(0)} if known else set()
-        return [c for c, fd in zip(self.connections, fds)
+        ready = {fd for fd, _ in self._poll_set.poll(0)} if self._pollable else set()
+        return [c for c, fd in zip(self.connections, self._fds)
                 if fd is None or fd in ready or (c.faults is not None and c.faults.active)]
 
     # -- receiving ---------------------------------------------------------------------
