@@ -40,6 +40,8 @@ _NEVER = np.iinfo(np.int64).min // 2
 _PACKERS = {name: mavwire.RowPacker(cls) for name, cls in STREAM_CLASSES.items()}
 _VECTOR = [STREAMS.index("LOCAL_POSITION_NED"), STREAMS.index("DEBUG_VECT")]
 """The streams at the control rate, built from the fleet's arrays in numpy (columns of the schedule)."""
+_NOT_VECTOR = [k for k in range(len(STREAMS)) if k not in _VECTOR]
+_HEARTBEAT = STREAMS.index("HEARTBEAT")
 
 
 def airframe(mission: Mission, index: int) -> Airframe:
@@ -116,6 +118,14 @@ class Emulator:
         self._loss_timeout_us = np.array([v.loss_timeout_us for v in self.vehicles], dtype=np.int64)
         self._unsigned = np.array([not v.mav.signing.sign_outgoing for v in self.vehicles])
         """Vehicles whose telemetry may be packed fleet-wide (a signing vehicle signs each packet itself)."""
+        self._alone = np.repeat(~self._unsigned[:, None], len(STREAMS), axis=1)
+        """(vehicles x STREAMS): sent one by one, by the vehicle itself: a signing vehicle's every message, and
+        every HEARTBEAT.  The rest is packed for all its due vehicles at once."""
+        self._alone[:, _HEARTBEAT] = True
+        self._needs_state = self._alone.copy()
+        """(vehicles x STREAMS): built from the vehicle's state (all but HEARTBEAT and the fleet-wide vectors)."""
+        self._needs_state[:, _HEARTBEAT] = False
+        self._needs_state[:, _NOT_VECTOR] |= ~self._alone[:, _NOT_VECTOR]
         self._commands_changed = True
         for i in range(n):
             self._sync(i)
@@ -263,32 +273,21 @@ class Emulator:
         fleet's arrays); a vehicle that signs, and HEARTBEAT, go one by one.
         The per-vehicle state is taken once, for the vehicles that need it.
         """
-        states: dict | None = None  # taken when first needed, for every vehicle that will need it
+        rows = np.flatnonzero((due & self._needs_state).any(axis=1))
+        states = dict(zip(rows.tolist(), self._states(rows))) if len(rows) else {}
         arrays = None
         for k in np.flatnonzero(due.any(axis=0)).tolist():
             name, rows = STREAMS[k], np.flatnonzero(due[:, k])
-            unsigned = self._unsigned[rows]
-            batch, single = (rows, rows[:0]) if unsigned.all() else (rows[unsigned], rows[~unsigned])
-            if name == "HEARTBEAT":
-                batch, single = rows[:0], rows
-            if states is None and (len(single) or (k not in _VECTOR and len(batch))):
-                states = self._due_states(due)
+            alone = self._alone[rows, k]
+            batch = rows[~alone]
             if k in _VECTOR and len(batch):
                 if arrays is None:
                     arrays = self.fleet.position, self.fleet.velocity, self.fleet.disturbance()
                 self._emit_vector(name, batch, *arrays)
             elif len(batch):
                 self._emit_rows(name, batch.tolist(), states)
-            for i in single.tolist():
+            for i in rows[alone].tolist():
                 self.vehicles[i].emit(name, states.get(i))
-
-    def _due_states(self, due: np.ndarray) -> dict:
-        """The state of every vehicle with a message due that is built from its state, by index."""
-        need = due.copy()
-        need[:, _VECTOR] &= ~self._unsigned[:, None]
-        need[:, STREAMS.index("HEARTBEAT")] = False
-        rows = np.flatnonzero(need.any(axis=1))
-        return dict(zip(rows.tolist(), self._states(rows))) if len(rows) else {}
 
     def _emit_rows(self, name: str, rows: list[int], states: dict) -> None:
         """One stream for the vehicles ``rows``: each vehicle's own fields, packed together."""
@@ -303,23 +302,23 @@ class Emulator:
         """A control-rate stream for the vehicles ``rows`` from the fleet's arrays; TelemetryEncoder's bytes."""
         vehicles = [self.vehicles[i] for i in rows.tolist()]
         seq, packer = [v.mav.seq for v in vehicles], _PACKERS[name]
+        pos, vel, dist = position[rows], velocity[rows], disturbance[rows]
         if len(rows) < mavwire.NUMPY_ROWS:  # a few vehicles: plain floats, one struct call each
-            packets = packer.pack_rows(seq, [v.sysid for v in vehicles], COMPONENT_ID,
-                                       self._vector_rows(name, rows, position, velocity, disturbance))
-        elif name == "LOCAL_POSITION_NED":
-            (east, north, up), (ve, vn, vu) = position[rows].T, velocity[rows].T
-            packets = packer.pack(seq, self._sysid[rows], COMPONENT_ID,
-                                  (self.time_us // 1000, north, east, -up, vn, ve, -vu))
-        else:  # DEBUG_VECT "DIST", the true disturbance in NED
-            de, dn, du = disturbance[rows].T
-            packets = packer.pack(seq, self._sysid[rows], COMPONENT_ID, (self.time_us, dn, de, -du, b"DIST"))
+            values = [_vector_values(name, self.time_us, *vehicle)
+                      for vehicle in zip(pos.tolist(), vel.tolist(), dist.tolist())]
+            packets = packer.pack_rows(seq, [v.sysid for v in vehicles], COMPONENT_ID, values)
+        else:  # columns of arrays
+            columns = _vector_values(name, self.time_us, pos.T, vel.T, dist.T)
+            packets = packer.pack(seq, self._sysid[rows], COMPONENT_ID, columns)
         for vehicle, packet in zip(vehicles, packets):
             vehicle.emit_packed(packet)
 
-    def _vector_rows(self, name: str, rows: np.ndarray, position, velocity, disturbance) -> list[tuple]:
-        """The payload values (wire order) of a control-rate stream for a few vehicles."""
-        if name == "LOCAL_POSITION_NED":
-            ms = self.time_us // 1000
-            return [(ms, n, e, -u, vn, ve, -vu)
-                    for (e, n, u), (ve, vn, vu) in zip(position[rows].tolist(), velocity[rows].tolist())]
-        return [(self.time_us, n, e, -u, b"DIST") for e, n, u in disturbance[rows].tolist()]
+
+def _vector_values(name: str, time_us: int, position, velocity, disturbance) -> tuple:
+    """The payload (wire order) of a control-rate stream from ENU position, velocity and disturbance: one
+    vehicle's (3 floats each), or many vehicles' (3 arrays each, giving columns)."""
+    if name == "LOCAL_POSITION_NED":
+        (east, north, up), (ve, vn, vu) = position, velocity
+        return time_us // 1000, north, east, -up, vn, ve, -vu
+    east, north, up = disturbance  # DEBUG_VECT "DIST", the true disturbance in NED
+    return time_us, north, east, -up, b"DIST"

@@ -8,7 +8,12 @@ vehicle, a stream interval that does not divide the step and irregular steps.
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from .support import cruise, paper
+import mavwire
+from mission import load_mission
+from plant_sim.emulator import Emulator
+from plant_sim.telemetry import STREAM_CLASSES
+
+from .support import MISSIONS, cruise, paper
 from .telemetry_script import DATA, read, record
 
 
@@ -24,3 +29,28 @@ def test_telemetry_bytes_are_those_of_the_scalar_emulator(name, load):
     for k, (new, old) in enumerate(zip(got, expected)):
         assert new == old, f"packet {k}: vehicle {new[0]} sent {describe(new[1])}, before {describe(old[1])}"
     assert len(got) == len(expected)
+
+
+@pytest.mark.parametrize("name", ["paper", "swarm-100"])
+def test_fleet_wide_streams_are_the_per_vehicle_encoders_bytes(name):
+    """LOCAL_POSITION_NED and DEBUG_VECT packed from the fleet's arrays, by plain floats for a few vehicles and
+    in numpy from NUMPY_ROWS on, are what each vehicle's own encoder packs for its state."""
+    mission = load_mission(MISSIONS / f"{name}.yaml")
+    vehicles = len(mission.vehicles)
+    assert (vehicles < mavwire.NUMPY_ROWS) == (name == "paper")
+    emulator = Emulator(mission)
+    emulator.fleet.advance(0.37, 0.01)  # off the initial grid: every coordinate and the disturbance non-trivial
+    emulator.advance(0.0)  # everything is due at t = 0
+    states = emulator._states()
+    checked = 0
+    for i, vehicle in enumerate(emulator.vehicles):
+        for packet in emulator.outgoing(i):
+            (msg,) = mavlink.MAVLink(None).parse_buffer(packet)
+            name = msg.get_type()
+            if name not in ("LOCAL_POSITION_NED", "DEBUG_VECT"):
+                continue
+            mav = mavlink.MAVLink(None, vehicle.sysid, msg.get_srcComponent())
+            mav.seq = msg.get_seq()
+            assert packet == STREAM_CLASSES[name](*vehicle.encoder.fields(name, states[i])).pack(mav), (i, name)
+            checked += 1
+    assert checked == 2 * vehicles
