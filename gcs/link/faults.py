@@ -27,7 +27,7 @@ import heapq
 import itertools
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,8 +45,9 @@ class _Channel:
 
     rng: np.random.Generator
     in_burst: bool = False
-    held: list = field(default_factory=list)
-    """Packets held back for reordering: (deadline, seq, item)."""
+    held: tuple | None = None
+    """The packet held back for reordering, (deadline, (direction, item)); there is at most one: it goes as soon
+    as the next packet of its channel does."""
 
 
 class LinkFaultModel:
@@ -126,12 +127,12 @@ class LinkFaultModel:
             self.counts[f"{direction} dropped ({fate})"] += 1
             return
         at = now + self._delay(ch)
-        for _, _, held in ch.held:  # the packets held back go right after this one
-            self._schedule(at + 1e-6, *held)
-        ch.held.clear()
+        if ch.held is not None:  # the packet held back goes right after this one
+            self._schedule(at + 1e-6, *ch.held[1])
+            ch.held = None
         if self.spec.reorder and ch.rng.random() < self.spec.reorder:
             self.counts[f"{direction} reordered"] += 1
-            ch.held.append((at + HOLD_BACK_LIMIT_S, next(self._seq), (direction, item)))
+            ch.held = (at + HOLD_BACK_LIMIT_S, (direction, item))
         else:
             self._schedule(at, direction, item)
         if self.spec.duplicate and ch.rng.random() < self.spec.duplicate:
@@ -145,9 +146,9 @@ class LinkFaultModel:
         """Pop every packet due by ``now`` (default: the clock): (direction, item), in delivery order."""
         now = self.clock() if now is None else now
         for ch in self._channels.values():  # held back too long without a successor: let it go
-            for h in [h for h in ch.held if h[0] <= now]:
-                ch.held.remove(h)
-                self._schedule(h[0], *h[2])
+            if ch.held is not None and ch.held[0] <= now:
+                self._schedule(ch.held[0], *ch.held[1])
+                ch.held = None
         out = []
         for _ in range(len(self._queue)):
             if not self._queue or self._queue[0][0] > now:
@@ -159,7 +160,7 @@ class LinkFaultModel:
 
     def next_due(self) -> float | None:
         """Link time of the next delivery (or held-back release), or None."""
-        times = [q[0] for q in self._queue[:1]] + [h[0] for ch in self._channels.values() for h in ch.held]
+        times = [q[0] for q in self._queue[:1]] + [ch.held[0] for ch in self._channels.values() if ch.held is not None]
         return min(times) if times else None
 
     def summary(self) -> dict:
