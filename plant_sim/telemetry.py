@@ -86,7 +86,7 @@ def geodetic(home: Home, position) -> tuple[float, float, float]:
 
 
 def heading_deg(course: float) -> float:
-    """Compass heading in [0, 360) deg of an ENU course chi (rad)."""
+    """Compass heading in [0, 360] deg of an ENU course chi (rad); 360.0 where a tiny negative angle rounds up."""
     return math.degrees(math.pi / 2 - course) % 360.0
 
 
@@ -250,9 +250,9 @@ class TelemetryEncoder:
     def _vfr_hud(self, s):
         throttle = _clamped(abs(s.throttle) * 100.0, 0, 100)
         up = float(s.position[2])
-        return (s.speed, s.speed, _clamped(math.floor(heading_deg(s.course)) if s.course == s.course else 0,
-                                           -32768, 32767) % 360, throttle,
-                self.home.altitude_m + up, float(s.velocity[2]))
+        # % 360: heading_deg of a course a hair past pi/2 is 360.0; NaN (no course yet) is 0
+        heading = math.floor(heading_deg(s.course)) % 360 if s.course == s.course else 0
+        return s.speed, s.speed, heading, throttle, self.home.altitude_m + up, float(s.velocity[2])
 
     def _sys_status(self, s):
         sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL

@@ -107,3 +107,16 @@ def test_position_messages_take_arrays_or_tuples():
     gpi = encoder.message("GLOBAL_POSITION_INT", as_tuples)
     lat = 47.0 + math.degrees(-20.25 / 6378137.0)
     assert gpi.lat == round(lat * 1e7) and gpi.relative_alt == 100_000 and (gpi.vx, gpi.vy, gpi.vz) == (900, 1800, 150)
+
+
+@pytest.mark.parametrize("course, heading", [(math.pi / 2, 0), (math.nextafter(math.pi / 2, 4.0), 0),
+                                             (math.pi / 2 - 1e-9, 0), (0.0, 90), (-math.pi / 2, 180), (math.pi, 270),
+                                             (math.nan, 0)])
+def test_headings_are_whole_degrees_in_0_to_359_and_centidegrees_below_36000(course, heading):
+    """North is 0 and east 90 (ENU course measured from east); a course a hair past north, whose heading in
+    degrees rounds to 360.0, is north, as is a vehicle without a course yet."""
+    encoder = TelemetryEncoder(mavlink.MAVLink(None, 1, 1), Home(47.0, 8.0, 400.0))
+    s = VehicleState(time_us=0, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), speed=0.0, course=course,
+                     flight_path=0.0, bank=0.0, throttle=0.0, disturbance=(0.0, 0.0, 0.0), armed=False)
+    assert encoder.message("VFR_HUD", s).heading == heading
+    assert encoder.message("GLOBAL_POSITION_INT", s).hdg == 100 * heading
