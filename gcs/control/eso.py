@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
+from .ido import StepCache
+
 
 class ExtendedStateObserver:
     """Second-order linear ESO with bandwidth ``omega`` (rad/s), vectorised over (N, 3)."""
@@ -29,8 +31,7 @@ class ExtendedStateObserver:
         w = self.bandwidth
         self._a = np.array([[-2 * w, 1.0], [-w * w, 0.0]])
         self._b = np.array([[2 * w, 1.0], [w * w, 0.0]])  # inputs (v, a)
-        self._dt = None
-        self._by_dt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._step = StepCache(self._discretised)
         self.velocity = self.disturbance = None
 
     def reset(self, velocity: np.ndarray) -> None:
@@ -56,22 +57,19 @@ class ExtendedStateObserver:
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
                control_accel: tuple[np.ndarray, np.ndarray]) -> None:
         """Advance one period, with the same arguments as the IDO's update."""
-        if self._dt is None or abs(dt - self._dt) > 1e-12:
-            (self._ad, self._bd), self._dt = self._discretised(dt), dt
-        self.velocity, self.disturbance = self._advance(self._ad, self._bd, self.velocity, self.disturbance,
+        self.velocity, self.disturbance = self._advance(*self._step(dt), self.velocity, self.disturbance,
                                                         velocity, control_accel)
 
     def update_vehicles(self, index: np.ndarray, dt: np.ndarray, velocity: tuple[np.ndarray, np.ndarray],
                         control_accel: tuple[np.ndarray, np.ndarray]) -> None:
         """Advance some vehicles, each over its own period dt (M,); the other arguments are (M, 3) pairs."""
-        keys = np.round(np.asarray(dt, dtype=float) * 1e9).astype(np.int64)
+        dt = np.asarray(dt, dtype=float)
+        keys = np.round(dt * 1e9).astype(np.int64)
         for key in np.unique(keys).tolist():
             sel = keys == key
-            if key not in self._by_dt:
-                self._by_dt[key] = self._discretised(key * 1e-9)
             rows = np.asarray(index)[sel]
             self.velocity[rows], self.disturbance[rows] = self._advance(
-                *self._by_dt[key], self.velocity[rows], self.disturbance[rows],
+                *self._step(dt[sel][0]), self.velocity[rows], self.disturbance[rows],
                 (velocity[0][sel], velocity[1][sel]), (control_accel[0][sel], control_accel[1][sel]))
 
     def restart_vehicles(self, index, velocity: np.ndarray) -> None:

@@ -78,6 +78,8 @@ import scipy.linalg as sla
 LATE_GRID_S = 1e-4
 """Grid the delay window of a late input is widened to (0.1 ms), so its matrices can be cached."""
 LATE_CACHE_SIZE = 20_000
+STEP_CACHE_SIZE = 4_096
+"""Step lengths whose matrices an observer keeps (:class:`StepCache`)."""
 
 
 @dataclass(frozen=True)
@@ -304,6 +306,28 @@ def propagate_state_bound(design: IDODesign, lower: np.ndarray, upper: np.ndarra
     return mid - spread, mid + spread
 
 
+class StepCache:
+    """``compute(dt)`` once per step length to the nanosecond, for at most ``size`` lengths at a time.
+
+    The matrices are those of the first ``dt`` seen of a length.  A real
+    link's per-vehicle periods differ by microseconds from step to step, so
+    the cache is emptied when full rather than left to grow all flight.
+    """
+
+    def __init__(self, compute, size: int = STEP_CACHE_SIZE):
+        self.compute, self.size = compute, size
+        self._by_ns: dict[int, tuple] = {}
+
+    def __call__(self, dt: float) -> tuple:
+        key = round(dt * 1e9)
+        hit = self._by_ns.get(key)
+        if hit is None:
+            if len(self._by_ns) >= self.size:
+                self._by_ns.clear()
+            hit = self._by_ns[key] = self.compute(dt)
+        return hit
+
+
 class IntervalObserver:
     """The runtime IDO (15)-(20) for N followers that share one design.
 
@@ -319,8 +343,8 @@ class IntervalObserver:
         self._theta_a = d.W_inv @ d.Q  # Theta's input term
         self._w_pos, self._w_neg = positive_part(d.W), negative_part(d.W)
         self._c_pos, self._c_neg = positive_part(d.C), negative_part(d.C)
-        self._dt = None
-        self._by_dt: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._step = StepCache(lambda dt: integral_expm(design.H, dt))
+        """E, Phi and Psi of a step length."""
         self._late_cache: dict[tuple[int, int], np.ndarray] = {}
         self.psi_hi = self.psi_lo = None
 
@@ -362,20 +386,18 @@ class IntervalObserver:
             latency), each switch from the input before it; ``control_accel``
             is that of the last.
         """
-        if self._dt is None or abs(dt - self._dt) > 1e-12:
-            self._e, self._phi, self._psi = integral_expm(self.design.H, dt)
-            self._dt = dt
+        e, phi, psi = self._step(dt)
         th0 = self.theta(velocity[0], control_accel[0])
         th1 = self.theta(velocity[1], control_accel[1])
         # Theta's straight line between its end values, integrated exactly, is the centre;
         # the widening covers any path within |Theta(t1) - Theta(t0)| of it.
-        centre = th0 @ self._phi.T + (th1 - th0) @ self._psi.T / dt
-        widen = (np.abs(th1 - th0) + self.design.input_gain) @ self._phi.T
+        centre = th0 @ phi.T + (th1 - th0) @ psi.T / dt
+        widen = (np.abs(th1 - th0) + self.design.input_gain) @ phi.T
         for switch in late:
             c, w = self._late_input(dt, switch)
             centre, widen = centre + c, widen + w
-        self.psi_hi = self.psi_hi @ self._e.T + centre + widen
-        self.psi_lo = self.psi_lo @ self._e.T + centre - widen
+        self.psi_hi = self.psi_hi @ e.T + centre + widen
+        self.psi_lo = self.psi_lo @ e.T + centre - widen
 
     def theta_hull(self, velocity: tuple[np.ndarray, np.ndarray], control_accel: tuple[np.ndarray, np.ndarray],
                    candidate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -395,12 +417,6 @@ class IntervalObserver:
         hi = np.where(mask, np.maximum(th0, th1) + spread, -np.inf).max(axis=0)
         return lo, hi
 
-    def _step_matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        key = round(dt * 1e9)
-        if key not in self._by_dt:
-            self._by_dt[key] = integral_expm(self.design.H, key * 1e-9)[:2]
-        return self._by_dt[key]
-
     def update_hull(self, index: np.ndarray, dt: np.ndarray, theta_lo: np.ndarray, theta_hi: np.ndarray) -> None:
         """Advance the intervals of vehicles ``index`` each over its own period dt (M,), with Theta in a box.
 
@@ -411,7 +427,7 @@ class IntervalObserver:
         keys = np.round(dt * 1e9).astype(np.int64)
         for key in np.unique(keys).tolist():
             sel = keys == key
-            e, phi = self._step_matrices(key * 1e-9)
+            e, phi, _ = self._step(dt[sel][0])
             rows = index[sel]
             self.psi_hi[rows] = self.psi_hi[rows] @ e.T + (theta_hi[sel] + gain) @ phi.T
             self.psi_lo[rows] = self.psi_lo[rows] @ e.T + (theta_lo[sel] - gain) @ phi.T

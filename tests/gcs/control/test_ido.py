@@ -382,3 +382,35 @@ def test_a_late_input_window_off_the_grid_is_widened_outward_and_computed_once(d
     monkeypatch.setattr(ido, "integral_expm", lambda *a: calls.append(a) or (_ for _ in ()).throw(AssertionError))
     obs.update(0.02, (v0, v1), (a0, a1), [LateInput(0.01231, 0.01452, jump)])  # the same grid points
     assert calls == []
+
+
+def test_step_matrices_are_computed_once_per_nanosecond_and_the_cache_stays_bounded():
+    """A real link's periods differ by microseconds: the observers' matrices of a step length are kept, but no
+    more than the cache's size of lengths (it empties when full), and a length within the same nanosecond
+    reuses the first one's matrices."""
+    from gcs.control.ido import StepCache
+
+    calls = []
+    cache = StepCache(lambda dt: calls.append(dt) or (dt,), size=100)
+    assert cache(0.02) == (0.02,) and cache(0.02 + 1e-13) == (0.02,) and calls == [0.02]
+    for us in range(20_000, 25_000):
+        cache(us * 1e-6)
+    assert len(calls) == 5_000 and len(cache._by_ns) <= 100
+
+
+def test_per_vehicle_steps_of_many_lengths_match_one_step_each(design):
+    """update_hull over vehicles with their own periods gives what a fresh observer gives for each alone."""
+    rng = np.random.default_rng(4)
+    n = 6
+    v0 = rng.normal(size=(n, 3))
+    lo_theta, hi_theta = rng.normal(size=(n, 3)) - 1.0, rng.normal(size=(n, 3)) + 1.0
+    dt = 0.02 + rng.integers(-3000, 3000, n) * 1e-6
+    obs = IntervalObserver(design)
+    obs.reset(v0, DELTA0_LO, DELTA0_HI)
+    obs.update_hull(np.arange(n), dt, lo_theta, hi_theta)
+    for i in range(n):
+        alone = IntervalObserver(design)
+        alone.reset(v0[i:i + 1], DELTA0_LO, DELTA0_HI)
+        alone.update_hull(np.array([0]), dt[i:i + 1], lo_theta[i:i + 1], hi_theta[i:i + 1])
+        np.testing.assert_allclose(obs.psi_lo[i], alone.psi_lo[0], rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(obs.psi_hi[i], alone.psi_hi[0], rtol=1e-13, atol=1e-15)
