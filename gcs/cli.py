@@ -17,7 +17,6 @@ It is removed once the results are written, and stays if gcs dies first.
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import sys
 import time
@@ -39,7 +38,7 @@ from .link import faults
 from .link.errors import LinkError
 from .link.urls import check_url
 from .live import holds_flight
-from .output import OutputError, inflight_directory
+from .output import OutputError, destination_problem, inflight_directory
 
 EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
 
@@ -114,13 +113,9 @@ def _end_inflight(folder: Path, written: bool) -> None:
 
 def _check_out(dest: Path) -> None:
     """OutputError now, not after the flight, for an ``--out`` that cannot become a results folder."""
-    if dest.exists() and not dest.is_dir():
-        raise OutputError(f"--out {dest}: exists and is not a folder")
-    base = next(p for p in dest.parents if p.exists())
-    if not base.is_dir():
-        raise OutputError(f"--out {dest}: {base} is a file, not a folder")
-    if not os.access(base, os.W_OK):
-        raise OutputError(f"--out {dest}: the folder {base} is not writable")
+    problem = destination_problem(dest)
+    if problem is not None:
+        raise OutputError(f"--out {dest}: {problem}")
 
 
 def _with_faults(mission: Mission, args) -> Mission:

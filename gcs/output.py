@@ -122,18 +122,31 @@ def inflight_directory(final: Path) -> Path:
                       f"{final.name}{INFLIGHT_SUFFIX}* already exist; remove the old ones")
 
 
+def destination_problem(final: Path) -> str | None:
+    """Why ``final`` cannot become a results folder, or None: it is a file, the nearest folder on its way
+    is a file, or that folder is not writable."""
+    final = Path(final)
+    if final.exists() and not final.is_dir():
+        return "exists and is not a folder"
+    base = next(p for p in final.absolute().parents if p.exists())
+    if not base.is_dir():
+        return f"{base} is a file, not a folder"
+    if not os.access(base, os.W_OK):
+        return f"the folder {base} is not writable"
+    return None
+
+
 @contextmanager
 def staged_directory(final: Path):
     """Yield a fresh staging folder; on success it replaces ``final``, on failure it is removed."""
     final = Path(final).resolve()
+    problem = destination_problem(final)
+    if problem is not None:
+        raise OutputError(f"{final}: {problem}")
     try:
         final.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create the output folder {final.parent}: {exc.strerror}") from None
-    if final.exists() and not final.is_dir():
-        raise OutputError(f"{final} exists and is not a folder")
-    if not os.access(final.parent, os.W_OK):
-        raise OutputError(f"the output folder {final.parent} is not writable")
     stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
     os.chmod(stage, 0o777 & ~_umask())
     try:
