@@ -46,11 +46,11 @@ def test_fleet_wide_streams_are_the_per_vehicle_encoders_bytes(name):
     for i, vehicle in enumerate(emulator.vehicles):
         for packet in emulator.outgoing(i):
             (msg,) = mavlink.MAVLink(None).parse_buffer(packet)
-            name = msg.get_type()
-            if name not in ("LOCAL_POSITION_NED", "DEBUG_VECT"):
+            stream = msg.get_type()
+            if stream not in ("LOCAL_POSITION_NED", "DEBUG_VECT"):
                 continue
             mav = mavlink.MAVLink(None, vehicle.sysid, msg.get_srcComponent())
             mav.seq = msg.get_seq()
-            assert packet == STREAM_CLASSES[name](*vehicle.encoder.fields(name, states[i])).pack(mav), (i, name)
+            assert packet == STREAM_CLASSES[stream](*vehicle.encoder.fields(stream, states[i])).pack(mav), (i, stream)
             checked += 1
     assert checked == 2 * vehicles
