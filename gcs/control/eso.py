@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-from .ido import StepCache
+from .steps import StepCache
 
 
 class ExtendedStateObserver:

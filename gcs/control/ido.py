@@ -75,11 +75,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from .steps import StepCache
+
 LATE_GRID_S = 1e-4
 """Grid the delay window of a late input is widened to (0.1 ms), so its matrices can be cached."""
 LATE_CACHE_SIZE = 20_000
-STEP_CACHE_SIZE = 4_096
-"""Step lengths whose matrices an observer keeps (:class:`StepCache`)."""
 
 
 @dataclass(frozen=True)
@@ -304,28 +304,6 @@ def propagate_state_bound(design: IDODesign, lower: np.ndarray, upper: np.ndarra
     spread = radius @ np.abs(e).T + input_integral_bound(design.A, design.B, duration) @ design.input_bound
     mid = centre @ e.T
     return mid - spread, mid + spread
-
-
-class StepCache:
-    """``compute(dt)`` once per step length to the nanosecond, for at most ``size`` lengths at a time.
-
-    The matrices are those of the first ``dt`` seen of a length.  A real
-    link's per-vehicle periods differ by microseconds from step to step, so
-    the cache is emptied when full rather than left to grow all flight.
-    """
-
-    def __init__(self, compute, size: int = STEP_CACHE_SIZE):
-        self.compute, self.size = compute, size
-        self._by_ns: dict[int, tuple] = {}
-
-    def __call__(self, dt: float) -> tuple:
-        key = round(dt * 1e9)
-        hit = self._by_ns.get(key)
-        if hit is None:
-            if len(self._by_ns) >= self.size:
-                self._by_ns.clear()
-            hit = self._by_ns[key] = self.compute(dt)
-        return hit
 
 
 class IntervalObserver:

@@ -35,7 +35,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
+
+from .steps import StepCache
 
 _OBSERVED = 2  # position and velocity are measured; acceleration is not
 
@@ -88,11 +89,17 @@ class StateTracker:
         """P per vehicle, shared by its three axes."""
         self.time = np.full(n, np.nan)
         """Sample time of the last fused state, s (NaN: not yet heard)."""
-        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._step = StepCache(self._matrices)
+        """F and Q of a step length."""
 
     def forget(self, index) -> None:
         """Start the given vehicles afresh at their next sample (after a gap in their link)."""
         self.time[index] = np.nan
+
+    def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """F(dt) and Q(dt) of one step length."""
+        from filterpy.common import Q_continuous_white_noise  # imports scipy.stats (0.5 s): only when tracking is on
+        return transition(dt), Q_continuous_white_noise(3, dt, self.config.jerk_noise_density)
 
     def _discrete(self, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """F(dt) and Q(dt) per vehicle, (M, 3, 3) each, from a cache keyed by dt in nanoseconds."""
@@ -100,10 +107,7 @@ class StateTracker:
         unique, inverse = np.unique(keys, return_inverse=True)
         f, q = np.empty((len(unique), 3, 3)), np.empty((len(unique), 3, 3))
         for k, key in enumerate(unique.tolist()):
-            if key not in self._cache:
-                h = key * 1e-9
-                self._cache[key] = (transition(h), Q_continuous_white_noise(3, h, self.config.jerk_noise_density))
-            f[k], q[k] = self._cache[key]
+            f[k], q[k] = self._step(key * 1e-9)
         return f[inverse], q[inverse]
 
     def update(self, sample_time: np.ndarray, position: np.ndarray, velocity: np.ndarray) -> None:

@@ -388,7 +388,7 @@ def test_step_matrices_are_computed_once_per_nanosecond_and_the_cache_stays_boun
     """A real link's periods differ by microseconds: the observers' matrices of a step length are kept, but no
     more than the cache's size of lengths (it empties when full), and a length within the same nanosecond
     reuses the first one's matrices."""
-    from gcs.control.ido import StepCache
+    from gcs.control.steps import StepCache
 
     calls = []
     cache = StepCache(lambda dt: calls.append(dt) or (dt,), size=100)

@@ -62,7 +62,7 @@ def test_batched_equals_one_filterpy_filter_per_vehicle_and_axis():
                 last[i] = sample_time[i]
         if step == 30:
             sample_time[2] += 0.5
-    assert len(tracker._cache) >= 3  # several sample intervals, each discretised once
+    assert len(tracker._step._by_ns) >= 3  # several sample intervals, each discretised once
     for i in range(n):
         for a, kf in enumerate(ref[i]):
             np.testing.assert_allclose(tracker.state[i, :, a], kf.x.ravel(), rtol=1e-9, atol=1e-9)
