@@ -33,7 +33,6 @@ from mission.signing import SigningKeyError, load_signing_key
 from . import __version__, assemble
 from .bench import command as bench
 from .control.controller import OBSERVERS
-from .flights import COMPARISON, fly_all, fly_connected, write_results
 from .link import faults
 from .link.errors import LinkError
 from .link.urls import check_url
@@ -130,6 +129,7 @@ def _with_faults(mission: Mission, args) -> Mission:
 
 
 def _fly(args, configs, out: Console, err: Console) -> int:
+    from .flights import fly_all, fly_connected, write_results  # with matplotlib: only for the commands that fly
     mission = _with_faults(_load(args.mission), args)
     dest = Path(args.out) if args.out else Path("runs") / mission.name
     _check_out(dest)
@@ -168,6 +168,7 @@ def cmd_run(args, out: Console, err: Console) -> int:
 
 
 def cmd_compare(args, out: Console, err: Console) -> int:
+    from .flights import COMPARISON
     return _fly(args, list(COMPARISON), out, err)
 
 

@@ -137,7 +137,7 @@ def test_interrupt_before_the_flight_writes_nothing_and_exits_130(short_paper, t
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "fly_all", interrupted)
+    monkeypatch.setattr(flights, "fly_all", interrupted)
     out = tmp_path / "out"
     assert cli.main(["compare", str(short_paper), "--out", str(out)]) == cli.EXIT_INTERRUPTED
     assert not out.exists()

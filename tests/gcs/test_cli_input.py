@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs import cli
+from gcs import cli, flights
 from tests.conftest import MISSIONS
 from tests.ports import free_port
 
@@ -25,8 +25,8 @@ def no_flight(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("a flight started despite bad input")
 
-    monkeypatch.setattr(cli, "fly_all", refuse)
-    monkeypatch.setattr(cli, "fly_connected", refuse)
+    monkeypatch.setattr(flights, "fly_all", refuse)
+    monkeypatch.setattr(flights, "fly_connected", refuse)
 
 
 def tree(folder: Path) -> list[str]:
