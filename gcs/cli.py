@@ -36,7 +36,6 @@ from .control.controller import OBSERVERS
 from .link import faults
 from .link.errors import LinkError
 from .link.urls import check_url
-from .live import holds_flight
 from .output import OutputError, destination_problem, inflight_directory
 
 EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
@@ -104,6 +103,7 @@ def cmd_check(args, out: Console, err: Console) -> int:
 
 def _end_inflight(folder: Path, written: bool) -> None:
     """Remove the in-flight folder once the results hold its logs, or if nothing was flown; else keep it."""
+    from .live import holds_flight
     if written or not holds_flight(folder):
         shutil.rmtree(folder, ignore_errors=True)
     else:

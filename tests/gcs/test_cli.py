@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -226,3 +228,13 @@ def test_vehicles_without_truth_give_no_coverage_rather_than_zero(tmp_path):
     assert run["summary"]["ido_coverage_min"] is None
     assert all(f["ido_coverage"] == [None, None, None] for f in run["followers"].values())
     assert "n/a (no truth)" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_gcs_starts_without_the_plotting_and_filtering_libraries():
+    """`gcs check` (and every command that does not fly) never imports matplotlib, nor filterpy, whose package
+    imports scipy.stats: together about a second of start-up."""
+    code = ("import sys; from gcs import cli; status = cli.main(['check', sys.argv[1]]); "
+            "print(status, sorted(m for m in ('matplotlib', 'filterpy', 'scipy.stats') if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", code, str(MISSIONS / "paper.yaml")], capture_output=True, text=True,
+                         timeout=120)
+    assert run.stdout.split("\n")[-2] == "0 []", run.stdout + run.stderr
