@@ -63,13 +63,10 @@ class ExtendedStateObserver:
     def update_vehicles(self, index: np.ndarray, dt: np.ndarray, velocity: tuple[np.ndarray, np.ndarray],
                         control_accel: tuple[np.ndarray, np.ndarray]) -> None:
         """Advance some vehicles, each over its own period dt (M,); the other arguments are (M, 3) pairs."""
-        dt = np.asarray(dt, dtype=float)
-        keys = np.round(dt * 1e9).astype(np.int64)
-        for key in np.unique(keys).tolist():
-            sel = keys == key
+        for sel, (ad, bd) in self._step.groups(dt):
             rows = np.asarray(index)[sel]
             self.velocity[rows], self.disturbance[rows] = self._advance(
-                *self._step(dt[sel][0]), self.velocity[rows], self.disturbance[rows],
+                ad, bd, self.velocity[rows], self.disturbance[rows],
                 (velocity[0][sel], velocity[1][sel]), (control_accel[0][sel], control_accel[1][sel]))
 
     def restart_vehicles(self, index, velocity: np.ndarray) -> None:

@@ -400,12 +400,9 @@ class IntervalObserver:
 
         ``psi_hi = E psi_hi + Phi (Theta_hi + |W^-1 B| w*)``, ``psi_lo = E psi_lo + Phi (Theta_lo - |W^-1 B| w*)``.
         """
-        index, dt = np.asarray(index), np.asarray(dt, dtype=float)
+        index = np.asarray(index)
         gain = self.design.input_gain
-        keys = np.round(dt * 1e9).astype(np.int64)
-        for key in np.unique(keys).tolist():
-            sel = keys == key
-            e, phi, _ = self._step(dt[sel][0])
+        for sel, (e, phi, _) in self._step.groups(dt):
             rows = index[sel]
             self.psi_hi[rows] = self.psi_hi[rows] @ e.T + (theta_hi[sel] + gain) @ phi.T
             self.psi_lo[rows] = self.psi_lo[rows] @ e.T + (theta_lo[sel] - gain) @ phi.T

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+
+import numpy as np
 
 STEP_CACHE_SIZE = 4_096
 """Step lengths whose matrices a :class:`StepCache` keeps."""
@@ -28,3 +30,11 @@ class StepCache:
                 self._by_ns.clear()
             hit = self._by_ns[key] = self.compute(dt)
         return hit
+
+    def groups(self, dt) -> Iterator[tuple[np.ndarray, tuple]]:
+        """Per-vehicle step lengths ``dt`` (M,) by length: (selection, (M,) bool; the matrices) for each."""
+        dt = np.asarray(dt, dtype=float)
+        keys = np.round(dt * 1e9).astype(np.int64)
+        for key in np.unique(keys).tolist():
+            sel = keys == key
+            yield sel, self(float(dt[sel][0]))

@@ -103,12 +103,10 @@ class StateTracker:
 
     def _discrete(self, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """F(dt) and Q(dt) per vehicle, (M, 3, 3) each, from a cache keyed by dt in nanoseconds."""
-        keys = np.round(dt * 1e9).astype(np.int64)
-        unique, inverse = np.unique(keys, return_inverse=True)
-        f, q = np.empty((len(unique), 3, 3)), np.empty((len(unique), 3, 3))
-        for k, key in enumerate(unique.tolist()):
-            f[k], q[k] = self._step(key * 1e-9)
-        return f[inverse], q[inverse]
+        f, q = np.empty((len(dt), 3, 3)), np.empty((len(dt), 3, 3))
+        for sel, (f_k, q_k) in self._step.groups(dt):
+            f[sel], q[sel] = f_k, q_k
+        return f, q
 
     def update(self, sample_time: np.ndarray, position: np.ndarray, velocity: np.ndarray) -> None:
         """Fuse every vehicle's sample that is newer than the last one fused.

@@ -396,6 +396,8 @@ def test_step_matrices_are_computed_once_per_nanosecond_and_the_cache_stays_boun
     for us in range(20_000, 25_000):
         cache(us * 1e-6)
     assert len(calls) == 5_000 and len(cache._by_ns) <= 100
+    groups = [(sel.tolist(), matrices) for sel, matrices in cache.groups([0.03, 0.02, 0.03 + 1e-13])]
+    assert groups == [([False, True, False], (0.02,)), ([True, False, True], (0.03,))]  # per length, first dt's
 
 
 def test_per_vehicle_steps_of_many_lengths_match_one_step_each(design):
