@@ -113,10 +113,6 @@ def drift(velocity: np.ndarray, g: float = GRAVITY, drag_per_m=0.0) -> np.ndarra
     with thrust limited to ``T >= 0``; ``k`` (1/m) lumps ``rho S C_D / (2 m)``.
     """
     v = np.asarray(velocity, dtype=float)
-    if not np.ndim(drag_per_m) and drag_per_m == 0:  # the paper's model: gravity alone, no norm to take
-        out = np.zeros(v.shape)
-        out[..., 2] = -g
-        return out
     k = np.asarray(drag_per_m, dtype=float).reshape(-1, 1) if np.ndim(drag_per_m) else drag_per_m
     return gravity_vector(g) - k * np.linalg.norm(v, axis=-1, keepdims=True) * v
 
