@@ -423,15 +423,15 @@ class FormationController:
     def _frame_for(self, velocity: np.ndarray, safe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Wind axes of the command: the velocity's, or at low speed the safe velocity's direction."""
         speed, chi, gamma = model.flight_path(velocity, 0.0, 0.0, self.v_floor)
-        if not (speed < self.v_floor).any():  # the fallback is needed only below the floor
+        slow = speed < self.v_floor
+        if not slow.any():  # the fallback is needed only below the floor
             return chi, gamma
         prev_chi, prev_gamma = self._frame
         moving = np.linalg.norm(safe, axis=1) > 1e-3
         _, s_chi, s_gamma = model.flight_path(safe, prev_chi, prev_gamma, v_floor=0.0)
         fb_chi = np.where(moving, s_chi, prev_chi)
         fb_gamma = np.where(moving, s_gamma, prev_gamma)
-        _, chi, gamma = model.flight_path(velocity, fb_chi, fb_gamma, self.v_floor)
-        return chi, gamma
+        return np.where(slow, fb_chi, chi), np.where(slow, fb_gamma, gamma)  # flight_path's rule, angles reused
 
     def step(self, t: float, position: np.ndarray, velocity: np.ndarray, sample_time: np.ndarray | None = None,
              lost: np.ndarray | None = None) -> ControlOutput:
