@@ -157,6 +157,9 @@ class Link:
             if fd is not None:
                 self._poll_set.register(fd, select.POLLIN)
         self._pollable = any(fd is not None for fd in self._fds)
+        """Some connection has a descriptor: readiness is one zero-timeout poll."""
+        self._waitable = bool(self._fds) and None not in self._fds
+        """Every connection has one: a wait can block in poll, woken by the first packet."""
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat, "LOCAL_POSITION_NED": self._on_local_position,
             "DEBUG_VECT": self._on_debug_vect, "COMMAND_ACK": self._on_ack, "STATUSTEXT": self._on_statustext,
@@ -164,7 +167,7 @@ class Link:
 
     def _block(self, seconds: float) -> None:
         """Wait up to ``seconds`` for a packet on any connection."""
-        if self._fds and None not in self._fds:
+        if self._waitable:
             self._poll_set.poll(1e3 * max(0.0, seconds))
         else:
             time.sleep(max(0.0, seconds))
