@@ -139,8 +139,9 @@ class TestVirtualVelocity:
             np.testing.assert_allclose(law.virtual_velocity(position, leader, leader_velocity).ravel(), general,
                                        atol=1e-9)
 
-    def test_per_follower_gains_use_dense_inverse(self):
-        """Follower-specific gains: s'_d = -L_l^-1 lambda_l z_l + dl_d, lambda_l block diagonal."""
+    def test_per_follower_gains_match_the_dense_inverse(self):
+        """Follower-specific gains: s'_d = -L_l^-1 lambda_l z_l + dl_d, lambda_l block diagonal (the law solves with
+        the sparse LU of L_r + S; the reference here is the dense inverse)."""
         rng = np.random.default_rng(9)
         for n in (4, 7, 12):
             graph, adj, pin = random_weighted_graph(rng, n)
