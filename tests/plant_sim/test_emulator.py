@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from mission import load_mission
 from plant_sim.emulator import Emulator
 from plant_sim.telemetry import DEFAULT_RATES_HZ, EARTH_RADIUS_M
 
-from .support import GroundStation, cruise, of_type, paper, speed_and_centre_distance
+from .support import MISSIONS, GroundStation, cruise, of_type, paper, speed_and_centre_distance
 
 
 def counts_over(gcs, index: int, seconds: float, step: float = 0.02) -> Counter:
@@ -284,3 +285,20 @@ def test_a_vehicle_far_off_the_map_still_gets_its_telemetry_out(position, veloci
     counts = counts_over(gcs, 1, 2.0)
     assert set(counts) >= set(DEFAULT_RATES_HZ) - {"HOME_POSITION"}
     assert counts["GLOBAL_POSITION_INT"] >= 20 and counts["VFR_HUD"] >= 8
+
+
+def test_one_vectorised_integration_steps_the_whole_fleet():
+    """However many vehicles fly, an advance is one integration of the fleet's arrays (issue 5): the dynamics
+    are called once per advance with every vehicle's rows, never once per vehicle."""
+    mission = load_mission(MISSIONS / "swarm-100.yaml")
+    gcs = GroundStation(Emulator(mission))
+    for i in range(len(mission.vehicles)):
+        gcs.offboard(i, thrust=0.5)
+    e = gcs.emulator
+    calls = []
+    derivative = e.fleet._derivative
+    e.fleet._derivative = lambda t, y: calls.append(len(y)) or derivative(t, y)  # on this fleet only
+    for _ in range(5):
+        e.advance(0.02)
+    steps = 5 * math.ceil(0.02 / mission.run.plant_substep_s - 1e-9)  # RK4 substeps
+    assert calls == [100] * 4 * steps
