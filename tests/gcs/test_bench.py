@@ -139,3 +139,25 @@ def test_stop_ends_a_child_and_kills_one_that_ignores_sigterm():
     stop(stubborn, timeout_s=0.5)
     assert polite.returncode == -15 and stubborn.returncode == -9
     stop(polite)  # already ended: nothing to do
+
+
+def test_lockstep_speed_and_where_its_tick_goes(tmp_path):
+    """`gcs bench`'s lockstep part on a 4-s paper flight: the factors are flown time over the medians, the
+    baseline ratio is theirs, and the profile's four parts add up to the tick."""
+    from gcs.bench import lockstep
+    from mission import load_mission
+    from tests.conftest import mission_variant
+
+    mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 4.0}))
+    r = lockstep.realtime_factor(mission, 3)
+    assert r["vehicles"] == 4 and r["repeats"] == 3 and r["flown_s"] == 4.0
+    _positive(r["mavlink_median_s"], r["direct_median_s"])
+    assert r["mavlink_realtime_factor"] == pytest.approx(4.0 / r["mavlink_median_s"])
+    assert r["direct_realtime_factor"] == pytest.approx(4.0 / r["direct_median_s"])
+    assert r["direct_over_mavlink"] == pytest.approx(r["direct_median_s"] / r["mavlink_median_s"])
+    p = lockstep.profile(mission)
+    parts = [p[f"{k}_ms_per_tick"] for k in ("ground_station_link", "emulator_mavlink", "plant_dynamics",
+                                              "control_and_runner")]
+    _positive(*parts)
+    assert sum(parts) == pytest.approx(p["tick_ms"], rel=1e-9)
+    assert p["mavlink_io_share"] == pytest.approx((parts[0] + parts[1]) / p["tick_ms"], rel=1e-9)
