@@ -32,7 +32,8 @@ class StepCache:
         return hit
 
     def groups(self, dt) -> Iterator[tuple[np.ndarray, tuple]]:
-        """Per-vehicle step lengths ``dt`` (M,) by length: (selection, (M,) bool; the matrices) for each."""
+        """Per-vehicle step lengths ``dt`` (M,) grouped by length: ``(selection, matrices)`` for each length,
+        the selection an (M,) bool mask."""
         dt = np.asarray(dt, dtype=float)
         keys = np.round(dt * 1e9).astype(np.int64)
         for key in np.unique(keys).tolist():
