@@ -173,8 +173,10 @@ class JSBSimFleet:
 
     @property
     def attitude(self) -> np.ndarray:
-        """(roll, pitch, yaw) of the FRD body in NED, ZYX Euler, (N, 3), rad."""
-        return self._table()[:, 6:9]
+        """(roll, pitch, yaw) of the FRD body in NED, ZYX Euler, (N, 3), rad; yaw in [-pi, pi)."""
+        angles = self._table()[:, 6:9]
+        angles[:, 2] = (angles[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        return angles
 
     @property
     def course(self) -> np.ndarray:
