@@ -73,8 +73,9 @@ class JSBSimFleet:
         self.trims: list[LevelTrim] = []
         self._fdms, self._read, self._state, self._write, self._force = [], [], [], [], []
         self._controllers = [AttitudeController(self.parameters) for _ in range(self.count)]
-        self._setpoints = np.zeros((self.count, 3))
-        self._throttle = np.zeros(self.count)
+        # Plain lists, not arrays: the loop reads them per aircraft at 120 Hz, where numpy scalars cost more.
+        self._setpoints = [[0.0, 0.0, 0.0] for _ in range(self.count)]
+        self._throttle = [0.0] * self.count
         self._steps = 0
         for i in range(self.count):
             self._start(i, airframe, positions[i], velocities[i])
@@ -110,15 +111,15 @@ class JSBSimFleet:
                                                       self.parameters.airspeed_max)
         imax = self.parameters.pitch_rate_imax
         controller.integrators[1] = min(max((trim.pitch_command - scheduled) / scaling ** 2, -imax), imax)
-        self._setpoints[i] = (0.0, trim.alpha + flight_path, trim.throttle)
+        self._setpoints[i] = [0.0, trim.alpha + flight_path, trim.throttle]
         self._throttle[i] = trim.throttle
 
     # -- inputs --------------------------------------------------------------------------------------
     def set_attitude_setpoint(self, roll, pitch, throttle) -> None:
         """Held set-points: roll and pitch (rad, FRD in NED) and throttle (clipped to [0, 1]), scalars or (N,)."""
-        self._setpoints[:, 0] = roll
-        self._setpoints[:, 1] = pitch
-        self._setpoints[:, 2] = np.clip(throttle, 0.0, 1.0)
+        rolls, pitches = np.broadcast_to(roll, self.count), np.broadcast_to(pitch, self.count)
+        throttles = np.clip(np.broadcast_to(throttle, self.count), 0.0, 1.0)
+        self._setpoints = [[float(r), float(p), float(t)] for r, p, t in zip(rolls, pitches, throttles)]
 
     def set_external_force(self, force_enu) -> None:
         """Held external force at each centre of gravity, ENU, N: (3,) for all or (N, 3)."""
@@ -144,12 +145,12 @@ class JSBSimFleet:
             phi, theta, _, p, q, r, vt = (node.get_double_value() for node in self._read[i])
             roll_sp, pitch_sp, throttle_sp = self._setpoints[i]
             commands = self._controllers[i].update(dt, roll_sp, pitch_sp, phi, theta, (p, q, r), vt * FT)
-            self._throttle[i] += factor * (throttle_sp - self._throttle[i])
+            throttle = self._throttle[i] = self._throttle[i] + factor * (throttle_sp - self._throttle[i])
             write = self._write[i]
             write[0].set_double_value(commands[0])
             write[1].set_double_value(commands[1])
             write[2].set_double_value(commands[2])
-            write[3].set_double_value(float(self._throttle[i]))
+            write[3].set_double_value(throttle)
 
     # -- state ---------------------------------------------------------------------------------------
     def _table(self) -> np.ndarray:
@@ -203,7 +204,7 @@ class JSBSimFleet:
     @property
     def throttle(self) -> np.ndarray:
         """Throttle after the motor lag, (N,)."""
-        return self._throttle.copy()
+        return np.array(self._throttle)
 
     @property
     def mass(self) -> float:
