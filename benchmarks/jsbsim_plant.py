@@ -24,10 +24,10 @@ def real_time_factor(count: int, seconds: float, parameters) -> float:
     fleet = JSBSimFleet(positions, [[25.0, 0.0, 0.0]] * count, parameters=parameters)
     pitch, throttle = fleet.trims[0].alpha, fleet.trims[0].throttle
     start = time.perf_counter()
-    for k in range(int(round(seconds / 0.1))):
+    for k in range(round(seconds / 0.1)):
         fleet.set_attitude_setpoint(math.radians(20.0) * math.sin(0.5 * k * 0.1) * np.ones(count), pitch, throttle)
         fleet.advance(0.1)
-        fleet.position, fleet.velocity, fleet.attitude  # what telemetry reads each tick
+        _ = fleet.position, fleet.velocity, fleet.attitude  # what telemetry reads each tick
     return seconds / (time.perf_counter() - start)
 
 

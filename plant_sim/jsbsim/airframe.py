@@ -137,7 +137,7 @@ class Airframe:
 
         # Start with the propeller's exit speed above the airspeed: below it the thrust is held at zero, flat.
         guess_throttle = min(1.0, 1.1 * airspeed / self.fdm["aero/coef/k_motor_mps"])
-        solution, info, status, message = fsolve(residual, [guess_alpha, 0.0, guess_throttle], full_output=True,
+        solution, _, status, message = fsolve(residual, [guess_alpha, 0.0, guess_throttle], full_output=True,
                                                  xtol=1e-10)
         alpha, pitch_command, throttle = (float(v) for v in solution)
         worst = max(abs(r) for r in residual(solution))

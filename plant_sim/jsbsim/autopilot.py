@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .airframe import G, Airframe
+from .airframe import Airframe, G
 
 RATE_ERROR_FADE = math.radians(400.0)
 """RateControl's I-term fade: the gain falls as (e / 400 deg/s)^2."""
@@ -134,7 +134,8 @@ def _short_period_damping(stiffness: float, lift_slope: float, damping_ratio: fl
 
 
 def _clip(value: float, low: float, high: float) -> float:
-    return low if value < low else high if value > high else value
+    # Plain comparisons: cheaper than min/max at the loop rate.
+    return low if value < low else high if value > high else value  # noqa: FURB136
 
 
 def _interpolate(x: float, x0: float, x1: float, y0: float, y1: float) -> float:

@@ -19,7 +19,15 @@ import numpy as np
 
 from .airframe import Airframe, LevelTrim, new_fdm
 from .autopilot import AttitudeController, Px4Parameters, identify_gains
-from .frames import FT, LBF, LocalFrame, course_of_yaw, enu_of_ned, ned_of_enu, yaw_of_course
+from .frames import (
+    FT,
+    LBF,
+    LocalFrame,
+    course_of_yaw,
+    enu_of_ned,
+    ned_of_enu,
+    yaw_of_course,
+)
 
 MOTOR_TIME_CONSTANT = 0.1
 """First-order motor lag of the throttle, s."""
@@ -66,7 +74,7 @@ class JSBSimFleet:
         self.frame = LocalFrame(*home)
         self.jsbsim_dt = 1.0 / jsbsim_rate
         self.loop_dt = 1.0 / loop_rate
-        self._decimation = int(round(decimation))
+        self._decimation = round(decimation)
         self._motor_factor = 1.0 - math.exp(-self.loop_dt / motor_time_constant)
         airframe = Airframe(altitude=self.frame.altitude + float(np.mean(positions[:, 2])))
         self.parameters = parameters or identify_gains(airframe)
@@ -131,7 +139,7 @@ class JSBSimFleet:
     # -- time ----------------------------------------------------------------------------------------
     def advance(self, duration: float) -> None:
         """Fly ``duration`` seconds (rounded to whole JSBSim steps)."""
-        steps = int(round(duration / self.jsbsim_dt))
+        steps = round(duration / self.jsbsim_dt)
         for _ in range(steps):
             if self._steps % self._decimation == 0:
                 self._control()

@@ -70,7 +70,7 @@ def step_responses(duration: float = 6.0, sample: float = 1.0 / 120.0, airspeed:
     bank, pitch0 = math.radians(30.0), trim.alpha
     fleet.set_attitude_setpoint([bank, 0.0], [pitch0, pitch0 + math.radians(5.0)], trim.throttle)
     times, rows = [], []
-    for _ in range(int(round(duration / sample))):
+    for _ in range(round(duration / sample)):
         fleet.advance(sample)
         times.append(fleet.time)
         rows.append(np.concatenate([fleet.attitude[:, 0], fleet.attitude[:, 1], fleet.load_factor]))

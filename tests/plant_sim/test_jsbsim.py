@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -60,7 +61,7 @@ def test_no_level_trim_below_the_stall_or_beyond_full_throttle(airframe):
     # The book's C_L_delta_e < 0 makes the nose-up elevator add lift: level flight goes a little below the
     # wing's stall speed sqrt(2 m g / (rho S C_L_max)), never more than a few per cent.
     assert 0.93 * stall < slowest < stall
-    cl_max, alpha_stall = airframe.max_lift()
+    _, alpha_stall = airframe.max_lift()
     assert abs(airframe.trim(slowest + 0.02).alpha - alpha_stall) < math.radians(0.5)
     with pytest.raises(TrimError, match="past the stall|not making good progress"):
         airframe.trim(slowest - 0.1)
@@ -72,7 +73,7 @@ def test_thrust_falls_with_airspeed_and_is_sane_for_the_weight(airframe):
     static = airframe.thrust(0.1, 1.0)
     assert 0.8 < static / airframe.weight < 1.5
     thrusts = [airframe.thrust(v, 1.0) for v in (0.1, 10.0, 20.0, 30.0)]
-    assert all(a > b for a, b in zip(thrusts, thrusts[1:]))
+    assert all(a > b for a, b in itertools.pairwise(thrusts))
     assert airframe.thrust(30.0, 0.5) == 0.0  # the propeller's exit speed 17 m/s is below the airspeed
     np.testing.assert_allclose(airframe.thrust(0.1, 0.5) / static, 0.25, rtol=1e-3)  # quadratic in throttle
 

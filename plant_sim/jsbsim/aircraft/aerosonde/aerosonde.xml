@@ -26,7 +26,7 @@
     gravity, T = 1/2 rho S_prop C_prop ((k_motor delta_t)^2 - V_a^2), held at
     T >= 0 (the motor does not brake).  The book's k_motor = 80 m/s gives a
     static thrust of 820 N, six times the weight; we use k_motor = 34 m/s
-    (static thrust 1.2 x weight, no thrust above V_a = 34 m/s at full
+    (static thrust about the weight, no thrust above V_a = 34 m/s at full
     throttle).  delta_t is the commanded throttle through a first-order
     motor lag, which the plant integrates (plant_sim/jsbsim/plant.py) and
     writes to fcs/throttle-pos-norm.  No propeller torque and no
