@@ -64,6 +64,8 @@ def load_signing_key(path) -> bytes:
     """
     path = Path(path)
     try:
+        if path.exists() and not (path.is_file() or path.is_dir()):  # reading a FIFO with no writer never returns
+            raise SigningKeyError(f"{path}: is not a regular file (a FIFO, socket or device), not a signing key file")
         data = path.read_bytes()
     except FileNotFoundError:
         raise SigningKeyError(f"{path}: no such signing key file") from None

@@ -17,7 +17,10 @@ def _is_checkout() -> bool:
     return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True).returncode == 0
 
 
-pytestmark = pytest.mark.skipif(not _is_checkout(), reason="benchmarks/ab.py needs a git checkout")
+@pytest.fixture(autouse=True, scope="module")
+def checkout():
+    """The suite runs in a git checkout (CI's is a fresh clone): benchmarks/ab.py reads earlier commits."""
+    assert _is_checkout(), f"{ROOT} is not a git checkout; benchmarks/ab.py needs one"
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:

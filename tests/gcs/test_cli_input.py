@@ -119,22 +119,19 @@ def test_out_below_a_file(capsys, tmp_path, no_flight):
     assert tree(tmp_path) == ["file"]
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes into read-only folders")
-def test_out_in_a_read_only_folder(capsys, tmp_path, no_flight):
-    locked = tmp_path / "locked"
-    locked.mkdir(mode=0o500)
-    try:
-        line = one_line(capsys, ["run", str(PAPER), "--out", str(locked / "out")])
-    finally:
-        locked.chmod(0o700)
-    assert line == f"gcs: --out {locked / 'out'}: the folder {locked} is not writable"
-    assert tree(tmp_path) == ["locked"]
+def test_out_in_a_folder_nobody_may_write(capsys, no_flight):
+    """A folder the user may not write is refused before the flight, root included: Linux refuses every
+    write to the /proc/sys folder itself, whoever asks (a mode-0500 folder would not stop root)."""
+    line = one_line(capsys, ["run", str(PAPER), "--out", "/proc/sys/gcs-results"])
+    assert line == "gcs: --out /proc/sys/gcs-results: the folder /proc/sys is not writable"
+    assert not Path("/proc/sys/gcs-results").exists()
 
 
-@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux /proc, which nobody may write, root or not")
 def test_out_where_nobody_may_write(capsys, no_flight):
+    """/proc takes no new entries from anyone, root included."""
     line = one_line(capsys, ["run", str(PAPER), "--out", "/proc/gcs-results"])
     assert "/proc/gcs-results" in line, line
+    assert not Path("/proc/gcs-results").exists()
 
 
 # -- as a user runs it --------------------------------------------------------------------------------------------

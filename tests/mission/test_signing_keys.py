@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -39,6 +40,15 @@ def _bad(tmp_path, name: str) -> Path:
         path.write_bytes(bytes(32))
     elif name == "directory":
         path.mkdir()
+    elif name == "fifo":
+        os.mkfifo(path)  # no writer ever opens it: a plain read would wait forever
+    elif name == "device":
+        path.symlink_to(os.devnull)
+    elif name == "below-a-file":
+        path.write_text("")
+        path = path / "key"
+    elif name == "symlink-loop":
+        path.symlink_to(path)
     return path
 
 
@@ -50,6 +60,9 @@ def _bad(tmp_path, name: str) -> Path:
     ("hex-of-16-bytes", "this file holds 32 bytes"),
     ("zeros", "all zeros"),
     ("directory", "is a directory"),
+    ("device", "is not a regular file"),
+    ("below-a-file", "cannot read the signing key file: Not a directory"),
+    ("symlink-loop", "cannot read the signing key file: Too many levels of symbolic links"),
 ])
 def test_rejected_key_files_name_the_file_and_the_problem(tmp_path, name, match):
     path = _bad(tmp_path, name)
@@ -59,16 +72,27 @@ def test_rejected_key_files_name_the_file_and_the_problem(tmp_path, name, match)
     assert KEY.hex()[4:20] not in str(info.value).lower()
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root reads any file")
-def test_unreadable_key_file(tmp_path):
-    path = tmp_path / "key"
-    path.write_bytes(KEY.hex().encode())
-    path.chmod(0)
-    try:
-        with pytest.raises(SigningKeyError, match="cannot read the signing key file: Permission denied"):
+def test_a_fifo_key_file_is_refused_at_once(tmp_path):
+    """A FIFO (or device) given as the key file is refused without reading it: the command does not hang
+    waiting for a writer that never comes."""
+    path = _bad(tmp_path, "fifo")
+    outcome = {}
+
+    def load():
+        try:
             load_signing_key(path)
-    finally:
-        path.chmod(0o600)
+        except SigningKeyError as exc:
+            outcome["error"] = str(exc)
+
+    reader = threading.Thread(target=load, daemon=True)
+    reader.start()
+    reader.join(timeout=5.0)
+    if reader.is_alive():  # it is blocked opening the FIFO: a writer that opens and closes lets it go
+        with open(path, "wb"):
+            pass
+        reader.join(timeout=5.0)
+        pytest.fail("load_signing_key blocked reading a FIFO")
+    assert outcome["error"] == f"{path}: is not a regular file (a FIFO, socket or device), not a signing key file"
 
 
 def _run(*args) -> subprocess.CompletedProcess:
@@ -80,7 +104,7 @@ def _run(*args) -> subprocess.CompletedProcess:
     ("gcs.cli", "compare", str(MISSIONS / "paper.yaml")),
     ("plant_sim.cli", str(MISSIONS / "paper.yaml"), "--duration", "0"),
 ], ids=["gcs run", "gcs compare", "plant-sim"])
-@pytest.mark.parametrize("name", ["missing", "not-hex", "short"])
+@pytest.mark.parametrize("name", ["missing", "not-hex", "short", "fifo"])
 def test_command_lines_say_one_line_and_exit_1(tmp_path, command, name):
     path = _bad(tmp_path, name)
     out = ["--out", str(tmp_path / "out")] if command[0] == "gcs.cli" else []
