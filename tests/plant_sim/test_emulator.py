@@ -195,13 +195,17 @@ def test_disarmed_vehicles_are_frozen_and_the_clock_waits_for_an_armed_one():
 
 
 def test_offboard_set_point_flies():
-    gcs = GroundStation(Emulator(cruise()))
+    mission = cruise()
+    start_velocity = np.asarray(mission.vehicles[0].velocity_mps)  # 18 m/s along (4, 4, 0.4): heading 045
+    assert math.degrees(math.atan2(start_velocity[1], start_velocity[0])) == pytest.approx(45.0)
+    gcs = GroundStation(Emulator(mission))
     # wings level, level flight, heading 045 with the n = 1 lift of the pitch-rate field at 18 m/s
     gcs.offboard(0, yaw=math.radians(45), pitch_rate=0.0, thrust=0.1)
     e = gcs.emulator
     before = e.fleet.position[0].copy()
     e.advance(0.5)
-    np.testing.assert_allclose(e.fleet.position[0, :2] - before[:2], 0.5 * 12.696, rtol=0.05)
+    # it holds the heading and horizontal speed it started with
+    np.testing.assert_allclose(e.fleet.position[0, :2] - before[:2], 0.5 * start_velocity[:2], rtol=0.05)
 
 
 @pytest.mark.parametrize("load, index", [(paper, 0), (paper, 3), (cruise, 0), (cruise, 2)])

@@ -102,11 +102,14 @@ def test_duplicates_arrive_twice():
 
 
 def test_a_held_back_packet_arrives_right_after_its_successor():
+    """Every packet that arrives out of order is exactly one late: none overtaken by two or more."""
     m, clock = model(reorder=0.2)
     order = [k for _, k in pump(m, clock, 5000)]
     swapped = [(a, b) for a, b in zip(order, order[1:]) if a > b]
     assert len(swapped) > 700
-    assert all(a - b == 1 for a, b in swapped if a - b < 5) and sorted(order) == list(range(5000))
+    assert [(a, b) for a, b in swapped if a - b != 1] == []
+    assert sorted(order) == list(range(5000))
+    assert m.counts["uplink reordered"] >= len(swapped)
 
 
 def test_an_outage_cuts_one_vehicle_one_way_for_its_window():

@@ -51,6 +51,20 @@ def assert_sane(link: Link) -> None:
         assert all(np.isfinite(d).all() for _, d in v.truth.values())
 
 
+def finite_states_of_vehicle_1(datagrams: list[bytes]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(position, velocity) in ENU of every LOCAL_POSITION_NED of system 1 with six finite fields in the
+    datagrams, decoded by pymavlink alone (a superset of what the link may take: it also drops stale ones)."""
+    parser, states = mavlink.MAVLink(None), []
+    parser.robust_parsing = True
+    for data in datagrams:
+        for msg in parser.parse_buffer(data) or []:
+            if msg.get_type() == "LOCAL_POSITION_NED" and msg.get_srcSystem() == 1:
+                ned = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+                if all(map(np.isfinite, ned)):
+                    states.append((np.array([msg.y, msg.x, -msg.z]), np.array([msg.vy, msg.vx, -msg.vz])))
+    return states
+
+
 @FUZZ
 @given(datagrams=st.lists(hostile_datagram(to_ground_station()), min_size=1, max_size=5))
 def test_fuzz_link_poll_over_a_pipe(datagrams):
@@ -58,13 +72,16 @@ def test_fuzz_link_poll_over_a_pipe(datagrams):
     inbox = [known_position()]
     link = piped(inbox)
     link.poll()
-    heard = link.vehicles[1].position.copy()
+    heard, heard_velocity = link.vehicles[1].position.copy(), link.vehicles[1].velocity.copy()
     inbox.extend(datagrams)
     link.service()
     assert_sane(link)
-    assert np.isfinite(link.vehicles[1].position).all()  # once known, a state never goes back to unknown
-    if link.rejected["non_finite"] and link.vehicles[1].state_boot_ms == 20:
-        np.testing.assert_array_equal(link.vehicles[1].position, heard)
+    v = link.vehicles[1]
+    assert np.isfinite(v.position).all()  # once known, a state never goes back to unknown
+    # the previous state stands unless a finite state of vehicle 1 came in: the state is that of one frame
+    states = [(heard, heard_velocity)] + finite_states_of_vehicle_1(datagrams)
+    assert any(np.array_equal(v.position, p) and np.array_equal(v.velocity, u) for p, u in states), (
+        v.position, v.velocity, states)
 
 
 @FUZZ
