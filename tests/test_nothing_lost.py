@@ -48,6 +48,7 @@ class FakeClock:
 
 # -- the flush policy, the tlog and the live table, with an injected clock ---------------
 def test_flush_policy_goes_by_its_clock_and_restarts_at_each_flush():
+    """Pins nothing-lost: the flush policy is due once its interval has passed, by its own clock."""
     clock = FakeClock()
     policy = FlushPolicy(1.0, clock)
     answers = []
@@ -59,11 +60,13 @@ def test_flush_policy_goes_by_its_clock_and_restarts_at_each_flush():
 
 @pytest.mark.parametrize("interval", [0.0, -1.0, float("nan")])
 def test_flush_policy_refuses_a_non_positive_interval(interval):
+    """Pins nothing-lost: a flush interval that would never flush is refused."""
     with pytest.raises(ValueError, match="flush interval must be positive"):
         FlushPolicy(interval)
 
 
 def test_tlog_hands_its_buffer_to_the_os_when_the_policy_says(tmp_path):
+    """Pins nothing-lost: the tlog reaches the OS at every flush the policy calls."""
     clock = FakeClock()
     log = Tlog(tmp_path / "x.tlog", clock=lambda: 100.0, flush_policy=FlushPolicy(1.0, clock))
     packet = bytes(range(20))
@@ -87,7 +90,10 @@ def short_mission(tmp_path_factory):
 
 
 def test_live_table_writes_on_the_policy_and_ends_with_the_rows_of_telemetry_csv(short_mission, tmp_path):
-    """Every 10th tick on the injected clock the ticks so far are on disk; at the end, exactly telemetry.csv's rows."""
+    """Every 10th tick on the injected clock the ticks so far are on disk; at the end, exactly telemetry.csv's rows.
+
+    Pins nothing-lost: the live table is on disk at each flush and ends as telemetry.csv.
+    """
     clock = FakeClock()
     table = LiveTable(tmp_path / f"{RUN}{SUFFIX}", RUN, FlushPolicy(10.0, clock))
     on_disk = []
@@ -111,6 +117,7 @@ def test_live_table_writes_on_the_policy_and_ends_with_the_rows_of_telemetry_csv
 
 
 def test_telemetry_rows_quote_names_as_csv_does(tmp_path):
+    """Pins nothing-lost: live rows stay whole CSV rows whatever the vehicle names."""
     path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 0.1})
     data = yaml.safe_load(path.read_text())
     data["vehicles"][0]["name"] = 'UAV,1 "lead"'
@@ -129,6 +136,7 @@ def test_telemetry_rows_quote_names_as_csv_does(tmp_path):
 
 
 def test_live_logs_stay_in_the_folder_until_the_results_are_in_place(short_mission, tmp_path):
+    """Pins nothing-lost: the live logs go only once the results are in place."""
     live = tmp_path / "live"
     live.mkdir()
     records = fly_all(short_mission, [assemble.Configuration("cbf", "ido")], tlog_dir=live)
@@ -140,7 +148,10 @@ def test_live_logs_stay_in_the_folder_until_the_results_are_in_place(short_missi
 
 
 def test_results_telemetry_is_the_same_from_the_live_tables_or_formatted_afresh(short_mission, tmp_path):
-    """write_results takes each run's rows from its live table where that holds every tick, else formats them."""
+    """write_results takes each run's rows from its live table where that holds every tick, else formats them.
+
+    Pins nothing-lost: the results written from the live tables equal those formatted afresh.
+    """
     live = tmp_path / "live"
     live.mkdir()
     records = fly_all(short_mission, [assemble.Configuration("cbf", "ido")], tlog_dir=live)
@@ -155,6 +166,7 @@ def test_results_telemetry_is_the_same_from_the_live_tables_or_formatted_afresh(
 
 
 def test_inflight_folders_are_visible_and_never_reuse_a_left_one(tmp_path):
+    """Pins nothing-lost: a killed run's in-flight folder is never reused or overwritten."""
     first = inflight_directory(tmp_path / "runs" / "paper")
     second = inflight_directory(tmp_path / "runs" / "paper")
     assert (first.name, second.name) == ("paper.inflight", "paper.inflight-2")
@@ -266,6 +278,7 @@ def long_paper(tmp_path):
 
 
 def test_sigkill_in_lockstep_leaves_readable_live_logs_lacking_at_most_a_second(long_paper, tmp_path):
+    """Pins nothing-lost under SIGKILL in lockstep: readable live logs lacking at most a second of wall time."""
     out, err = tmp_path / "out", tmp_path / "gcs.err"
     gcs = _start(long_paper, out, err)
     try:
@@ -284,6 +297,7 @@ def test_sigkill_in_lockstep_leaves_readable_live_logs_lacking_at_most_a_second(
 
 
 def test_sigkill_in_real_time_leaves_readable_live_logs_lacking_at_most_a_second(tmp_path):
+    """Pins nothing-lost under SIGKILL in real time: readable live logs lacking at most a second of wall time."""
     from tests.interop.conftest import free_udp_ports, plant_sim_process
 
     mission = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 20.0})
@@ -303,6 +317,7 @@ def test_sigkill_in_real_time_leaves_readable_live_logs_lacking_at_most_a_second
 
 
 def test_ctrl_c_in_lockstep_holds_writes_incomplete_results_and_removes_the_live_logs(long_paper, tmp_path):
+    """Pins nothing-lost on Ctrl-C: the vehicles hold, what was flown is written as incomplete, the live logs go."""
     out, err = tmp_path / "out", tmp_path / "gcs.err"
     gcs = _start(long_paper, out, err)
     try:

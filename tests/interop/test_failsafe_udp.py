@@ -38,6 +38,8 @@ def set_point(conn) -> None:
 
 
 def test_offboard_loss_over_udp_falls_back_to_hold(base_port):
+    """Pins the offboard failsafe over real UDP: set-points stop, the armed vehicle is in HOLD within the loss
+    timeout and warns."""
     with plant_sim_thread(base_port):
         conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{base_port}", source_system=255, source_component=190)
         try:

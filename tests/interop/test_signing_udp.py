@@ -23,6 +23,7 @@ ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
 
 
 def test_an_unsigned_client_neither_commands_nor_takes_the_link_of_a_signed_vehicle(base_port):
+    """Pins signing over real UDP: an unsigned client neither commands a signed vehicle nor takes its link."""
     with plant_sim_thread(base_port, signing_key=KEY) as server:
         vehicle_port = server.ports(0)[0]
         attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -54,6 +55,7 @@ def test_an_unsigned_client_neither_commands_nor_takes_the_link_of_a_signed_vehi
 
 
 def test_a_signed_real_time_flight_over_udp(tmp_path):
+    """Pins signing over real UDP, its other side: a signed real-time flight flies with no packet refused."""
     mission = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 4.0})
     key_file = tmp_path / "key.hex"
     key_file.write_text(KEY.hex() + "\n")

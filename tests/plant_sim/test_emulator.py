@@ -239,6 +239,7 @@ def test_hold_centre_is_one_radius_left_of_the_course():
 
 
 def test_failsafe_hold_starts_where_offboard_was_lost():
+    """Pins the offboard failsafe's HOLD: the loiter begins where the vehicle was when set-points stopped."""
     gcs = GroundStation(Emulator(cruise()))
     gcs.offboard(1, yaw=math.radians(45), thrust=0.1)
     e = gcs.emulator

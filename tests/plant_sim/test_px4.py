@@ -79,6 +79,7 @@ def test_command_for_another_system_is_ignored(gcs):
 
 
 def test_offboard_is_denied_without_a_recent_set_point(gcs):
+    """Pins the offboard failsafe's entry rule: no OFFBOARD without a set-point less than 1 s old."""
     assert gcs.set_mode(0, 6) == DENIED
     assert gcs.emulator.mode(0) == "HOLD"
     gcs.set_point(0)
@@ -88,6 +89,8 @@ def test_offboard_is_denied_without_a_recent_set_point(gcs):
 
 
 def test_offboard_is_accepted_with_a_recent_set_point(gcs):
+    """Pins the offboard failsafe's entry rule, its other side: a fresh set-point lets OFFBOARD in, and HOLD is
+    always allowed."""
     gcs.set_point(0)
     gcs.emulator.advance(0.5)
     assert gcs.set_mode(0, 6) == ACCEPTED
@@ -163,6 +166,7 @@ def test_ping_answer_is_not_answered(gcs):
 
 
 def test_set_point_is_flown_only_in_offboard_and_armed(gcs):
+    """Pins that set-points fly only an armed vehicle in OFFBOARD."""
     e = gcs.emulator
     gcs.set_point(1, roll=0.3, pitch=0.1, yaw=0.5, pitch_rate=0.4, thrust=0.2)
     sp = e.vehicles[1].set_point
@@ -182,6 +186,7 @@ def test_set_point_is_flown_only_in_offboard_and_armed(gcs):
 
 
 def test_offboard_loss_falls_back_to_hold_with_a_warning(gcs):
+    """Pins the offboard failsafe: HOLD within one step of the 1 s timeout, with one warning."""
     e = gcs.emulator
     gcs.offboard(0)  # the set-point arrives at t = 0
     texts = []
@@ -196,6 +201,7 @@ def test_offboard_loss_falls_back_to_hold_with_a_warning(gcs):
 
 
 def test_set_points_keep_offboard_alive(gcs):
+    """Pins the offboard failsafe's negative control: a steady set-point stream never trips it."""
     e = gcs.emulator
     gcs.offboard(0)
     for k in range(150):

@@ -46,6 +46,7 @@ def texts(messages) -> list[str]:
 
 @pytest.mark.parametrize("key, reason", [(None, "unsigned"), (OTHER_KEY, "bad_signature")])
 def test_a_client_without_the_key_cannot_arm_or_fly_the_vehicle(vehicle, key, reason):
+    """Pins signing: a vehicle with a key acts on no unsigned or wrongly signed packet."""
     gs = GroundStation(vehicle) if key is None else signed(vehicle, key)
     replies = gs.command(0, ARM, 1)
     assert of_type(replies, "COMMAND_ACK") == [] and not vehicle.armed(0)
@@ -57,6 +58,7 @@ def test_a_client_without_the_key_cannot_arm_or_fly_the_vehicle(vehicle, key, re
 
 
 def test_the_signed_ground_station_commands_and_the_vehicle_signs(vehicle):
+    """Pins signing's other side: the key holder is obeyed and every packet the vehicle sends is signed."""
     gs = signed(vehicle, KEY)
     gs.offboard(0)
     assert vehicle.armed(0) and vehicle.mode(0) == "OFFBOARD"
@@ -73,6 +75,7 @@ def test_the_signed_ground_station_commands_and_the_vehicle_signs(vehicle):
 
 
 def test_a_replayed_packet_is_refused_and_counted(vehicle):
+    """Pins signing's replay protection: a captured signed packet sent again is refused."""
     gs = signed(vehicle, KEY)
     arm = mavlink.MAVLink_command_long_message(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(gs.mav)  # captured
     gs.mav.seq += 1
@@ -84,7 +87,10 @@ def test_a_replayed_packet_is_refused_and_counted(vehicle):
 
 
 def test_a_forged_future_timestamp_does_not_lock_the_ground_station_out(vehicle):
-    """pymavlink 2.4.50 records a stream's timestamp before it checks the signature; SignedLink undoes that."""
+    """pymavlink 2.4.50 records a stream's timestamp before it checks the signature; SignedLink undoes that.
+
+    Pins signing against lock-out: a forged future timestamp does not make the key holder's packets stale.
+    """
     gs = signed(vehicle, KEY)
     forger = mavlink.MAVLink(None, srcSystem=gs.mav.srcSystem, srcComponent=gs.mav.srcComponent)
     SignedLink(forger, OTHER_KEY)
@@ -96,7 +102,11 @@ def test_a_forged_future_timestamp_does_not_lock_the_ground_station_out(vehicle)
 
 
 def test_pymavlink_alone_would_lock_the_ground_station_out():
-    """The flaw SignedLink corrects, shown on a bare pymavlink parser (fails once pymavlink fixes it)."""
+    """The flaw SignedLink corrects, shown on a bare pymavlink parser (fails once pymavlink fixes it).
+
+    Pins the lock-out protection's negative control: without SignedLink the forged timestamp locks the key holder
+    out.
+    """
     honest, forger = mavlink.MAVLink(None, 255, 190), mavlink.MAVLink(None, 255, 190)
     for mav, key, timestamp in ((honest, KEY, 1000), (forger, OTHER_KEY, 2 ** 47)):
         mav.signing.secret_key, mav.signing.sign_outgoing, mav.signing.timestamp = key, True, timestamp
@@ -109,6 +119,7 @@ def test_pymavlink_alone_would_lock_the_ground_station_out():
 
 
 def test_rejection_reports_are_at_most_one_per_second_and_carry_the_counts(vehicle):
+    """Pins signing's reporting: refused packets are counted and reported at most once a second."""
     gs = GroundStation(vehicle)  # unsigned: every packet is refused
     reports = []
     for k in range(350):  # 3.5 s at 100 packets/s
@@ -125,6 +136,8 @@ def test_rejection_reports_are_at_most_one_per_second_and_carry_the_counts(vehic
 
 
 def test_the_vehicle_flies_its_last_valid_set_point_until_the_failsafe(vehicle):
+    """Pins signing with the offboard failsafe: forged set-points neither steer the vehicle nor hold the failsafe
+    off."""
     gs, attacker = signed(vehicle, KEY), GroundStation(vehicle)
     gs.offboard(0, roll=0.3)
     held = vehicle.vehicles[0].set_point
@@ -156,6 +169,7 @@ def _set_point(gs, q, thrust=0.5, pitch_rate=0.0, type_mask=0x05):
 ], ids=["nan q", "inf q", "nan thrust", "-inf thrust", "nan pitch rate", "|q| = 2", "|q| = 0.9", "zero q",
         "1e30 pitch rate"])
 def test_a_bad_set_point_is_refused_and_the_previous_one_stays(q, thrust, pitch_rate):
+    """Pins set-point validation: a non-finite or out-of-range set-point is refused and the last valid one flies."""
     emulator = Emulator(paper())
     gs = GroundStation(emulator)
     gs.offboard(0, roll=0.2, thrust=0.7)
@@ -181,6 +195,7 @@ def test_a_bad_set_point_is_refused_and_the_previous_one_stays(q, thrust, pitch_
     (3e9, mavlink.MAV_RESULT_DENIED, 20_000),
 ])
 def test_message_intervals_are_clamped_to_1_khz_or_refused(interval, result, expected):
+    """Pins the telemetry rate limit: no stream faster than 1 kHz, nonsense intervals refused."""
     emulator = Emulator(paper())
     gs = GroundStation(emulator)
     assert gs.ack(0, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
@@ -196,6 +211,7 @@ def test_message_intervals_are_clamped_to_1_khz_or_refused(interval, result, exp
     (mavlink.MAV_CMD_DO_SET_MODE, [129.0, math.nan]),
 ])
 def test_a_command_with_a_non_number_where_a_whole_number_belongs_is_denied(command, params):
+    """Pins command validation: a non-number where a whole number belongs is denied, not truncated."""
     emulator = Emulator(paper())
     gs = GroundStation(emulator)
     assert gs.ack(0, command, *params) == mavlink.MAV_RESULT_DENIED

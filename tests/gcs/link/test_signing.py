@@ -27,6 +27,7 @@ OTHER_KEY = bytes(range(50, 82))
 
 
 def test_a_signed_lockstep_flight_flies_as_an_unsigned_one(tmp_path):
+    """Pins signing's cost: a signed flight is bit-for-bit the unsigned one, every packet signed and accepted."""
     mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 3.0}))
     cfg = assemble.Configuration("cbf", "ido")
     runs = {}
@@ -44,6 +45,8 @@ def test_a_signed_lockstep_flight_flies_as_an_unsigned_one(tmp_path):
 
 @pytest.mark.parametrize("vehicle_key, reason", [(None, "unsigned"), (OTHER_KEY, "bad_signature")])
 def test_a_signed_ground_station_refuses_foreign_telemetry(vehicle_key, reason):
+    """Pins signing on the ground station: telemetry unsigned or signed with another key is refused, no vehicle is
+    heard."""
     emulator = Emulator(load_mission(MISSIONS / "paper.yaml"), signing_key=vehicle_key)
     pipes = [PipeConnection(f"pipe:{s}", partial(emulator.receive, i), partial(emulator.outgoing, i))
              for i, s in enumerate(emulator.sysids)]
