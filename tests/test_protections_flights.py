@@ -1,0 +1,132 @@
+"""Each flight-level protection in a scene where it binds, and the same scene failing without it.
+
+A scene is a short mission (two or three vehicles, four or five seconds)
+flown in lockstep through the embedded emulator over MAVLink
+(``tests/scenes.py``), measured on the vehicles' true positions.  Every
+scene is flown twice: with the protection, the safety claim holds; with it
+switched off by a fixture of ``tests/protections.py``, the same flight
+breaks the claim, which shows that the scene exercises that protection.
+docs/protections.md lists them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.protections import without_obstacle_rows, without_pair_rows, without_untrusted_rows  # noqa: F401
+from tests.scenes import fly_scene, scene
+
+SPEED_MPS = 8.0
+GAINS = {"formation": {"position_gain": [1, 1, 1]}}
+"""lambda_l = 1/s: at the paper's 3-8/s, 12 m of slot error asks for 36-96 m/s, faster than any barrier
+that acts on velocity can stop within its 5 m pair range."""
+STILL = {"kind": "straight", "start_m": [0, 0, 0], "velocity_mps": [0, 0, 0]}
+CRUISE = {"kind": "straight", "start_m": [0, 0, 0], "velocity_mps": [SPEED_MPS, 0, 0]}
+
+
+def head_on():
+    """Two vehicles each 12 m from its slot, on the other's side: they fly at each other, 0.6 m apart sideways."""
+    return scene("head-on pair", 4.0, [
+        {"id": 1, "offset_m": [6, 0, 0], "position_m": [-6, 0.3, 0]},
+        {"id": 2, "offset_m": [-6, 0, 0], "position_m": [6, -0.3, 0]},
+    ], STILL, **GAINS)
+
+
+def swapping_sides():
+    """Two followers abreast at 8 m/s, each with its slot on the other's side, and a third behind them."""
+    moving = [SPEED_MPS, 0, 0]
+    return scene("followers swapping sides", 4.0, [
+        {"id": 1, "offset_m": [0, -6, 0], "position_m": [0.3, 6, 0], "velocity_mps": moving},
+        {"id": 2, "offset_m": [0, 6, 0], "position_m": [-0.3, -6, 0], "velocity_mps": moving},
+        {"id": 3, "offset_m": [-8, 0, 0], "position_m": [-8, 0, 0], "velocity_mps": moving},
+    ], CRUISE, **GAINS)
+
+
+def convoy():
+    """Three vehicles in line 5 m apart at 8 m/s; the first is stopped by an obstacle on its path (its
+    obstacle row), and the others, whose slots fly on, close up behind it."""
+    moving = [SPEED_MPS, 0, 0]
+    return scene("convoy behind a slowed leader", 4.0, [
+        {"id": k + 1, "offset_m": [-5.0 * k, 0, 0], "position_m": [-5.0 * k, 0, 0], "velocity_mps": moving}
+        for k in range(3)
+    ], CRUISE, obstacles=[{"name": "block", "center_m": [22, 0, 0], "radius_m": 3.0}], **GAINS)
+
+
+def obstacle_ahead():
+    """One vehicle whose slot flies at 8 m/s through a 3 m obstacle, 0.5 m off its centre."""
+    return scene("obstacle ahead", 4.0, [
+        {"id": 1, "offset_m": [0, 0, 0], "position_m": [0, 0, 0], "velocity_mps": [SPEED_MPS, 0, 0]},
+    ], CRUISE, obstacles=[{"name": "block", "center_m": [15, 0.5, 0], "radius_m": 3.0}], **GAINS)
+
+
+CUT_VEHICLE, NEIGHBOUR_GAP_M, LOITER_RADIUS_M, CUT_START_S = 1, 6.0, 10.0, 1.0
+
+
+def cut_vehicle_loiters_across():
+    """Two vehicles abreast at 10 m/s, the neighbour 6 m to the left; vehicle 1's link is cut both ways
+    at 1 s.  One second later it is in HOLD, turning left on a 10 m circle across the neighbour's path,
+    while the ground station still sees where it was cut.  The untrusted vehicle's barrier may grow to
+    the schema's default 20 m (paper.yaml caps it at 3 m)."""
+    speed = 10.0
+    moving = [speed, 0, 0]
+    return scene("cut vehicle loitering across a neighbour", 5.0, [
+        {"id": 1, "offset_m": [0, 0, 0], "position_m": [0, 0, 0], "velocity_mps": moving},
+        {"id": 2, "offset_m": [0, NEIGHBOUR_GAP_M, 0], "position_m": [0, NEIGHBOUR_GAP_M, 0], "velocity_mps": moving},
+    ], {"kind": "straight", "start_m": [0, 0, 0], "velocity_mps": moving}, **GAINS,
+        vehicle_defaults={"cruise_speed_mps": speed, "loiter_radius_m": LOITER_RADIUS_M},
+        safety={"stale_grow_max_m": 20.0},
+        link_faults={"outages": [{"vehicle": CUT_VEHICLE, "start_s": CUT_START_S, "duration_s": 10.0}]})
+
+
+PAIR_SCENES = [head_on, swapping_sides, convoy]
+
+
+def closest_pair(make) -> tuple[float, float]:
+    flown = fly_scene(make())
+    return float(flown.separation().min()), flown.mission.safety.min_separation_m
+
+
+# -- vehicle-pair barriers -------------------------------------------------------------------------------
+@pytest.mark.parametrize("make", PAIR_SCENES, ids=lambda f: f.__name__)
+def test_pair_barriers_keep_every_pair_apart(make):
+    closest, minimum = closest_pair(make)
+    assert closest >= minimum
+
+
+@pytest.mark.parametrize("make", PAIR_SCENES, ids=lambda f: f.__name__)
+def test_without_pair_barriers_the_same_flight_collides(make, without_pair_rows):
+    closest, minimum = closest_pair(make)
+    assert closest < minimum
+
+
+# -- obstacle rows ----------------------------------------------------------------------------------------
+def test_obstacle_rows_keep_the_vehicle_out_of_the_obstacle():
+    flown = fly_scene(obstacle_ahead())
+    assert flown.clearance().min() >= 0.0
+    assert flown.position[-1, 0, 0] > 15.0  # it went round, not stopped short
+
+
+def test_without_obstacle_rows_the_vehicle_enters_the_obstacle(without_obstacle_rows):
+    assert fly_scene(obstacle_ahead()).clearance().min() < 0.0
+
+
+# -- rows for untrusted (stale or lost) vehicles ------------------------------------------------------------
+def _cut_flight():
+    flown = fly_scene(cut_vehicle_loiters_across())
+    i = flown.mission.index_of(CUT_VEHICLE)
+    hold = [t for t, modes in zip(flown.time, flown.modes) if modes[i] == "HOLD"]
+    assert hold and hold[0] <= CUT_START_S + 1.5, "the cut vehicle never went to HOLD"
+    # its loiter crosses the line the neighbour was flying on
+    assert flown.position[:, i, 1].max() > NEIGHBOUR_GAP_M
+    return flown
+
+
+def test_the_others_keep_clear_of_a_cut_vehicle_loitering_across_their_path():
+    flown = _cut_flight()
+    assert flown.separation().min() >= flown.mission.safety.min_separation_m
+
+
+def test_trusting_the_cut_vehicle_the_same_flight_collides(without_untrusted_rows):
+    flown = _cut_flight()
+    assert flown.separation().min() < flown.mission.safety.min_separation_m
