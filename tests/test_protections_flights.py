@@ -11,10 +11,13 @@ docs/protections.md lists them.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from tests.protections import without_obstacle_rows, without_pair_rows, without_untrusted_rows  # noqa: F401
+from tests.protections import (
+    without_obstacle_rows,
+    without_pair_rows,
+    without_untrusted_rows,
+)
 from tests.scenes import fly_scene, scene
 
 SPEED_MPS = 8.0
@@ -95,7 +98,8 @@ def test_pair_barriers_keep_every_pair_apart(make):
 
 
 @pytest.mark.parametrize("make", PAIR_SCENES, ids=lambda f: f.__name__)
-def test_without_pair_barriers_the_same_flight_collides(make, without_pair_rows):
+@pytest.mark.usefixtures(without_pair_rows.__name__)
+def test_without_pair_barriers_the_same_flight_collides(make):
     closest, minimum = closest_pair(make)
     assert closest < minimum
 
@@ -107,7 +111,8 @@ def test_obstacle_rows_keep_the_vehicle_out_of_the_obstacle():
     assert flown.position[-1, 0, 0] > 15.0  # it went round, not stopped short
 
 
-def test_without_obstacle_rows_the_vehicle_enters_the_obstacle(without_obstacle_rows):
+@pytest.mark.usefixtures(without_obstacle_rows.__name__)
+def test_without_obstacle_rows_the_vehicle_enters_the_obstacle():
     assert fly_scene(obstacle_ahead()).clearance().min() < 0.0
 
 
@@ -127,6 +132,7 @@ def test_the_others_keep_clear_of_a_cut_vehicle_loitering_across_their_path():
     assert flown.separation().min() >= flown.mission.safety.min_separation_m
 
 
-def test_trusting_the_cut_vehicle_the_same_flight_collides(without_untrusted_rows):
+@pytest.mark.usefixtures(without_untrusted_rows.__name__)
+def test_trusting_the_cut_vehicle_the_same_flight_collides():
     flown = _cut_flight()
     assert flown.separation().min() < flown.mission.safety.min_separation_m
