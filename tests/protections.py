@@ -36,5 +36,6 @@ def without_obstacle_rows(monkeypatch):
 def without_untrusted_rows(monkeypatch):
     """The rows for untrusted vehicles off: every vehicle is trusted, however stale its state or lost its
     link, so a cut vehicle keeps ordinary pair rows at its last reported state and is never a moving
-    obstacle."""
+    obstacle.  (Patching ``gcs.control.controller.moving_obstacles`` to return ``MovingObstacles.none()``
+    instead flies the cut-vehicle scene to the same 1.28 m.)"""
     monkeypatch.setattr(UNTRUSTED, lambda age, lost, policy: np.zeros(len(age), bool))
