@@ -23,10 +23,13 @@ from .control.faults import FaultPolicy
 from .control.formation import FormationLaw
 from .control.graph import GraphError, build_graph
 from .control.ido import IDODesignError, IntervalObserver, design_ido
+from .control.robust import RobustBarrierFilter, RobustConfig
 from .control.reference import MinimumJerkReference, PolynomialReference, StraightReference
 from .control.tracking import StateTracker, TrackingConfig
 
-AVOIDANCE = ("cbf", "apf")
+AVOIDANCE = ("robust", "cbf", "apf")
+"""robust: the paper's chain with the velocity CBF (41), then the robust barrier filter on the input
+(gcs.control.robust); cbf: the paper's chain alone; apf: potential fields instead of (41)."""
 
 
 def input_limits(mission: Mission) -> list[model.InputLimits]:
@@ -110,7 +113,7 @@ def tracker(mission: Mission) -> StateTracker | None:
 class Configuration:
     """One way of flying a mission: the safety layer and the observer."""
 
-    avoidance: str = "cbf"
+    avoidance: str = "robust"
     observer: str = "ido"
 
     @property
@@ -129,7 +132,7 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
     centers = np.array([o.center_m for o in mission.obstacles], dtype=float).reshape(-1, 3)
     radii = np.array([o.radius_m for o in mission.obstacles], dtype=float)
     s = mission.safety
-    if config.avoidance == "cbf":
+    if config.avoidance in ("cbf", "robust"):
         safety = CBFSafetyFilter(centers, radii, CBFConfig(
             class_k_gain=s.cbf.class_k_gain_per_s, margin_m=s.margin_m, min_separation_m=s.min_separation_m,
             activation_range_m=s.cbf.activation_range_m, pair_activation_range_m=s.cbf.pair_activation_range_m))
@@ -139,11 +142,33 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
             margin_m=s.margin_m, min_separation_m=s.min_separation_m, max_push_mps=s.apf.max_push_mps))
     else:
         raise ValueError(f"avoidance must be one of {AVOIDANCE}, got {config.avoidance!r}")
+    r = s.robust
+    guard = robust_filter(mission) if config.avoidance == "robust" else None
     return FormationController(
         law, mission.formation.velocity_gain, safety, reference(mission),
         [mission.mass(v) for v in mission.vehicles], input_limits(mission), observer=config.observer,
+        guard=guard, period_s=1.0 / mission.run.control_rate_hz, disturbance_bound=r.disturbance_bound_mps2,
+        disturbance_rate_bound=r.disturbance_rate_bound_mps3,
         ido=IntervalObserver(ido_design(mission)), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
         command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
         g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
         tracker=tracker(mission), faults=fault_policy(mission), names=[v.label for v in mission.vehicles],
     )
+
+
+def robust_filter(mission: Mission) -> RobustBarrierFilter:
+    """The robust barrier filter on u for a mission (``safety.robust``)."""
+    s, r = mission.safety, mission.safety.robust
+    limits = model.FleetLimits.of(input_limits(mission))
+    config = RobustConfig(
+        position_gain=r.position_gain_per_s, velocity_gain=r.velocity_gain_per_s, speed_gain=r.speed_gain_per_s,
+        margin_m=s.margin_m, min_separation_m=s.min_separation_m, stall_margin_mps=r.stall_margin_mps,
+        max_speed_mps=np.inf if r.max_speed_mps is None else r.max_speed_mps,
+        nominal_box_g=r.nominal_box_g, ideal_input_bound_g=r.ideal_input_bound_g)
+    centers = np.array([o.center_m for o in mission.obstacles], dtype=float).reshape(-1, 3)
+    radii = np.array([o.radius_m for o in mission.obstacles], dtype=float)
+    return RobustBarrierFilter(
+        centers, radii, config, limits, [mission.mass(v) for v in mission.vehicles],
+        [mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles], mission.gravity_mps2,
+        mission.vehicle_defaults.v_floor_mps, mission.vehicle_defaults.drag_per_m,
+        [v.label for v in mission.vehicles], [o.name or f"obstacle{j}" for j, o in enumerate(mission.obstacles)])

@@ -311,6 +311,33 @@ class CBFSpec(Strict):
     """Vehicle-pair rows exist within this distance of the pair barrier."""
 
 
+class RobustSpec(Strict):
+    """The robust barrier filter on the command (gcs/control/robust.py)."""
+
+    position_gain_per_s: Positive = 2.0
+    """a2 of the high-order barrier: psi1 = h' + a2 h >= 0 caps the closing speed at about a2 times the gap.
+    Above the velocity CBF's class_k_gain_per_s, so that the filter leaves (41)'s decisions alone."""
+    velocity_gain_per_s: Positive = 4.0
+    """a1: psi = psi1' + a1 psi1 >= 0."""
+    speed_gain_per_s: Positive = 1.0
+    """Class-K gain of the speed barrier V^2 - V_min^2 >= 0."""
+    stall_margin_mps: NonNegative = 1.0
+    """V_min = the stall speed plus this, for vehicles with a stall speed."""
+    max_speed_mps: Positive | None = None
+    """Keep V at or below this; omitted: no maximum speed."""
+    nominal_box_g: Positive = 0.5
+    """The first try keeps u within this of (43)'s input, per axis, g; where that is infeasible the box opens
+    to the limits.  The smaller it is, the tighter the sampled-data bound and the more often it opens."""
+    ideal_input_bound_g: Positive = 10.0
+    """|u| per axis for vehicles without limits (the paper's idealised model), which the sampled-data bound
+    needs: the filter keeps the input within it."""
+    disturbance_bound_mps2: Vec3 = [5.0, 5.0, 5.0]
+    """|d| per axis that the filter assumes when no IDO feeds (43) (the ESO, or no observer), m/s^2; with the
+    IDO its guaranteed interval is used instead.  The report says which."""
+    disturbance_rate_bound_mps3: NonNegative = 10.0
+    """|d'| the filter assumes without an IDO, m/s^3."""
+
+
 class APFSpec(Strict):
     obstacle_gain: NonNegative = 50.0
     vehicle_gain: NonNegative = 5.0
@@ -333,6 +360,7 @@ class Safety(Strict):
     """Cap on how far an untrusted vehicle's barrier radius grows, m."""
     cbf: CBFSpec = CBFSpec()
     apf: APFSpec = APFSpec()
+    robust: RobustSpec = RobustSpec()
 
 
 class Obstacle(Strict):

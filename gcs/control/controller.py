@@ -9,8 +9,22 @@ data path of ARCHITECTURE.md::
 
 Acceleration law (43), with s_f the command-filtered safe velocity::
 
-    a = ds_f/dt + L_l^-1 (-z_l - lambda_z z_z) - d_hat,   z_z = L_l (v - s_f)
+    a = ds_f/dt - L_l^-1 lambda_z z_z - d_hat,   z_z = L_l (v - s_f)
     u = G^-1 (a - F)
+
+The printed (43) also has ``-L_l^-1 z_l``, a pull of each vehicle towards its
+slot that bypasses the safety filter: at equilibrium ``v -> s_f - z_l /
+lambda_z``, so a slot inside or behind a barrier drags the vehicle through it
+(NOTES.md).  Without it the cascade ``z_l' = -lambda_l z_l + L_l^-1 z_z``,
+``z_z' = -lambda_z z_z + L_l (d - d_hat)`` still converges, and the vehicle
+tracks the safe velocity; ``slot_feedback=True`` restores the printed form.
+
+The robust filter (``gcs.control.robust``), where the configuration has one,
+then decides the input: it returns the u nearest to (43)'s that keeps every
+barrier over the coming hold and is flyable as it is; allocation (47) and the
+saturation after it only encode it (the saturation is a projection onto the
+flyable inputs, :func:`gcs.control.model.project_input`, which is the identity
+on what the filter returns).
 
 Derivative of the safe velocity.  s_c of (41) is the solution of a QP and
 has no analytic derivative.  It passes through a first-order command filter
@@ -65,6 +79,7 @@ from .graph import without
 from .ido import IntervalObserver, LateInput, propagate_state_bound
 from .model import Allocation, InputLimits
 from .prediction import effect_times, predict
+from .robust import RobustBarrierFilter, RobustResult
 from .tracking import StateTracker
 
 OBSERVERS = ("ido", "eso", "none")
@@ -99,6 +114,10 @@ class ControlOutput:
     """CBF-QP diagnostics (None with APF)."""
     untrusted: np.ndarray | None = None
     """(N,) bool: vehicles the safety filter held out of its trusted set (stale or lost)."""
+    nominal_input: np.ndarray | None = None
+    """u of (43) before the robust filter, (N, 3); None without one."""
+    guard: RobustResult | None = None
+    """The robust filter's diagnostics, if it ran."""
 
 
 class FormationController:
@@ -131,6 +150,16 @@ class FormationController:
         Trust, lost vehicles and lossy-link inputs; the default trusts states up to 0.2 s old.
     names : list of str, optional
         Vehicle names for the events.
+    guard : RobustBarrierFilter, optional
+        The robust filter on u, after (43); None: (43)'s input is sent, projected onto the flyable set.
+    period_s : float
+        The control period, s (the hold of the first command, before a period has been seen).
+    disturbance_bound : array_like, shape (3,)
+        Per axis: the bound on |d| the robust filter uses without an IDO, m/s^2.
+    disturbance_rate_bound : float
+        The bound on |d'| it uses without an IDO, m/s^3.
+    slot_feedback : bool
+        Keep the printed (43)'s ``-L_l^-1 z_l`` (module docstring); False by default.
     """
 
     def __init__(self, law: FormationLaw, velocity_gain, safety, reference, mass, limits: list[InputLimits],
@@ -138,7 +167,9 @@ class FormationController:
                  eso: ExtendedStateObserver | None = None, command_filter_s: float = 0.05,
                  v_floor: float = 1.0, g: float = model.GRAVITY, drag_per_m=0.0,
                  tracker: StateTracker | None = None, faults: FaultPolicy | None = None,
-                 names: list[str] | None = None):
+                 names: list[str] | None = None, guard: RobustBarrierFilter | None = None, period_s: float = 0.02,
+                 disturbance_bound=(np.inf, np.inf, np.inf), disturbance_rate_bound: float = np.inf,
+                 slot_feedback: bool = False):
         if observer not in OBSERVERS:
             raise ValueError(f"observer must be one of {OBSERVERS}, got {observer!r}")
         if observer == "ido" and ido is None or observer == "eso" and eso is None:
@@ -163,6 +194,15 @@ class FormationController:
         self.names = list(names) if names is not None else [f"vehicle {i}" for i in range(n)]
         self._base_law = law
         self.events: list[tuple[float, str]] = []
+        self.guard = guard
+        self.period_s = float(period_s)
+        self.disturbance_bound = np.broadcast_to(np.asarray(disturbance_bound, dtype=float), (3,)).copy()
+        self.disturbance_rate_bound = float(disturbance_rate_bound)
+        self.slot_feedback = bool(slot_feedback)
+        if ido is not None:
+            d = ido.design
+            self._rate_of_state = np.abs(d.C @ d.A)
+            self._rate_of_input = np.abs(d.C @ d.B) @ d.input_bound
 
     def reset(self, t: float, velocity: np.ndarray, delta_bounds: tuple[np.ndarray, np.ndarray] | None = None,
               heading: tuple[float, float] = (0.0, 0.0),
@@ -203,6 +243,8 @@ class FormationController:
         self._restarted: set[int] = set()
         if self.tracker is not None:
             self.tracker.forget(slice(None))
+        if self.guard is not None:
+            self.guard.previous = None
 
     # -- observers ------------------------------------------------------------
     def _drift(self, velocity: np.ndarray, drag: np.ndarray | None = None) -> np.ndarray:
@@ -412,13 +454,29 @@ class FormationController:
 
     def _feedback(self, position: np.ndarray, velocity: np.ndarray, leader_position: np.ndarray,
                   filtered: np.ndarray) -> np.ndarray:
-        """``L_l^-1 (-z_l - lambda_z z_z)`` of (43)."""
+        """``-L_l^-1 lambda_z z_z`` of (43), and ``-L_l^-1 z_l`` too with ``slot_feedback``."""
         if self.uniform:
-            slot_error = self.law.slot_error(position, leader_position)
-            return -slot_error - self.velocity_gain * (velocity - filtered)
-        z_l = self.law.formation_error(position, leader_position)
+            feedback = -self.velocity_gain * (velocity - filtered)
+            return feedback - self.law.slot_error(position, leader_position) if self.slot_feedback else feedback
         z_z = self.law.velocity_error(velocity, filtered)
-        return self.law.pinned.solve(-z_l - self.velocity_gain * z_z)
+        rhs = -self.velocity_gain * z_z
+        if self.slot_feedback:
+            rhs = rhs - self.law.formation_error(position, leader_position)
+        return self.law.pinned.solve(rhs)
+
+    def _disturbance_box(self, velocity: np.ndarray, ido_bounds) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+        """What the robust filter takes the disturbance to be: (lower, upper) at the sample, (N, 3) each, and a
+        bound on |d'| (N,).  With the IDO feeding (43): its guaranteed interval, and
+        ``|d'| = |C (A delta + B w)| <= |C A| |delta|max + |C B| w*`` from its state interval; otherwise the
+        mission's stated bounds."""
+        n = len(velocity)
+        if self.observer == "ido" and ido_bounds is not None:
+            lo, hi = self.ido.state_bounds(velocity)
+            delta = np.maximum(np.abs(lo), np.abs(hi))
+            rate = np.linalg.norm(delta @ self._rate_of_state.T + self._rate_of_input, axis=1)
+            return ido_bounds, rate
+        bound = np.broadcast_to(self.disturbance_bound, (n, 3))
+        return (-bound, bound), np.full(n, self.disturbance_rate_bound)
 
     def _frame_for(self, velocity: np.ndarray, safe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Wind axes of the command: the velocity's, or at low speed the safe velocity's direction."""
@@ -481,7 +539,16 @@ class FormationController:
         filtered, filtered_rate = self._command_filter(safe, dt)
         accel = filtered_rate + self._feedback(position, velocity, ref.position, filtered) - d_hat
         chi, gamma = self._frame_for(velocity, safe)
-        u = model.equivalent_input(accel, chi, gamma, self.g, self._drift(velocity))
+        drift = self._drift(velocity)
+        u = model.equivalent_input(accel, chi, gamma, self.g, drift)
+        nominal, guard = u, None
+        if self.guard is not None:
+            box, rate = self._disturbance_box(measured_velocity, ido_bounds)
+            period = self._period or self.period_s
+            horizon = period + self._last_delay[1] + max(float(np.max(age, initial=0.0)), 0.0)
+            guard = self.guard.filter(position, velocity, u, model.wind_axes(chi, gamma), drift, box, rate,
+                                      horizon, moving)
+            u = guard.input
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)
         self._t, self._velocity, self._frame = t, measured_velocity, (chi, gamma)
@@ -492,7 +559,7 @@ class FormationController:
             disturbance_estimate=d_hat,
             ido_bounds=ido_bounds,
             eso_estimate=self.eso.estimate().copy() if self.eso is not None else None,
-            safety=diag, untrusted=distrust,
+            safety=diag, untrusted=distrust, nominal_input=nominal if guard is not None else None, guard=guard,
         )
 
     def commit(self, applied: Allocation, delay: tuple[float, float] | None = None) -> None:

@@ -252,26 +252,76 @@ class FleetLimits:
         )
 
 
+def _project_sector(y: np.ndarray, z: np.ndarray, mu_max: np.ndarray, r_lo: np.ndarray, r_hi: np.ndarray):
+    """Nearest point of ``{rho (sin t, cos t): |t| <= mu_max, r_lo <= rho <= r_hi}`` to (y, z), each (N,)."""
+    rho, t = np.hypot(y, z), np.arctan2(y, z)
+    inside = np.abs(t) <= mu_max
+    # inside the sector's angle: the nearest point is on the same ray
+    in_rho = np.minimum(np.maximum(rho, r_lo), r_hi)
+    # outside it: on the nearer edge ray, at the projection onto it clipped to the radius range
+    edge = np.sign(t) * np.minimum(mu_max, np.pi)
+    along = np.minimum(np.maximum(y * np.sin(edge) + z * np.cos(edge), r_lo), r_hi)
+    py = np.where(inside, in_rho * np.sin(t), along * np.sin(edge))
+    pz = np.where(inside, in_rho * np.cos(t), along * np.cos(edge))
+    return py, pz
+
+
+def project_input(u: np.ndarray, mass: np.ndarray, limits: list[InputLimits] | FleetLimits,
+                  g: float = GRAVITY) -> np.ndarray:
+    """The flyable equivalent input nearest to u (Euclidean in u), shape (N, 3).
+
+    The flyable set is the thrust range for u_x, and for (u_y, u_z) the bank
+    sector ``|mu| <= mu_max`` with a load factor in ``[max(n_min, 0), n_max]``
+    (positive lift), together with, where ``n_min < 0``, the pushed-over sector
+    (negative lift down to n_min, ``|mu| <= mu_max``).  Unlike clipping the
+    bank with the lift held, this never turns a push-over into a pull-up:
+    with negative lift disallowed, ``u = (., 0, -0.5)`` becomes ``(., 0, 0)``.
+    """
+    lim = limits if isinstance(limits, FleetLimits) else FleetLimits.of(limits)
+    u = np.asarray(u, dtype=float)
+    mg = np.asarray(mass, dtype=float) * g
+    out = np.empty_like(u)
+    out[:, 0] = np.minimum(np.maximum(u[:, 0], lim.thrust_min / mg), lim.thrust_max / mg)
+    y, z = u[:, 1], u[:, 2]
+    pushed = lim.load_factor_min < 0
+    # where negative lift is allowed, allocate() flies a downward u_z with L < 0 and |mu| <= 90 deg
+    upright = np.where(pushed, np.minimum(lim.bank_max, np.pi / 2), lim.bank_max)
+    up_y, up_z = _project_sector(y, z, upright, np.maximum(lim.load_factor_min, 0.0), lim.load_factor_max)
+    dn_y, dn_z = _project_sector(y, -z, np.minimum(lim.bank_max, np.pi / 2), np.zeros_like(y),
+                                 np.where(pushed, -lim.load_factor_min, 0.0))
+    dn_z = -dn_z
+    closer = pushed & (np.hypot(dn_y - y, dn_z - z) < np.hypot(up_y - y, up_z - z))
+    out[:, 1] = np.where(closer, dn_y, up_y)
+    out[:, 2] = np.where(closer, dn_z, up_z)
+    return out
+
+
 def saturate(
     alloc: Allocation,
     mass: np.ndarray,
     limits: list[InputLimits] | FleetLimits,
     g: float = GRAVITY,
 ) -> tuple[Allocation, Saturation]:
-    """Clip (T, L, mu) to each vehicle's limits and say which limits were hit.
+    """The nearest flyable (T, L, mu) to a command, and which limits acted.
 
-    The bank angle is clipped first and the load factor afterwards, so a
-    saturated turn keeps its load and loses bank.  Thrust is clipped to
-    ``[0, T_max]`` or ``[-T_max, T_max]`` with reverse thrust.
+    The command is projected in u (:func:`project_input`): the nearest input
+    the vehicle can fly, not a clip of the bank with the lift held (which can
+    flip the sign of a vertical command).  Thrust is in ``[0, T_max]``, or
+    ``[-T_max, T_max]`` with reverse thrust.  A command that is already
+    flyable comes back unchanged.
     """
     lim = limits if isinstance(limits, FleetLimits) else FleetLimits.of(limits)
     mg = np.asarray(mass, dtype=float) * g
-    # np.minimum(np.maximum()) is np.clip (NaN included) at a fraction of its call overhead
-    thrust = np.minimum(np.maximum(alloc.thrust, lim.thrust_min), lim.thrust_max)
-    bank = np.minimum(np.maximum(alloc.bank, -lim.bank_max), lim.bank_max)
-    lift = np.minimum(np.maximum(alloc.lift / mg, lim.load_factor_min), lim.load_factor_max) * mg
-    # Tolerances keep values that are on a limit after float32 rounding from
-    # being reported as saturated.
+    u = deallocate(alloc, mass, g)
+    projected = project_input(u, mass, lim, g)
+    moved = np.abs(projected - u) > 1e-9 * np.maximum(1.0, np.abs(u))
+    moved_any = moved.any(axis=1)
+    thrust = np.where(moved[:, 0], projected[:, 0] * mg, alloc.thrust)
+    flip = lim.load_factor_min < 0
+    again = allocate(projected, mass, g, flip)
+    lift = np.where(moved_any, again.lift, alloc.lift)
+    bank = np.where(moved_any, again.bank, alloc.bank)
+    # Tolerances keep values that are on a limit after float32 rounding from being reported as saturated.
     sat = Saturation(
         thrust=np.abs(thrust - alloc.thrust) > 1e-6 * np.maximum(1.0, np.abs(alloc.thrust)),
         bank=np.abs(bank - alloc.bank) > 1e-6,

@@ -96,11 +96,14 @@ def test_mission_gains(mission):
     np.testing.assert_array_equal(ctl.drag, 0.0)  # the paper's model has no drag
 
 
-def test_first_tick_composes_eq43(mission):
-    """At the first tick (s_f = s_c, so ds_f/dt = 0) F + G u = -(l - kappa - l_d) - lambda_z (v - s_f) - d_hat."""
+@pytest.mark.parametrize("slot_feedback", [False, True])
+def test_first_tick_composes_eq43(mission, slot_feedback):
+    """At the first tick (s_f = s_c, so ds_f/dt = 0) F + G u = -lambda_z (v - s_f) - d_hat; the printed (43)
+    (slot_feedback) adds the pull -(l - kappa - l_d) towards the slot, which bypasses the safety filter."""
     rng = np.random.default_rng(31)
     offsets = np.array([v.offset_m for v in mission.vehicles], float)
     ctl = make(mission)
+    ctl.slot_feedback = slot_feedback
     for _ in range(10):
         t = float(rng.uniform(0.5, 5.0))
         pos_l, vel_l, _ = leader(t)
@@ -112,7 +115,9 @@ def test_first_tick_composes_eq43(mission):
         np.testing.assert_array_equal(out.filtered_velocity, out.safe_velocity)
         # A symmetric delta(0) bound gives a zero midpoint at the start.
         np.testing.assert_allclose(out.disturbance_estimate, 0.0, atol=1e-12)
-        expected = -slot_error - LAMBDA_Z * (velocity - out.filtered_velocity) - out.disturbance_estimate
+        expected = -LAMBDA_Z * (velocity - out.filtered_velocity) - out.disturbance_estimate
+        if slot_feedback:
+            expected = expected - slot_error
         np.testing.assert_allclose(commanded_acceleration(ctl, out, velocity), expected, atol=1e-9)
         np.testing.assert_allclose(out.requested_input,
                                    model.deallocate(out.command, ctl.mass, ctl.g), atol=1e-12)  # no limits

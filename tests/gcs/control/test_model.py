@@ -321,15 +321,45 @@ class TestSaturation:
         np.testing.assert_array_equal(sat.any, sat.thrust)
 
     def test_bank_limit(self):
-        """Bank is clipped to +-mu_max and flagged only where it was beyond."""
+        """A bank beyond +-mu_max goes to the nearest flyable input: the edge of the sector, with the lift
+        that is the projection of the asked one onto it (L cos(mu - mu_max)), flagged only where it acted."""
         mu_max = np.radians(45.0)
         bank = np.radians([50.0, -60.0, 45.0, -30.0, 0.0])
         out, sat = model.saturate(self._alloc(np.zeros(5), np.full(5, 2 * G), bank), np.full(5, 2.0),
                                   [model.InputLimits(bank_max_rad=mu_max)] * 5)
         np.testing.assert_allclose(out.bank, [mu_max, -mu_max, mu_max, np.radians(-30.0), 0.0])
         np.testing.assert_array_equal(sat.bank, [True, True, False, False, False])
-        np.testing.assert_allclose(out.lift, 2 * G)  # load kept
-        assert not sat.load_factor.any()
+        np.testing.assert_allclose(out.lift, 2 * G * np.cos(np.radians([5.0, 15.0, 0.0, 0.0, 0.0])))
+
+    def test_push_over_keeps_its_sign(self):
+        """Saturation is a projection: a push-over u = (., 0, -0.5) with negative lift disallowed and the bank
+        limited is flown as zero lift, (., 0, 0), not as a pull-up (., 0.35, 0.35) as a bank clip with the
+        lift held would fly it (NOTES.md)."""
+        lim = model.InputLimits(bank_max_rad=np.radians(45.0), load_factor_min=0.0, load_factor_max=3.0)
+        u = np.array([[0.1, 0.0, -0.5], [0.1, 0.3, -0.5]])
+        alloc = model.allocate(u, np.ones(2), G, negative_lift=False)
+        out, sat = model.saturate(alloc, np.ones(2), [lim] * 2)
+        flown = model.deallocate(out, np.ones(2), G)
+        np.testing.assert_allclose(flown[0], [0.1, 0.0, 0.0], atol=1e-12)
+        assert flown[1, 2] <= np.abs(flown[1, 1]) + 1e-12 and flown[1, 2] < 0.2  # the sector's edge, near 0
+        np.testing.assert_allclose(flown[1], model.project_input(u[1:], np.ones(1), [lim])[0], atol=1e-12)
+        assert sat.any.all()
+
+    def test_projection_is_nearest(self, rng):
+        """project_input returns a flyable point no farther than any other flyable point tried."""
+        lim = model.InputLimits(thrust_max_n=7.0, reverse_thrust=False, bank_max_rad=np.radians(40.0),
+                                load_factor_min=-0.5, load_factor_max=2.5)
+        u = rng.normal(scale=2.0, size=(200, 3))
+        p = model.project_input(u, np.ones(200), [lim] * 200, G)
+        # random flyable candidates
+        n = rng.uniform(-0.5, 2.5, size=(200, 2000))
+        mu = rng.uniform(-np.radians(40), np.radians(40), size=(200, 2000))
+        cand_y, cand_z = n * np.sin(mu), n * np.cos(mu)
+        best = np.hypot(cand_y - u[:, 1:2], cand_z - u[:, 2:3]).min(axis=1)
+        assert np.all(np.hypot(p[:, 1] - u[:, 1], p[:, 2] - u[:, 2]) <= best + 1e-9)
+        np.testing.assert_allclose(p[:, 0], np.clip(u[:, 0], 0.0, 7.0 / G))
+        again = model.project_input(p, np.ones(200), [lim] * 200, G)
+        np.testing.assert_allclose(again, p, atol=1e-12)  # flyable points stay put
 
     def test_load_factor_limits(self):
         """L / (m g) is clipped to [n_min, n_max] and flagged only where it was outside."""
@@ -348,6 +378,6 @@ class TestSaturation:
         out, sat = model.saturate(alloc, np.ones(2), limits)
         np.testing.assert_allclose(out.thrust, [5.0, 7.0])
         np.testing.assert_allclose(out.bank, [0.5, 0.8])
-        np.testing.assert_allclose(out.lift, [2 * G, 3 * G])
+        np.testing.assert_allclose(out.lift, [2 * G, 3 * G])  # 3 g at 0.8 rad projects to the 2 g arc at 0.5
         np.testing.assert_array_equal(sat.any, [True, False])
         np.testing.assert_array_equal([sat.thrust[0], sat.bank[0], sat.load_factor[0]], [True, True, True])
