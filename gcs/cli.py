@@ -193,7 +193,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("missions", nargs="+", metavar="MISSION")
     c.set_defaults(func=cmd_check)
     for name, helptext, func in (("run", "fly one configuration", cmd_run),
-                                 ("compare", "fly cbf_ido, apf_ido, cbf_eso and cbf_none and write the report", cmd_compare)):
+                                 ("compare", "fly robust_ido beside the paper's cbf_ido, apf_ido, cbf_eso and cbf_none and write the report", cmd_compare)):
         r = sub.add_parser(name, help=helptext, description=helptext[0].upper() + helptext[1:] + ".")
         r.add_argument("mission", metavar="MISSION")
         r.add_argument("--out", metavar="DIR", help="results folder (default runs/<mission name>); replaced whole")
@@ -208,7 +208,9 @@ def parser() -> argparse.ArgumentParser:
                        help="MAVLink 2 signing: a 32-byte key (raw, or 64 hex characters); sign everything sent and "
                             "accept only packets signed with it")
         if name == "run":
-            r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="cbf")
+            r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="robust",
+                           help="robust: the paper's chain and the robust barrier filter on the input (default); "
+                                "cbf: the paper's chain alone; apf: potential fields")
             r.add_argument("--observer", choices=OBSERVERS, default="ido")
             r.add_argument("--connect", action="append", metavar="URL",
                            help="fly external vehicles in real time over this pymavlink URL (udpin:0.0.0.0:14540, "

@@ -57,7 +57,21 @@ def lockstep_pair(mission: Mission, tlog_path: Path | None = None,
     link = Link(pipes, [(v.id, v.label) for v in mission.vehicles], clock=clock, sleep=lambda s: None)
     emulator.advance(0.0)  # what is due at t = 0: heartbeats and the first telemetry
     transport = MavlinkTransport(mission, link, step_plant=lambda dt: emulator.advance(dt), sim_clock=clock, tlog=tlog)
+    transport.substep_positions = _tracer(emulator.fleet)
     return transport, emulator
+
+
+def _tracer(fleet) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
+    """``drain()``: the plant's true positions at every integration substep since the last call, as
+    (times (S,), positions (S, N, 3)); what the flight's smallest barrier value is measured on."""
+    fleet.trace = [(fleet.time, fleet.position.copy())]
+
+    def drain():
+        taken, fleet.trace[:] = list(fleet.trace), []
+        if not taken:
+            return np.zeros(0), np.zeros((0, fleet.size, 3))
+        return np.array([t for t, _ in taken]), np.stack([p for _, p in taken])
+    return drain
 
 
 def set_point_receiver(mission: Mission) -> Callable[[int, bytes], None]:
@@ -80,6 +94,7 @@ class DirectTransport:
     def __init__(self, mission: Mission):
         self.fleet = fleet_from_mission(mission)
         self.substep = mission.run.plant_substep_s
+        self.substep_positions = _tracer(self.fleet)
 
     def read_states(self) -> Telemetry:
         f = self.fleet

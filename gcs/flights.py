@@ -31,12 +31,14 @@ from .output import WORKERS, can_fork, staged_directory, write_atomic, write_jso
 from .runner import Record, fly
 
 COMPARISON = (
+    assemble.Configuration("robust", "ido"),
     assemble.Configuration("cbf", "ido"),
     assemble.Configuration("apf", "ido"),
     assemble.Configuration("cbf", "eso"),
     assemble.Configuration("cbf", "none"),
 )
-"""The four configurations of ``gcs compare``: the proposed scheme and one change each."""
+"""The configurations of ``gcs compare``: the robust filter (the default of ``gcs run``), and the paper's four
+runs, its proposed scheme and one change each."""
 
 
 def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress) -> Record:

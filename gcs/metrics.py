@@ -4,9 +4,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from .runner import QP_STATUS, Record, surface_distances
+from .runner import GUARD_STATUS, QP_STATUS, Record, nearest_neighbour_distance, surface_distances
 
 DEFINITIONS = {
+    "min_barrier_m": "summary: the smallest barrier value the flight reached, as a signed distance to the nearest "
+                     "barrier surface (an obstacle's radius plus safety.margin_m, or safety.min_separation_m plus "
+                     "the margin between two followers), m; negative means a barrier was crossed.  Measured on the "
+                     "plant's true positions at every integration substep in lockstep (barrier_measured_on: "
+                     "'plant substeps'), and on the control samples over a real link ('control samples'); "
+                     "min_barrier_at gives its time and the pair",
+    "margin_used_m": "summary: how far inside the safety margin any vehicle went, max(0, -min_barrier_m), m",
+    "samples_below_stall": "summary: samples at which a follower flew below its stall speed, over all followers",
+    "saturated_steps": "summary: control steps on which the projection onto the flyable inputs changed some "
+                       "vehicle's command; with the robust filter, whose answer is flyable as it is, only steps it "
+                       "could not solve",
+    "relaxed_steps": "summary: steps on which the robust filter's QP was infeasible and was solved with slack "
+                     "(relaxed) or fell back to the nearest flyable input (fallback); relaxed_by_cause counts them by "
+                     "the kind of row that gave (obstacle, pair, untrusted, speed, solver); widened_steps: steps that "
+                     "needed the input box opened beyond its first size (still a guarantee)",
+    "disturbance_bound": "summary: what the robust filter took the disturbance to be: the IDO's guaranteed "
+                         "interval, or, without an IDO feeding (43), the mission's stated bound "
+                         "(safety.robust.disturbance_bound_mps2 and disturbance_rate_bound_mps3); null without a "
+                         "robust filter",
     "lost_samples": "samples at which the link had lost the vehicle (no heartbeat for 3 s); they are left out of "
                     "ido_coverage, which the IDO does not claim while it has no state of the vehicle",
     "safety_events": "per run: steps on which the CBF-QP was infeasible and solved with slack (relaxed: the "
@@ -129,6 +148,63 @@ def _safety_events(rec: Record) -> dict | None:
     return out
 
 
+def barrier_minimum(rec: Record) -> dict:
+    """The smallest signed distance to any barrier surface over the flight, where and when (``min_barrier_m``)."""
+    m = rec.mission
+    exact = rec.substep_position is not None and len(rec.substep_position)
+    points, times = (rec.substep_position, rec.substep_time) if exact else (rec.position, rec.time)
+    best = {"min_barrier_m": None, "min_barrier_at": None,
+            "barrier_measured_on": "plant substeps" if exact else "control samples"}
+    value = np.inf
+    if m.obstacles:
+        centers = np.array([o.center_m for o in m.obstacles]).reshape(-1, 3)
+        radii = np.array([o.radius_m for o in m.obstacles]) + m.safety.margin_m
+        nearest, closest = surface_distances(points, centers, radii)
+        k, i = np.unravel_index(np.argmin(nearest), nearest.shape)
+        if nearest[k, i] < value:
+            value = float(nearest[k, i])
+            j = int(np.argmin(closest[i]))
+            name = m.obstacles[j].name or f"obstacle{j}"
+            best["min_barrier_at"] = {"time_s": _r(times[k]), "pair": f"{rec.names[i]}-{name}"}
+    if len(m.vehicles) > 1:
+        gap = nearest_neighbour_distance(points) - (m.safety.min_separation_m + m.safety.margin_m)
+        k, i = np.unravel_index(np.argmin(gap), gap.shape)
+        if gap[k, i] < value:
+            value = float(gap[k, i])
+            d = np.linalg.norm(points[k] - points[k, i], axis=1)
+            d[i] = np.inf
+            best["min_barrier_at"] = {"time_s": _r(times[k]), "pair": f"{rec.names[i]}-{rec.names[int(np.argmin(d))]}"}
+    if np.isfinite(value):
+        best["min_barrier_m"] = _r(value)
+    return best
+
+
+def _guard(rec: Record) -> dict:
+    """What the robust filter did: relaxed, fallback and widened steps, by cause."""
+    status = rec.guard_status if rec.guard_status is not None else np.zeros(len(rec.time), int)
+    causes: dict[str, int] = {}
+    for _, rows in rec.guard_causes:
+        kinds = {row.split(" ")[0] for row in rows} or {"solver"}
+        for kind in kinds:
+            causes[kind] = causes.get(kind, 0) + 1
+    return {
+        "relaxed_steps": int(np.isin(status, [GUARD_STATUS["relaxed"], GUARD_STATUS["fallback"]]).sum()),
+        "relaxed_by_cause": causes,
+        "widened_steps": int((status == GUARD_STATUS["widened"]).sum()),
+    }
+
+
+def disturbance_bound(rec: Record) -> str | None:
+    """What the robust filter took the disturbance to be (``disturbance_bound``)."""
+    if rec.config.avoidance != "robust":
+        return None
+    if rec.config.observer == "ido":
+        return "the IDO's guaranteed interval"
+    r = rec.mission.safety.robust
+    return (f"stated: |d| <= {list(r.disturbance_bound_mps2)} m/s^2 per axis, |d'| <= "
+            f"{r.disturbance_rate_bound_mps3:g} m/s^3 (safety.robust)")
+
+
 def run_metrics(rec: Record) -> dict:
     """Per-follower and fleet metrics of one flight."""
     m = rec.mission
@@ -208,7 +284,14 @@ def run_metrics(rec: Record) -> dict:
         "formation_converged_s": _latest(f["formation_converged_s"] for f in followers.values()),
         "formation_reconverged_s": _latest(f["formation_reconverged_s"] for f in followers.values()),
         "final_slot_error_max_m": _r(err_norm[-1].max()),
+        **barrier_minimum(rec),
+        "samples_below_stall": int(sum(f["input_envelope"]["samples_below_stall"] for f in followers.values())),
+        "saturated_steps": int(rec.saturation_acted.any(axis=1).sum()) if rec.saturation_acted is not None else 0,
+        **_guard(rec),
+        "disturbance_bound": disturbance_bound(rec),
     }
+    summary["margin_used_m"] = (_r(max(0.0, -summary["min_barrier_m"]))
+                                if summary["min_barrier_m"] is not None else None)
     return {
         "avoidance": rec.config.avoidance,
         "observer": rec.config.observer,

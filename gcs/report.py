@@ -26,7 +26,7 @@ PRINTED_MAE = {"cbf": [1.00, 3.19, 4.71, 3.07, 4.40, 5.74], "apf": [4.15, 6.23, 
 """Table 3 of the paper: MAE of e3x, e3y, e3z, e4x, e4y, e4z (m)."""
 PRINTED_RMSE = {"cbf": [1.40, 3.19, 4.71, 3.89, 4.67, 5.76], "apf": [5.29, 6.27, 8.89, 7.69, 4.54, 12.81]}
 """Table 4 of the paper: RMSE of the same errors (m)."""
-RUN_LABELS = {"cbf_ido": "CBF + IDO (proposed)", "apf_ido": "APF + IDO", "cbf_eso": "CBF + ESO", "cbf_none": "CBF, no observer"}
+RUN_LABELS = {"robust_ido": "robust filter + IDO (default)", "cbf_ido": "CBF + IDO (proposed)", "apf_ido": "APF + IDO", "cbf_eso": "CBF + ESO", "cbf_none": "CBF, no observer"}
 COLORS = {"cbf": "tab:orange", "apf": "tab:blue", "ref": "black", "eso": "tab:blue", "ido": "tab:orange"}
 AXES = "xyz"
 LARGE_FLEET = 20
@@ -275,11 +275,16 @@ def fig_clearance(records: dict[str, Record], path: Path) -> Path:
     m = next(iter(records.values())).mission
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
     for name, rec in records.items():
+        label = RUN_LABELS.get(name, name)
         if m.obstacles:
-            axes[0].plot(rec.time, rec.obstacle_clearance.min(axis=1), lw=1, label=RUN_LABELS.get(name, name))
-        axes[1].plot(rec.time, rec.separation.min(axis=1), lw=1, label=RUN_LABELS.get(name, name))
-    axes[0].axhline(m.safety.margin_m, color="gray", ls=":", label="barrier (safety margin)")
+            line, = axes[0].plot(rec.time, rec.obstacle_clearance.min(axis=1), lw=1, label=label)
+            _mark_closest(axes[0], rec.time, rec.obstacle_clearance.min(axis=1), line.get_color())
+        line, = axes[1].plot(rec.time, rec.separation.min(axis=1), lw=1, label=label)
+        _mark_closest(axes[1], rec.time, rec.separation.min(axis=1), line.get_color())
+    axes[0].axhline(m.safety.margin_m, color="gray", ls="--", lw=1.2, label="barrier (radius + safety margin)")
     axes[0].axhline(0.0, color="black", lw=1.2, label="obstacle surface")
+    axes[1].axhline(m.safety.min_separation_m + m.safety.margin_m, color="gray", ls="--", lw=1.2,
+                    label="barrier (minimum separation + margin)")
     axes[1].axhline(m.safety.min_separation_m, color="black", lw=1.2, label="minimum separation")
     axes[0].set_ylabel("min clearance to an obstacle surface (m)")
     axes[1].set_ylabel("min vehicle separation (m)")
@@ -291,6 +296,16 @@ def fig_clearance(records: dict[str, Record], path: Path) -> Path:
     fig.suptitle("Clearance and separation, every configuration")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _mark_closest(ax, time: np.ndarray, series: np.ndarray, color) -> None:
+    """A marker where a run came closest, with its value."""
+    if not np.isfinite(series).any():
+        return
+    k = int(np.nanargmin(series))
+    ax.plot(time[k], series[k], "v", color=color, ms=7)
+    ax.annotate(f"{series[k]:.2f} m", (time[k], series[k]), textcoords="offset points", xytext=(4, -12),
+                fontsize=7, color=color)
 
 
 def fig_swarm(rec: Record, path: Path, title: str) -> Path:
@@ -356,6 +371,9 @@ def _figure_jobs(records: dict[str, Record], folder: Path) -> list[tuple]:
     if "cbf_ido" in records:
         out.append((fig_3d, records["cbf_ido"], folder / "fig07_3d_cbf.png",
                     "Fig. 7: CBF formation obstacle avoidance"))
+    if "robust_ido" in records and len(records) > 1:
+        out.append((fig_3d, records["robust_ido"], folder / "fig15_3d_robust.png",
+                    "Robust barrier filter on the command, with the IDO"))
     if "cbf_ido" in records or "apf_ido" in records:
         n = len(main.names)
         plots = [(number, index) for number, index in ((8, 2), (9, 3)) if index < n]
@@ -484,15 +502,18 @@ def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: st
     if not metrics.get("complete", True):
         lines += ["**This report is incomplete: the runs were interrupted.**", ""]
     lines += ["## Summary", "",
-              "| Run | collisions | min clearance (m) | min separation (m) | IDO coverage | converged (s) | final slot error (m) | QP relaxed steps |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| Run | collisions | min barrier (m) | min clearance (m) | min separation (m) | IDO coverage | converged (s) | final slot error (m) | QP relaxed steps |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for name, run in runs.items():
         s = run["summary"]
         qp = run["qp"]
-        lines.append(f"| {RUN_LABELS.get(name, name)} | {s['collisions']} | {_fmt(s['min_clearance_m'])} | "
+        relaxed = s.get("relaxed_steps", 0) if name.startswith("robust") else (qp["infeasible_steps"] if qp else "n/a (APF)")
+        lines.append(f"| {RUN_LABELS.get(name, name)} | {s['collisions']} | {_fmt(s.get('min_barrier_m'))} | "
+                     f"{_fmt(s['min_clearance_m'])} | "
                      f"{_fmt(s['min_separation_m'])} | {_share(s['ido_coverage_min'])} | {_fmt(s['formation_converged_s'])} | "
-                     f"{_fmt(s['final_slot_error_max_m'])} | {qp['infeasible_steps'] if qp else 'n/a (APF)'} |")
+                     f"{_fmt(s['final_slot_error_max_m'])} | {relaxed} |")
     lines.append("")
+    lines += _safety_lines(runs)
     lines += _link_lines(runs)
     base = runs.get("cbf_ido") or next(iter(runs.values()))
     lines += ["## Disturbance estimation (same flight, `cbf_ido`)", "",
@@ -527,6 +548,30 @@ def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: st
     return "\n".join(lines) + "\n"
 
 
+def _safety_lines(runs: dict) -> list[str]:
+    """What the barriers did: the smallest value, where, and whether the guarantee held or why not."""
+    out = []
+    for name, run in runs.items():
+        s = run["summary"]
+        value, at = s.get("min_barrier_m"), s.get("min_barrier_at")
+        if value is None:
+            continue
+        where = f" ({at['pair']} at t = {at['time_s']:.2f} s, on the {s['barrier_measured_on']})" if at else ""
+        text = f"`{name}`: smallest barrier value {value:.3f} m{where}"
+        if name.startswith("robust"):
+            if s.get("relaxed_steps"):
+                causes = ", ".join(f"{n} {kind}" for kind, n in s["relaxed_by_cause"].items())
+                text += (f"; the QP was infeasible on {s['relaxed_steps']} steps ({causes}), which the events "
+                         "list one by one: there the guarantee does not hold")
+            else:
+                text += "; the QP was feasible on every step, so every barrier held by construction"
+            text += f"; disturbance taken as {s['disturbance_bound']}"
+        elif value < 0:
+            text += f": {s['margin_used_m']:.3f} m inside the barrier, with no guarantee (the paper's chain)"
+        out.append(f"- {text}.")
+    return (["## Barriers", ""] + out + [""]) if out else []
+
+
 def differences(metrics: dict) -> list[str]:
     """Plain statements of where our implementation and numbers depart from the paper."""
     runs = metrics["runs"]
@@ -541,6 +586,13 @@ def differences(metrics: dict) -> list[str]:
         "- **CBF.** (41) as printed (`h_dot >= 0`) forbids approaching any obstacle; we use `h_dot >= -alpha h` "
         "and add the vehicle-pair barriers the paper claims but never writes.  A velocity-level barrier on a "
         "second-order plant leaks a little inside the barrier; the safety margin absorbs it.",
+        "- **(43) without its slot pull.** The printed (43) has `-L_l^-1 z_l`, which pulls each vehicle to its slot "
+        "whatever the safety filter decided; a slot inside or behind a barrier drags the vehicle through it.  Every "
+        "run here flies (43) without it (the cascade still converges); docs/robust-filter.md gives what it changes "
+        "on this mission, measured.",
+        "- **The robust filter** (`robust_ido`, not in the paper) decides the input after (43) with barriers of "
+        "relative degree two, the IDO's interval as the worst-case disturbance, the input limits as rows and a "
+        "bound on what happens between samples; where its QP is feasible no barrier is crossed.",
     ]
     cbf, apf = runs.get("cbf_ido"), runs.get("apf_ido")
     if _is_paper(metrics):

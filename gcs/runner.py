@@ -29,6 +29,8 @@ from .control.graph import TopologyError
 from .transport import Telemetry, Transport
 
 QP_STATUS = {"inactive": 0, "solved": 1, "relaxed": 2, "fallback": 3, "apf": 4}
+GUARD_STATUS = {"none": 0, "solved": 1, "widened": 2, "relaxed": 3, "fallback": 4}
+"""The robust filter's step outcome (gcs.control.robust); 'none' without one."""
 CHUNK_DISTANCES = 1 << 20
 """Vehicle-obstacle distances held at once by :func:`surface_distances`: memory stays bounded at any K, N, M."""
 
@@ -122,6 +124,16 @@ class Record:
     """(K, N) bool: the link had lost the vehicle at that sample (Telemetry.lost)."""
     state_age: np.ndarray
     """(K, N) how old each state was at its control instant, s (Telemetry.age)."""
+    guard_status: np.ndarray | None = None
+    """(K,) the robust filter's outcome per step (GUARD_STATUS); zeros without one."""
+    guard_causes: list[list[str]] = field(default_factory=list)
+    """Per relaxed or fallback step of the robust filter: (step index, the rows that gave)."""
+    saturation_acted: np.ndarray | None = None
+    """(K, N) bool: the projection onto the flyable inputs changed the command (after any robust filter)."""
+    substep_time: np.ndarray | None = None
+    """(S,) times of the plant's integration substeps, where the transport reports them (lockstep)."""
+    substep_position: np.ndarray | None = None
+    """(S, N, 3) the plant's true positions at those substeps."""
     complete: bool = True
     events: list[str] = field(default_factory=list)
     tlog: Path | None = None
@@ -184,8 +196,11 @@ class _Recorder:
             thrust=sca(), lift=sca(), bank=sca(), speed=sca(), course=sca(), flight_path_angle=sca(),
             virtual_velocity=vec(), safe_velocity=vec(), saturated=np.zeros((k, n), bool),
             qp_rows=np.zeros(k, int), qp_status=np.zeros(k, int), qp_time=np.zeros(k), qp_active=np.zeros((k, n), int),
-            lost=np.zeros((k, n), bool), state_age=np.zeros((k, n)),
+            lost=np.zeros((k, n), bool), state_age=np.zeros((k, n)), guard_status=np.zeros(k, int),
+            saturation_acted=np.zeros((k, n), bool),
         )
+        self.guard_causes: list = []
+        self.substeps: list[tuple[np.ndarray, np.ndarray]] = []
         self.offsets = np.array([v.offset_m for v in mission.vehicles])
 
     def add(self, tel: Telemetry, out: ControlOutput, leader: np.ndarray) -> None:
@@ -211,6 +226,11 @@ class _Recorder:
         a["virtual_velocity"][k] = out.virtual_velocity
         a["safe_velocity"][k] = out.safe_velocity
         a["saturated"][k] = out.saturation.any
+        a["saturation_acted"][k] = out.saturation.any
+        if out.guard is not None:
+            a["guard_status"][k] = GUARD_STATUS[out.guard.status]
+            if out.guard.status in ("relaxed", "fallback"):
+                self.guard_causes.append((k, list(out.guard.causes)))
         if out.safety is None:
             a["qp_status"][k] = QP_STATUS["apf"]
         else:
@@ -222,13 +242,19 @@ class _Recorder:
     def record(self, mission: Mission, config, complete: bool, events: list[str], start: int = 0) -> Record:
         """The ticks from ``start`` to now as a Record."""
         arrays = {key: val[start: self.k] for key, val in self.arrays.items()}
+        causes = [(k - start, c) for k, c in self.guard_causes if k >= start]
+        sub_t = sub_p = None
+        if self.substeps and start == 0:
+            sub_t = np.concatenate([t for t, _ in self.substeps])
+            sub_p = np.concatenate([p for _, p in self.substeps])
         # V, chi, gamma of every sample at once; below v_floor the commanded direction stands
         vel = arrays["velocity"]
         speed, chi, gamma = model.flight_path(vel.reshape(-1, 3), arrays["course"].ravel(),
                                               arrays["flight_path_angle"].ravel(), self.v_floor)
         arrays["speed"], arrays["course"], arrays["flight_path_angle"] = (
             x.reshape(vel.shape[:2]) for x in (speed, chi, gamma))
-        return Record(mission=mission, config=config, complete=complete, events=events, **arrays)
+        return Record(mission=mission, config=config, complete=complete, events=events, guard_causes=causes,
+                      substep_time=sub_t, substep_position=sub_p, **arrays)
 
 
 def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
@@ -270,13 +296,19 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
         return out, (applied, (out.frame_chi, out.frame_gamma))
 
     complete = True
+    trace = getattr(transport, "substep_positions", None)
     try:
         tel, out, held = begin()
         if transport.engage():  # time passed while the vehicles flew those commands: start again from now
             tel, out, _ = begin(held)
+        if trace is not None:
+            trace()  # what the plant did before the flight began is not the flight's
+            rec.substeps.append((np.array([tel.time]), tel.position[None].copy()))
         for k in range(steps + 1):
             if k:
                 transport.advance(dt)
+                if trace is not None:
+                    rec.substeps.append(trace())
                 tel = transport.read_states()
                 out, _ = command(tel)
             rec.add(tel, out, reference(tel.time).position)
@@ -289,6 +321,11 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
             stalled = now
             if out.safety is not None and out.safety.status in ("relaxed", "fallback"):
                 events.append((tel.time, f"safety QP {out.safety.status} (max slack {out.safety.max_slack:.3g})"))
+            if out.guard is not None and out.guard.status in ("relaxed", "fallback"):
+                what = ", ".join(out.guard.causes) or "no row named"
+                events.append((tel.time, f"robust filter {out.guard.status}: infeasible, gave way on {what}"
+                               + (f" (largest slack {out.guard.max_slack:.3g} g)" if out.guard.status == "relaxed"
+                                  else "")))
             if progress is not None and k % 50 == 0:
                 progress(k / steps)
     except KeyboardInterrupt:

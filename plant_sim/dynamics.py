@@ -134,6 +134,8 @@ class FixedWingFleet:
         self.command_gamma = np.full(n, float(heading[1]))
         self.saturated = np.zeros(n, dtype=bool)
         """Whether the last command was clipped by a limit, per vehicle."""
+        self.trace: list[tuple[float, np.ndarray]] | None = None
+        """If a list: (time, positions (N, 3)) appended after every integration substep, for evaluation."""
         self._hold()
 
     @property
@@ -243,3 +245,5 @@ class FixedWingFleet:
         y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.velocity, self.delta = y[:, :3], y[:, 3:]
         self.time = t + h
+        if self.trace is not None:
+            self.trace.append((self.time, self.position.copy()))

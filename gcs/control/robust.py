@@ -95,11 +95,16 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .cbf import OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT, MovingObstacles, _csc_structure, new_solver
+from .cbf import MovingObstacles, _csc_structure, new_solver
 from .model import FleetLimits, project_input
 
-SPEED_SLACK_WEIGHT = 1e5
+OBSTACLE_SLACK_WEIGHT = 1e3
+"""Penalty on an obstacle row's slack in the relaxed problem (rows are scaled to unit coefficients, so a
+slack is a distance in u, g; larger weights only slow OSQP down without changing the answer)."""
+SPEED_SLACK_WEIGHT = 1e2
 """Penalty on a speed row's slack: between the vehicle pairs and the obstacles."""
+PAIR_SLACK_WEIGHT = 1e1
+"""Penalty on a vehicle-pair row's slack: pairs give way first."""
 POLYGON_SIDES = 6
 """Chords of the load-factor arc across the bank sector."""
 SPEED_ROWS = 3 + POLYGON_SIDES + 1 + 3

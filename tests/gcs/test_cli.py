@@ -30,7 +30,7 @@ def test_compare_writes_the_report(short_paper, tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["compare", str(short_paper), "--out", str(out)]) == 0
     doc = json.loads((out / "metrics.json").read_text())
-    assert set(doc["runs"]) == {"cbf_ido", "apf_ido", "cbf_eso", "cbf_none"}
+    assert set(doc["runs"]) == {"robust_ido", "cbf_ido", "apf_ido", "cbf_eso", "cbf_none"}
     for run in doc["runs"].values():
         assert set(run["followers"]) == {"UAV1", "UAV2", "UAV3", "UAV4"}
         for f in run["followers"].values():
@@ -47,9 +47,12 @@ def test_compare_writes_the_report(short_paper, tmp_path, capsys):
         assert fig.read_bytes()[:8] == PNG
         assert f"figures/{fig.name}" in report
     assert "Where we differ from the paper" in report
+    summary = doc["runs"]["robust_ido"]["summary"]
+    assert summary["barrier_measured_on"] == "plant substeps" and summary["min_barrier_m"] >= 0
+    assert summary["disturbance_bound"] == "the IDO's guaranteed interval" and "## Barriers" in report
     header, *rows = (out / "telemetry.csv").read_text().splitlines()
     samples = int(round(19.0 * 50)) + 1
-    assert len(rows) == 4 * samples * 4
+    assert len(rows) == 5 * samples * 4
     assert header.startswith("run,t_s,vehicle,pos_x_m")
     assert "cbf_ido" in capsys.readouterr().out
     assert sorted(p.name for p in out.glob("*.tlog")) == sorted(f"{name}.tlog" for name in doc["runs"])
@@ -90,7 +93,7 @@ def test_failure_while_writing_leaves_no_partial_folder(short_paper, tmp_path, m
     assert not out.exists()
     live = tmp_path / "out.inflight"
     assert sorted(tmp_path.iterdir()) == sorted([short_paper, live])
-    assert sorted(p.name for p in live.iterdir()) == ["cbf_ido.telemetry.csv", "cbf_ido.tlog"]
+    assert sorted(p.name for p in live.iterdir()) == ["robust_ido.telemetry.csv", "robust_ido.tlog"]
     assert f"gcs: the live log of the flight stays in {live}" in capsys.readouterr().err
 
 
@@ -127,8 +130,8 @@ def test_interrupt_mid_flight_holds_the_vehicles_and_writes_an_incomplete_report
     assert cli.main(["compare", str(short_paper), "--out", str(out)]) == cli.EXIT_INTERRUPTED
     assert "interrupted; writing what was flown" in capsys.readouterr().err
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["complete"] is False and list(doc["runs"]) == ["cbf_ido"]  # the series stops at the interrupted run
-    assert doc["runs"]["cbf_ido"]["complete"] is False
+    assert doc["complete"] is False and list(doc["runs"]) == ["robust_ido"]  # the series stops at the interrupted run
+    assert doc["runs"]["robust_ido"]["complete"] is False
     assert "incomplete" in (out / "report.md").read_text()
     emulator = made[0]
     assert [emulator.mode(i) for i in range(4)] == ["HOLD"] * 4
@@ -193,10 +196,11 @@ def test_stall_is_reported_when_crossed(tmp_path):
     out = tmp_path / "out"
     assert cli.main(["run", str(path), "--out", str(out)]) == 0
     doc = json.loads((out / "metrics.json").read_text())
-    events = [e for e in doc["runs"]["cbf_ido"]["events"] if "stall" in e]
+    events = [e for e in doc["runs"]["robust_ido"]["events"] if "stall" in e]
     assert events[0].startswith("t=0.00s: UAV1 below its stall speed 11 m/s")
     assert any("UAV1 back above" in e for e in events[1:])
-    assert doc["runs"]["cbf_ido"]["followers"]["UAV1"]["input_envelope"]["samples_below_stall"] > 0
+    assert doc["runs"]["robust_ido"]["followers"]["UAV1"]["input_envelope"]["samples_below_stall"] > 0
+    assert doc["runs"]["robust_ido"]["summary"]["samples_below_stall"] > 0
 
 
 def test_system_ids_beyond_mavlink_are_refused_by_check(tmp_path, capsys):
