@@ -118,6 +118,14 @@ class Configuration:
         return f"{self.avoidance}_{self.observer}"
 
 
+def interval_observer(mission: Mission) -> IntervalObserver:
+    """The IDO with the mission's noise bound, model constants and stated input bounds (``observer.ido``)."""
+    spec, d = mission.observer.ido, mission.vehicle_defaults
+    return IntervalObserver(ido_design(mission), velocity_noise=spec.velocity_noise_mps, gravity=mission.gravity_mps2,
+                            drag_per_m=d.drag_per_m, v_floor=d.v_floor_mps, input_rate_bound=spec.input_rate_bound_mps3,
+                            input_curvature_bound=spec.input_curvature_bound_mps4)
+
+
 def controller(mission: Mission, config: Configuration) -> FormationController:
     """The controller (43) for a mission and configuration.
 
@@ -142,7 +150,7 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
     return FormationController(
         law, mission.formation.velocity_gain, safety, reference(mission),
         [mission.mass(v) for v in mission.vehicles], input_limits(mission), observer=config.observer,
-        ido=IntervalObserver(ido_design(mission)), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
+        ido=interval_observer(mission), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
         command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
         g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
         tracker=tracker(mission), faults=fault_policy(mission), names=[v.label for v in mission.vehicles],

@@ -32,6 +32,7 @@ Vec3 = Annotated[list[Number], Field(min_length=3, max_length=3)]
 Matrix = list[list[Number]]
 Positive = Annotated[Number, Field(gt=0)]
 NonNegative = Annotated[Number, Field(ge=0)]
+NonNegativeVec3 = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]
 
 
 class Strict(BaseModel):
@@ -274,6 +275,21 @@ class IDOSpec(Strict):
     bounds the applied input by the hull of the set-points within it.  Omitted: with loss, bursts or
     outages the vehicle's offboard_loss_timeout_s (it cannot hold one longer); otherwise three control
     periods plus the jitter (reordered or duplicated set-points)."""
+    velocity_noise_mps: NonNegativeVec3 = [0.0, 0.0, 0.0]
+    """Bound e on the error of the measured velocity per ENU axis, m/s: the interval widens by |Q| e on
+    delta and |theta_v| e on Theta (docs/ido.md).  The float32 rounding of MAVLink is added on top."""
+    input_rate_bound_mps3: Positive | None = None
+    """A stated bound on |d/dt (F + G u)| while an input is held, m/s^3; with input_curvature_bound_mps4.
+    Omitted (the default): derived every step from the point-mass model, the speed and the interval."""
+    input_curvature_bound_mps4: Positive | None = None
+    """A stated bound on |d^2/dt^2 (F + G u)| while an input is held, m/s^4; with input_rate_bound_mps3."""
+
+    @model_validator(mode="after")
+    def _both_stated(self):
+        if (self.input_rate_bound_mps3 is None) != (self.input_curvature_bound_mps4 is None):
+            raise ValueError("input_rate_bound_mps3 and input_curvature_bound_mps4 go together: give both "
+                             "or neither (neither: derived from the point-mass model)")
+        return self
 
 
 class ESOSpec(Strict):
@@ -342,11 +358,21 @@ class Obstacle(Strict):
 
 
 # -- run and metrics -------------------------------------------------------------------
+class TelemetryNoise(Strict):
+    """Bounded noise the emulator adds to the telemetry it sends (never to the plant's state): uniform in
+    [-e, e] on each ENU axis, a new draw per message instant, seeded from ``run.seed``."""
+
+    velocity_mps: NonNegativeVec3 = [0.0, 0.0, 0.0]
+    position_m: NonNegativeVec3 = [0.0, 0.0, 0.0]
+
+
 class Run(Strict):
     duration_s: Positive
     control_rate_hz: Positive
     plant_substep_s: Positive
     seed: Integer = 0
+    telemetry_noise: TelemetryNoise = TelemetryNoise()
+    """What the emulator (plant-sim and the embedded one) adds to the telemetry it sends."""
 
     def problems(self) -> list[tuple[str, str]]:
         period = 1.0 / self.control_rate_hz

@@ -49,6 +49,10 @@ def describe(path: str, m: Mission, base_port: int) -> str:
         speed = math.hypot(*v.velocity_mps)
         lines.append(f"  sysid {v.id:3d}  {v.label:<8} udp 127.0.0.1:{base_port + i}  mass {m.mass(v):g} kg  "
                      f"start {v.position_m} m at {speed:g} m/s  {_limits(m, v)}")
+    noise = m.run.telemetry_noise
+    if any(noise.velocity_mps) or any(noise.position_m):
+        lines.append(f"  telemetry noise (uniform, per ENU axis, seed {m.run.seed}): velocity +-{noise.velocity_mps} m/s, "
+                     f"position +-{noise.position_m} m")
     return "\n".join(lines)
 
 

@@ -18,6 +18,12 @@ due vehicles at once (:class:`mavwire.RowPacker`).  Disarmed
 vehicles are frozen where they are, exosystem included; the dynamics' own
 clock, which drives the disturbance input w(t), runs only while at least one
 vehicle is armed.
+
+Telemetry noise (``run.telemetry_noise``): the position and velocity that
+are sent carry bounded noise, uniform in [-e, e] on each ENU axis, drawn
+anew for each message instant from a generator seeded by ``run.seed`` and
+the instant (so a lockstep run is deterministic).  The plant's own state,
+and the true disturbance it sends as DEBUG_VECT DIST, are never touched.
 """
 
 from __future__ import annotations
@@ -127,6 +133,11 @@ class Emulator:
         self._needs_state[:, _HEARTBEAT] = False
         self._needs_state[:, _NOT_VECTOR] |= ~self._alone[:, _NOT_VECTOR]
         self._commands_changed = True
+        noise = mission.run.telemetry_noise
+        self._noise = np.array([noise.position_m, noise.velocity_mps], dtype=float)
+        """Bound on the noise of the position and velocity sent, per ENU axis: (2, 3)."""
+        self._seed = mission.run.seed
+        self._sent_at: tuple[int, np.ndarray, np.ndarray] | None = None
         for i in range(n):
             self._sync(i)
 
@@ -242,6 +253,18 @@ class Emulator:
         f.advance(dt_s, self.substep_s)
         f.position[frozen], f.velocity[frozen], f.delta[frozen] = kept
 
+    def sent_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The position and velocity that telemetry carries now, (N, 3) each: the plant's plus the bounded
+        noise of ``run.telemetry_noise``, the same for every message of this instant."""
+        f = self.fleet
+        if not self._noise.any():
+            return f.position, f.velocity
+        if self._sent_at is None or self._sent_at[0] != self.time_us:
+            rng = np.random.default_rng([self._seed, 0x7E1E, self.time_us])
+            draw = rng.uniform(-1.0, 1.0, (2, f.size, 3)) * self._noise[:, None, :]
+            self._sent_at = (self.time_us, f.position + draw[0], f.velocity + draw[1])
+        return self._sent_at[1], self._sent_at[2]
+
     def _speed(self, index: int) -> float:
         """True speed now of vehicle ``index``, without the rest of its state."""
         return math.hypot(*self.fleet.velocity[index])
@@ -258,7 +281,8 @@ class Emulator:
         disturbance = f.disturbance()[rows].tolist()
         throttle = (f.thrust / self.thrust_scale)[rows].tolist()
         bank = f.bank[rows].tolist()
-        position, velocity = f.position[rows].tolist(), f.velocity[rows].tolist()
+        sent_position, sent_velocity = self.sent_state()
+        position, velocity = sent_position[rows].tolist(), sent_velocity[rows].tolist()
         armed = [self.vehicles[i].armed for i in rows.tolist()]  # live: a command may have just changed it
         t = self.time_us
         return [VehicleState(t, *row) for row in zip(position, velocity, speed, course, flight_path, bank, throttle,
@@ -282,7 +306,7 @@ class Emulator:
             batch = rows[~alone]
             if k in _VECTOR and len(batch):
                 if arrays is None:
-                    arrays = self.fleet.position, self.fleet.velocity, self.fleet.disturbance()
+                    arrays = *self.sent_state(), self.fleet.disturbance()
                 self._emit_vector(name, batch, *arrays)
             elif len(batch):
                 self._emit_rows(name, batch.tolist(), states)

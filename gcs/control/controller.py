@@ -307,7 +307,7 @@ class FormationController:
             v0, v1 = self._sampled_velocity[idx], velocity[idx]
             a0, a1, mask = self._candidate_accels(idx, s0, s1, v0, v1)
             if self.ido is not None:
-                self.ido.update_hull(idx, s1 - s0, *self.ido.theta_hull((v0, v1), (a0, a1), mask))
+                self.ido.update_hull(idx, s1 - s0, *self.ido.theta_hull((v0, v1), (a0, a1), mask, s1 - s0, idx))
             if self.eso is not None:  # the baseline takes the newest set-point that may be in effect
                 latest, cols = len(mask) - 1 - np.argmax(mask[::-1], axis=0), np.arange(len(idx))
                 self.eso.update_vehicles(idx, s1 - s0, (v0, v1), (a0[latest, cols], a1[latest, cols]))

@@ -75,11 +75,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from . import model
 from .steps import StepCache
 
 LATE_GRID_S = 1e-4
 """Grid the delay window of a late input is widened to (0.1 ms), so its matrices can be cached."""
 LATE_CACHE_SIZE = 20_000
+FLOAT32_ROUNDING = 2.0 ** -23
+"""Relative error of a velocity sent as a MAVLink float32 (half an ulp is 2^-24; twice that for margin)."""
 
 
 @dataclass(frozen=True)
@@ -306,46 +309,335 @@ def propagate_state_bound(design: IDODesign, lower: np.ndarray, upper: np.ndarra
     return mid - spread, mid + spread
 
 
+def step_matrices(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``E``, ``Phi``, ``Psi`` of :func:`integral_expm` and the chord-deviation weight ``Gamma``.
+
+    ``Gamma = int_0^dt expm(H s) s (dt - s) / 2 ds``: the weight of a bound ``kappa r (dt - r) / 2`` on
+    Theta's deviation from its chord, integrated through ``expm(H (dt - r))``.  From one augmented expm
+    whose last block is ``P3 = int_0^dt expm(H s) (dt - s)^2 / 2 ds``, ``Gamma = dt Psi / 2 - P3``
+    (``s (dt - s) = dt (dt - s) - (dt - s)^2``).  All four are non-negative when H is Metzler (Gamma's
+    round-off below zero is clipped: it is of order 1e-16 of dt^3).
+    """
+    n = h.shape[0]
+    aug = np.zeros((4 * n, 4 * n))
+    aug[:n, :n] = h
+    for k in range(3):
+        aug[k * n:(k + 1) * n, (k + 1) * n:(k + 2) * n] = np.eye(n)
+    big = sla.expm(aug * dt)
+    e, phi, psi, p3 = (big[:n, k * n:(k + 1) * n] for k in range(4))
+    return e, phi, psi, np.maximum(0.5 * dt * psi - p3, 0.0)
+
+
+def _segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from the origin to the segment [a, b], row by row, shape (...,)."""
+    step = b - a
+    length = np.sum(step * step, axis=-1)
+    t = np.clip(-np.sum(a * step, axis=-1) / np.where(length > 0, length, 1.0), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * step, axis=-1)
+
+
+@dataclass(frozen=True)
+class ChordBound:
+    """How far Theta may leave its chord over one step, per vehicle (module docstring, "The chord bound").
+
+    Where ``smooth``: ``|v_k(r) - c_k(r)| <= velocity_k r (dt - r) / 2`` with c the chord of the true
+    velocity, and ``|a(r) - chord_a(r)| <= accel r (dt - r) / 2`` for each input that may be applied
+    (``a = F + G u``).  Elsewhere ``|Theta - chord| <= rough`` at every instant of the step.
+    """
+
+    smooth: np.ndarray
+    """(M,) bool."""
+    velocity: np.ndarray
+    """(M, 3), m/s^3."""
+    accel: np.ndarray
+    """(..., M), m/s^4: one per input (K, M) for candidates."""
+    rough: np.ndarray
+    """(..., M, p)."""
+    turning: np.ndarray
+    """(M,): the difference D of two inputs' F + G u stays within ``turning |D(t0)|`` of its value at t0."""
+    drift_rate: float = 0.0
+    """With stated bounds: and within ``drift_rate s`` after s seconds (each input moves at its rate)."""
+
+
 class IntervalObserver:
     """The runtime IDO (15)-(20) for N followers that share one design.
 
     Parameters
     ----------
     design : IDODesign
+    velocity_noise : float or array_like, shape (3,)
+        e, per ENU axis: ``|v_measured - v_true| <= e + velocity_rounding |v_measured|`` elementwise, m/s.
+    gravity : float
+        g of F (6), m/s^2.
+    drag_per_m : float
+        The vehicles' quadratic drag k of F (6), 1/m (0: the paper's drag-free model).
+    v_floor : float
+        Speed below which the plant takes its wind axes from the command (``gcs.control.model.flight_path``).
+    velocity_rounding : float
+        Relative rounding of the measured velocity: a MAVLink float32 by default, 0 for an exact one.
+    input_rate_bound, input_curvature_bound : float, optional
+        Stated bounds on ``|d/dt (F + G u)|`` (m/s^3) and ``|d^2/dt^2 (F + G u)|`` (m/s^4) while an input
+        is held, both or neither.  Omitted: derived each step from the point-mass model (6) (module
+        docstring); given: they replace that derivation, for any known-acceleration model.
     """
 
-    def __init__(self, design: IDODesign):
+    def __init__(self, design: IDODesign, velocity_noise=0.0, gravity: float = 9.81, drag_per_m: float = 0.0,
+                 v_floor: float = 1.0, velocity_rounding: float = FLOAT32_ROUNDING,
+                 input_rate_bound: float | None = None, input_curvature_bound: float | None = None):
         self.design = design
         d = design
+        self.velocity_noise = np.broadcast_to(np.asarray(velocity_noise, dtype=float), (3,)).copy()
+        if np.any(self.velocity_noise < 0) or not np.all(np.isfinite(self.velocity_noise)):
+            raise ValueError(f"velocity_noise must be finite and non-negative, got {self.velocity_noise.tolist()}")
+        self.gravity, self.drag, self.v_floor = float(gravity), float(drag_per_m), float(v_floor)
+        self.velocity_rounding = float(velocity_rounding)
+        if (input_rate_bound is None) != (input_curvature_bound is None):
+            raise ValueError("give both input_rate_bound and input_curvature_bound, or neither")
+        self.stated = None if input_rate_bound is None else (float(input_rate_bound), float(input_curvature_bound))
         self._theta_v = d.W_inv @ (d.A - d.Q @ d.C) @ d.Q  # Theta's velocity term
         self._theta_a = d.W_inv @ d.Q  # Theta's input term
+        self._abs_tv, self._abs_ta = np.abs(self._theta_v), np.abs(self._theta_a)
+        self._ta_rows = self._abs_ta.sum(axis=1)  # |theta_a| 1: a norm bound spread over the three axes
         self._w_pos, self._w_neg = positive_part(d.W), negative_part(d.W)
         self._c_pos, self._c_neg = positive_part(d.C), negative_part(d.C)
-        self._step = StepCache(lambda dt: integral_expm(design.H, dt))
-        """E, Phi and Psi of a step length."""
+        self._abs_q, self._abs_winv_q = np.abs(d.Q), np.abs(self._theta_a)
+        self._abs_c, self._abs_ca = np.abs(d.C), np.abs(d.C @ d.A)
+        self._cb_rate = np.abs(d.C @ d.B) @ d.input_bound
+        self._reach_in = np.abs(d.B) @ d.input_bound
+        self._step = StepCache(lambda dt: step_matrices(design.H, dt))
+        """E, Phi, Psi and Gamma of a step length."""
+        self._growth = StepCache(lambda dt: integral_expm(np.abs(design.A), dt)[:2])
+        """expm(|A| dt) and its integral: how far |delta| can grow in a step."""
         self._late_cache: dict[tuple[int, int], np.ndarray] = {}
         self.psi_hi = self.psi_lo = None
 
+    # -- the measured velocity ---------------------------------------------------
+    def velocity_error(self, velocity: np.ndarray) -> np.ndarray:
+        """Bound on ``|v_measured - v_true|`` per axis at a measured velocity, shape (..., 3):
+        ``e + velocity_rounding |v|``."""
+        return self.velocity_noise + self.velocity_rounding * np.abs(velocity)
+
+    def _drive(self, velocity: np.ndarray, control_accel: np.ndarray) -> np.ndarray:
+        """``|G u| = |(F + G u) - F(v)|``, which the rotation of the wind axes leaves unchanged, shape (...,)."""
+        return np.linalg.norm(control_accel - model.drift(velocity, self.gravity, self.drag), axis=-1)
+
+    def _frame_error(self, velocity: np.ndarray, error: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """How far the wind axes at a measured velocity may be from the true ones: ``(rel, drag)`` with
+        ``|(F + G u)_measured - (F + G u)_true| <= rel |G u| + drag``, shape (M,) each.
+
+        With the speed clear of v_floor, ``|R(v~) - R(v)| <= |d chi| + |d gamma|`` and each angle moves
+        by at most ``asin(|e_h| / |v~_h|)``, ``asin(|e| / |v~|)``; below it both use the command's axes;
+        near it either may, and ``rel = 2``.  The drag term is ``k (2 |v~| + |e|) |e|``.
+        """
+        speed, horizontal = np.linalg.norm(velocity, axis=-1), np.linalg.norm(velocity[..., :2], axis=-1)
+        en, eh = np.linalg.norm(error, axis=-1), np.linalg.norm(error[..., :2], axis=-1)
+        clear = (speed - en >= self.v_floor) & (horizontal > eh)
+        below = speed + en < self.v_floor
+        with np.errstate(divide="ignore", invalid="ignore"):
+            angles = (np.arcsin(np.clip(eh / np.where(clear, horizontal, 1.0), 0.0, 1.0))
+                      + np.arcsin(np.clip(en / np.where(clear, speed, 1.0), 0.0, 1.0)))
+        rel = np.where(en == 0.0, 0.0, np.where(clear, angles, np.where(below, 0.0, 2.0)))
+        return rel, self.drag * (2.0 * speed + en) * en
+
+    # -- the chord bound -----------------------------------------------------------
+    def _reach(self, dt, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on ``|d|`` and ``|d'|`` per axis over a step from delta in [lower, upper] at its start,
+        (M, 3) each: ``|delta(r)| <= expm(|A| r) |delta(t0)| + int_0^r expm(|A| s) ds |B| w*`` (a comparison
+        system with non-negative matrix, so the bound grows with r and its value at dt holds over the step);
+        ``d = C delta``, ``d' = C A delta + C B w``."""
+        size = np.maximum(np.abs(lower), np.abs(upper))
+        grown = np.empty_like(size)
+        for sel, (growth, integral) in self._growth.groups(np.broadcast_to(dt, size.shape[:1])):
+            grown[sel] = size[sel] @ growth.T + integral @ self._reach_in
+        return grown @ self._abs_c.T, grown @ self._abs_ca.T + self._cb_rate
+
+    def chord_bound(self, dt, velocity: tuple[np.ndarray, np.ndarray], drive: np.ndarray,
+                    disturbance: tuple[np.ndarray, np.ndarray], switches=None, spread=None,
+                    control_accel=None) -> ChordBound:
+        """Bound Theta's deviation from its chord over a step from what is measured at its ends.
+
+        With ``a(r) = f(v(r))``, ``f(v) = F(v) + g R(v / |v|) u`` for the input held, and c the chord of v::
+
+            a(r) - chord_a(r) = [f(v(r)) - f(c(r))] + [f(c(r)) - chord of f along the segment]
+            |...| <= L |v(r) - c(r)| + M2 |v1 - v0|^2 lambda (1 - lambda) / 2
+            |v_k(r) - c_k(r)| <= R_k r (dt - r) / dt,      R_k >= the range of v'_k over the step
+
+        with L and M2 bounds on the first and second derivatives of f over the velocities the step can
+        reach (``|dR/dv| <= 1/V_h + 1/V``, second derivatives ``(1/V_h + 1/V)^2 + 1/V_h^2 + 1/(V V_h)
+        + 1/V^2`` times ``|G u|``; drag ``2 k V`` and ``3 k``), and R from ``v' = a + d``: a moves by at most
+        L times the path's diameter, d by ``|d'| dt``, each switch of input adds its jump.  The path
+        stays within D of its chord, ``D <= R dt / 4``, which closes the bound (while ``L dt / 2 < 1/2``).
+
+        Parameters
+        ----------
+        dt : float or ndarray (M,)
+        velocity : measured (v(t0), v(t1)), each (M, 3)
+        drive : (..., M) bound on ``|G u|`` of each input that may be applied (0 for one that may not)
+        disturbance : bounds on |d| and |d'| per axis over the step, (M, 3) each (:meth:`_reach`)
+        switches : optional (|jumps| (M,), |jumps| per axis (M, 3), count): the inputs switch within the
+            step by these sums of ``|a_before - a_after|`` at t0 (late inputs)
+        spread : optional (M, 3): the applied input switches among candidates at unknown times, whose
+            ``F + G u`` at the ends span this range per axis
+        control_accel : optional measured (a(t0), a(t1)) of the one input held: where the speed surely
+            crosses v_floor, ``rough`` is refined by :meth:`_crossing_deviation`
+        """
+        g, k = self.gravity, self.drag
+        v0, v1 = velocity
+        n = v0.shape[0]
+        dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
+        err0, err1 = self.velocity_error(v0), self.velocity_error(v1)
+        e0, e1 = np.linalg.norm(err0, axis=-1), np.linalg.norm(err1, axis=-1)
+        s0, s1 = np.linalg.norm(v0, axis=-1), np.linalg.norm(v1, axis=-1)
+        d_size, d_rate = np.linalg.norm(disturbance[0], axis=-1), disturbance[1]
+        rate_size = np.linalg.norm(d_rate, axis=-1)
+        jump, jump_axes, count = switches if switches is not None else (np.zeros(n), np.zeros((n, 3)), 0)
+        drive_max = drive if drive.ndim == 1 else drive.max(axis=0)
+        dv = np.linalg.norm(v1 - v0, axis=-1) + e0 + e1  # |v(t1) - v(t0)| of the true velocity
+        climb = g + drive_max + d_size  # d|v|/dt <= this: drag only slows
+        speed_max = 0.5 * (s0 + e0 + s1 + e1 + climb * dt)
+        accel = climb + k * speed_max ** 2  # |v'|
+        # whatever the axes do, F + G u stays within |G u| of F, and F within k V^2 of gravity: so v' spans at most
+        # this, and v stays within a quarter of it times dt of its chord
+        coarse = np.minimum((2.0 * drive_max + 2.0 * k * speed_max ** 2 + rate_size * dt) * dt / 4.0, accel * dt / 2.0)
+        speed_max = np.minimum(speed_max, np.maximum(s0 + e0, s1 + e1) + coarse)  # |v| <= |chord| + coarse
+        rough = (coarse[..., None] * self._abs_tv.sum(axis=1)
+                 + (2.0 * drive + 2.0 * k * speed_max ** 2)[..., None] * self._ta_rows)
+        if self.stated is not None:
+            return self._stated_chord(dt, drive, d_rate, jump_axes, count, spread, rough)
+        speed_min = np.maximum(_segment_distance(v0, v1) - coarse - np.maximum(e0, e1),
+                               0.5 * (s0 - e0 + s1 - e1 - accel * dt))
+        horizontal_min = (_segment_distance(v0[:, :2], v1[:, :2]) - coarse
+                          - np.maximum(np.linalg.norm(err0[:, :2], axis=-1), np.linalg.norm(err1[:, :2], axis=-1)))
+        moving = (speed_min >= self.v_floor) & (horizontal_min > 0.0)  # wind axes from v all step
+        slow = speed_max < self.v_floor  # from the command all step: they do not turn
+        vs, vh = np.where(moving, speed_min, 1.0), np.where(moving, horizontal_min, 1.0)
+        unit = np.where(moving, 1.0 / vh + 1.0 / vs, 0.0)
+        hessian = np.where(moving, unit ** 2 + 1.0 / vh ** 2 + 1.0 / (vs * vh) + 1.0 / vs ** 2, 0.0)
+        lip = drive * unit + 2.0 * k * speed_max
+        curv = drive * hessian + 3.0 * k
+        lip_max, curv_max = (x if x.ndim == 1 else x.max(axis=0) for x in (lip, curv))
+        if spread is None:
+            c = lip_max + jump * unit
+            denom = 1.0 - c * dt / 2.0
+            path = (c * dv + rate_size * dt + jump) * dt / 4.0 / np.maximum(denom, 0.5)
+            range_v = (c * (dv + 2.0 * path))[:, None] + jump_axes + d_rate * dt[:, None]
+        else:
+            denom = 1.0 - lip_max * dt / 2.0
+            path = ((np.linalg.norm(spread, axis=-1) + curv_max * dv ** 2 / 4.0 + rate_size * dt) * dt / 4.0
+                    / np.maximum(denom, 0.5))
+            range_v = spread + (2.0 * (lip_max * path + curv_max * dv ** 2 / 8.0))[:, None] + d_rate * dt[:, None]
+        smooth = (moving | slow) & (denom > 0.5)
+        if control_accel is not None and spread is None and count == 0:
+            crossing = self._crossing_deviation(velocity, control_accel, drive, coarse, dv, speed_max)
+            rough = np.minimum(rough, coarse[:, None] * self._abs_tv.sum(axis=1) + crossing)
+        velocity_k = 2.0 * range_v / dt[:, None]
+        accel_k = 2.0 * lip * np.linalg.norm(range_v, axis=-1) / dt + curv * dv ** 2 / dt ** 2
+        return ChordBound(smooth, np.where(smooth[:, None], velocity_k, 0.0), np.where(smooth, accel_k, 0.0),
+                          rough, np.where(smooth, unit * (dv + path), 2.0))
+
+    def _crossing_deviation(self, velocity, control_accel, drive, coarse, dv, speed_max) -> np.ndarray:
+        """``|theta_a| (|a1 - a0| + delta + noise)``, (M, p), a bound on the input part of ``|Theta - chord|``
+        where one end is surely below v_floor (axes of the command: ``a = a_end`` up to drag) and the other
+        surely above (axes of v, which stays within ``coarse + dv`` of that end: the axes turn by at most
+        ``2 asin((coarse + dv) / (2 m))`` in gamma, m = v_floor, and in chi with m the horizontal speed);
+        whatever the crossings, ``a(r)`` is within delta of a0 or of a1.  Elsewhere ``inf``."""
+        k, m = self.drag, self.v_floor
+        (v0, v1), (a0, a1) = velocity, control_accel
+        errs = [self.velocity_error(v) for v in velocity]
+        speeds = [np.linalg.norm(v, axis=-1) for v in velocity]
+        en = [np.linalg.norm(e, axis=-1) for e in errs]
+        below = [s + e < m for s, e in zip(speeds, en)]
+        above = [s - e >= m for s, e in zip(speeds, en)]
+        reach = coarse + dv
+        out = np.full(v0.shape[:1] + (self._ta_rows.shape[0],), np.inf)
+        for up, low in ((1, 0), (0, 1)):
+            horizontal = np.linalg.norm(velocity[up][:, :2], axis=-1) - np.linalg.norm(errs[up][:, :2], axis=-1) - reach
+            turn_g = 2.0 * np.arcsin(np.clip(reach / (2.0 * m), 0.0, 1.0))
+            turn_c = np.where(horizontal > 0, 2.0 * np.arcsin(np.clip(reach / (2.0 * np.maximum(horizontal, 1e-300)),
+                                                                      0.0, 1.0)), np.pi)
+            delta = drive * (turn_c + turn_g) + 2.0 * k * speed_max * (dv + 2.0 * coarse)
+            rel, drag = self._frame_error(velocity[up], errs[up])
+            noise = rel * self._drive(velocity[up], control_accel[up]) + drag + k * (2.0 * speeds[low] + en[low]) * en[low]
+            bound = (np.abs(a1 - a0) + (delta + noise)[:, None]) @ self._abs_ta.T
+            out = np.where((below[low] & above[up])[:, None], bound, out)
+        return out
+
+    def _stated_chord(self, dt, drive, d_rate, jump_axes, count, spread, rough) -> ChordBound:
+        """:meth:`chord_bound` from the stated bounds on a's rate and curvature, whatever the speed."""
+        rate, curvature = self.stated
+        n = dt.shape[0]
+        bend = np.minimum(curvature, 4.0 * rate / dt)  # bend dt^2 / 8 = min(curvature dt^2 / 8, rate dt / 2)
+        if spread is None:
+            range_v = (rate * dt * (1 + 2 * count))[:, None] + jump_axes + d_rate * dt[:, None]
+            velocity = 2.0 * range_v / dt[:, None]
+            if count == 0:
+                velocity = np.minimum(velocity, rate + d_rate)
+        else:
+            range_v = spread + (2.0 * bend * dt ** 2 / 8.0)[:, None] + d_rate * dt[:, None]
+            velocity = 2.0 * range_v / dt[:, None]
+        return ChordBound(np.ones(n, dtype=bool), velocity, np.broadcast_to(bend, drive.shape), rough,
+                          np.zeros(n), 2.0 * rate)
+
+    def chord_deviation(self, dt: float, bound: ChordBound) -> np.ndarray:
+        """What Theta's deviation from its chord adds to each side of psi(t0 + dt), (M, p)::
+
+            Gamma (|theta_v| kappa_v + |theta_a| 1 kappa_a)     where smooth (second order in dt)
+            Phi rough                                          elsewhere
+        """
+        _, phi, _, gamma = self._step(dt)
+        kappa = bound.velocity @ self._abs_tv.T + bound.accel[..., None] * self._ta_rows
+        return np.where(bound.smooth[:, None], kappa @ gamma.T, bound.rough @ phi.T)
+
+    def noise_widening(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
+                       control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput],
+                       bound: ChordBound) -> np.ndarray:
+        """What the velocity's noise adds to each side of psi(t0 + dt), (M, p).
+
+        Theta at each end is off by at most ``b_j = |theta_v| e_j + |theta_a| 1 (rel_j |G u| + drag_j)``
+        (:meth:`_frame_error`), so the chord by ``(Phi - Psi / dt) b_0 + (Psi / dt) b_1``; each late switch's
+        ``J = -W^-1 Q (a_before - a_after)`` by ``|theta_a| 1 rel_0 |a_before - a_after|`` for as long as it
+        may hold, ``M(s_hi)`` (:meth:`_late_input`); and the wind axes turn that difference by
+        ``ChordBound.turning`` of its size meanwhile.
+        """
+        _, phi, psi, _ = self._step(dt)
+        ends = []
+        for v, a in zip(velocity, control_accel):
+            err = self.velocity_error(v)
+            rel, drag = self._frame_error(v, err)
+            ends.append(err @ self._abs_tv.T + (rel * self._drive(v, a) + drag)[..., None] * self._ta_rows)
+        out = ends[0] @ (phi - psi / dt).T + ends[1] @ (psi / dt).T
+        rel0, _ = self._frame_error(velocity[0], self.velocity_error(velocity[0]))
+        for switch in late:
+            size = np.linalg.norm(switch.accel_change, axis=-1)
+            moved = size * bound.turning + bound.drift_rate * switch.delay_hi_s
+            held = self._held_for(dt, math.ceil(switch.delay_hi_s / LATE_GRID_S - 1e-9))
+            out = out + (size * rel0 + moved)[..., None] * self._ta_rows @ held.T
+        return out
+
+    # -- the interval -------------------------------------------------------------
     def reset(self, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
         """Start from the known bound ``delta_lower <= delta(0) <= delta_upper``.
 
-        The bound maps into psi(0) with the parts of ``W^-1``; v(0) is measured.
+        The bound maps into psi(0) with the parts of ``W^-1``; v(0) is measured, so psi(0) widens by
+        ``|W^-1 Q| e``.
         """
         m = self.design.W_inv
         m_pos, m_neg = positive_part(m), negative_part(m)
         lo = np.broadcast_to(delta_lower, (velocity.shape[0], m.shape[0]))
         hi = np.broadcast_to(delta_upper, (velocity.shape[0], m.shape[0]))
         known = velocity @ (m @ self.design.Q).T
-        self.psi_hi = hi @ m_pos.T - lo @ m_neg.T - known
-        self.psi_lo = lo @ m_pos.T - hi @ m_neg.T - known
+        noise = self.velocity_error(velocity) @ self._abs_winv_q.T
+        self.psi_hi = hi @ m_pos.T - lo @ m_neg.T - known + noise
+        self.psi_lo = lo @ m_pos.T - hi @ m_neg.T - known - noise
 
     def reset_vehicles(self, index, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
         """Re-start the intervals of some vehicles from bounds on their delta now, shape (M, p) each."""
         m = self.design.W_inv
         m_pos, m_neg = positive_part(m), negative_part(m)
         known = velocity @ (m @ self.design.Q).T
-        self.psi_hi[index] = delta_upper @ m_pos.T - delta_lower @ m_neg.T - known
-        self.psi_lo[index] = delta_lower @ m_pos.T - delta_upper @ m_neg.T - known
+        noise = self.velocity_error(velocity) @ self._abs_winv_q.T
+        self.psi_hi[index] = delta_upper @ m_pos.T - delta_lower @ m_neg.T - known + noise
+        self.psi_lo[index] = delta_lower @ m_pos.T - delta_upper @ m_neg.T - known - noise
 
     def theta(self, velocity: np.ndarray, control_accel: np.ndarray) -> np.ndarray:
         """Theta of (12) with ``control_accel = F + G u``, shape (N, p)."""
@@ -353,24 +645,33 @@ class IntervalObserver:
 
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
                control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput] = ()) -> None:
-        """Advance the interval over one period ``[t0, t0 + dt]``.
+        """Advance the interval over one period ``[t0, t0 + dt]``::
+
+            psi_hi(t1) = E psi_hi(t0) + Phi Theta(t0) + Psi (Theta(t1) - Theta(t0)) / dt + widening
+            widening   = Phi |W^-1 B| w* + chord deviation (Gamma kappa) + noise
 
         Parameters
         ----------
-        velocity : (v(t0), v(t0 + dt)), each shape (N, 3)
+        velocity : measured (v(t0), v(t0 + dt)), each shape (N, 3)
         control_accel : ``F + G u`` at t0 and at t0 + dt for the applied u, each shape (N, 3)
         late : sequence of LateInput
             Inputs that took effect only some time after t0 (a real link's
             latency), each switch from the input before it; ``control_accel``
             is that of the last.
         """
-        e, phi, psi = self._step(dt)
+        late = [s for s in late if s.delay_hi_s > 0.0]  # a switch by t0 leaves the last input held
+        e, phi, psi, _ = self._step(dt)
         th0 = self.theta(velocity[0], control_accel[0])
         th1 = self.theta(velocity[1], control_accel[1])
-        # Theta's straight line between its end values, integrated exactly, is the centre;
-        # the widening covers any path within |Theta(t1) - Theta(t0)| of it.
-        centre = th0 @ phi.T + (th1 - th0) @ psi.T / dt
-        widen = (np.abs(th1 - th0) + self.design.input_gain) @ phi.T
+        centre = th0 @ phi.T + (th1 - th0) @ psi.T / dt  # Theta's chord, integrated exactly
+        disturbance = self._reach(dt, *self.state_bounds(velocity[0]))
+        drive = np.maximum(self._drive(velocity[0], control_accel[0]), self._drive(velocity[1], control_accel[1]))
+        jump = sum((np.linalg.norm(s.accel_change, axis=-1) for s in late), np.zeros(len(drive)))
+        jump_axes = sum((np.abs(s.accel_change) for s in late), np.zeros((len(drive), 3)))
+        bound = self.chord_bound(dt, velocity, drive + jump, disturbance, switches=(jump, jump_axes, len(late)),
+                                 control_accel=control_accel)
+        widen = (self.design.input_gain @ phi.T + self.chord_deviation(dt, bound)
+                 + self.noise_widening(dt, velocity, control_accel, late, bound))
         for switch in late:
             c, w = self._late_input(dt, switch)
             centre, widen = centre + c, widen + w
@@ -378,19 +679,39 @@ class IntervalObserver:
         self.psi_lo = self.psi_lo @ e.T + centre - widen
 
     def theta_hull(self, velocity: tuple[np.ndarray, np.ndarray], control_accel: tuple[np.ndarray, np.ndarray],
-                   candidate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   candidate: np.ndarray, dt=None, index=None) -> tuple[np.ndarray, np.ndarray]:
         """``[Theta_lo, Theta_hi]`` over the candidate inputs of a step, each (M, p) (module docstring).
 
         Parameters
         ----------
-        velocity : (v(t0), v(t1)), each (M, 3)
+        velocity : measured (v(t0), v(t1)), each (M, 3)
         control_accel : ``F + G u_k`` of each candidate k at t0 and at t1, each (K, M, 3)
         candidate : (K, M) bool, whether input k may be applied to vehicle m within the step
+        dt : (M,) the step of each vehicle, s
+        index : (M,) the rows of those vehicles (their intervals at t0 bound the disturbance in the step)
         """
-        th0 = self.theta(velocity[0][None], control_accel[0])
-        th1 = self.theta(velocity[1][None], control_accel[1])
-        spread = np.abs(th1 - th0)
+        if dt is None or index is None:
+            raise ValueError("theta_hull needs each vehicle's step dt and its row index to bound Theta "
+                             "between the samples")
+        dt = np.broadcast_to(np.asarray(dt, dtype=float), candidate.shape[1:])
+        v0, v1 = velocity
+        a0, a1 = control_accel
+        th0, th1 = self.theta(v0[None], a0), self.theta(v1[None], a1)
+        disturbance = self._reach(dt, *self.state_bounds(v0, np.asarray(index)))
+        drive = np.where(candidate, np.maximum(self._drive(v0[None], a0), self._drive(v1[None], a1)), 0.0)
+        noise_a = []
+        for v, a in ((v0, a0), (v1, a1)):
+            rel, drag = self._frame_error(v, self.velocity_error(v))
+            noise_a.append(rel * self._drive(v[None], a) + drag)
+        err_a = np.maximum(*noise_a)  # (K, M): the true F + G u at the ends within this of the measured
         mask = candidate[:, :, None]
+        acc_lo = np.where(mask, np.minimum(a0, a1) - err_a[..., None], np.inf).min(axis=0)
+        acc_hi = np.where(mask, np.maximum(a0, a1) + err_a[..., None], -np.inf).max(axis=0)
+        bound = self.chord_bound(dt, velocity, drive, disturbance, spread=acc_hi - acc_lo)
+        kappa = (bound.velocity @ self._abs_tv.T)[None] + bound.accel[..., None] * self._ta_rows
+        deviation = np.where(bound.smooth[None, :, None], kappa * (dt ** 2 / 8.0)[None, :, None], bound.rough)
+        err_v = np.maximum(self.velocity_error(v0), self.velocity_error(v1))
+        spread = deviation + (err_v @ self._abs_tv.T)[None] + err_a[..., None] * self._ta_rows
         lo = np.where(mask, np.minimum(th0, th1) - spread, np.inf).min(axis=0)
         hi = np.where(mask, np.maximum(th0, th1) + spread, -np.inf).max(axis=0)
         return lo, hi
@@ -402,11 +723,10 @@ class IntervalObserver:
         """
         index = np.asarray(index)
         gain = self.design.input_gain
-        for sel, (e, phi, _) in self._step.groups(dt):
+        for sel, (e, phi, *_) in self._step.groups(dt):
             rows = index[sel]
             self.psi_hi[rows] = self.psi_hi[rows] @ e.T + (theta_hi[sel] + gain) @ phi.T
             self.psi_lo[rows] = self.psi_lo[rows] @ e.T + (theta_lo[sel] - gain) @ phi.T
-
     def _late_input(self, dt: float, late: LateInput) -> tuple[np.ndarray, np.ndarray]:
         """What the input before a switch, held for a delay in [lo, hi] after t0, adds to psi(t0 + dt).
 
@@ -443,11 +763,16 @@ class IntervalObserver:
             self._late_cache[key] = m
         return self._late_cache[key]
 
-    def state_bounds(self, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on the exosystem state delta, shape (N, p) each."""
+    def state_bounds(self, velocity: np.ndarray, index=None) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on the exosystem state delta, shape (N, p) each (of the rows ``index`` if given).
+
+        ``delta = W psi + Q v`` with v measured: ``delta_hi = W+ psi_hi - W- psi_lo + Q v~ + |Q| e``.
+        """
+        psi_hi, psi_lo = (self.psi_hi, self.psi_lo) if index is None else (self.psi_hi[index], self.psi_lo[index])
         known = velocity @ self.design.Q.T
-        hi = self.psi_hi @ self._w_pos.T - self.psi_lo @ self._w_neg.T + known
-        lo = self.psi_lo @ self._w_pos.T - self.psi_hi @ self._w_neg.T + known
+        noise = self.velocity_error(velocity) @ self._abs_q.T
+        hi = psi_hi @ self._w_pos.T - psi_lo @ self._w_neg.T + known + noise
+        lo = psi_lo @ self._w_pos.T - psi_hi @ self._w_neg.T + known - noise
         return lo, hi
 
     def disturbance_bounds(self, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -47,6 +47,17 @@ AMP = np.array([2.0, 3.0, 1.5])
 PHASE = np.array([0.0, 0.5, 0.4])
 
 
+# The known acceleration here is not the point-mass model's F + G u: its bounds are stated.
+SINE_BOUNDS = dict(input_rate_bound=float(np.linalg.norm(AMP * OMEGA)),
+                   input_curvature_bound=float(np.linalg.norm(AMP * OMEGA ** 2)))
+HELD_BOUNDS = dict(input_rate_bound=0.0, input_curvature_bound=0.0)  # piecewise-constant commands
+
+
+def observer_of(design, **kwargs):
+    """An IDO for the sinusoidal known acceleration of :func:`simulate`."""
+    return IntervalObserver(design, **{**SINE_BOUNDS, **kwargs})
+
+
 @pytest.fixture(scope="module")
 def design():
     return design_ido(A, B, C, Q_VALID, [W_STAR])
@@ -235,7 +246,7 @@ class TestInterval:
         rng = np.random.default_rng(11)
         v0 = rng.normal(scale=10.0, size=(4, 3))
         lo, hi = np.array([-1.0, -0.5, 0.2]), np.array([2.0, 0.5, 0.3])
-        observer = IntervalObserver(design)
+        observer = IntervalObserver(design, velocity_rounding=0.0)
         observer.reset(v0, lo, hi)
         corners = np.array([[c0, c1, c2] for c0 in (lo[0], hi[0]) for c1 in (lo[1], hi[1]) for c2 in (lo[2], hi[2])])
         w_inv = np.linalg.inv(design.W)
@@ -247,7 +258,7 @@ class TestInterval:
     def test_coverage_from_t0(self, design, truth, every, label):
         """lower <= d <= upper on every sample from t = 0, every axis, 20 seeds x 10 s."""
         delta, v, a = truth
-        out = run_observer(IntervalObserver(design), delta, v, a, every)
+        out = run_observer(observer_of(design), delta, v, a, every)
         assert out["d"].shape[0] == 10_000 // every + 1
         assert np.all(out["lo"] <= out["d"] + 1e-9), label
         assert np.all(out["d"] <= out["hi"] + 1e-9), label
@@ -257,7 +268,7 @@ class TestInterval:
     def test_printed_bounds_19_20_fail(self, design, truth, every):
         """The printed (19)-(20), with the parts of W^-1 instead of W, miss d on most samples."""
         delta, v, a = truth
-        out = run_observer(IntervalObserver(design), delta, v, a, every)
+        out = run_observer(observer_of(design), delta, v, a, every)
         m = np.linalg.inv(design.W)
         m_pos, m_neg = np.maximum(m, 0), np.maximum(-m, 0)
         known = np.einsum("ij,tnj->tni", C @ Q_VALID, out["v"])
@@ -273,9 +284,9 @@ class TestInterval:
     def test_printed_15_16_without_absolute_value_fail(self, design, truth):
         """Dropping the absolute value of (15)-(16), i.e. using W^-1 B w*, loses the guarantee."""
         printed = types.SimpleNamespace(A=design.A, B=design.B, C=design.C, Q=design.Q, W=design.W, H=design.H,
-                                        W_inv=design.W_inv, input_gain=(design.W_inv @ design.B).ravel() * W_STAR)
+                                        W_inv=design.W_inv, input_bound=design.input_bound, input_gain=(design.W_inv @ design.B).ravel() * W_STAR)
         delta, v, a = truth
-        out = run_observer(IntervalObserver(printed), delta, v, a, 1)
+        out = run_observer(observer_of(printed), delta, v, a, 1)
         missed = ((out["d"] < out["lo"] - 1e-9) | (out["d"] > out["hi"] + 1e-9)).any(axis=2)
         assert missed.mean() > 0.05
 
@@ -287,7 +298,7 @@ class TestInterval:
         values left 0.02).
         """
         delta, v, a = simulate(range(200, 205), duration=6.0, zero_w=True)
-        out = run_observer(IntervalObserver(design), delta, v, a, every)
+        out = run_observer(observer_of(design), delta, v, a, every)
         est = 0.5 * (out["lo"] + out["hi"])
         err = np.abs(est - out["d"])
         t = np.arange(len(err)) * every * H_FINE
@@ -331,7 +342,7 @@ def test_a_late_input_keeps_the_interval_when_the_delay_is_known(design, seed):
     v, d, commands = _late_flight(seed, period)
     covered = {}
     for told in (True, False):
-        obs = IntervalObserver(design)
+        obs = IntervalObserver(design, **HELD_BOUNDS)
         obs.reset(v[0], DELTA0_LO, DELTA0_HI)
         inside, previous = [], np.zeros(3)
         for k in range(len(commands)):
@@ -349,7 +360,7 @@ def test_a_late_input_keeps_the_interval_when_the_delay_is_known(design, seed):
 def test_a_late_input_with_no_delay_changes_nothing(design):
     rng = np.random.default_rng(5)
     v0, v1, a0, a1 = (rng.normal(size=(2, 3)) for _ in range(4))
-    plain, zero = IntervalObserver(design), IntervalObserver(design)
+    plain, zero = IntervalObserver(design, **HELD_BOUNDS), IntervalObserver(design, **HELD_BOUNDS)
     for obs in (plain, zero):
         obs.reset(v0, DELTA0_LO, DELTA0_HI)
     plain.update(0.02, (v0, v1), (a0, a1))
@@ -369,7 +380,7 @@ def test_a_late_input_window_off_the_grid_is_widened_outward_and_computed_once(d
 
     def width(grid, lo=0.01234, hi=0.01456):
         monkeypatch.setattr(ido, "LATE_GRID_S", grid)
-        obs = IntervalObserver(design)
+        obs = IntervalObserver(design, **HELD_BOUNDS)
         obs.reset(v0, DELTA0_LO, DELTA0_HI)
         obs.update(0.02, (v0, v1), (a0, a1), [LateInput(lo, hi, jump)])
         return obs.psi_lo.copy(), obs.psi_hi.copy(), obs
