@@ -21,14 +21,62 @@ with ``X+ = max(X, 0)`` and ``X- = X+ - X``.  The order ``psi_lo <= psi <= psi_h
 is kept only when H is Metzler and Hurwitz.
 
 Discretisation.  The ground station runs the observer once per control
-period from sampled velocity and the input the vehicle applied.  A Metzler
-H makes ``E = expm(H dt)`` and ``Phi = int_0^dt expm(H r) dr`` non-negative,
-so the exact step keeps the order of the bounds.  Within the period Theta is
-not constant (velocity and the wind axes move).  The straight line between
-its end values is integrated exactly (a first-order hold, with ``Psi =
-int_0^dt expm(H r) (dt - r) dr``), and the interval is widened on each side
-by ``Phi |Theta(t1) - Theta(t0)|``: the bounds hold for any Theta(t) that
-stays within that distance of the line.
+period ``[t0, t1]``, ``dt = t1 - t0``, from sampled velocity and the input the
+vehicle applied.  A Metzler H makes ``E = expm(H dt)``, ``Phi = int_0^dt
+expm(H r) dr``, ``Psi = int_0^dt expm(H r) (dt - r) dr`` and ``Gamma =
+int_0^dt expm(H r) r (dt - r) / 2 dr`` non-negative (:func:`step_matrices`), so
+with ``psi(t1) = E psi(t0) + int_0^dt expm(H (dt - r)) (Theta + W^-1 B w) dr``::
+
+    psi_hi(t1) = E psi_hi(t0) + Phi Theta0 + Psi (Theta1 - Theta0) / dt     (Theta's chord, exactly)
+                 + Phi |W^-1 B| w*                                         (15)-(16)
+                 + Gamma kappa                                             (the chord bound)
+                 + noise                                                   (the noise bound)
+
+and psi_lo with the signs turned, hold whenever ``|Theta(t0 + r) - chord(r)|
+<= kappa r (dt - r) / 2`` elementwise over the period.
+
+The chord bound.  ``Theta = theta_v v - theta_a a`` with ``a = F + G u`` and
+``theta_v = W^-1 (A - Q C) Q``, ``theta_a = W^-1 Q``.  Assumptions: the plant
+is the point mass (6) with known g, drag k and v_floor (below it the wind
+axes are the command's, above it the velocity's); the input is held over the
+period, or switches as :class:`LateInput` says; |d| and |d'| are bounded by
+the interval itself and w* (an induction over the steps: the interval at t0
+holds, so the bounds over the step hold, so the interval at t1 holds).  Then
+with u held, ``a(r) = f(v(r))`` for ``f(v) = F(v) + g R(v / |v|) u``, and for c
+the chord of v and ``lambda = r / dt``::
+
+    a(r) - chord_a(r) = [f(v(r)) - f(c(r))] + [f(c(r)) - ((1 - lambda) f(v0) + lambda f(v1))]
+    |.| <= L |v(r) - c(r)| + M2 |v1 - v0|^2 lambda (1 - lambda) / 2
+    |v_k(r) - c_k(r)| <= R_k r (dt - r) / dt
+
+where R_k bounds the range of ``v'_k = a_k + d_k`` over the period, L and M2
+the first and second derivatives of f over the velocities the period can
+reach: R depends only on the direction, ``|dR/dv| <= 1/V_h + 1/V`` and
+``|d^2 R/dv^2| <= (1/V_h + 1/V)^2 + 1/V_h^2 + 1/(V V_h) + 1/V^2``, each times
+``|G u| = |a - F(v)|`` (which the rotation leaves unchanged); the drag adds
+``2 k V`` and ``3 k``.  a moves by at most L times the path's diameter
+``|v1 - v0| + 2 D``, d by ``|d'| dt``, and the path stays within
+``D <= |R| dt / 4`` of its chord, which closes the bound while ``L dt / 2 <
+1/2``.  So kappa = ``|theta_v| 2 R / dt + |theta_a| 1 (2 L |R| / dt + M2
+|v1 - v0|^2 / dt^2)``: second order in dt, since R and ``|v1 - v0|`` are of
+order dt.  The speeds V, V_h are bounded below from the segment [v0, v1] and
+the path's coarse distance from it, ``(2 |G u| + 2 k V^2 + |d'| dt) dt / 4``
+(F + G u stays within ``|G u|`` of F however the axes turn).  Where the speed
+may reach v_floor within the period (the axes may switch), or the course is
+undefined, or the bound does not close, a range bound holds instead:
+``|theta_v| 1 D_coarse + |theta_a| 1 (2 |G u| + 2 k V^2)`` times Phi,
+refined to ``|theta_a| (|a1 - a0| + delta)`` when one end is surely below
+v_floor and the other surely above.  Stated bounds on ``|a'|`` and ``|a''|``
+(``input_rate_bound``, ``input_curvature_bound``) replace this derivation
+for any known-acceleration model.
+
+The noise bound.  The measured velocity is within ``e + rounding |v|`` of the
+truth per axis (``velocity_noise``; MAVLink's float32).  Then ``delta = W psi
++ Q v`` widens by ``|Q| e`` (:meth:`IntervalObserver.state_bounds`), psi(0) by
+``|W^-1 Q| e``, and Theta at each end by ``|theta_v| e`` plus ``|theta_a|``
+times the error of F + G u computed on the measured velocity's wind axes
+(the angles move by at most ``asin(|e| / |v|)``), which enters as ``(Phi -
+Psi / dt) b0 + (Psi / dt) b1``.
 
 Inputs known only to lie among candidates (a lossy link).  When set-points
 may be lost, duplicated or reordered, the vehicle holds at each instant the
@@ -38,9 +86,10 @@ timeout T without any it leaves OFFBOARD.  At time r the applied input is
 therefore one of the candidates m, committed at t_m with an arrival window
 ``[t_m + lo_m, t_m + hi_m]``, that could have arrived (``t_m + lo_m <= r``) and
 could still be held (``t_m + hi_m + T >= r``).  Over a step ``[t0, t1]``
-each candidate's Theta_m(r) lies, under the assumption of the exact step
-(within ``|Theta_m(t1) - Theta_m(t0)|`` of its chord), in the box
-``[min(Theta_m(t0), Theta_m(t1)) - |dTheta_m|, max(...) + |dTheta_m|]``.
+each candidate's Theta_m(r) lies in the box ``[min(Theta_m(t0),
+Theta_m(t1)) - dev_m, max(...) + dev_m]`` with ``dev_m = kappa_m dt^2 / 8``
+from the chord bound, where R is the range of v' as the applied input
+switches among the candidates at unknown times (plus the noise bound).
 The applied Theta(r) switches among the candidates at unknown times, so it
 lies in the elementwise hull ``[Theta_lo, Theta_hi]`` of the boxes, and since
 ``expm(H (t1 - r)) >= 0``::
