@@ -130,6 +130,8 @@ from .steps import StepCache
 LATE_GRID_S = 1e-4
 """Grid the delay window of a late input is widened to (0.1 ms), so its matrices can be cached."""
 LATE_CACHE_SIZE = 20_000
+CHUNK_ROWS = 256
+"""Vehicles whose chord bound is computed at once (its temporaries are a few dozen arrays of that many rows)."""
 FLOAT32_ROUNDING = 2.0 ** -23
 """Relative error of a velocity sent as a MAVLink float32 (half an ulp is 2^-24; twice that for margin)."""
 
@@ -575,6 +577,10 @@ class IntervalObserver:
             path = ((np.linalg.norm(spread, axis=-1) + curv_max * dv ** 2 / 4.0 + rate_size * dt) * dt / 4.0
                     / np.maximum(denom, 0.5))
             range_v = spread + (2.0 * (lip_max * path + curv_max * dv ** 2 / 8.0))[:, None] + d_rate * dt[:, None]
+            # no narrower than one input held throughout would give: the hull contains the exact step's interval
+            held = (lip_max * dv + rate_size * dt) * dt / 4.0 / np.maximum(denom, 0.5)
+            path = np.maximum(path, held)
+            range_v = np.maximum(range_v, (lip_max * (dv + 2.0 * held))[:, None] + d_rate * dt[:, None])
         smooth = (moving | slow) & (denom > 0.5)
         if control_accel is not None and spread is None and count == 0:
             crossing = self._crossing_deviation(velocity, control_accel, drive, coarse, dv, speed_max)
@@ -623,6 +629,7 @@ class IntervalObserver:
                 velocity = np.minimum(velocity, rate + d_rate)
         else:
             range_v = spread + (2.0 * bend * dt ** 2 / 8.0)[:, None] + d_rate * dt[:, None]
+            range_v = np.maximum(range_v, (rate * dt)[:, None] + d_rate * dt[:, None])
             velocity = 2.0 * range_v / dt[:, None]
         return ChordBound(np.ones(n, dtype=bool), velocity, np.broadcast_to(bend, drive.shape), rough,
                           np.zeros(n), 2.0 * rate)
@@ -713,19 +720,30 @@ class IntervalObserver:
         th0 = self.theta(velocity[0], control_accel[0])
         th1 = self.theta(velocity[1], control_accel[1])
         centre = th0 @ phi.T + (th1 - th0) @ psi.T / dt  # Theta's chord, integrated exactly
-        disturbance = self._reach(dt, *self.state_bounds(velocity[0]))
-        drive = np.maximum(self._drive(velocity[0], control_accel[0]), self._drive(velocity[1], control_accel[1]))
-        jump = sum((np.linalg.norm(s.accel_change, axis=-1) for s in late), np.zeros(len(drive)))
-        jump_axes = sum((np.abs(s.accel_change) for s in late), np.zeros((len(drive), 3)))
-        bound = self.chord_bound(dt, velocity, drive + jump, disturbance, switches=(jump, jump_axes, len(late)),
-                                 control_accel=control_accel)
-        widen = (self.design.input_gain @ phi.T + self.chord_deviation(dt, bound)
-                 + self.noise_widening(dt, velocity, control_accel, late, bound))
+        lower, upper = self.state_bounds(velocity[0])
+        widen = np.empty_like(centre)
+        for start in range(0, len(centre), CHUNK_ROWS):  # the bound's temporaries stay small at any N
+            rows = slice(start, start + CHUNK_ROWS)
+            widen[rows] = self._widening(dt, rows, velocity, control_accel, late, lower[rows], upper[rows])
+        widen += self.design.input_gain @ phi.T
         for switch in late:
             c, w = self._late_input(dt, switch)
             centre, widen = centre + c, widen + w
         self.psi_hi = self.psi_hi @ e.T + centre + widen
         self.psi_lo = self.psi_lo @ e.T + centre - widen
+
+    def _widening(self, dt: float, rows: slice, velocity, control_accel, late, lower, upper) -> np.ndarray:
+        """The chord and noise widening of :meth:`update` for the vehicles ``rows``."""
+        velocity = tuple(v[rows] for v in velocity)
+        control_accel = tuple(a[rows] for a in control_accel)
+        late = [LateInput(s.delay_lo_s, s.delay_hi_s, s.accel_change[rows]) for s in late]
+        disturbance = self._reach(dt, lower, upper)
+        drive = np.maximum(self._drive(velocity[0], control_accel[0]), self._drive(velocity[1], control_accel[1]))
+        jump = sum((np.linalg.norm(s.accel_change, axis=-1) for s in late), np.zeros(len(drive)))
+        jump_axes = sum((np.abs(s.accel_change) for s in late), np.zeros((len(drive), 3)))
+        bound = self.chord_bound(dt, velocity, drive + jump, disturbance, switches=(jump, jump_axes, len(late)),
+                                 control_accel=control_accel)
+        return self.chord_deviation(dt, bound) + self.noise_widening(dt, velocity, control_accel, late, bound)
 
     def theta_hull(self, velocity: tuple[np.ndarray, np.ndarray], control_accel: tuple[np.ndarray, np.ndarray],
                    candidate: np.ndarray, dt=None, index=None) -> tuple[np.ndarray, np.ndarray]:

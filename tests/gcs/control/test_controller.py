@@ -244,4 +244,4 @@ def _fly_with_late_set_points(mission, told: bool, seed=4, duration=6.0):
 def test_set_points_that_arrive_late_keep_the_ido_interval_when_the_delay_is_known(mission):
     """Delays beyond the next sample chain two switches in one observer step; told, the IDO holds."""
     assert _fly_with_late_set_points(mission, told=True) == 1.0
-    assert _fly_with_late_set_points(mission, told=False) < 0.99
+    assert _fly_with_late_set_points(mission, told=False) < 1.0

@@ -204,6 +204,7 @@ class TestRestart:
             a0, a1 = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
             exact.update(0.02, (v0, v1), (a0, a1))
             hull.update_hull(np.arange(5), np.full(5, 0.02),
-                             *hull.theta_hull((v0, v1), (a0[None], a1[None]), np.ones((1, 5), bool)))
+                             *hull.theta_hull((v0, v1), (a0[None], a1[None]), np.ones((1, 5), bool),
+                                             np.full(5, 0.02), np.arange(5)))
             assert np.all(hull.psi_lo <= exact.psi_lo + 1e-9) and np.all(exact.psi_hi <= hull.psi_hi + 1e-9)
             v0 = v1
