@@ -130,7 +130,7 @@ from .steps import StepCache
 LATE_GRID_S = 1e-4
 """Grid the delay window of a late input is widened to (0.1 ms), so its matrices can be cached."""
 LATE_CACHE_SIZE = 20_000
-CHUNK_ROWS = 256
+CHUNK_ROWS = 512
 """Vehicles whose chord bound is computed at once (its temporaries are a few dozen arrays of that many rows)."""
 FLOAT32_ROUNDING = 2.0 ** -23
 """Relative error of a velocity sent as a MAVLink float32 (half an ulp is 2^-24; twice that for margin)."""
@@ -379,12 +379,17 @@ def step_matrices(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.
     return e, phi, psi, np.maximum(0.5 * dt * psi - p3, 0.0)
 
 
+def _norm(x: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis (without np.linalg.norm's per-call overhead)."""
+    return np.sqrt(np.einsum("...i,...i->...", x, x))
+
+
 def _segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance from the origin to the segment [a, b], row by row, shape (...,)."""
     step = b - a
     length = np.sum(step * step, axis=-1)
     t = np.clip(-np.sum(a * step, axis=-1) / np.where(length > 0, length, 1.0), 0.0, 1.0)
-    return np.linalg.norm(a + t[..., None] * step, axis=-1)
+    return _norm(a + t[..., None] * step)
 
 
 @dataclass(frozen=True)
@@ -455,6 +460,7 @@ class IntervalObserver:
         self._abs_c, self._abs_ca = np.abs(d.C), np.abs(d.C @ d.A)
         self._cb_rate = np.abs(d.C @ d.B) @ d.input_bound
         self._reach_in = np.abs(d.B) @ d.input_bound
+        self._input_gain = d.input_gain
         self._step = StepCache(lambda dt: step_matrices(design.H, dt))
         """E, Phi, Psi and Gamma of a step length."""
         self._growth = StepCache(lambda dt: integral_expm(np.abs(design.A), dt)[:2])
@@ -470,7 +476,7 @@ class IntervalObserver:
 
     def _drive(self, velocity: np.ndarray, control_accel: np.ndarray) -> np.ndarray:
         """``|G u| = |(F + G u) - F(v)|``, which the rotation of the wind axes leaves unchanged, shape (...,)."""
-        return np.linalg.norm(control_accel - model.drift(velocity, self.gravity, self.drag), axis=-1)
+        return _norm(control_accel - model.drift(velocity, self.gravity, self.drag))
 
     def _frame_error(self, velocity: np.ndarray, error: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """How far the wind axes at a measured velocity may be from the true ones: ``(rel, drag)`` with
@@ -480,8 +486,8 @@ class IntervalObserver:
         by at most ``asin(|e_h| / |v~_h|)``, ``asin(|e| / |v~|)``; below it both use the command's axes;
         near it either may, and ``rel = 2``.  The drag term is ``k (2 |v~| + |e|) |e|``.
         """
-        speed, horizontal = np.linalg.norm(velocity, axis=-1), np.linalg.norm(velocity[..., :2], axis=-1)
-        en, eh = np.linalg.norm(error, axis=-1), np.linalg.norm(error[..., :2], axis=-1)
+        speed, horizontal = _norm(velocity), _norm(velocity[..., :2])
+        en, eh = _norm(error), _norm(error[..., :2])
         clear = (speed - en >= self.v_floor) & (horizontal > eh)
         below = speed + en < self.v_floor
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -537,13 +543,13 @@ class IntervalObserver:
         n = v0.shape[0]
         dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
         err0, err1 = self.velocity_error(v0), self.velocity_error(v1)
-        e0, e1 = np.linalg.norm(err0, axis=-1), np.linalg.norm(err1, axis=-1)
-        s0, s1 = np.linalg.norm(v0, axis=-1), np.linalg.norm(v1, axis=-1)
-        d_size, d_rate = np.linalg.norm(disturbance[0], axis=-1), disturbance[1]
-        rate_size = np.linalg.norm(d_rate, axis=-1)
+        e0, e1 = _norm(err0), _norm(err1)
+        s0, s1 = _norm(v0), _norm(v1)
+        d_size, d_rate = _norm(disturbance[0]), disturbance[1]
+        rate_size = _norm(d_rate)
         jump, jump_axes, count = switches if switches is not None else (np.zeros(n), np.zeros((n, 3)), 0)
         drive_max = drive if drive.ndim == 1 else drive.max(axis=0)
-        dv = np.linalg.norm(v1 - v0, axis=-1) + e0 + e1  # |v(t1) - v(t0)| of the true velocity
+        dv = _norm(v1 - v0) + e0 + e1  # |v(t1) - v(t0)| of the true velocity
         climb = g + drive_max + d_size  # d|v|/dt <= this: drag only slows
         speed_max = 0.5 * (s0 + e0 + s1 + e1 + climb * dt)
         accel = climb + k * speed_max ** 2  # |v'|
@@ -558,7 +564,7 @@ class IntervalObserver:
         speed_min = np.maximum(_segment_distance(v0, v1) - coarse - np.maximum(e0, e1),
                                0.5 * (s0 - e0 + s1 - e1 - accel * dt))
         horizontal_min = (_segment_distance(v0[:, :2], v1[:, :2]) - coarse
-                          - np.maximum(np.linalg.norm(err0[:, :2], axis=-1), np.linalg.norm(err1[:, :2], axis=-1)))
+                          - np.maximum(_norm(err0[:, :2]), _norm(err1[:, :2])))
         moving = (speed_min >= self.v_floor) & (horizontal_min > 0.0)  # wind axes from v all step
         slow = speed_max < self.v_floor  # from the command all step: they do not turn
         vs, vh = np.where(moving, speed_min, 1.0), np.where(moving, horizontal_min, 1.0)
@@ -574,7 +580,7 @@ class IntervalObserver:
             range_v = (c * (dv + 2.0 * path))[:, None] + jump_axes + d_rate * dt[:, None]
         else:
             denom = 1.0 - lip_max * dt / 2.0
-            path = ((np.linalg.norm(spread, axis=-1) + curv_max * dv ** 2 / 4.0 + rate_size * dt) * dt / 4.0
+            path = ((_norm(spread) + curv_max * dv ** 2 / 4.0 + rate_size * dt) * dt / 4.0
                     / np.maximum(denom, 0.5))
             range_v = spread + (2.0 * (lip_max * path + curv_max * dv ** 2 / 8.0))[:, None] + d_rate * dt[:, None]
             # no narrower than one input held throughout would give: the hull contains the exact step's interval
@@ -582,11 +588,11 @@ class IntervalObserver:
             path = np.maximum(path, held)
             range_v = np.maximum(range_v, (lip_max * (dv + 2.0 * held))[:, None] + d_rate * dt[:, None])
         smooth = (moving | slow) & (denom > 0.5)
-        if control_accel is not None and spread is None and count == 0:
+        if control_accel is not None and spread is None and count == 0 and not smooth.all():
             crossing = self._crossing_deviation(velocity, control_accel, drive, coarse, dv, speed_max)
             rough = np.minimum(rough, coarse[:, None] * self._abs_tv.sum(axis=1) + crossing)
         velocity_k = 2.0 * range_v / dt[:, None]
-        accel_k = 2.0 * lip * np.linalg.norm(range_v, axis=-1) / dt + curv * dv ** 2 / dt ** 2
+        accel_k = 2.0 * lip * _norm(range_v) / dt + curv * dv ** 2 / dt ** 2
         return ChordBound(smooth, np.where(smooth[:, None], velocity_k, 0.0), np.where(smooth, accel_k, 0.0),
                           rough, np.where(smooth, unit * (dv + path), 2.0))
 
@@ -599,14 +605,14 @@ class IntervalObserver:
         k, m = self.drag, self.v_floor
         (v0, v1), (a0, a1) = velocity, control_accel
         errs = [self.velocity_error(v) for v in velocity]
-        speeds = [np.linalg.norm(v, axis=-1) for v in velocity]
-        en = [np.linalg.norm(e, axis=-1) for e in errs]
+        speeds = [_norm(v) for v in velocity]
+        en = [_norm(e) for e in errs]
         below = [s + e < m for s, e in zip(speeds, en)]
         above = [s - e >= m for s, e in zip(speeds, en)]
         reach = coarse + dv
         out = np.full(v0.shape[:1] + (self._ta_rows.shape[0],), np.inf)
         for up, low in ((1, 0), (0, 1)):
-            horizontal = np.linalg.norm(velocity[up][:, :2], axis=-1) - np.linalg.norm(errs[up][:, :2], axis=-1) - reach
+            horizontal = _norm(velocity[up][:, :2]) - _norm(errs[up][:, :2]) - reach
             turn_g = 2.0 * np.arcsin(np.clip(reach / (2.0 * m), 0.0, 1.0))
             turn_c = np.where(horizontal > 0, 2.0 * np.arcsin(np.clip(reach / (2.0 * np.maximum(horizontal, 1e-300)),
                                                                       0.0, 1.0)), np.pi)
@@ -646,7 +652,7 @@ class IntervalObserver:
 
     def noise_widening(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
                        control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput],
-                       bound: ChordBound) -> np.ndarray:
+                       bound: ChordBound, frames=None) -> np.ndarray:
         """What the velocity's noise adds to each side of psi(t0 + dt), (M, p).
 
         Theta at each end is off by at most ``b_j = |theta_v| e_j + |theta_a| 1 (rel_j |G u| + drag_j)``
@@ -656,15 +662,16 @@ class IntervalObserver:
         ``ChordBound.turning`` of its size meanwhile.
         """
         _, phi, psi, _ = self._step(dt)
+        if frames is None:
+            frames = [self._frame_error(v, self.velocity_error(v)) for v in velocity]
         ends = []
-        for v, a in zip(velocity, control_accel):
-            err = self.velocity_error(v)
-            rel, drag = self._frame_error(v, err)
-            ends.append(err @ self._abs_tv.T + (rel * self._drive(v, a) + drag)[..., None] * self._ta_rows)
+        for v, a, (rel, drag) in zip(velocity, control_accel, frames):
+            ends.append(self.velocity_error(v) @ self._abs_tv.T
+                        + (rel * self._drive(v, a) + drag)[..., None] * self._ta_rows)
         out = ends[0] @ (phi - psi / dt).T + ends[1] @ (psi / dt).T
-        rel0, _ = self._frame_error(velocity[0], self.velocity_error(velocity[0]))
+        rel0 = frames[0][0]
         for switch in late:
-            size = np.linalg.norm(switch.accel_change, axis=-1)
+            size = _norm(switch.accel_change)
             moved = size * bound.turning + bound.drift_rate * switch.delay_hi_s
             held = self._held_for(dt, math.ceil(switch.delay_hi_s / LATE_GRID_S - 1e-9))
             out = out + (size * rel0 + moved)[..., None] * self._ta_rows @ held.T
@@ -725,7 +732,7 @@ class IntervalObserver:
         for start in range(0, len(centre), CHUNK_ROWS):  # the bound's temporaries stay small at any N
             rows = slice(start, start + CHUNK_ROWS)
             widen[rows] = self._widening(dt, rows, velocity, control_accel, late, lower[rows], upper[rows])
-        widen += self.design.input_gain @ phi.T
+        widen += self._input_gain @ phi.T
         for switch in late:
             c, w = self._late_input(dt, switch)
             centre, widen = centre + c, widen + w
@@ -739,11 +746,12 @@ class IntervalObserver:
         late = [LateInput(s.delay_lo_s, s.delay_hi_s, s.accel_change[rows]) for s in late]
         disturbance = self._reach(dt, lower, upper)
         drive = np.maximum(self._drive(velocity[0], control_accel[0]), self._drive(velocity[1], control_accel[1]))
-        jump = sum((np.linalg.norm(s.accel_change, axis=-1) for s in late), np.zeros(len(drive)))
+        jump = sum((_norm(s.accel_change) for s in late), np.zeros(len(drive)))
         jump_axes = sum((np.abs(s.accel_change) for s in late), np.zeros((len(drive), 3)))
         bound = self.chord_bound(dt, velocity, drive + jump, disturbance, switches=(jump, jump_axes, len(late)),
                                  control_accel=control_accel)
-        return self.chord_deviation(dt, bound) + self.noise_widening(dt, velocity, control_accel, late, bound)
+        frames = [self._frame_error(v, self.velocity_error(v)) for v in velocity]
+        return self.chord_deviation(dt, bound) + self.noise_widening(dt, velocity, control_accel, late, bound, frames)
 
     def theta_hull(self, velocity: tuple[np.ndarray, np.ndarray], control_accel: tuple[np.ndarray, np.ndarray],
                    candidate: np.ndarray, dt=None, index=None) -> tuple[np.ndarray, np.ndarray]:
@@ -789,7 +797,7 @@ class IntervalObserver:
         ``psi_hi = E psi_hi + Phi (Theta_hi + |W^-1 B| w*)``, ``psi_lo = E psi_lo + Phi (Theta_lo - |W^-1 B| w*)``.
         """
         index = np.asarray(index)
-        gain = self.design.input_gain
+        gain = self._input_gain
         for sel, (e, phi, *_) in self._step.groups(dt):
             rows = index[sel]
             self.psi_hi[rows] = self.psi_hi[rows] @ e.T + (theta_hi[sel] + gain) @ phi.T

@@ -343,7 +343,7 @@ def test_a_late_input_keeps_the_interval_when_the_delay_is_known(design, seed):
     covered = {}
     for told in (True, False):
         obs = IntervalObserver(design, **HELD_BOUNDS)
-        obs.reset(v[0], DELTA0_LO, DELTA0_HI)
+        obs.reset(v[0][None], DELTA0_LO, DELTA0_HI)
         inside, previous = [], np.zeros(3)
         for k in range(len(commands)):
             a = commands[k][None]
