@@ -121,6 +121,14 @@ class Configuration:
         return f"{self.avoidance}_{self.observer}"
 
 
+def interval_observer(mission: Mission) -> IntervalObserver:
+    """The IDO with the mission's noise bound, model constants and stated input bounds (``observer.ido``)."""
+    spec, d = mission.observer.ido, mission.vehicle_defaults
+    return IntervalObserver(ido_design(mission), velocity_noise=spec.velocity_noise_mps, gravity=mission.gravity_mps2,
+                            drag_per_m=d.drag_per_m, v_floor=d.v_floor_mps, input_rate_bound=spec.input_rate_bound_mps3,
+                            input_curvature_bound=spec.input_curvature_bound_mps4)
+
+
 def controller(mission: Mission, config: Configuration) -> FormationController:
     """The controller (43) for a mission and configuration.
 
@@ -149,7 +157,7 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
         [mission.mass(v) for v in mission.vehicles], input_limits(mission), observer=config.observer,
         guard=guard, period_s=1.0 / mission.run.control_rate_hz, disturbance_bound=r.disturbance_bound_mps2,
         disturbance_rate_bound=r.disturbance_rate_bound_mps3,
-        ido=IntervalObserver(ido_design(mission)), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
+        ido=interval_observer(mission), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
         command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
         g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
         tracker=tracker(mission), faults=fault_policy(mission), names=[v.label for v in mission.vehicles],
@@ -164,7 +172,8 @@ def robust_filter(mission: Mission) -> RobustBarrierFilter:
         position_gain=r.position_gain_per_s, velocity_gain=r.velocity_gain_per_s, speed_gain=r.speed_gain_per_s,
         margin_m=s.margin_m, min_separation_m=s.min_separation_m, stall_margin_mps=r.stall_margin_mps,
         max_speed_mps=np.inf if r.max_speed_mps is None else r.max_speed_mps,
-        nominal_box_g=r.nominal_box_g, ideal_input_bound_g=r.ideal_input_bound_g)
+        nominal_box_g=r.nominal_box_g, ideal_input_bound_g=r.ideal_input_bound_g,
+        velocity_noise_mps=max(mission.observer.ido.velocity_noise_mps), position_noise_m=r.position_noise_m)
     centers = np.array([o.center_m for o in mission.obstacles], dtype=float).reshape(-1, 3)
     radii = np.array([o.radius_m for o in mission.obstacles], dtype=float)
     return RobustBarrierFilter(
