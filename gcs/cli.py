@@ -32,6 +32,7 @@ from mission.signing import SigningKeyError, load_signing_key
 
 from . import __version__, assemble
 from .bench import command as bench
+from .campaign import command as sweep
 from .control.controller import OBSERVERS
 from .link import faults
 from .link.errors import LinkError
@@ -219,6 +220,7 @@ def parser() -> argparse.ArgumentParser:
                                 "(default 10 s)")
         r.set_defaults(func=func)
     bench.add_parser(sub)
+    sweep.add_parser(sub)
     return p
 
 

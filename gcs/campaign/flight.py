@@ -1,0 +1,121 @@
+"""One campaign flight, in a Dask worker: the mission flown exactly as ``gcs run`` flies it, reduced to a row.
+
+The flight goes through :func:`gcs.runner.fly` over MAVLink bytes against
+the embedded emulator in lockstep (:func:`gcs.embedded.lockstep_transport`),
+the path of ``gcs run`` without a live log.  Its row holds the headline
+metrics of :func:`gcs.metrics.run_metrics`, which :func:`headline` picks
+out, and whether the flight failed (:func:`failed`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from mission import Mission
+
+HEADLINE = {
+    "collisions": "samples inside an obstacle plus samples closer than safety.min_separation_m to another follower",
+    "min_clearance_m": "smallest distance from any vehicle to any obstacle surface, m (NaN without obstacles)",
+    "min_separation_m": "smallest distance between two followers, m",
+    "formation_converged_s": "when the latest follower converged to its slot, s (NaN: never)",
+    "final_slot_error_max_m": "largest slot error at the last sample, m",
+    "ido_coverage_min": "smallest fraction of samples inside the IDO interval, over vehicles and axes",
+    "qp_infeasible_steps": "control steps on which the CBF-QP needed slack or fell back",
+    "samples_below_stall": "samples of any vehicle below its stall speed",
+    "min_barrier_m": "smallest signed distance to any barrier surface, m; negative: a barrier was crossed "
+                     "(NaN where the run does not report it)",
+    "margin_used_m": "how much of the safety margin the flight used, m (NaN where the run does not report it)",
+    "saturated_steps": "steps on which an input limit cut the command (NaN where the run does not report it)",
+    "relaxed_steps": "steps on which the CBF-QP was relaxed (NaN where the run does not report it)",
+}
+"""The headline metrics of a flight, each a float column of ``flights.parquet``, and what it means."""
+
+DERIVED = {
+    "barrier_m": "the smallest barrier value: min_barrier_m where the run reports it, else the smaller of "
+                 "min_clearance_m - safety.margin_m and min_separation_m - (safety.min_separation_m + "
+                 "safety.margin_m); the falsifier minimises it and the worst flights are the smallest",
+    "duration_s": "mission time flown, s",
+    "complete": "the flight flew its whole duration (false: stopped, e.g. a lost vehicle cut followers off "
+                "the leader and re-pinning is off)",
+    "failed": "the flight failed: see FAILURE",
+}
+
+FAILURE = ("a flight fails when it has a collision, or crosses a barrier (min_barrier_m < 0) on a flight whose "
+           "CBF-QP was never relaxed (relaxed_steps, or qp_infeasible_steps where relaxed_steps is not reported, "
+           "is 0), or has any sample below stall speed")
+"""What ``failed`` means; :func:`failed` is the one place that decides it."""
+
+
+def _number(x) -> float:
+    return math.nan if x is None else float(x)
+
+
+def headline(run_metrics: dict) -> dict[str, float]:
+    """The headline metrics of one run's metrics (a run of ``metrics.json``), NaN where absent; see HEADLINE."""
+    s = run_metrics["summary"]
+    qp = run_metrics.get("qp") or {}
+    stall = sum(f["input_envelope"]["samples_below_stall"] for f in run_metrics.get("followers", {}).values())
+    return {
+        "collisions": _number(s.get("collisions")),
+        "min_clearance_m": _number(s.get("min_clearance_m")),
+        "min_separation_m": _number(s.get("min_separation_m")),
+        "formation_converged_s": _number(s.get("formation_converged_s")),
+        "final_slot_error_max_m": _number(s.get("final_slot_error_max_m")),
+        "ido_coverage_min": _number(s.get("ido_coverage_min")),
+        "qp_infeasible_steps": _number(qp.get("infeasible_steps")),
+        "samples_below_stall": _number(s.get("samples_below_stall", stall)),
+        "min_barrier_m": _number(s.get("min_barrier_m")),
+        "margin_used_m": _number(s.get("margin_used_m")),
+        "saturated_steps": _number(s.get("saturated_steps")),
+        "relaxed_steps": _number(s.get("relaxed_steps")),
+    }
+
+
+def failed(row: dict) -> bool:
+    """Whether a flight's headline metrics make it a failure (FAILURE says when)."""
+    relaxed = row["relaxed_steps"] if math.isfinite(row["relaxed_steps"]) else row["qp_infeasible_steps"]
+    crossed = row["min_barrier_m"] < 0 and not relaxed > 0
+    return bool(row["collisions"] > 0 or crossed or row["samples_below_stall"] > 0)
+
+
+def barrier_value(row: dict, mission: Mission) -> float:
+    """The smallest barrier value of a flight, m (DERIVED['barrier_m'])."""
+    if math.isfinite(row["min_barrier_m"]):
+        return row["min_barrier_m"]
+    safety = mission.safety
+    values = [row["min_separation_m"] - (safety.min_separation_m + safety.margin_m)]
+    if math.isfinite(row["min_clearance_m"]):
+        values.append(row["min_clearance_m"] - safety.margin_m)
+    finite = [v for v in values if math.isfinite(v)]
+    return min(finite) if finite else math.nan
+
+
+class FlightInterrupted(RuntimeError):
+    """The flight was stopped by Ctrl-C in its worker: it has no result and is flown again on resume."""
+
+
+def fly_flight(data: dict, avoidance: str, observer: str) -> dict:
+    """Fly one sampled mission (a validated mission as a dict) and return its row of results.
+
+    Runs in a Dask worker; imports the flight code there.
+    """
+    from gcs import assemble
+    from gcs.embedded import lockstep_transport
+    from gcs.flights import _fly_one
+    from gcs.metrics import run_metrics
+
+    mission = Mission.model_validate(data)
+    record = _fly_one(mission, assemble.Configuration(avoidance, observer), lockstep_transport(mission), None, None)
+    if not record.complete and any("interrupted" in e for e in record.events):
+        raise FlightInterrupted("interrupted")
+    return row_of(run_metrics(record), mission)
+
+
+def row_of(run_metrics: dict, mission: Mission) -> dict:
+    """A flight's row from its run metrics: the headline, the barrier value, the duration and failure."""
+    row = headline(run_metrics)
+    row["barrier_m"] = barrier_value(row, mission)
+    row["duration_s"] = _number(run_metrics.get("duration_s"))
+    row["complete"] = bool(run_metrics.get("complete", True))
+    row["failed"] = failed(row)
+    return row
