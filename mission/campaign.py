@@ -176,6 +176,9 @@ def resolve(data: dict, path: str) -> list[str]:
             return
         step, rest = steps[0], steps[1:]
         if isinstance(step, str):
+            if isinstance(node, list):
+                raise PathError(f"{_text(done)} is a list, not a mapping: give an index, as {_text(done)}[0] "
+                                f"or {_text(done)}[*]")
             if not isinstance(node, dict) or step not in node:
                 raise PathError(f"{_text(done + [step])} does not exist in the mission")
             walk(node[step], rest, done + [step])

@@ -206,6 +206,7 @@ def figures(out: Path, campaign: LoadedCampaign, outcome) -> dict[str, str]:
             axes[1, j].step(x, np.arange(1, len(x) + 1) / len(x), where="post")
             axes[1, j].set(xlabel=f"{key} (m)", ylabel="fraction of flights" if j == 0 else None, ylim=(0, 1))
             for ax in axes[:, j]:
+                ax.ticklabel_format(axis="x", useOffset=False)
                 if key in ("barrier_m", "min_barrier_m"):
                     ax.axvline(0, color="tab:red", lw=1)
         save(fig, "margins.png", "Margins: histograms (top) and empirical CDFs (bottom); red: a barrier surface")
