@@ -39,3 +39,14 @@ def env() -> dict:
 
 def gcs(*args: str) -> list[str]:
     return [sys.executable, "-m", "gcs.cli", *args]
+
+
+def rows(folder: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+    return pq.read_table(Path(folder) / "flights.parquet").to_pylist()
+
+
+def same_rows(a: list[dict], b: list[dict]) -> bool:
+    """Equal rows, value for value (NaN equal to NaN, floats to the last bit)."""
+    import json
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
