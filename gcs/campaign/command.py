@@ -108,8 +108,8 @@ def run(args, out: Console, err: Console) -> int:
     store.assemble(outcome.rows)
     doc = write_all(store.out, campaign, outcome, sweep.data if sweep is not None else {})
     f = doc["flights"]
-    out.print(f"{campaign.spec.name}: {f['flown']} flown, {f['invalid']} invalid, {f['error']} errors; "
-              f"{doc['failure']['statement']}.  Results in {store.out}")
+    print(f"{campaign.spec.name}: {f['flown']} flown, {f['invalid']} invalid, {f['error']} errors; "
+          f"{doc['failure']['statement']}.  Results in {store.out}", flush=True)
     if outcome.lost_tasks and not interrupted:
         print(f"gcs: {len(outcome.lost_tasks)} flight(s) lost with their workers (Dask gave up on them); "
               "--resume flies them", file=sys.stderr, flush=True)

@@ -11,22 +11,11 @@ from gcs.cli import main
 from gcs.flights import fly_all
 from gcs.metrics import run_metrics
 from mission import load_mission
-from tests.campaign.support import rows, same_rows, write_campaign
+from tests.campaign.support import rows, same_rows
 
 
-@pytest.fixture(scope="module")
-def folder(tmp_path_factory):
-    return tmp_path_factory.mktemp("sweep")
-
-
-@pytest.fixture(scope="module")
-def two_workers(folder):
-    campaign = write_campaign(folder)
-    assert main(["sweep", str(campaign), "--out", str(folder / "two"), "--workers", "2"]) == 0
-    return folder / "two"
-
-
-def test_results_are_the_same_for_one_worker_as_for_two(folder, two_workers):
+def test_results_are_the_same_for_one_worker_as_for_two(sweep_folder, two_workers):
+    folder = sweep_folder
     campaign = folder / "campaign.yaml"
     assert main(["sweep", str(campaign), "--out", str(folder / "one"), "--workers", "1"]) == 0
     one, two = rows(folder / "one"), rows(two_workers)
