@@ -91,6 +91,9 @@ def cmd_check(args, out: Console, err: Console) -> int:
     status = 0
     for path in args.missions:
         try:
+            if sweep.is_campaign(path):
+                print(sweep.check(path), flush=True)
+                continue
             m = _load(path)
         except MissionError as exc:
             for p in exc.problems:

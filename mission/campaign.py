@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -284,7 +285,7 @@ def load_campaign(path: str | Path) -> LoadedCampaign:
         spec = Campaign.model_validate(data)
     except ValidationError as exc:
         raise MissionError(_problems_of(exc, name, node)) from None
-    mission_path = path.parent / spec.mission
+    mission_path = Path(os.path.normpath(path.parent / spec.mission))
     if not mission_path.is_file():
         raise MissionError([Problem(name, "mission", f"{mission_path} is not a mission file",
                                     _line_of(node, ("mission",)))])

@@ -1,6 +1,6 @@
 """``gcs sweep CAMPAIGN --out DIR``: fly a campaign of randomised flights on Dask and write its results.
 
-Ctrl-C stops the sweep: the flights in progress are dropped, and
+Ctrl-C (or SIGTERM) stops the sweep: the flights in progress are dropped, and
 ``flights.parquet``, ``summary.json`` and ``report.md`` are written for the
 flights finished (``"complete": false``); ``--resume`` flies the rest.
 """
@@ -8,6 +8,7 @@ flights finished (``"complete": false``); ``--resume`` flies the rest.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -76,6 +77,47 @@ class _Bar:
                                     failures=self.failures)
 
 
+def _stop(signum, frame):
+    raise KeyboardInterrupt
+
+
+def is_campaign(path: str) -> bool:
+    """Whether a file given to ``gcs check`` is a campaign (its top level has ``parameters`` and ``mission``)."""
+    import yaml
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False  # the mission loader reports what is wrong with it
+    return isinstance(data, dict) and "parameters" in data and "mission" in data
+
+
+def check(path: str) -> str:
+    """``gcs check`` of a campaign file: the file, its base mission, and the first flights' samples.
+
+    Raises MissionError for the file; a sample that fails ``gcs check`` is reported, as in a sweep.
+    """
+    from mission.campaign import load_campaign
+
+    from .engine import sample
+    from .sampling import falsifier_for, points_for
+
+    campaign = load_campaign(path)
+    spec = campaign.spec
+    if spec.sampler.kind == "falsifier":
+        points = falsifier_for(campaign).points()[: spec.flights]
+    else:
+        gen = points_for(campaign)
+        points = [gen.point(i) for i in range(min(spec.flights, CHECKED_SAMPLES))]
+    shown = len(points)
+    invalid = sum(sample(campaign, i, u)[0].get("status") == "invalid" for i, u in enumerate(points))
+    return (f"{path}: ok (campaign of {spec.flights} flights of {campaign.mission_file}, {len(campaign.dimensions)} "
+            f"draws per flight; {invalid} of the first {shown} samples fail gcs check and would not be flown)")
+
+
+CHECKED_SAMPLES = 20
+"""Samples ``gcs check`` draws from a campaign (the first generation's for a falsifier, which is uniform)."""
+
+
 def run(args, out: Console, err: Console) -> int:
     from mission.campaign import load_campaign
 
@@ -85,6 +127,7 @@ def run(args, out: Console, err: Console) -> int:
 
     campaign = load_campaign(args.campaign)
     flights = args.flights or campaign.spec.flights
+    signal.signal(signal.SIGTERM, _stop)  # a polite kill stops the sweep as Ctrl-C does
     store = Store(Path(args.out), campaign, args.resume)
     outcome = sweep = None
     interrupted = False

@@ -94,3 +94,15 @@ def test_a_sample_that_fails_gcs_check_is_reported_with_its_parameters(tmp_path)
     assert row["status"] == "invalid"
     assert "disturbance.input.amplitude: entry 0 is 2.57" in row["problem"]
     assert row["disturbance.input.amplitude[0]"] == pytest.approx(2.574)
+
+
+def test_gcs_check_accepts_campaign_files_and_reports_their_problems(tmp_path, capsys):
+    from gcs.cli import main
+    good = write_campaign(tmp_path)
+    assert main(["check", str(good)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"{good}: ok (campaign of 4 flights of {PAPER}, 13 draws per flight; ")
+    assert "of the first 4 samples fail gcs check" in out
+    bad = write_campaign(tmp_path, parameters=[{"path": "run.rate", "distribution": {"kind": "choice", "values": [1]}}])
+    assert main(["check", str(bad)]) == 1
+    assert "parameters[0].path: run.rate does not exist in the mission" in capsys.readouterr().err
