@@ -33,8 +33,19 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, ValidationError, model_validator
 
-from .load import (MissionError, Problem, _clean_loc, _line_of, _message, _parse_key, _repeated_keys,
-                   _syntax_problem, format_loc, load_mission, read_text)
+from .load import (
+    MissionError,
+    Problem,
+    _clean_loc,
+    _line_of,
+    _message,
+    _parse_key,
+    _repeated_keys,
+    _syntax_problem,
+    format_loc,
+    load_mission,
+    read_text,
+)
 from .schema import Integer, Mission, Number, Positive, Strict
 
 

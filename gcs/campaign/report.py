@@ -77,7 +77,7 @@ def _stats(values: list[float]) -> dict | None:
     x = np.array([v for v in values if v is not None and math.isfinite(v)])
     if not len(x):
         return None
-    return {"min": float(x.min()), "median": float(np.median(x)), "max": float(x.max()), "flights": int(len(x))}
+    return {"min": float(x.min()), "median": float(np.median(x)), "max": float(x.max()), "flights": len(x)}
 
 
 def summary(campaign: LoadedCampaign, outcome, worst_files: list[str]) -> dict:

@@ -7,7 +7,6 @@ import subprocess
 import sys
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import pytest
 
@@ -63,12 +62,12 @@ def test_a_campaign_completes_when_a_worker_dies_with_every_flight_written_once(
                                 stderr=subprocess.PIPE, text=True, start_new_session=True)
         try:
             deadline = time.monotonic() + WAIT_S
-            parts = lambda: list((out / "parts").glob("[0-9]*.parquet")) if (out / "parts").exists() else []  # noqa: E731
+            parts = lambda: list((out / "parts").glob("[0-9]*.parquet")) if (out / "parts").exists() else []
             while len(parts()) < 2 and proc.poll() is None and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert proc.poll() is None and len(parts()) < flights, "the campaign ended before a worker could die"
             os.killpg(workers[0].pid, signal.SIGKILL)  # mid-campaign: it is flying a flight
-            stdout, stderr = proc.communicate(timeout=WAIT_S)
+            _, stderr = proc.communicate(timeout=WAIT_S)
         finally:
             if proc.poll() is None:
                 os.killpg(proc.pid, signal.SIGKILL)

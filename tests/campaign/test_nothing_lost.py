@@ -65,7 +65,7 @@ def test_ctrl_c_leaves_a_consistent_dataset_and_resume_flies_the_rest(tmp_path, 
     campaign, out = sweep_folder / "campaign.yaml", tmp_path / "out"
     proc = _start(campaign, out)
     _signal_after_parts(proc, out, signal.SIGINT)
-    code, stdout, err = _finish(proc)
+    code, _, err = _finish(proc)
     assert code == 130, err
     assert "Traceback" not in err and "--resume flies the rest" in err
     written = len(_parts(out))

@@ -45,7 +45,8 @@ def test_a_row_per_flight_with_its_seed_parameters_and_metrics(two_workers):
 
 
 def _same(a: float, b: float) -> bool:
-    return (a is None and b is None) or (math.isnan(a) and math.isnan(b)) if not a == b else True
+    """Equal, or both NaN."""
+    return a == b or (math.isnan(a) and math.isnan(b))
 
 
 def test_the_worst_flight_file_reproduces_the_campaign_row_with_gcs_run(two_workers):
