@@ -6,9 +6,9 @@ name: falsify-cruise
 description: >
   Cross-entropy search over cruise's obstacle positions for the smallest barrier value.
 mission: ../mission/cruise.yaml
-flights: 32
+flights: 36
 seed: 3
-sampler: {kind: falsifier, population: 8, elite_fraction: 0.25, smoothing: 0.7}
+sampler: {kind: falsifier, population: 6, elite_fraction: 0.34, smoothing: 0.7}
 parameters:
   - path: obstacles[*].center_m[0]
     mode: add

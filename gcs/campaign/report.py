@@ -194,7 +194,9 @@ def figures(out: Path, campaign: LoadedCampaign, outcome) -> dict[str, str]:
         ax.plot(n, failed / n, color="k", label="failure rate")
         ax.set(xlabel="flights flown (in flight order)", ylabel="failure rate", ylim=(0, max(0.05, band[:, 1].max())))
         ax.legend()
-        ax.set_title(failure_statement(int(failed[-1]), len(flown)).split(":")[0])
+        k, hi = int(failed[-1]), band[-1, 1]
+        ax.set_title(f"{k} of {len(flown)} flights failed: rate " + (f"at most {hi:.1%}" if k == 0 else
+                     f"{k / len(flown):.1%} ({band[-1, 0]:.1%} to {hi:.1%})") + " (95 % Wilson)")
         save(fig, "failure_rate.png", "Failure rate and its 95 % Wilson interval as flights accumulate")
 
         margins = [k for k in MARGINS if any(math.isfinite(_num(r[k])) for r in flown)]
