@@ -25,7 +25,7 @@ def synthetic_flight(data: dict, avoidance: str, observer: str) -> dict:
 @pytest.fixture(scope="module")
 def client():
     from distributed import Client
-    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None, host="127.0.0.1") as c:
+    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as c:
         yield c
 
 

@@ -47,7 +47,7 @@ def _campaign(folder, seed: int, sampler: dict, flights: int):
 @pytest.fixture(scope="module")
 def client():
     from distributed import Client
-    with Client(processes=False, n_workers=1, threads_per_worker=4, dashboard_address=None, host="127.0.0.1") as c:
+    with Client(processes=False, n_workers=1, threads_per_worker=4, dashboard_address=None) as c:
         yield c
 
 
