@@ -71,11 +71,20 @@ def headline(run_metrics: dict) -> dict[str, float]:
     }
 
 
-def failed(row: dict) -> bool:
-    """Whether a flight's headline metrics make it a failure (FAILURE says when)."""
+REASONS = ("collision", "barrier crossed", "below stall")
+
+
+def failure_reasons(row: dict) -> list[str]:
+    """Why a flight's headline metrics make it a failure (of REASONS; empty: it did not fail). FAILURE says when."""
     relaxed = row["relaxed_steps"] if math.isfinite(row["relaxed_steps"]) else row["qp_infeasible_steps"]
     crossed = row["min_barrier_m"] < 0 and not relaxed > 0
-    return bool(row["collisions"] > 0 or crossed or row["samples_below_stall"] > 0)
+    flags = (row["collisions"] > 0, crossed, row["samples_below_stall"] > 0)
+    return [reason for reason, flag in zip(REASONS, flags) if flag]
+
+
+def failed(row: dict) -> bool:
+    """Whether a flight failed: :func:`failure_reasons` gives any."""
+    return bool(failure_reasons(row))
 
 
 def barrier_value(row: dict, mission: Mission) -> float:

@@ -18,7 +18,7 @@ from mission.campaign import LoadedCampaign
 
 from .. import __version__
 from ..output import write_atomic, write_json
-from .flight import FAILURE, HEADLINE
+from .flight import FAILURE, HEADLINE, REASONS, failure_reasons
 from .results import FLIGHTS, columns_doc
 
 Z95 = 1.959963984540054
@@ -96,6 +96,8 @@ def summary(campaign: LoadedCampaign, outcome, worst_files: list[str]) -> dict:
                     "error": sum(r["status"] == "error" for r in rows.values()),
                     "lost_tasks": outcome.lost_tasks},
         "failure": {"definition": FAILURE, "failures": failures, "flown": len(flown),
+                    "by_reason": {reason: sum(reason in failure_reasons({k: _num(r[k]) for k in HEADLINE})
+                                              for r in flown) for reason in REASONS},
                     "rate": failures / len(flown) if flown else None,
                     "wilson95": [low, high] if flown else None,
                     "statement": failure_statement(failures, len(flown))},
@@ -263,7 +265,10 @@ def report_md(campaign: LoadedCampaign, doc: dict, figs: dict[str, str], rows: d
     lines += [f"Base mission `{campaign.mission_file}`, {spec.avoidance}_{spec.observer}, sampler "
               f"{spec.sampler.kind}, seed {spec.seed}: {f['flown']} flown, {f['invalid']} invalid samples "
               f"(not flown), {f['error']} errors.", "",
-              "## Failure rate", "", doc["failure"]["statement"] + ".", "", f"A failure: {FAILURE}.", ""]
+              "## Failure rate", "", doc["failure"]["statement"] + ".", "",
+              "Flights failing for each reason (a flight may have several): "
+              + ", ".join(f"{k}: {v}" for k, v in doc["failure"]["by_reason"].items()) + ".", "",
+              f"A failure: {FAILURE}.", ""]
     lines += ["## Headline metrics over the flown flights", "", "| metric | min | median | max |", "|---|---|---|---|"]
     for key, st in doc["metrics"].items():
         if st is not None:

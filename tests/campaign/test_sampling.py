@@ -48,3 +48,15 @@ def test_zero_failures_are_reported_as_an_upper_bound_not_as_safe():
     text = failure_statement(0, 50)
     assert "at most 7.13%" in text and "does not show the scheme is safe" in text
     assert failure_statement(2, 50).startswith("2 of 50 flights failed: 4.00%, 95 % Wilson interval 1.10% to")
+
+
+def test_a_flight_fails_for_a_collision_an_unrelaxed_barrier_crossing_or_a_stall():
+    from gcs.campaign.flight import HEADLINE, failed, failure_reasons
+    ok = {k: 0.0 for k in HEADLINE} | {"min_barrier_m": 0.5, "relaxed_steps": math.nan}
+    assert not failed(ok)
+    assert failure_reasons(ok | {"collisions": 3.0}) == ["collision"]
+    assert failure_reasons(ok | {"samples_below_stall": 1.0}) == ["below stall"]
+    assert failure_reasons(ok | {"min_barrier_m": -0.1}) == ["barrier crossed"]
+    assert not failed(ok | {"min_barrier_m": -0.1, "relaxed_steps": 4.0})  # the QP said it could not hold
+    assert not failed(ok | {"min_barrier_m": -0.1, "qp_infeasible_steps": 4.0})  # ... where relaxed_steps is absent
+    assert not failed(ok | {"min_barrier_m": math.nan})  # not reported: no claim either way
