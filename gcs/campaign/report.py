@@ -173,6 +173,7 @@ def figures(out: Path, campaign: LoadedCampaign, outcome) -> dict[str, str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     folder = out / "figures"
     folder.mkdir(exist_ok=True)
@@ -238,6 +239,7 @@ def figures(out: Path, campaign: LoadedCampaign, outcome) -> dict[str, str]:
         ax.plot(g, [h["best_so_far"] for h in outcome.history], "k--", label="best so far")
         ax.axhline(0, color="tab:red", lw=1)
         ax.set(xlabel="generation", ylabel="smallest barrier value (m)", title="Falsifier convergence")
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
         ax.legend()
         save(fig, "falsifier.png", "Falsifier: the smallest barrier value per generation")
     return made
