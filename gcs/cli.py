@@ -32,6 +32,7 @@ from mission.signing import SigningKeyError, load_signing_key
 
 from . import __version__, assemble
 from .bench import command as bench
+from .campaign import command as sweep
 from .control.controller import OBSERVERS
 from .link import faults
 from .link.errors import LinkError
@@ -90,6 +91,9 @@ def cmd_check(args, out: Console, err: Console) -> int:
     status = 0
     for path in args.missions:
         try:
+            if sweep.is_campaign(path):
+                print(sweep.check(path), flush=True)
+                continue
             m = _load(path)
         except MissionError as exc:
             for p in exc.problems:
@@ -221,6 +225,7 @@ def parser() -> argparse.ArgumentParser:
                                 "(default 10 s)")
         r.set_defaults(func=func)
     bench.add_parser(sub)
+    sweep.add_parser(sub)
     return p
 
 
