@@ -67,6 +67,9 @@ safety:
   cbf:
     class_k_gain_per_s: 1.0
     activation_range_m: 20.0
+  robust:                       # choice: the robust filter on the input (the default of gcs run)
+    position_gain_per_s: 4.0    # a2, a1: above the velocity CBF's alpha, so the filter leaves (41)'s
+    velocity_gain_per_s: 8.0    # decisions alone and acts only where (41) and (43) would cross a barrier
   apf:                          # the same tuning as paper.yaml
     obstacle_gain: 60.0
     vehicle_gain: 5.0

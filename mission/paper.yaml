@@ -76,6 +76,9 @@ safety:
   cbf:
     class_k_gain_per_s: 1.0     # choice: alpha(h) = 1.0 h in h_dot >= -alpha(h); (41) printed without it
     activation_range_m: 20.0    # choice: rows only within 20 m of a barrier
+  robust:                       # choice: the robust filter on the input (the default of gcs run)
+    position_gain_per_s: 4.0    # a2, a1: above the velocity CBF's alpha, so the filter leaves (41)'s
+    velocity_gain_per_s: 8.0    # decisions alone and acts only where (41) and (43) would cross a barrier
   apf:
     obstacle_gain: 60.0         # choice: strong enough that APF clears every obstacle here
     vehicle_gain: 5.0

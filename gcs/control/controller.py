@@ -76,7 +76,7 @@ from .eso import ExtendedStateObserver
 from .faults import FaultPolicy, moving_obstacles, untrusted
 from .formation import FormationLaw
 from .graph import without
-from .ido import IntervalObserver, LateInput, propagate_state_bound
+from .ido import ExosystemBound, IntervalObserver, LateInput, propagate_state_bound
 from .model import Allocation, InputLimits
 from .prediction import effect_times, predict
 from .robust import RobustBarrierFilter, RobustResult
@@ -214,9 +214,12 @@ class FormationController:
         first command is taken to hold from t.
         """
         n = len(velocity)
+        self._exosystem = None
         if self.ido is not None:
             if delta_bounds is None:
                 raise ValueError("the IDO needs the bound on the exosystem's initial state")
+            self._exosystem = ExosystemBound(self.ido.design, *delta_bounds)
+            self._exosystem_t = t
             self.ido.reset(velocity, *delta_bounds)
         if self.eso is not None:
             self.eso.reset(velocity)
@@ -464,17 +467,28 @@ class FormationController:
             rhs = rhs - self.law.formation_error(position, leader_position)
         return self.law.pinned.solve(rhs)
 
-    def _disturbance_box(self, velocity: np.ndarray, ido_bounds) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    def _disturbance_box(self, velocity: np.ndarray, ido_bounds,
+                         sampled_at: float | None) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
         """What the robust filter takes the disturbance to be: (lower, upper) at the sample, (N, 3) each, and a
-        bound on |d'| (N,).  With the IDO feeding (43): its guaranteed interval, and
-        ``|d'| = |C (A delta + B w)| <= |C A| |delta|max + |C B| w*`` from its state interval; otherwise the
+        bound on |d'| (N,).  With the IDO feeding (43): its guaranteed interval, intersected with the
+        exosystem's own bound from delta(0) (:class:`gcs.control.ido.ExosystemBound`), and
+        ``|d'| = |C (A delta + B w)| <= |C A| |delta|max + |C B| w*`` from the state interval; otherwise the
         mission's stated bounds."""
         n = len(velocity)
         if self.observer == "ido" and ido_bounds is not None:
             lo, hi = self.ido.state_bounds(velocity)
+            d_lo, d_hi = ido_bounds
+            if self._exosystem is not None and sampled_at is not None and sampled_at >= self._exosystem_t:
+                # both hold at the common sample time: their intersection does
+                self._exosystem.advance(sampled_at - self._exosystem_t)
+                self._exosystem_t = sampled_at
+                a_lo, a_hi = self._exosystem.state_bounds()
+                lo, hi = np.maximum(lo, a_lo), np.minimum(hi, a_hi)
+                b_lo, b_hi = self._exosystem.disturbance_bounds()
+                d_lo, d_hi = np.maximum(d_lo, b_lo), np.minimum(d_hi, b_hi)
             delta = np.maximum(np.abs(lo), np.abs(hi))
             rate = np.linalg.norm(delta @ self._rate_of_state.T + self._rate_of_input, axis=1)
-            return ido_bounds, rate
+            return (d_lo, d_hi), rate
         bound = np.broadcast_to(self.disturbance_bound, (n, 3))
         return (-bound, bound), np.full(n, self.disturbance_rate_bound)
 
@@ -543,7 +557,8 @@ class FormationController:
         u = model.equivalent_input(accel, chi, gamma, self.g, drift)
         nominal, guard = u, None
         if self.guard is not None:
-            box, rate = self._disturbance_box(measured_velocity, ido_bounds)
+            common = float(sample[0]) if np.all(sample == sample[0]) else None
+            box, rate = self._disturbance_box(measured_velocity, ido_bounds, common)
             period = self._period or self.period_s
             horizon = period + self._last_delay[1] + max(float(np.max(age, initial=0.0)), 0.0)
             guard = self.guard.filter(position, velocity, u, model.wind_axes(chi, gamma), drift, box, rate,

@@ -861,3 +861,47 @@ class IntervalObserver:
         """Midpoint estimate ``d_hat = (d_hi + d_lo) / 2`` used by (43), shape (N, 3)."""
         lo, hi = self.disturbance_bounds(velocity)
         return 0.5 * (lo + hi)
+
+
+class ExosystemBound:
+    """Where the exosystem state can be, from its initial bound alone, whatever the input ``|w| <= w*``.
+
+    ``delta(t) in expm(A t) c +- (|expm(A t)| rho + int_0^t |expm(A s) B| ds w*)`` from ``delta(0) in
+    [c - rho, c + rho]`` (:func:`propagate_state_bound`), kept up to date step by step: ``expm(A t)`` is
+    advanced by each step's ``expm(A dt)`` and the integral gains ``dt (|expm(A t) B| + |expm(A t)| 1
+    (exp(|A| dt) - 1) max|B|)``, the bound of :func:`input_integral_bound` on a grid of the steps.  It needs
+    no measurement, so it holds for every vehicle at every instant, lost or not; intersected with the IDO's
+    interval it caps that interval where the IDO's own bound is loose (near v_floor).
+    """
+
+    def __init__(self, design: IDODesign, lower: np.ndarray, upper: np.ndarray):
+        self.design = design
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        self._centre, self._radius = 0.5 * (lower + upper), 0.5 * (upper - lower)
+        p, q = design.B.shape
+        self._power = np.eye(p)
+        self._integral = np.zeros((p, q))
+        self._norm_a = np.abs(design.A).sum(axis=1).max()
+        self._max_b = np.abs(design.B).max()
+
+    def advance(self, dt: float) -> None:
+        """Move the bound on by dt >= 0, s."""
+        if dt <= 0:
+            return
+        power = self._power
+        slack = np.expm1(self._norm_a * dt) * self._max_b
+        self._integral = self._integral + dt * (np.abs(power @ self.design.B)
+                                                + np.abs(power).sum(axis=1, keepdims=True) * slack)
+        self._power = power @ sla.expm(self.design.A * dt)
+
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds on delta now, shape (p,) each."""
+        mid = self._power @ self._centre
+        spread = np.abs(self._power) @ self._radius + self._integral @ self.design.input_bound
+        return mid - spread, mid + spread
+
+    def disturbance_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds on d = C delta now, shape (3,) each."""
+        lo, hi = self.state_bounds()
+        c_pos, c_neg = positive_part(self.design.C), negative_part(self.design.C)
+        return c_pos @ lo - c_neg @ hi, c_pos @ hi - c_neg @ lo

@@ -69,9 +69,19 @@ relative degree one: ``h_v' = 2 v . a = 2 V g u_x + 2 v . (F + d)``, with the
 rows ``psi_v = h_v' + a_v h_v >= eps_v`` at both ends of the window by the same
 argument (``2 |a|^2 >= 0`` is dropped from psi_v' as it only helps).
 
+Near rest, or where the wind axes may turn fast, eps of the high-order rows can
+exceed what any input can give.  The filter then keeps the weaker condition
+that suffices for ``h >= 0`` over the window, ``psi1 >= 0`` at every instant
+(``h' >= -a2 h``), with the rows ``psi1(0) + H psi1'(0) >= eps1``, ``eps1 = H^2
+Phi1 / 2 + 2 H Rb jump`` (``|psi1''| <= Phi1 = 6 Vb Ab + 2 Rb Jb + a2 (2 Vb^2 + 2
+Rb Ab)``): the frame's turn and its switch at v_floor enter multiplied by H.  It
+keeps the same invariant, psi1 >= 0, as the high-order rows, so the two can
+alternate; it only lacks their look-ahead (its steps count as 'widened').
+
 Infeasible steps.  The QP with the input box around the nominal is
-tried first, then with the box 4 and 16 times as wide and opened to the limits,
-then, in the first box, with a slack on every barrier row, penalised so that vehicle pairs give first, then the speed rows,
+tried first, then boxes of 1, 3 and 9 times that size around the last input
+(where a barrier binds the input it needs changes little from step to step)
+and the limits, then, in the first box, with a slack on every barrier row, penalised so that vehicle pairs give first, then the speed rows,
 and obstacles last; the input rows never get slack.  A step that needed slack
 is reported with its cause (the rows that gave, by kind and name).  If even
 that fails, the nearest flyable input to the nominal is returned
@@ -112,8 +122,9 @@ SPEED_ROWS = 3 + POLYGON_SIDES + 1 + 3
 INPUT_ROWS = SPEED_ROWS + 4
 """Rows per vehicle: those, and the speed barriers (minimum and maximum, each at both ends of the window)."""
 BIG = 1e20
-BOX_GROWTH = np.array([1.0, 4.0, 16.0, np.inf])
-"""The input box around the nominal, in multiples of ``nominal_box_g``, tried in turn (the last: the limits)."""
+BOX_GROWTH = np.array([1.0, 3.0, 9.0, np.inf])
+"""The input box around the last input, in multiples of ``nominal_box_g``, tried in turn after the box around
+the nominal (the last: the limits)."""
 
 
 @dataclass(frozen=True)
@@ -219,6 +230,7 @@ class RobustBarrierFilter:
         self._solver = None
         self._key = None
         self._bounds = None
+        self._window = False
         self._structure_key = None
         self._structure = None
         self.previous: np.ndarray | None = None
@@ -399,6 +411,21 @@ class RobustBarrierFilter:
                 + ep * (2 * a_bound + 2 * cfg.c1 * vb + 2 * cfg.c0 * rb + h * (2 * cfg.c1 * a_bound + 2 * cfg.c0 * vb))
         return eps
 
+    def _window_eps(self, a_bound, w, r, jerk, jump, horizon) -> np.ndarray:
+        """Tightening of the window rows: ``psi1(s) >= psi1(0) + s psi1'(0) - s^2 Phi1 / 2 - 2 s Rb jump`` with
+        ``|psi1''| <= Phi1 = 6 Vb Ab + 2 Rb Jb + a2 (2 Vb^2 + 2 Rb Ab)``, and the noise's effect on both terms."""
+        cfg, h = self.config, horizon
+        a2 = cfg.position_gain
+        vb = w + h * a_bound
+        rb = r + h * w + 0.5 * h * h * a_bound
+        phi = 6 * vb * a_bound + 2 * rb * jerk + a2 * (2 * vb * vb + 2 * rb * a_bound)
+        eps = 0.5 * h * h * phi + 2 * h * rb * jump
+        ev, ep = np.sqrt(3.0) * cfg.velocity_noise_mps, np.sqrt(3.0) * cfg.position_noise_m
+        if ev or ep:
+            eps = eps + ev * (2 * rb + h * (4 * vb + 2 * a2 * rb)) + ep * (2 * vb + 2 * a2 * rb + h * (2 * a_bound
+                                                                                                       + 2 * a2 * vb))
+        return eps
+
     @staticmethod
     def _worst(weight: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """``min over d in [lo, hi] of weight . d``, row-wise."""
@@ -409,7 +436,8 @@ class RobustBarrierFilter:
         """The two rows (s = 0 and s = H) of each barrier: u coefficients and lower bounds, and eps.
 
         ``a = drift_rel + G_i u_i - G_j u_j + d_i - d_j`` (no j for obstacles); the radius D may grow at
-        ``grow_rate`` (a moving obstacle's uncertainty ball).
+        ``grow_rate`` (a moving obstacle's uncertainty ball).  In the window mode (``self._window``) both rows
+        are the one of :meth:`_window_row` instead.
         """
         cfg, h = self.config, horizon
         c0, c1 = cfg.c0, cfg.c1
@@ -419,14 +447,21 @@ class RobustBarrierFilter:
         # terms of a growing radius D(t): h' gains -2 D D', h'' gains -2 D'^2
         dh = 2 * rw - 2 * radius * grow_rate
         ddh_free = 2 * ww - 2 * grow_rate**2
-        eps = self._eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h)
+        if self._window:
+            eps = self._window_eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h)
+            a2 = cfg.position_gain
+            row = (2 * h * r, dh + a2 * barrier + h * (ddh_free + a2 * dh))  # psi1(0) + H psi1'(0) >= eps
+            pairs = (row, row)
+        else:
+            eps = self._eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h)
+            pairs = (
+                (2 * r, ddh_free + c1 * dh + c0 * barrier),  # psi(0) >= eps
+                (2 * (1 + c1 * h) * r + 6 * h * w,  # psi(0) + H phi(0) >= eps
+                 ddh_free * (1 + c1 * h) + c1 * dh + c0 * barrier + h * c0 * dh),
+            )
         g = self.g
         rows = []
-        for weight, const in (
-            (2 * r, ddh_free + c1 * dh + c0 * barrier),  # psi(0) >= eps
-            (2 * (1 + c1 * h) * r + 6 * h * w,  # psi(0) + H phi(0) >= eps
-             ddh_free * (1 + c1 * h) + c1 * dh + c0 * barrier + h * c0 * dh),
-        ):
+        for weight, const in pairs:
             coef_i = g * np.einsum("nji,nj->ni", rot_i, weight)  # G_i^T weight
             coef_j = -g * np.einsum("nji,nj->ni", rot_j, weight) if rot_j is not None else np.zeros_like(coef_i)
             known = np.einsum("ij,ij->i", weight, drift_rel) + self._worst(weight, *box_i)
@@ -476,23 +511,43 @@ class RobustBarrierFilter:
             self.previous = u
             return RobustResult(u, "fallback", 0, ["non-finite state or nominal"])
         lo, hi = box
+        ev = np.sqrt(3.0) * self.config.velocity_noise_mps
+        if ev:  # G from a noisy velocity's direction: (G_true - G) u acts as more disturbance
+            speed = np.linalg.norm(velocity, axis=1)
+            turn = np.minimum(2.0, 2 * ev / np.maximum(speed - ev, self.v_floor))
+            extra = (self.g * self._u_max(nominal) * turn)[:, None]
+            lo, hi = lo - extra, hi + extra
+            box = (lo, hi)
         d_abs = np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)
         run_time = 0.0
         first = None
         centre = project_input(nominal, self.mass, self.limits, self.g)  # a box around it meets the input set
-        for k, du in enumerate(self.config.nominal_box_g * BOX_GROWTH):
-            qp = self._build(position, velocity, nominal, centre, rot, drift, box, d_abs, rate_bound, horizon, du,
-                             moving)
-            first = qp if first is None else first
-            x, t = self._solve(qp, nominal)
-            run_time += t
-            if x is not None:
-                u = x.reshape(n, 3)
-                self.previous = u.copy()
-                return RobustResult(u, "solved" if k == 0 else "widened", qp["barrier_count"],
-                                    solve_time_s=run_time, tightening=qp["eps"], barrier_margin=self._margins(qp, x))
-        # the least violation near the nominal: the tightest bounds, with slack
-        last = first
+        du = self.config.nominal_box_g
+        tries = [(centre, du)]
+        if self.previous is not None and self.previous.shape == nominal.shape:
+            # where a barrier binds, the input it needs is near the last one: boxes around that come next
+            tries += [(self.previous, du * k) for k in BOX_GROWTH]
+        else:
+            tries += [(centre, du * k) for k in BOX_GROWTH[1:]]
+        for window in (False, True):
+            self._window = window
+            for k, (middle, du) in enumerate(tries):
+                qp = self._build(position, velocity, nominal, middle, rot, drift, box, d_abs, rate_bound, horizon,
+                                 du, moving)
+                x, t = self._solve(qp, nominal)
+                run_time += t
+                if x is not None:
+                    u = x.reshape(n, 3)
+                    self.previous = u.copy()
+                    self._window = False
+                    return RobustResult(u, "solved" if k == 0 and not window else "widened", qp["barrier_count"],
+                                        solve_time_s=run_time, tightening=qp["eps"],
+                                        barrier_margin=self._margins(qp, x))
+        # the least violation: window rows, in a box around the last input (or the nominal's projection)
+        middle, du = tries[min(2, len(tries) - 1)]
+        last = self._build(position, velocity, nominal, middle, rot, drift, box, d_abs, rate_bound, horizon, du,
+                           moving)
+        self._window = False
         x, slack, t = self._solve_relaxed(last, nominal)
         run_time += t
         if x is not None:
@@ -587,6 +642,11 @@ class RobustBarrierFilter:
                     first=np.concatenate([vehicle_rows, first[s_idx], first[p_idx]]),
                     second=np.concatenate([np.full(n * INPUT_ROWS, -1), second[s_idx], second[p_idx]]),
                     barrier_count=int(len(kind) + is_speed.sum()), eps=eps, down=down, rows=len(low))
+
+    def _u_max(self, nominal) -> np.ndarray:
+        """Largest |u| of each vehicle's input set, (N,)."""
+        _, _, _, _, vertices = self._input_rows(nominal, nominal, np.inf)
+        return np.linalg.norm(vertices, axis=2).max(axis=1)
 
     def _moving_candidates(self, position, moving, trusted):
         cand = np.flatnonzero(trusted)
@@ -685,24 +745,40 @@ class RobustBarrierFilter:
         return out
 
     def verify(self, position, velocity, u, rot, drift, box, horizon) -> np.ndarray:
-        """Every obstacle and pair row of the fleet at input u, culled or not, with the window bounds of the
-        last step: ``row value - lower``, which is >= 0 where the row holds (for tests)."""
+        """Whether every obstacle and pair barrier of the fleet holds over the coming window at input u, culled
+        or not, with the window bounds of the last step (for tests).
+
+        Returns one margin per (vehicle, obstacle) and per pair, >= 0 where the barrier is kept: the larger of
+        its two rows' ``value - lower`` (scaled to unit coefficients) and its culling certificate's
+        ``psi1 - drop``.
+        """
         n, m = len(position), len(self.centers)
         a_bound, jerk, jump = self._bounds
-        gaps = []
+        out = []
+
+        def margin(made, r, w, radius, ab, coef_of):
+            rows = [(coef_of(ci, cj) - lower) / np.maximum(np.sqrt((ci * ci).sum(1) + (cj * cj).sum(1)), 1e-12)
+                    for ci, cj, lower in made]
+            dist = np.linalg.norm(r, axis=1)
+            psi1 = 2 * np.einsum("ij,ij->i", r, w) + self.config.position_gain * (dist**2 - radius**2)
+            cert = psi1 - self._psi1_drop(dist, np.linalg.norm(w, axis=1), ab, horizon)
+            return np.maximum(np.minimum(*rows), cert)
+
         if m:
             veh, obs = np.divmod(np.arange(n * m), m)
-            made, _ = self._barrier_rows(0, veh, obs, position[veh] - self.centers[obs], velocity[veh],
-                                         self.radii[obs], np.zeros(len(veh)), rot[veh], None, drift[veh],
-                                         (box[0][veh], box[1][veh]), None, a_bound[veh], jerk[veh], jump[veh],
-                                         horizon)
-            gaps += [np.einsum("ij,ij->i", ci, u[veh]) - lower for ci, _, lower in made]
+            r, w = position[veh] - self.centers[obs], velocity[veh]
+            made, _ = self._barrier_rows(0, veh, obs, r, w, self.radii[obs], np.zeros(len(veh)), rot[veh], None,
+                                         drift[veh], (box[0][veh], box[1][veh]), None, a_bound[veh], jerk[veh],
+                                         jump[veh], horizon)
+            out.append(margin(made, r, w, self.radii[obs], a_bound[veh],
+                              lambda ci, cj: np.einsum("ij,ij->i", ci, u[veh])))
         if n > 1:
             i, j = np.triu_indices(n, 1)
-            made, _ = self._barrier_rows(1, i, j, position[i] - position[j], velocity[i] - velocity[j],
-                                         np.full(len(i), self.pair_distance), np.zeros(len(i)), rot[i], rot[j],
-                                         drift[i] - drift[j], (box[0][i], box[1][i]), (box[0][j], box[1][j]),
-                                         a_bound[i] + a_bound[j], jerk[i] + jerk[j], jump[i] + jump[j], horizon)
-            gaps += [np.einsum("ij,ij->i", ci, u[i]) + np.einsum("ij,ij->i", cj, u[j]) - lower
-                     for ci, cj, lower in made]
-        return np.concatenate(gaps) if gaps else np.zeros(0)
+            r, w = position[i] - position[j], velocity[i] - velocity[j]
+            radius = np.full(len(i), self.pair_distance)
+            made, _ = self._barrier_rows(1, i, j, r, w, radius, np.zeros(len(i)), rot[i], rot[j], drift[i] - drift[j],
+                                         (box[0][i], box[1][i]), (box[0][j], box[1][j]), a_bound[i] + a_bound[j],
+                                         jerk[i] + jerk[j], jump[i] + jump[j], horizon)
+            out.append(margin(made, r, w, radius, a_bound[i] + a_bound[j],
+                              lambda ci, cj: np.einsum("ij,ij->i", ci, u[i]) + np.einsum("ij,ij->i", cj, u[j])))
+        return np.concatenate(out) if out else np.zeros(0)

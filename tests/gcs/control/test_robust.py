@@ -1,0 +1,224 @@
+"""The robust barrier filter on u (gcs.control.robust): each barrier holds at every instant of the hold, not
+only at the samples, under the worst disturbance in the box; its answer is flyable as it is; culled rows hold
+too; infeasible steps are reported with their cause.
+
+The truth here is an independent integration of the point mass, dv/dt = F + G(v) u + d with u held, in small
+RK4 steps, with the disturbance held at the corner of its box that pushes hardest into the barrier.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.control import model
+from gcs.control import robust as robust_module
+from gcs.control.robust import RobustBarrierFilter, RobustConfig
+
+G = model.GRAVITY
+
+
+def make(centers, radii, limits, stall=0.0, config=None, n=None):
+    n = len(limits) if n is None else n
+    return RobustBarrierFilter(centers, radii, config or RobustConfig(position_gain=2.0, velocity_gain=4.0),
+                               model.FleetLimits.of(limits), np.ones(n), np.full(n, stall), G, 1.0, 0.0,
+                               [f"V{i}" for i in range(n)], [f"O{j}" for j in range(len(radii))])
+
+
+def frame(velocity):
+    _, chi, gamma = model.flight_path(velocity, 0.0, 0.0, 1.0)
+    return chi, gamma, model.wind_axes(chi, gamma)
+
+
+def fly(filt, position, velocity, nominal_of, d_true, box, period, steps, substeps=40):
+    """Closed loop: the filter decides u at each sample, the truth integrates it held; the true positions and
+    velocities at every substep, and the statuses."""
+    p, v = np.array(position, float), np.array(velocity, float)
+    path, speeds, statuses = [p.copy()], [np.linalg.norm(v, axis=1)], []
+    h = period / substeps
+    for _ in range(steps):
+        chi, gamma, rot = frame(v)
+        drift = model.drift(v, G)
+        nominal = model.equivalent_input(nominal_of(p, v), chi, gamma, G, drift)
+        res = filt.filter(p, v, nominal, rot, drift, box, np.zeros(len(p)), period)
+        statuses.append(res.status)
+        u = res.input
+
+        def accel(vel):
+            _, c, g = model.flight_path(vel, chi, gamma, 1.0)
+            return model.acceleration(u, c, g, G, model.drift(vel, G)) + d_true(p)
+
+        for _ in range(substeps):
+            k1v = accel(v)
+            k2v = accel(v + 0.5 * h * k1v)
+            k3v = accel(v + 0.5 * h * k2v)
+            k4v = accel(v + h * k3v)
+            p = p + h * (v + h / 6 * (k1v + k2v + k3v))
+            v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            path.append(p.copy())
+            speeds.append(np.linalg.norm(v, axis=1))
+    return np.array(path), np.array(speeds), statuses
+
+
+OBSTACLE = np.array([[30.0, 0.8, 0.0]])
+RADIUS = np.array([4.0])  # barrier at 5 m with the default 1 m margin
+BOX = (np.full((1, 3), -2.0), np.full((1, 3), 2.0))
+
+
+def into_obstacle(p, v):
+    """A nominal that flies at the obstacle's centre at 10 m/s (a slot inside it), gravity compensated."""
+    to = OBSTACLE[0] - p
+    want = 10.0 * to / np.linalg.norm(to, axis=1, keepdims=True)
+    return 2.0 * (want - v)
+
+
+def pushing_in(p):
+    """The disturbance at the corner of its box that pushes towards the obstacle."""
+    return 2.0 * np.sign(OBSTACLE[0] - p)
+
+
+def clearance(path):
+    return (np.linalg.norm(path[:, 0] - OBSTACLE[0], axis=1) - RADIUS[0] - 1.0).min()
+
+
+@pytest.mark.parametrize("rate_hz", [10, 50])
+def test_obstacle_barrier_holds_between_samples(rate_hz):
+    """Robust to the disturbance and to sampling: a vehicle driven at an obstacle, with the disturbance at the
+    edge of its box pushing it in, never enters the barrier (radius + margin) at any substep."""
+    filt = make(OBSTACLE, RADIUS, [model.InputLimits()])
+    path, _, statuses = fly(filt, [[0.0, 0.0, 0.0]], [[10.0, 0.0, 0.0]], into_obstacle, pushing_in, BOX,
+                            1.0 / rate_hz, steps=8 * rate_hz)
+    assert "fallback" not in statuses and statuses.count("solved") > len(statuses) // 2
+    assert clearance(path) >= 0.0
+    assert clearance(path) < 1.0  # it did come close: the barrier was what held it
+
+
+def test_without_the_sampled_data_tightening_the_barrier_leaks(monkeypatch):
+    """Negative control: the same flight at 10 Hz with eps = 0 (the condition only at the samples) enters
+    the barrier between samples."""
+    monkeypatch.setattr(RobustBarrierFilter, "_eps", lambda self, a, w, r, j, jump, h: np.zeros_like(np.asarray(r)))
+    filt = make(OBSTACLE, RADIUS, [model.InputLimits()])
+    path, _, _ = fly(filt, [[0.0, 0.0, 0.0]], [[10.0, 0.0, 0.0]], into_obstacle, pushing_in, BOX, 0.1, steps=80)
+    assert clearance(path) < 0.0
+
+
+def test_without_the_worst_case_disturbance_the_barrier_leaks(monkeypatch):
+    """Negative control: the same flight with the disturbance taken as zero instead of its box's worst enters
+    the barrier."""
+    monkeypatch.setattr(RobustBarrierFilter, "_worst", staticmethod(lambda weight, lo, hi: np.zeros(len(weight))))
+    filt = make(OBSTACLE, RADIUS, [model.InputLimits()])
+    path, _, _ = fly(filt, [[0.0, 0.0, 0.0]], [[10.0, 0.0, 0.0]], into_obstacle, pushing_in, BOX, 0.02, steps=400)
+    assert clearance(path) < 0.0
+
+
+def test_pair_barrier_holds_head_on():
+    """Two vehicles flown at each other: the pair barrier (minimum separation + margin) holds at every substep."""
+    filt = make(np.zeros((0, 3)), np.zeros(0), [model.InputLimits()] * 2)
+
+    def at_each_other(p, v):
+        target = p[::-1]
+        want = 8.0 * (target - p) / np.linalg.norm(target - p, axis=1, keepdims=True)
+        return 2.0 * (want - v)
+
+    def squeeze(p):
+        return 2.0 * np.sign(p[::-1] - p)
+
+    box = (np.full((2, 3), -2.0), np.full((2, 3), 2.0))
+    path, _, statuses = fly(filt, [[0.0, 0.0, 0.0], [40.0, 0.3, 0.0]], [[8.0, 0, 0], [-8.0, 0, 0]], at_each_other,
+                            squeeze, box, 0.05, steps=120)
+    gap = np.linalg.norm(path[:, 0] - path[:, 1], axis=1) - (2.0 + 1.0)
+    assert set(statuses) <= {"solved", "widened"} and gap.min() >= 0.0 and gap.min() < 1.0
+
+
+def test_answer_is_flyable_and_speed_barrier_holds():
+    """A limited aircraft with drag whose nominal asks it to brake in level flight: the filter's answer is flyable
+    as it is (the projection onto the limits leaves it alone) and the speed never drops below stall + margin,
+    with the disturbance at its bound against the motion."""
+    lim = model.InputLimits(thrust_max_n=0.7 * G, reverse_thrust=False, bank_max_rad=np.radians(45),
+                            load_factor_min=-1.0, load_factor_max=3.0, stall_speed_mps=11.0)
+    drag = 0.0038
+    filt = RobustBarrierFilter(np.zeros((0, 3)), np.zeros(0), RobustConfig(), model.FleetLimits.of([lim]),
+                               np.ones(1), np.full(1, 11.0), G, 1.0, drag, ["V0"], [])
+    p, v = np.array([[0.0, 0.0, 0.0]]), np.array([[16.0, 0.0, 0.0]])
+    box = (np.full((1, 3), -0.5), np.full((1, 3), 0.5))
+    speeds, moved = [], 0
+    for _ in range(500):
+        chi, gamma, rot = frame(v)
+        drift = model.drift(v, G, drag)
+        nominal = np.array([[-1.0, 0.0, 1.0]])  # brake (no reverse thrust): drag would bleed the speed away
+        res = filt.filter(p, v, nominal, rot, drift, box, np.zeros(1), 0.02)
+        u = res.input
+        assert res.status in ("solved", "widened")
+        np.testing.assert_allclose(model.project_input(u, np.ones(1), [lim], G), u, atol=1e-6)
+        moved += u[0, 0] > 1e-3
+        for _ in range(10):
+            a = model.acceleration(u, chi, gamma, G, model.drift(v, G, drag)) - 0.5 * v / np.linalg.norm(v)
+            v = v + 0.002 * a
+            p = p + 0.002 * v
+            speeds.append(np.linalg.norm(v))
+    assert min(speeds) >= 11.0 + 1.0
+    assert min(speeds) < 12.5 and moved  # the barrier acted: thrust against the nominal's brake
+
+
+def test_culled_rows_hold():
+    """No culled row is violated by the QP's answer: every barrier of every pair and obstacle, whether or not it
+    was in the QP, holds over the window (its rows, or its culling certificate)."""
+    rng = np.random.default_rng(7)
+    total = culled = 0
+    for _ in range(20):
+        n, m = 12, 6
+        centers = rng.uniform(-60, 60, size=(m, 3))
+        radii = rng.uniform(2, 8, size=m)
+        filt = make(centers, radii, [model.InputLimits()] * n)
+        position = rng.uniform(-70, 70, size=(n, 3))
+        clear = (np.linalg.norm(position[:, None] - centers[None], axis=2) > radii + 1.5).all(axis=1)
+        position = position[clear][:8]
+        n = len(position)
+        filt = make(centers, radii, [model.InputLimits()] * n)
+        velocity = rng.normal(scale=6.0, size=(n, 3))
+        chi, gamma, rot = frame(velocity)
+        drift = model.drift(velocity, G)
+        nominal = rng.normal(scale=1.0, size=(n, 3)) + [0, 0, 1]
+        box = (np.full((n, 3), -1.0), np.full((n, 3), 1.0))
+        res = filt.filter(position, velocity, nominal, rot, drift, box, np.zeros(n), 0.02)
+        if res.status not in ("solved", "widened"):
+            continue
+        margins = filt.verify(position, velocity, res.input, rot, drift, box, 0.02)
+        assert margins.min() >= -1e-5
+        total += n * m + n * (n - 1) // 2
+        culled += n * m + n * (n - 1) // 2 - (res.rows - 0) // 2
+    assert culled > total // 2  # most rows were culled, so the check is about culled rows
+
+
+def test_infeasible_steps_are_reported_with_their_cause():
+    """A fixed-wing flying straight at an obstacle it cannot turn away from in time: the QP is infeasible, the
+    step is relaxed, and the cause names the vehicle and the obstacle."""
+    lim = model.InputLimits(thrust_max_n=0.7 * G, reverse_thrust=False, bank_max_rad=np.radians(30),
+                            load_factor_min=0.0, load_factor_max=1.5, stall_speed_mps=11.0)
+    filt = make(np.array([[12.0, 0.0, 0.0]]), np.array([4.0]), [lim], stall=11.0)
+    v = np.array([[18.0, 0.0, 0.0]])
+    chi, gamma, rot = frame(v)
+    drift = model.drift(v, G)
+    res = filt.filter(np.zeros((1, 3)), v, np.array([[0.5, 0.0, 1.0]]), rot, drift,
+                      (np.zeros((1, 3)), np.zeros((1, 3))), np.zeros(1), 0.02)
+    assert res.status == "relaxed" and res.causes == ["obstacle V0-O0"] and res.max_slack > 0
+
+
+def test_far_from_everything_the_nominal_passes_unchanged():
+    """Where no barrier is near, the filter returns the nominal input itself (flyable)."""
+    rng = np.random.default_rng(3)
+    filt = make(np.array([[500.0, 500.0, 0.0]]), np.array([5.0]), [model.InputLimits()] * 3)
+    position = np.array([[0.0, 0.0, 0.0], [30.0, 0.0, 0.0], [0.0, 30.0, 0.0]])
+    velocity = np.array([[5.0, 1.0, 0.0]] * 3)
+    chi, gamma, rot = frame(velocity)
+    nominal = rng.normal(scale=0.5, size=(3, 3)) + [0, 0, 1]
+    res = filt.filter(position, velocity, nominal, rot, model.drift(velocity, G),
+                      (np.full((3, 3), -1.0), np.full((3, 3), 1.0)), np.zeros(3), 0.02)
+    assert res.status == "solved" and res.rows == 0
+    np.testing.assert_allclose(res.input, nominal, atol=1e-5)
+
+
+def test_box_growth_is_ordered():
+    """The input box opens in widening steps, and the last step is the vehicle's whole input set."""
+    growth = robust_module.BOX_GROWTH
+    assert np.all(np.diff(growth[np.isfinite(growth)]) > 0) and np.isinf(growth[-1])
