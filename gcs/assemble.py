@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mission import Mission, MissionError, Problem, locate
+from mission import Mission, MissionError, Problem, locate, locator
 
 from .control import model
 from .control.apf import APFConfig, PotentialFieldFilter
@@ -172,3 +172,165 @@ def robust_filter(mission: Mission) -> RobustBarrierFilter:
         [mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles], mission.gravity_mps2,
         mission.vehicle_defaults.v_floor_mps, mission.vehicle_defaults.drag_per_m,
         [v.label for v in mission.vehicles], [o.name or f"obstacle{j}" for j, o in enumerate(mission.obstacles)])
+
+
+SLOT_SAMPLE_HZ = 10.0
+"""Rate at which :func:`slot_crossings` samples the leader's reference.  The slot path between samples is taken
+as straight and each straight piece is intersected with the barrier exactly, so a barrier grazed between
+samples is still found."""
+CHUNK_PIECES = 1 << 20
+"""Piece-barrier pairs held at once by :func:`slot_crossings`: memory stays bounded for any mission."""
+
+
+@dataclass(frozen=True)
+class SlotCrossing:
+    """One stretch of time during which a follower's slot ``l_d(t) + kappa_i`` lies inside an obstacle's barrier."""
+
+    vehicle: int
+    """Index of the follower in ``mission.vehicles``."""
+    obstacle: int
+    """Index of the obstacle in ``mission.obstacles``."""
+    start_s: float
+    end_s: float
+    depth_m: float
+    """Deepest inside the barrier surface (radius + ``safety.margin_m``) over the stretch, m."""
+    deepest_s: float
+    """When it is deepest, s."""
+    final: bool
+    """The stretch lasts to the end of the run: the final slot lies inside the barrier."""
+
+
+def slot_paths(mission: Mission) -> tuple[np.ndarray, np.ndarray]:
+    """The followers' slots ``l_d(t) + kappa_i`` over the run, sampled at SLOT_SAMPLE_HZ and at the end.
+
+    Returns
+    -------
+    times : ndarray, shape (K,)
+    slots : ndarray, shape (K, N, 3)
+    """
+    duration = mission.run.duration_s
+    times = np.linspace(0.0, duration, max(2, int(np.ceil(duration * SLOT_SAMPLE_HZ)) + 1))
+    ref = reference(mission)
+    leader = np.array([ref(t).position for t in times])
+    offsets = np.array([v.offset_m for v in mission.vehicles], dtype=float)
+    return times, leader[:, None, :] + offsets[None, :, :]
+
+
+def _pieces_inside(start: np.ndarray, step: np.ndarray, centers: np.ndarray, radii: np.ndarray):
+    """The straight pieces ``start + s step`` (s in [0, 1]) that run inside spheres.
+
+    ``start`` and ``step`` are (K, N, 3), the spheres (M, 3) and (M,).  Returns the piece k, follower i and
+    sphere j of each piece inside, with the fractions s at which it enters and leaves the sphere and the
+    fraction of its closest approach to the centre (roots of ``|start + s step - c|^2 = R^2``).
+    """
+    rel = start[:, :, None, :] - centers
+    step = step[:, :, None, :]
+    a = np.broadcast_to(np.einsum("...k,...k", step, step), rel.shape[:3])
+    b = 2.0 * np.einsum("...k,...k", rel, step)
+    q = np.einsum("...k,...k", rel, rel) - radii**2
+    still = a < 1e-12  # the slot stands still over this piece
+    a_safe = np.where(still, 1.0, a)
+    disc = b * b - 4.0 * a * q
+    root = np.sqrt(np.maximum(disc, 0.0))
+    enter = np.where(still, 0.0, np.maximum((-b - root) / (2 * a_safe), 0.0))
+    leave = np.where(still, 1.0, np.minimum((-b + root) / (2 * a_safe), 1.0))
+    inside = np.where(still, q < 0, (disc > 0) & (enter < leave))
+    deepest = np.where(still, 0.0, np.clip(-b / (2 * a_safe), 0.0, 1.0))
+    k, i, j = np.nonzero(inside)
+    return k, i, j, enter[k, i, j], leave[k, i, j], deepest[k, i, j]
+
+
+def slot_crossings(mission: Mission) -> list[SlotCrossing]:
+    """Every stretch of the run during which a follower's slot lies inside an obstacle's barrier.
+
+    The slot is the leader's reference plus the follower's offset, ``l_d(t) + kappa_i``; the barrier is the
+    obstacle's radius plus ``safety.margin_m``.  Ordered by follower, then obstacle, then time.
+    """
+    times, slots = slot_paths(mission)
+    centers = np.array([o.center_m for o in mission.obstacles], dtype=float).reshape(-1, 3)
+    radii = np.array([o.radius_m for o in mission.obstacles], dtype=float) + mission.safety.margin_m
+    start, step = slots[:-1], np.diff(slots, axis=0)
+    n_pieces, n = start.shape[:2]
+    chunk = max(1, CHUNK_PIECES // max(n * len(radii), 1))
+    found = [_pieces_inside(start[a:a + chunk], step[a:a + chunk], centers, radii) for a in range(0, n_pieces, chunk)]
+    k, i, j, enter, leave, deepest = (np.concatenate(x) for x in zip(*found))
+    k += np.repeat(np.arange(0, n_pieces, chunk), [len(f[0]) for f in found])
+    dt = np.diff(times)
+    out: list[SlotCrossing] = []
+    span = None
+    for m in np.lexsort((k, j, i)):
+        t0, t1 = times[k[m]] + enter[m] * dt[k[m]], times[k[m]] + leave[m] * dt[k[m]]
+        t_deep = times[k[m]] + deepest[m] * dt[k[m]]
+        depth = radii[j[m]] - float(np.linalg.norm(start[k[m], i[m]] + deepest[m] * step[k[m], i[m]] - centers[j[m]]))
+        if span is not None and (span[0], span[1]) == (i[m], j[m]) and t0 <= span[3] + 1e-9:  # goes on
+            span[3] = t1
+            if depth > span[4]:
+                span[4], span[5] = depth, t_deep
+            continue
+        if span is not None:
+            out.append(_crossing(span, times[-1]))
+        span = [i[m], j[m], t0, t1, depth, t_deep]
+    if span is not None:
+        out.append(_crossing(span, times[-1]))
+    return out
+
+
+def _crossing(span: list, end: float) -> SlotCrossing:
+    i, j, t0, t1, depth, t_deep = span
+    return SlotCrossing(int(i), int(j), float(t0), float(t1), float(depth), float(t_deep), t1 >= end - 1e-9)
+
+
+def slot_warnings(mission: Mission, file: str | None = None) -> list[Problem]:
+    """Slots the safety filter will not let a follower reach: inside an obstacle's barrier or a pair's.
+
+    One warning per :func:`slot_crossings` stretch: a final slot (at ``run.duration_s``) inside an
+    obstacle's barrier, or a slot path that crosses one earlier.  And one per pair of offsets closer than
+    the pair barrier, ``safety.min_separation_m`` + ``safety.margin_m``, where neither slot can ever be
+    reached.  These are warnings, not errors: the safety filter holds each vehicle outside every barrier.
+
+    Parameters
+    ----------
+    mission : Mission
+    file : str, optional
+        The mission file, for the line of each warning's key (``vehicles[k].offset_m``).
+
+    Returns
+    -------
+    list of Problem
+        ``FILE:LINE: vehicles[k].offset_m: warning: ...`` as text; without ``file`` the file and line are empty.
+    """
+    margin, end = mission.safety.margin_m, mission.run.duration_s
+    line = locator(file) if file else (lambda key: None)
+    out = []
+
+    def warn(k: int, text: str) -> None:
+        key = f"vehicles[{k}].offset_m"
+        out.append(Problem(file or "", key, "warning: " + text, line(key)))
+
+    crossings = slot_crossings(mission)
+    final_slots = slot_paths(mission)[1][-1] if crossings else None
+    for c in crossings:
+        name, ob = mission.vehicles[c.vehicle].label, mission.obstacles[c.obstacle]
+        what = (f"the barrier of obstacles[{c.obstacle}]" + (f" ({ob.name})" if ob.name else "")
+                + f" (radius {ob.radius_m:g} m + safety.margin_m {margin:g} m)")
+        if c.final:
+            slot = final_slots[c.vehicle]
+            depth = ob.radius_m + margin - float(np.linalg.norm(slot - ob.center_m))
+            where = ", ".join(f"{x:g}" for x in np.round(slot, 2))
+            warn(c.vehicle, f"{name}'s final slot ({where}) at t = {end:g} s lies {depth:.2f} m inside {what}, "
+                            f"from t = {c.start_s:.1f} s on; the safety filter will hold {name} outside, so the "
+                            "slot cannot be reached")
+        else:
+            warn(c.vehicle, f"{name}'s slot crosses {what} from t = {c.start_s:.1f} s to {c.end_s:.1f} s, up to "
+                            f"{c.depth_m:.2f} m deep (t = {c.deepest_s:.1f} s); the safety filter will hold {name} "
+                            "outside, so the slot cannot be reached then")
+    pair = mission.safety.min_separation_m + margin
+    for k, v in enumerate(mission.vehicles):
+        for j, other in enumerate(mission.vehicles[:k]):
+            gap = float(np.linalg.norm(np.subtract(v.offset_m, other.offset_m)))
+            if gap < pair:
+                warn(k, f"{v.label}'s slot is {gap:.2f} m from {other.label}'s (vehicles[{j}]), {pair - gap:.2f} m "
+                        f"inside their pair barrier (safety.min_separation_m {mission.safety.min_separation_m:g} m "
+                        f"+ safety.margin_m {margin:g} m); the safety filter will hold them apart, so neither "
+                        "slot can be reached")
+    return out

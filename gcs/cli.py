@@ -96,8 +96,12 @@ def cmd_check(args, out: Console, err: Console) -> int:
                 _say(str(p))
             status = EXIT_PROBLEM
             continue
+        warnings = assemble.slot_warnings(m, path)
+        for w in warnings:  # the filter holds the vehicles outside, so these do not fail the check
+            _say(str(w))
+        counted = f"; {len(warnings)} warning{'s' if len(warnings) != 1 else ''}" if warnings else ""
         print(f"{path}: ok ({len(m.vehicles)} followers, {len(m.obstacles)} obstacles, "
-              f"{m.run.duration_s:g} s at {m.run.control_rate_hz:g} Hz)", flush=True)
+              f"{m.run.duration_s:g} s at {m.run.control_rate_hz:g} Hz){counted}", flush=True)
     return status
 
 
@@ -189,7 +193,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"formation-gcs {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     c = sub.add_parser("check", help="validate mission files", description="Validate mission files: schema, units, "
-                       "graph (spanning tree from the leader), IDO design (Metzler and Hurwitz), start positions.")
+                       "graph (spanning tree from the leader), IDO design (Metzler and Hurwitz), start positions.  "
+                       "Warns (on stderr, exit status 0) where a follower's slot, at the end or along the leader's "
+                       "path, lies inside a barrier, so that the safety filter will keep the vehicle from it.")
     c.add_argument("missions", nargs="+", metavar="MISSION")
     c.set_defaults(func=cmd_check)
     for name, helptext, func in (("run", "fly one configuration", cmd_run),

@@ -3,7 +3,7 @@
 ``mission`` imports neither ``gcs`` nor ``plant_sim``.
 """
 
-from .load import MissionError, Problem, load_mission, locate
+from .load import MissionError, Problem, load_mission, locate, locator
 from .schema import Mission
 
-__all__ = ["Mission", "MissionError", "Problem", "load_mission", "locate"]
+__all__ = ["Mission", "MissionError", "Problem", "load_mission", "locate", "locator"]

@@ -186,11 +186,16 @@ def load_mission(path: str | Path) -> Mission:
 
 def locate(path: str | Path, key: str) -> int | None:
     """Line of ``key`` (as in ``formation.edges`` or ``vehicles[2].mass_kg``) in a readable YAML file."""
+    return locator(path)(key)
+
+
+def locator(path: str | Path):
+    """:func:`locate` for many keys of one file: the file is parsed once; returns ``key -> line or None``."""
     try:
         node = yaml.compose(Path(path).read_text(encoding="utf-8"), Loader=yaml.SafeLoader)
     except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return None
-    return _line_of(node, _parse_key(key))
+        return lambda key: None
+    return lambda key: _line_of(node, _parse_key(key))
 
 
 def _parse_key(key: str) -> tuple:

@@ -165,10 +165,12 @@ def test_several_files_are_each_reported(write, tmp_path, gcs_check):
     result = gcs_check(good, bad, missing)
     assert result.code == 1
     assert "Traceback" not in result.out + result.err
-    assert result.out.splitlines() == [f"{good}: ok (4 followers, 5 obstacles, 31.6 s at 50 Hz)"]
-    assert result.err_lines[0].startswith(f"{bad}:") and "vehicles[1].mass_kg" in result.err_lines[0]
-    assert result.err_lines[1] == f"{missing}: no such file"
-    assert len(result.err_lines) == 2
+    assert result.out.splitlines() == [f"{good}: ok (4 followers, 5 obstacles, 31.6 s at 50 Hz); 5 warnings"]
+    warnings, errors = result.err_lines[:5], result.err_lines[5:]
+    assert all(line.startswith(f"{good}:") and ": warning: " in line for line in warnings)
+    assert errors[0].startswith(f"{bad}:") and "vehicles[1].mass_kg" in errors[0]
+    assert errors[1] == f"{missing}: no such file"
+    assert len(errors) == 2
 
 
 # -- output format ----------------------------------------------------------------------------------------------

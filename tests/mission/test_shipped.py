@@ -18,7 +18,7 @@ def test_shipped_mission_passes_gcs_check(gcs_check, name):
     path = MISSION_DIR / name
     result = gcs_check(path)
     assert result.code == 0, result.err
-    assert result.err == ""
+    assert all(": warning: " in line for line in result.err_lines), result.err  # slots inside barriers only
     assert f"{path}: ok" in result.out
     assert "Traceback" not in result.out
 
@@ -35,7 +35,9 @@ def test_check_of_all_shipped_missions_at_once_reports_each(gcs_check):
 
 def test_ok_line_summarises_the_paper_mission(gcs_check):
     result = gcs_check(PAPER)
-    assert result.out.strip() == f"{PAPER}: ok (4 followers, 5 obstacles, 31.6 s at 50 Hz)"
+    # each follower's slot passes through an obstacle's barrier on the way (Table 2): one warning each, and
+    # UAV2's through two
+    assert result.out.strip() == f"{PAPER}: ok (4 followers, 5 obstacles, 31.6 s at 50 Hz); 5 warnings"
 
 
 @pytest.fixture(scope="module")
