@@ -197,13 +197,15 @@ def fly_connected(mission: Mission, cfg, urls: list[str], connect_timeout_s: flo
     return {cfg.name: _fly_one(mission, cfg, transport, tlog, progress)}
 
 
-def metrics_document(mission: Mission, records: dict[str, Record]) -> dict:
+def metrics_document(mission: Mission, records: dict[str, Record], mission_file: str | None = None) -> dict:
     doc = {
         "mission": mission.name,
         "generated_by": __version__,
         "complete": all(r.complete for r in records.values()),
         "definitions": DEFINITIONS,
         "safety": {"margin_m": mission.safety.margin_m, "min_separation_m": mission.safety.min_separation_m},
+        "slot_warnings": [str(w) if w.file else f"{w.key}: {w.message}"
+                          for w in assemble.slot_warnings(mission, mission_file)],
         "runs": {name: run_metrics(rec) for name, rec in records.items()},
     }
     tv = mission.metrics.trapped_vehicle
@@ -218,7 +220,7 @@ def metrics_document(mission: Mission, records: dict[str, Record]) -> dict:
 
 def write_results(out: Path, mission: Mission, mission_file: str, records: dict[str, Record]) -> dict:
     """Write every result file into ``out`` (atomically, as one folder); return the metrics."""
-    doc = metrics_document(mission, records)
+    doc = metrics_document(mission, records, mission_file)
     with staged_directory(out) as stage:
         figs = report.figures(records, stage / "figures")
         tables = report.tables_md(doc)

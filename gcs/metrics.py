@@ -24,6 +24,11 @@ DEFINITIONS = {
     "avoidance_window_s": "first to last sample at which any follower's slot lies within metrics.avoidance_range_m "
                           "of an obstacle's barrier surface (radius + margin), unless the mission states it; it "
                           "depends only on the reference, so every method is measured over the same window",
+    "slot_warnings": "what `gcs check` warns about the mission (gcs.assemble.slot_warnings): each stretch of the "
+                     "run during which a follower's slot, the leader's reference plus its offset, lies inside an "
+                     "obstacle's barrier (radius + safety.margin_m), at the end of the run or on the way, and each "
+                     "pair of offsets closer than the pair barrier (safety.min_separation_m + safety.margin_m); the "
+                     "safety filter holds the vehicle outside, so the slot could not be reached there",
     "min_clearance_m": "smallest distance from the vehicle to each obstacle's surface",
     "min_separation_m": "smallest distance to any other follower",
     "collisions": "samples inside an obstacle (distance below its radius) plus samples closer than "

@@ -513,6 +513,7 @@ def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: st
         lines += ["", "## Goal non-reachability", "",
                   f"The slot of {trapped['name']} lies next to an obstacle.  Final slot error: "
                   + ", ".join(f"{RUN_LABELS.get(k, k)} {v:.3f} m" for k, v in trapped["final_slot_error_m"].items()) + "."]
+    lines += _slot_warning_lines(metrics.get("slot_warnings") or [])
     lines += ["", tables.replace("# Tables 3 and 4", "## Tables 3 and 4", 1).replace("\n## ", "\n### "), "",
               "## Where we differ from the paper, and why", ""]
     lines += differences(metrics)
@@ -525,6 +526,23 @@ def report_md(metrics: dict, figures_: list[Path], tables: str, mission_file: st
         if len(events) > 50:
             lines.append(f"- ... and {len(events) - 50} more in metrics.json")
     return "\n".join(lines) + "\n"
+
+
+SLOT_WARNINGS_SHOWN = 20
+"""Slot warnings listed in report.md; metrics.json holds them all."""
+
+
+def _slot_warning_lines(warnings: list[str]) -> list[str]:
+    """The report's section on slots inside barriers (``gcs check``'s warnings); nothing without any."""
+    if not warnings:
+        return []
+    lines = ["", "## Slots inside barriers", "",
+             "These slots lie inside a barrier (`gcs check` warns about each): the safety filter holds the vehicle "
+             "outside, so it could not be at its slot there.", ""]
+    lines += [f"- {w}" for w in warnings[:SLOT_WARNINGS_SHOWN]]
+    if len(warnings) > SLOT_WARNINGS_SHOWN:
+        lines.append(f"- ... and {len(warnings) - SLOT_WARNINGS_SHOWN} more in metrics.json")
+    return lines
 
 
 def differences(metrics: dict) -> list[str]:
