@@ -73,6 +73,8 @@ safety:
   cbf:
     class_k_gain_per_s: 1.0
     activation_range_m: 20.0
+  # robust: the defaults (mission/schema.py, RobustSpec) hold every vehicle
+  # outside every barrier here, closest 1.08 m from the Trap's surface.
   apf:                          # the same tuning as paper.yaml
     obstacle_gain: 60.0
     vehicle_gain: 5.0
