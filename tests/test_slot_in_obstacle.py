@@ -116,7 +116,7 @@ def test_metrics_list_the_warnings_of_gcs_check(results):
 
 
 def test_report_lists_the_slots_that_could_not_be_reached(results):
-    path, out = results
+    _, out = results
     text = (out / "report.md").read_text()
     section = text.split("## Slots inside barriers", 1)[1].split("\n## ", 1)[0]
     items = [line[2:] for line in section.splitlines() if line.startswith("- ")]
