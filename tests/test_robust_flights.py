@@ -1,0 +1,92 @@
+"""Whole flights with the robust filter (the default of ``gcs run``), in lockstep over MAVLink bytes.
+
+The barrier is measured on the plant's true positions at every integration substep (``min_barrier_m``), not
+only at the control samples; an infeasible step must show up in the metrics and as an event.
+"""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from gcs import assemble
+from gcs.embedded import lockstep_transport
+from gcs.metrics import run_metrics
+from gcs.runner import fly
+from mission import load_mission
+from tests.conftest import MISSIONS
+
+
+def flown(path, config=assemble.Configuration("robust", "ido")):
+    mission = load_mission(path)
+    transport = lockstep_transport(mission)
+    try:
+        rec = fly(mission, config, transport)
+    finally:
+        transport.close()
+    return rec, run_metrics(rec)
+
+
+def variant(tmp_path, name, edit):
+    data = yaml.safe_load((MISSIONS / name).read_text())
+    edit(data)
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def reported(rec, metrics) -> bool:
+    """Every infeasible step of the robust filter is an event naming what gave."""
+    summary = metrics["summary"]
+    events = [e for e in rec.events if "robust filter" in e and "infeasible" in e]
+    return len(events) == summary["relaxed_steps"]
+
+
+def test_paper_mission_with_the_robust_filter():
+    """The paper mission under the robust filter: no barrier crossed at any substep, every step feasible, and it
+    still converges within 5 s to a final slot error below 0.1 m with 100 % IDO coverage."""
+    rec, metrics = flown(MISSIONS / "paper.yaml")
+    s = metrics["summary"]
+    assert s["barrier_measured_on"] == "plant substeps"
+    assert s["min_barrier_m"] >= 0.0 and s["collisions"] == 0 and s["margin_used_m"] == 0.0
+    assert s["relaxed_steps"] == 0 and s["saturated_steps"] == 0
+    assert s["formation_converged_s"] <= 5.0 and s["final_slot_error_max_m"] < 0.1
+    assert s["ido_coverage_min"] == 1.0
+    assert s["disturbance_bound"] == "the IDO's guaranteed interval"
+
+
+@pytest.mark.slow
+def test_paper_mission_at_10_hz_with_telemetry_noise(tmp_path):
+    """The same at a 10 Hz control rate, with bounded telemetry noise that the observer and the filter are told
+    of: no barrier crossed unless reported, no collision, coverage 100 %."""
+    def edit(data):
+        data["run"]["control_rate_hz"] = 10
+        data["run"]["telemetry_noise"] = {"velocity_mps": [0.02, 0.02, 0.02]}
+        data["observer"]["ido"]["velocity_noise_mps"] = [0.02, 0.02, 0.02]
+    rec, metrics = flown(variant(tmp_path, "paper.yaml", edit))
+    s = metrics["summary"]
+    assert s["collisions"] == 0 and s["ido_coverage_min"] == 1.0 and reported(rec, metrics)
+    assert s["min_barrier_m"] >= 0.0 or s["relaxed_steps"] > 0
+
+
+def test_slot_inside_an_obstacle_is_held_outside():
+    """A final slot 2 m behind an obstacle's centre: the vehicle is held outside the barrier at every substep,
+    and each step the QP could not solve exactly is in the events."""
+    rec, metrics = flown(MISSIONS / "slot-in-obstacle.yaml")
+    s = metrics["summary"]
+    assert s["min_barrier_m"] >= 0.0 and s["collisions"] == 0 and reported(rec, metrics)
+    assert s["final_slot_error_max_m"] > 1.0  # the slot cannot be reached
+
+
+def test_the_printed_eq43_drags_the_vehicle_through(tmp_path, monkeypatch):
+    """Negative control for the fix of (43): with its -z_l term restored and no robust filter, the same mission
+    flies a vehicle into the barrier."""
+    real = assemble.controller
+
+    def printed(mission, config):
+        ctrl = real(mission, config)
+        ctrl.slot_feedback = True
+        return ctrl
+    monkeypatch.setattr(assemble, "controller", printed)
+    _, metrics = flown(MISSIONS / "slot-in-obstacle.yaml", assemble.Configuration("cbf", "ido"))
+    assert metrics["summary"]["min_barrier_m"] < 0.0
