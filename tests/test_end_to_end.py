@@ -48,7 +48,7 @@ def test_real_time_flight_over_udp_keeps_the_guarantees(short_paper, tmp_path):
     out = tmp_path / "out"
     urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
     with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper):
-        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(out), *urls],
+        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--avoidance", "cbf", str(short_paper), "--out", str(out), *urls],
                              capture_output=True, text=True, timeout=90)
     assert gcs.returncode == 0, gcs.stderr
     assert "all vehicles heard" in gcs.stderr and "vehicles sent to HOLD" in gcs.stderr
@@ -79,7 +79,7 @@ def test_link_faults_act_on_a_real_udp_link_too(short_paper, tmp_path):
     out = tmp_path / "out"
     urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
     with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper):
-        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(out), *urls,
+        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--avoidance", "cbf", str(short_paper), "--out", str(out), *urls,
                               "--link-faults", "loss=0.05,seed=3", "--outage", "3:1:2.5:uplink"],
                              capture_output=True, text=True, timeout=90)
     assert gcs.returncode == 0, gcs.stderr
@@ -121,7 +121,7 @@ def test_a_silenced_vehicle_is_marked_lost_within_3_5_s(short_paper, tmp_path):
 
 def test_connect_without_vehicles_is_one_clear_error(short_paper, tmp_path):
     base = free_udp_ports(1)
-    gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(tmp_path / "o"),
+    gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--avoidance", "cbf", str(short_paper), "--out", str(tmp_path / "o"),
                           "--connect", f"udpin:127.0.0.1:{base}", "--connect-timeout", "1"],
                          capture_output=True, text=True, timeout=60)
     assert gcs.returncode == 1
@@ -137,7 +137,7 @@ def test_ctrl_c_in_a_real_time_flight_holds_the_vehicles_and_keeps_what_was_flow
     out, err = tmp_path / "out", tmp_path / "gcs.err"
     urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
     with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=short_paper), open(err, "w") as fh:
-        gcs = subprocess.Popen([sys.executable, "-m", "gcs.cli", "run", str(short_paper), "--out", str(out), *urls],
+        gcs = subprocess.Popen([sys.executable, "-m", "gcs.cli", "run", "--avoidance", "cbf", str(short_paper), "--out", str(out), *urls],
                                stdout=subprocess.DEVNULL, stderr=fh)
         try:
             deadline = time.monotonic() + 30

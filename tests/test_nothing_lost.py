@@ -179,7 +179,7 @@ def test_inflight_folders_are_visible_and_never_reuse_a_left_one(tmp_path):
 # -- gcs run in a subprocess ---------------------------------------------------------------
 def _start(mission: Path, out: Path, err: Path):
     with open(err, "w") as fh:
-        return subprocess.Popen([sys.executable, "-m", "gcs.cli", "run", str(mission), "--out", str(out)],
+        return subprocess.Popen([sys.executable, "-m", "gcs.cli", "run", "--avoidance", "cbf", str(mission), "--out", str(out)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh)
 
 
@@ -305,7 +305,7 @@ def test_sigkill_in_real_time_leaves_readable_live_logs_lacking_at_most_a_second
     out, err = tmp_path / "out", tmp_path / "gcs.err"
     urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
     with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=mission), open(err, "w") as fh:
-        gcs = subprocess.Popen([sys.executable, "-m", "gcs.cli", "run", str(mission), "--out", str(out), *urls],
+        gcs = subprocess.Popen([sys.executable, "-m", "gcs.cli", "run", "--avoidance", "cbf", str(mission), "--out", str(out), *urls],
                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh)
         try:
             seen = _watch_then_kill(gcs, err)

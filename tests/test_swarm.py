@@ -114,7 +114,7 @@ def flown(tmp_path_factory):
                            leader={"reference": {**ref, "start_m": shift(ref["start_m"])}},
                            vehicles=[{**v, "position_m": shift(v["position_m"])} for v in data["vehicles"]])
     out = tmp / "run"
-    assert cli.main(["run", str(path), "--out", str(out)]) == 0
+    assert cli.main(["run", "--avoidance", "cbf", str(path), "--out", str(out)]) == 0
     return out, json.loads((out / "metrics.json").read_text()), load_mission(path)
 
 

@@ -65,7 +65,7 @@ def test_a_signed_real_time_flight_over_udp(tmp_path):
     urls = [arg for i in range(4) for arg in ("--connect", f"udpin:127.0.0.1:{base + i}")]
     log = tmp_path / "plant.log"
     with plant_sim_process(log, "--base-port", base, "--signing-key-file", key_file, mission=mission):
-        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(mission), "--out", str(out), *urls,
+        gcs = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--avoidance", "cbf", str(mission), "--out", str(out), *urls,
                               "--signing-key-file", str(key_file)], capture_output=True, text=True, timeout=90)
     assert gcs.returncode == 0, gcs.stderr
     assert "all vehicles heard" in gcs.stderr
