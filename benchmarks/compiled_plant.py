@@ -3,7 +3,7 @@
     pip install numba   # not a dependency of formation-gcs: this script is how we decided it need not be
     python benchmarks/compiled_plant.py [--repeats 5]
 
-Issue 5 asks for the lockstep paper mission at 30x real time over MAVLink;
+The performance target is the lockstep paper mission at 30x real time over MAVLink;
 the plant (``FixedWingFleet.advance``) is about a sixth of a lockstep tick.
 This script compiles the same integration -- every vehicle, RK4 with the
 mission's substep, the held command, the direction fallback below v_floor,

@@ -1,4 +1,4 @@
-"""Acceptance under injected link faults (issue 4 §1): the paper mission, flown over the faulty wire.
+"""Acceptance under injected link faults: the paper mission, flown over the faulty wire.
 
 Each test flies the whole paper mission in lockstep through the embedded
 emulator, with the faults on every packet between the ground station and

@@ -293,7 +293,7 @@ def test_a_vehicle_far_off_the_map_still_gets_its_telemetry_out(position, veloci
 
 
 def test_one_vectorised_integration_steps_the_whole_fleet():
-    """However many vehicles fly, an advance is one integration of the fleet's arrays (issue 5): the dynamics
+    """However many vehicles fly, an advance is one integration of the fleet's arrays: the dynamics
     are called once per advance with every vehicle's rows, never once per vehicle."""
     mission = load_mission(MISSIONS / "swarm-100.yaml")
     gcs = GroundStation(Emulator(mission))

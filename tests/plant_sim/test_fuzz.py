@@ -122,6 +122,6 @@ def test_fuzz_udp_port_of_a_server_thread():
 
 
 def test_zz_print_fuzz_counts(capsys):
-    """Examples run per target in this session (for RELIABILITY.md)."""
+    """Prints the examples run per target by this test run (the counts RELIABILITY.md quotes)."""
     with capsys.disabled():
         print("\nfuzz examples:", ", ".join(f"{k}: {n}" for k, n in EXAMPLES.items()))

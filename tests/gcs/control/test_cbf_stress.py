@@ -1,4 +1,4 @@
-"""The safety filter under stress: infeasible QPs, failing solvers, non-finite input (issue 4, section 4).
+"""The safety filter under stress: infeasible QPs, failing solvers, non-finite input.
 
 The relaxed problem ``min 1/2 |s - s_d|^2 + sum_k w_k sigma_k^2, A s + sigma >= l, sigma >= 0`` is solved
 here exactly: with ``sigma'_k = sqrt(2 w_k) sigma_k`` it is the nearest point of a polyhedron to

@@ -1,4 +1,4 @@
-"""How the control step scales (issue 5): no dense N x N work, and one factorisation of L_r + S per topology."""
+"""How the control step scales: no dense N x N work, and one factorisation of L_r + S per topology."""
 
 from __future__ import annotations
 
