@@ -138,7 +138,7 @@ def test_non_finite_written_by_hand(write, gcs_check):
     path = write(text=text)
     assert_problems(gcs_check(path), path, [
         Expect("vehicles[2].position_m[0]", ["must be a finite number", "nan"], line_of(text, "UAV3")),
-        Expect("formation.position_gain[1]", ["must be a finite number", "inf"], line_of(text, "position_gain")),
+        Expect("formation.position_gain[1]", ["must be a finite number", "inf"], line_of(text, "position_gain: [3, .inf, 8]")),
         Expect("disturbance.A[1][0]", ["must be a finite number", "-inf"], line_of(text, "A: [[")),
     ])
 
