@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import Field, ValidationError, model_validator
 
 from .load import (
@@ -40,11 +39,10 @@ from .load import (
     _line_of,
     _message,
     _parse_key,
-    _repeated_keys,
-    _syntax_problem,
+    compose,
     format_loc,
     load_mission,
-    read_text,
+    refuse_repeated_keys,
 )
 from .schema import Integer, Mission, Number, Positive, Strict
 
@@ -271,19 +269,10 @@ def _problems_of(exc: ValidationError, name: str, node) -> list[Problem]:
 
 
 def _compose(path: Path) -> tuple[Any, Any]:
-    name = str(path)
-    text = read_text(path)
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise MissionError([_syntax_problem(name, exc)]) from None
+    name, node, data = compose(path)
     if not isinstance(data, dict):
         raise MissionError([Problem(name, "", "a campaign file is a YAML mapping of keys")])
-    repeated = list(_repeated_keys(node))
-    if repeated:
-        raise MissionError([Problem(name, format_loc(loc), f"repeated key (first on line {first}); "
-                                    "YAML would silently keep only the last", line) for loc, line, first in repeated])
+    refuse_repeated_keys(name, node)
     return node, data
 
 

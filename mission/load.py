@@ -8,6 +8,7 @@ prints or exits; callers format :class:`MissionError` for their users.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 from pathlib import Path
 
 import yaml
@@ -152,24 +153,32 @@ def _syntax_problem(name: str, exc: yaml.YAMLError) -> Problem:
     return Problem(name, "", f"YAML syntax error{where}: {what}", mark.line + 1 if mark else None)
 
 
-def load_mission(path: str | Path) -> Mission:
-    """Parse and validate a mission file; raise :class:`MissionError` listing every problem."""
-    path = Path(path)
+def compose(path: Path) -> tuple[str, Any, Any]:
+    """A YAML file's name, node tree (for line numbers) and data; a syntax error is one MissionError."""
     name = str(path)
     text = read_text(path)
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        return name, yaml.compose(text, Loader=yaml.SafeLoader), yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise MissionError([_syntax_problem(name, exc)]) from None
-    if data is None:
-        raise MissionError([Problem(name, "", "the file is empty; a mission is a YAML mapping")])
-    if not isinstance(data, dict):
-        raise MissionError([Problem(name, "", f"the top level must be a mapping of keys, got {type(data).__name__}")])
+
+
+def refuse_repeated_keys(name: str, node) -> None:
+    """Raise MissionError for keys a mapping repeats: YAML would keep only the last of them."""
     repeated = list(_repeated_keys(node))
     if repeated:
         raise MissionError([Problem(name, format_loc(loc), f"repeated key (first on line {first}); "
                                     "YAML would silently keep only the last", line) for loc, line, first in repeated])
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Parse and validate a mission file; raise :class:`MissionError` listing every problem."""
+    name, node, data = compose(Path(path))
+    if data is None:
+        raise MissionError([Problem(name, "", "the file is empty; a mission is a YAML mapping")])
+    if not isinstance(data, dict):
+        raise MissionError([Problem(name, "", f"the top level must be a mapping of keys, got {type(data).__name__}")])
+    refuse_repeated_keys(name, node)
     try:
         mission = Mission.model_validate(data)
     except ValidationError as exc:
