@@ -655,8 +655,13 @@ class RobustBarrierFilter:
         vv, oo = np.meshgrid(cand, np.arange(len(moving.index)), indexing="ij")
         return vv.ravel(), oo.ravel()
 
-    def _matrix(self, qp) -> sp.csc_matrix:
-        return sp.csc_matrix((qp["data"], qp["indices"], qp["indptr"]), shape=(qp["rows"], 3 * qp["n"]))
+    @staticmethod
+    def _matrix(qp) -> sp.csc_matrix:
+        """The QP's constraint matrix, built once per QP (the set-up, the feasibility check, the margins and
+        the relaxed problem all use it)."""
+        if "matrix" not in qp:
+            qp["matrix"] = sp.csc_matrix((qp["data"], qp["indices"], qp["indptr"]), shape=(qp["rows"], 3 * qp["n"]))
+        return qp["matrix"]
 
     def _settings(self) -> dict:
         tol = self.config.tolerance
