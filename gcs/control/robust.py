@@ -81,8 +81,9 @@ alternate; it only lacks their look-ahead (its steps count as 'widened').
 Infeasible steps.  The QP with the input box around the nominal is
 tried first, then boxes of 1, 3 and 9 times that size around the last input
 (where a barrier binds the input it needs changes little from step to step)
-and the limits, then, in the first box, with a slack on every barrier row, penalised so that vehicle pairs give first, then the speed rows,
-and obstacles last; the input rows never get slack.  A step that needed slack
+and the limits, then, in the box of three times the size around the last
+input, with a slack on every barrier row, penalised so that vehicle pairs
+give first, then the speed rows, and obstacles last; the input rows never get slack.  A step that needed slack
 is reported with its cause (the rows that gave, by kind and name).  If even
 that fails, the nearest flyable input to the nominal is returned
 (:func:`gcs.control.model.project_input`) and the step counts as a fallback.
@@ -181,19 +182,6 @@ class RobustResult:
     """Per vehicle: the smallest ``psi(0) - eps`` of its barrier rows at the answer (inf without rows)."""
 
 
-@dataclass
-class _Rows:
-    """The barrier rows of one step before they become a matrix."""
-
-    kind: np.ndarray  # 0 obstacle, 1 pair, 2 moving
-    first: np.ndarray  # vehicle i
-    second: np.ndarray  # obstacle, vehicle j, or moving index
-    coef_i: np.ndarray  # (R, 3)
-    coef_j: np.ndarray  # (R, 3), pairs only
-    lower: np.ndarray  # (R,)
-    eps: np.ndarray  # (R,)
-
-
 class RobustBarrierFilter:
     """The robust HOCBF-QP for the whole fleet (module docstring).
 
@@ -288,7 +276,6 @@ class RobustBarrierFilter:
 
     def _vertices(self, t_lo, t_hi, sign, radius, mu, n_min, down) -> np.ndarray:
         """Vertices (N, V, 3) of each vehicle's input polytope (thrust range times the (u_y, u_z) polygon)."""
-        n = len(t_lo)
         ideal = self.config.ideal_input_bound_g
         angles = np.linspace(-1.0, 1.0, POLYGON_SIDES + 1)[None, :] * mu[:, None]
         floor = np.where(~down & (n_min > 0), n_min, 0.0)
@@ -520,7 +507,6 @@ class RobustBarrierFilter:
             box = (lo, hi)
         d_abs = np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)
         run_time = 0.0
-        first = None
         centre = project_input(nominal, self.mass, self.limits, self.g)  # a box around it meets the input set
         du = self.config.nominal_box_g
         tries = [(centre, du)]
