@@ -135,7 +135,7 @@ def test_interrupt_mid_flight_holds_the_vehicles_and_writes_an_incomplete_report
     assert "incomplete" in (out / "report.md").read_text()
     emulator = made[0]
     assert [emulator.mode(i) for i in range(4)] == ["HOLD"] * 4
-    assert (out / "cbf_ido.tlog").stat().st_size > 0
+    assert (out / "robust_ido.tlog").stat().st_size > 0
 
 
 def test_interrupt_before_the_flight_writes_nothing_and_exits_130(short_paper, tmp_path, monkeypatch, capsys):

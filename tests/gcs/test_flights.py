@@ -58,7 +58,7 @@ def test_ctrl_c_stops_the_forked_series_holds_and_writes_what_was_flown(tmp_path
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline and not all(
                     (live / f"{c}.telemetry.csv").exists() and (live / f"{c}.telemetry.csv").stat().st_size > 5000
-                    for c in ("cbf_ido", "apf_ido")):
+                    for c in ("robust_ido", "cbf_ido")):
                 time.sleep(0.1)
             gcs.send_signal(signal.SIGINT)  # to the parent only, as `kill -INT` does
             status = gcs.wait(timeout=90)
@@ -66,8 +66,8 @@ def test_ctrl_c_stops_the_forked_series_holds_and_writes_what_was_flown(tmp_path
             stop(gcs)
     assert status == 130, err.read_text()
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["complete"] is False and list(doc["runs"]) == ["cbf_ido"]  # the series ends at its first stop
-    assert doc["runs"]["cbf_ido"]["complete"] is False
-    assert held_at_the_end(out / "cbf_ido.tlog") == {1, 2, 3, 4}  # every vehicle sent to HOLD, and accepting
+    assert doc["complete"] is False and list(doc["runs"]) == ["robust_ido"]  # the series ends at its first stop
+    assert doc["runs"]["robust_ido"]["complete"] is False
+    assert held_at_the_end(out / "robust_ido.tlog") == {1, 2, 3, 4}  # every vehicle sent to HOLD, and accepting
     assert not (tmp_path / "out.inflight").exists()
     assert "Traceback" not in err.read_text()
