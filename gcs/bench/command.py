@@ -1,4 +1,4 @@
-"""``gcs bench``: the control step, lockstep speed, wire throughput and real time over UDP, measured.
+"""``gcs bench``: the control step (the velocity filter and the robust filter on u), lockstep speed, wire throughput and real time over UDP, measured.
 
 Each figure is a median over repeats, and each comparison a ratio of
 medians against a baseline measured in the same process, interleaved with
@@ -25,7 +25,7 @@ from rich.table import Table
 
 from mission import load_mission
 
-from . import control_step, lockstep, realtime, wire
+from . import control_step, lockstep, realtime, robust_step, wire
 from .fleet import PAPER, fleet_mission
 
 PARTS = ("control", "lockstep", "wire", "realtime")
@@ -120,6 +120,8 @@ def measure(args, say: Callable[[str], None]) -> dict:
     if "control" in args.only:
         repeats = args.repeats or (10 if quick else 40)
         doc["control_step"] = control_step.measure_all(args.vehicles, args.obstacles, repeats, say)
+        doc["robust_filter"] = robust_step.measure_all(args.vehicles, args.obstacles, repeats, say)
+        doc["robust_targets"] = robust_step.targets(doc["robust_filter"])
     if "lockstep" in args.only:
         doc["lockstep"] = lockstep.measure(1 if quick else 5, 1, say)
     if "wire" in args.only:
@@ -176,6 +178,24 @@ def _control_table(rows: list[dict]) -> Table:
                     + ("*" if r["naive_scaled_by"] != 1 else ""),
                     f"{r['naive_over_ours']:.0f}x", f"{r['naive_over_ours_safety']:.0f}x"] for r in rows], caption,
                   compact=True)
+
+
+def _robust_table(rows: list[dict], targets: list[dict]) -> Table:
+    met = {(t["vehicles"], t["obstacles"]): "met" if t["met"] else "MISSED" for t in targets}
+    caption = ("one closed-loop flight per (N, M): the plant flies the robust controller, the cbf controller steps "
+               "on the same telemetry; medians; vel: the velocity filter (CBFSafetyFilter.filter), robust: "
+               "RobustBarrierFilter.filter (its rows and every solve), ratio: robust / vel; steps: the whole "
+               "controller step, cbf / robust; rows: barrier rows / all QP rows; OSQP: solves that set up a new "
+               f"problem / updated the last; target: robust <= {robust_step.TARGET_RATIO:g}x vel at N = 100, "
+               f"M = 20, robust <= {robust_step.TARGET_MS_AT_1000:g} ms at N = 1000; times in ms")
+    return _table("Robust filter on u beside the velocity filter",
+                  ["N", "M", "vel", "robust", "ratio", "steps", "rows", "OSQP", "target"],
+                  [[str(r["vehicles"]), str(r["obstacles"]), f"{r['velocity_filter_median_ms']:.2f}",
+                    f"{r['robust_filter_median_ms']:.2f}", f"{r['robust_over_velocity_filter']:.2f}x",
+                    f"{r['cbf_step_median_ms']:.1f}/{r['robust_step_median_ms']:.1f}",
+                    f"{r['robust_barrier_rows_median']:g}/{r['robust_qp_rows_median']:g}",
+                    f"{r['robust_osqp_setups']}/{r['robust_osqp_updates']}",
+                    met.get((r["vehicles"], r["obstacles"]), "")] for r in rows], caption, compact=True)
 
 
 def _lockstep_tables(doc: dict) -> list[Table]:
@@ -238,6 +258,8 @@ def tables(doc: dict) -> list[Table]:
                   [[m["cpu"], str(m["cpus"]), m["python"], m["numpy"], m["scipy"], m["osqp"], m["pymavlink"]]])]
     if "control_step" in doc:
         out.append(_control_table(doc["control_step"]))
+    if "robust_filter" in doc:
+        out.append(_robust_table(doc["robust_filter"], doc["robust_targets"]))
     if "lockstep" in doc:
         out += _lockstep_tables(doc["lockstep"])
     if "wire" in doc:

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from gcs import cli
-from gcs.bench import naive, realtime
-from gcs.bench.fleet import fleet_mission
+from gcs import assemble
+from gcs.bench import naive, realtime, robust_step
+from gcs.bench.fleet import fleet_mission, shifted_polynomial
 
 
 def _bench(capsys, *args) -> str:
@@ -28,7 +29,7 @@ def _positive(*values):
 def test_bench_json_control_and_wire(capsys):
     doc = json.loads(_bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control,wire", "--quick",
                             "--udp-vehicles", "10", "--json"))
-    assert set(doc) == {"machine", "quick", "control_step", "wire"}
+    assert set(doc) == {"machine", "quick", "control_step", "robust_filter", "robust_targets", "wire"}
     assert doc["machine"]["cpus"] >= 1 and doc["machine"]["python"]
     [row] = doc["control_step"]
     assert (row["vehicles"], row["obstacles"], row["naive_vehicles_solved"], row["naive_scaled_by"]) == (4, 5, 4, 1)
@@ -39,6 +40,21 @@ def test_bench_json_control_and_wire(capsys):
     assert 0 < row["ours_safety_median_ms"] < row["ours_median_ms"]  # the filter is a part of the step
     np.testing.assert_allclose(row["naive_over_ours_safety"], row["naive_median_ms"] / row["ours_safety_median_ms"],
                                rtol=1e-12)
+    [rob] = doc["robust_filter"]
+    assert (rob["vehicles"], rob["obstacles"], rob["repeats"]) == (4, 5, 10)
+    for part in ("velocity_filter", "robust_filter", "robust_step"):
+        _positive(rob[f"{part}_median_ms"], rob[f"{part}_p10_ms"], rob[f"{part}_p90_ms"])
+        assert rob[f"{part}_p10_ms"] <= rob[f"{part}_median_ms"] <= rob[f"{part}_p90_ms"]
+    _positive(rob["cbf_step_median_ms"])
+    np.testing.assert_allclose(rob["robust_over_velocity_filter"],
+                               rob["robust_filter_median_ms"] / rob["velocity_filter_median_ms"], rtol=1e-12)
+    np.testing.assert_allclose(rob["robust_step_over_cbf_step"],
+                               rob["robust_step_median_ms"] / rob["cbf_step_median_ms"], rtol=1e-12)
+    assert rob["robust_filter_median_ms"] < rob["robust_step_median_ms"]  # the filter is a part of the step
+    assert sum(rob["robust_status"].values()) == 10 and rob["robust_status"].get("solved", 0) >= 9
+    assert rob["robust_osqp_setups"] + rob["robust_osqp_updates"] >= 10  # at least one solve per step
+    assert rob["robust_qp_rows_median"] >= 4 * robust_step_rows_per_vehicle()
+    assert doc["robust_targets"] == []  # neither N = 100, M = 20 nor N = 1000 was measured
     assert set(doc["wire"]) == {"paper", "fleet_10"}
     assert doc["wire"]["fleet_10"]["vehicles"] == 10
     for w in doc["wire"].values():
@@ -49,11 +65,20 @@ def test_bench_json_control_and_wire(capsys):
             np.testing.assert_allclose(w[f"{op}_ours_per_s"], 1e6 / ours, rtol=1e-12)
 
 
+def robust_step_rows_per_vehicle() -> int:
+    from gcs.control.robust import INPUT_ROWS
+
+    return INPUT_ROWS
+
+
 def test_bench_prints_the_tables(capsys):
     out = _bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control", "--repeats", "3")
-    assert "Machine" in out and "Control step" in out
+    assert "Machine" in out and "Control step" in out and "Robust filter on u beside the velocity filter" in out
     # N, M, ours ms, p10..p90, ..., naive / ours, naive / our filter: every number whole on an 80-column terminal
     assert re.search(r"^ +4 +5 +[0-9.]+ +[0-9.]+\.\.[0-9.]+ .* [0-9]+x +[0-9]+x *$", out, re.MULTILINE), out
+    # N, M, vel, robust, ratio, cbf/robust steps, barrier/all rows, set-ups/updates: whole, no target at N = 4
+    assert re.search(r"^ +4 +5 +[0-9.]+ +[0-9.]+ +[0-9.]+x +[0-9.]+/[0-9.]+ +[0-9]+/[0-9]+ +[0-9]+/[0-9]+ *$",
+                     out, re.MULTILINE), out
     assert all(len(line) <= 80 for line in out.splitlines())
     assert "Wire throughput" not in out and "Real time" not in out
     assert not out.lstrip().startswith("{")
@@ -161,3 +186,47 @@ def test_lockstep_speed_and_where_its_tick_goes(tmp_path):
     _positive(*parts)
     assert sum(parts) == pytest.approx(p["tick_ms"], rel=1e-9)
     assert p["mavlink_io_share"] == pytest.approx((parts[0] + parts[1]) / p["tick_ms"], rel=1e-9)
+
+
+def test_robust_filter_reuses_its_osqp_problem_over_a_steady_flight():
+    """The fixed sparsity pattern: after the first set-up, a steady flight updates OSQP instead of setting up."""
+    flight = robust_step.PairedFlight(10, 5)
+    flight.fly(1)
+    assert (flight.solves.setups, flight.solves.updates) == (1, 0)  # the first solve sets up: the count sees it
+    flight.fly(robust_step.WARMUP_STEPS)
+    flight.clear()
+    flight.fly(40)
+    assert flight.status == {"solved": 40}
+    assert flight.solves.setups <= 2 and flight.solves.updates >= 38, vars(flight.solves)
+    assert len(flight.robust_filter.seconds) == len(flight.velocity_filter.seconds) == 40
+    _positive(*flight.robust_filter.seconds, *flight.velocity_filter.seconds)
+
+
+def test_robust_targets_are_checked_where_the_grid_has_them():
+    row = dict(robust_over_velocity_filter=1.2, robust_filter_median_ms=20.0)
+    out = robust_step.targets([{**row, "vehicles": 100, "obstacles": 20}, {**row, "vehicles": 100, "obstacles": 5},
+                               {**row, "vehicles": 1000, "obstacles": 5},
+                               {**row, "vehicles": 1000, "obstacles": 20, "robust_filter_median_ms": 9.0}])
+    assert [(t["vehicles"], t["obstacles"], t["target"], t["measured"], t["met"]) for t in out] == [
+        (100, 20, 1.5, 1.2, True), (1000, 5, 15.0, 20.0, False), (1000, 20, 15.0, 9.0, True)]
+
+
+def test_fleet_under_way_starts_on_the_shifted_reference_with_obstacles_ahead():
+    np.testing.assert_allclose(shifted_polynomial([[1.0, 2.0, 0.1]], 20.0), [[1.0 + 40.0 + 40.0, 2.0 + 4.0, 0.1]])
+    paper = fleet_mission(9, 0)
+    under_way = fleet_mission(9, 6, start_s=20.0, ahead_s=(1.2, 2.2))
+    later, now = assemble.reference(paper)(20.0), assemble.reference(under_way)(0.0)
+    np.testing.assert_allclose(now.position, later.position)
+    np.testing.assert_allclose(now.velocity, later.velocity)
+    start = np.array([v.position_m for v in under_way.vehicles])
+    np.testing.assert_allclose(start - np.array([v.offset_m for v in under_way.vehicles]),
+                               np.broadcast_to(later.position + [-1.0, 0.5, -0.5], (9, 3)))
+    np.testing.assert_allclose([v.velocity_mps for v in under_way.vehicles], np.broadcast_to(later.velocity, (9, 3)))
+    assert len(under_way.obstacles) == 6
+    for o in under_way.obstacles:  # clear of every start, and on some vehicle's path 1.2-2.2 s ahead (2 m jitter)
+        gaps = np.linalg.norm(start - o.center_m, axis=1)
+        assert gaps.min() > o.radius_m + 4.0
+        ahead = np.linalg.norm(start[:, None] + later.velocity * np.linspace(1.2, 2.2, 21)[:, None] - o.center_m,
+                               axis=2)
+        assert ahead.min() < 2.0 * 4
+    assert fleet_mission(9, 3).obstacles == fleet_mission(9, 3, start_s=0.0).obstacles  # the default is unchanged
