@@ -10,8 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from gcs import cli
-from gcs import assemble
+from gcs import assemble, cli
 from gcs.bench import naive, realtime, robust_step
 from gcs.bench.fleet import fleet_mission, shifted_polynomial
 
@@ -203,7 +202,7 @@ def test_robust_filter_reuses_its_osqp_problem_over_a_steady_flight():
 
 
 def test_robust_targets_are_checked_where_the_grid_has_them():
-    row = dict(robust_over_velocity_filter=1.2, robust_filter_median_ms=20.0)
+    row = {"robust_over_velocity_filter": 1.2, "robust_filter_median_ms": 20.0}
     out = robust_step.targets([{**row, "vehicles": 100, "obstacles": 20}, {**row, "vehicles": 100, "obstacles": 5},
                                {**row, "vehicles": 1000, "obstacles": 5},
                                {**row, "vehicles": 1000, "obstacles": 20, "robust_filter_median_ms": 9.0}])
