@@ -591,7 +591,11 @@ class RobustBarrierFilter:
         return vv.ravel(), oo.ravel()
 
     def _matrix(self, qp) -> sp.csc_matrix:
-        return sp.csc_matrix((qp["data"], qp["indices"], qp["indptr"]), shape=(qp["rows"], 3 * qp["n"]))
+        a = qp.get("matrix")
+        if a is None:  # built once per QP: the set-up, the feasibility check and the margins share it
+            a = qp["matrix"] = sp.csc_matrix((qp["data"], qp["indices"], qp["indptr"]),
+                                             shape=(qp["rows"], 3 * qp["n"]))
+        return a
 
     def _settings(self) -> dict:
         tol = self.config.tolerance
@@ -601,12 +605,16 @@ class RobustBarrierFilter:
         q = -nominal.ravel()
         try:
             if self._solver is not None and qp["key"] == self._key:
-                self._solver.update(q=q, Ax=qp["data"], l=qp["lower"], u=qp["upper"])
+                if np.array_equal(qp["data"], getattr(self, "_data", None)):  # no new factorisation of KKT
+                    self._solver.update(q=q, l=qp["lower"], u=qp["upper"])
+                else:
+                    self._solver.update(q=q, Ax=qp["data"], l=qp["lower"], u=qp["upper"])
+                self._data = qp["data"]
             else:
                 self._solver = new_solver()
                 self._solver.setup(sp.eye(3 * qp["n"], format="csc"), q, self._matrix(qp), qp["lower"],
                                    qp["upper"], **self._settings())
-                self._key = qp["key"]
+                self._key, self._data = qp["key"], qp["data"]
                 if self.previous is not None and self.previous.size == q.size:
                     self._solver.warm_start(x=self.previous.ravel())
             res = self._solver.solve(raise_error=False)

@@ -229,3 +229,86 @@ def test_fleet_under_way_starts_on_the_shifted_reference_with_obstacles_ahead():
                                axis=2)
         assert ahead.min() < 2.0 * 4
     assert fleet_mission(9, 3).obstacles == fleet_mission(9, 3, start_s=0.0).obstacles  # the default is unchanged
+
+
+class _ReferenceFilter(assemble.RobustBarrierFilter):
+    """The robust filter as it was before the bench's speed-ups: the matrix built at every use, and OSQP's
+    matrix updated on every solve."""
+
+    def _matrix(self, qp):
+        import scipy.sparse as sp
+
+        return sp.csc_matrix((qp["data"], qp["indices"], qp["indptr"]), shape=(qp["rows"], 3 * qp["n"]))
+
+    def _solve(self, qp, nominal):
+        import scipy.sparse as sp
+
+        from gcs.control.cbf import new_solver
+
+        q = -nominal.ravel()
+        if self._solver is not None and qp["key"] == self._key:
+            self._solver.update(q=q, Ax=qp["data"], l=qp["lower"], u=qp["upper"])
+        else:
+            self._solver = new_solver()
+            self._solver.setup(sp.eye(3 * qp["n"], format="csc"), q, self._matrix(qp), qp["lower"], qp["upper"],
+                               **self._settings())
+            self._key = qp["key"]
+            if self.previous is not None and self.previous.size == q.size:
+                self._solver.warm_start(x=self.previous.ravel())
+        res = self._solver.solve(raise_error=False)
+        ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x)) and self._feasible(qp, res.x)
+        return (res.x.copy() if ok else None), res.info.run_time
+
+
+def _random_scenes(count: int, seed: int = 3):
+    """Arguments of robust filter calls on random scenes: those of a flight's controller, with a vehicle moved
+    next to an obstacle and heading for it, and two vehicles a few metres apart and closing, so that barrier
+    rows enter the QP."""
+    import copy
+
+    flight = robust_step.PairedFlight(12, 6, start_s=20.0, ahead_s=(1.2, 2.2))
+    flight.fly(5)  # past the observers' first, wide intervals
+    guard, calls = flight.robust.guard, []
+    inner = guard.filter
+
+    def recorded(*args, **kwargs):
+        calls.append(copy.deepcopy((args, kwargs)))
+        return inner(*args, **kwargs)
+    guard.filter = recorded
+    flight.fly(count)
+    rng = np.random.default_rng(seed)
+    centers = np.array([o.center_m for o in flight.mission.obstacles])
+    radii = np.array([o.radius_m for o in flight.mission.obstacles])
+    for args, _ in calls:
+        pos, vel = args[0], args[1]
+        j = rng.integers(len(centers))
+        away = rng.normal(size=3)
+        pos[0] = centers[j] + away / np.linalg.norm(away) * (radii[j] + 1.0 + rng.uniform(3.0, 5.0))
+        vel[0] += (centers[j] - pos[0]) / np.linalg.norm(centers[j] - pos[0]) * rng.uniform(0.2, 1.0)
+        pos[2] = pos[1] + rng.normal(0, 0.3, 3) + [0.0, rng.uniform(3.6, 4.5), 0.0]
+        vel[2] = vel[1] - [0.0, rng.uniform(0.3, 1.0), 0.0]
+    return flight.mission, calls
+
+
+def test_robust_filter_speed_ups_keep_its_answers():
+    """The cached matrix and the skipped matrix update (same rows, same data) give the reference's answers on
+    random scenes with barrier rows, each solved twice with a nudged nominal (the update path, data unchanged)."""
+    import copy
+
+    mission, calls = _random_scenes(6)
+    fresh = assemble.robust_filter(mission)
+    ours, ref = copy.deepcopy(fresh), _ReferenceFilter.__new__(_ReferenceFilter)
+    ref.__dict__.update(copy.deepcopy(fresh.__dict__))
+    rows, statuses = [], set()
+    for args, kwargs in calls:
+        for nudge in (0.0, 0.05):
+            a = list(copy.deepcopy(args))
+            a[2] = a[2] + nudge
+            mine, theirs = ours.filter(*copy.deepcopy(a), **kwargs), ref.filter(*copy.deepcopy(a), **kwargs)
+            assert mine.status == theirs.status and mine.rows == theirs.rows
+            np.testing.assert_allclose(mine.input, theirs.input, atol=1e-6)
+            np.testing.assert_allclose(mine.barrier_margin, theirs.barrier_margin, atol=1e-5)
+            rows.append(mine.rows)
+            statuses.add(mine.status)
+    assert sum(r > 0 for r in rows) >= len(rows) // 2, rows  # most scenes have barrier rows in their QP
+    assert {"solved", "widened", "relaxed"} <= statuses  # and the three ways of solving are compared
