@@ -17,7 +17,9 @@ filter's ``RobustBarrierFilter.filter`` call (building its rows, and every
 OSQP solve it needed).  The order of the two controllers alternates from
 period to period.  For the robust filter the bench also counts its OSQP
 solves: how many set up a new problem (the rows' sparsity changed) and how
-many updated the previous one, and the relaxed solves, which always set up.
+many updated the previous one, and the relaxed solves, which always set up;
+for the velocity filter, how many of its calls set up a new problem, updated
+the last, or had no rows (no QP).
 """
 
 from __future__ import annotations
@@ -92,6 +94,31 @@ class _SolveCounter:
         self.qp_rows.clear()
 
 
+class _SetupCounter:
+    """Counts a velocity filter's calls: without rows (no QP), OSQP set up again, or OSQP updated."""
+
+    def __init__(self, safety):
+        self.setups = self.updates = self.without_qp = 0
+        inner = safety.filter
+
+        def counted(*args, **kwargs):
+            before, result = safety._solver, None
+            try:
+                result = inner(*args, **kwargs)
+                return result
+            finally:
+                if result is not None and result.rows == 0:
+                    self.without_qp += 1
+                elif before is not None and safety._solver is before:
+                    self.updates += 1
+                elif safety._solver is not None:
+                    self.setups += 1
+        safety.filter = counted
+
+    def reset(self) -> None:
+        self.setups = self.updates = self.without_qp = 0
+
+
 class PairedFlight:
     """The plant flown by the robust controller, with the cbf controller stepping on the same telemetry."""
 
@@ -106,6 +133,7 @@ class PairedFlight:
         for ctrl in (self.cbf, self.robust):
             ctrl.reset(self.tel.time, self.tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)),
                        heading=self.mission.leader.initial_heading())
+        self.velocity_setups = _SetupCounter(self.cbf.safety)
         self.velocity_filter = _Timed(self.cbf.safety, "filter")
         self.robust_filter = _Timed(self.robust.guard, "filter")
         self.solves = _SolveCounter(self.robust.guard)
@@ -148,6 +176,7 @@ class PairedFlight:
             series.clear()
         self.status.clear()
         self.solves.reset()
+        self.velocity_setups.reset()
 
 
 def _ms(seconds: list[float]) -> dict:
@@ -176,7 +205,10 @@ def measure(n: int, m: int, repeats: int = 40, warmup: int = WARMUP_STEPS, seed:
             "robust_barrier_rows_median": float(statistics.median(flight.rows)),
             "robust_qp_rows_median": float(statistics.median(s.qp_rows)) if s.qp_rows else 0.0,
             "robust_osqp_setups": s.setups, "robust_osqp_updates": s.updates, "robust_relaxed_solves": s.relaxed,
-            "robust_status": dict(sorted(flight.status.items()))}
+            "robust_status": dict(sorted(flight.status.items())),
+            "velocity_filter_osqp_setups": flight.velocity_setups.setups,
+            "velocity_filter_osqp_updates": flight.velocity_setups.updates,
+            "velocity_filter_without_qp": flight.velocity_setups.without_qp}
 
 
 def targets(rows: list[dict]) -> list[dict]:

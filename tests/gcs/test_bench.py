@@ -52,6 +52,8 @@ def test_bench_json_control_and_wire(capsys):
     assert rob["robust_filter_median_ms"] < rob["robust_step_median_ms"]  # the filter is a part of the step
     assert sum(rob["robust_status"].values()) == 10 and rob["robust_status"].get("solved", 0) >= 9
     assert rob["robust_osqp_setups"] + rob["robust_osqp_updates"] >= 10  # at least one solve per step
+    assert rob["velocity_filter_osqp_setups"] + rob["velocity_filter_osqp_updates"] \
+        + rob["velocity_filter_without_qp"] == 10
     assert rob["robust_qp_rows_median"] >= 4 * robust_step_rows_per_vehicle()
     assert doc["robust_targets"] == []  # neither N = 100, M = 20 nor N = 1000 was measured
     assert set(doc["wire"]) == {"paper", "fleet_10"}
