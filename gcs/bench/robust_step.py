@@ -203,6 +203,7 @@ def measure(n: int, m: int, repeats: int = 40, warmup: int = WARMUP_STEPS, seed:
             "robust_step_p10_ms": rob_step["p10"], "robust_step_p90_ms": rob_step["p90"],
             "robust_step_over_cbf_step": rob_step["median"] / cbf_step["median"],
             "robust_barrier_rows_median": float(statistics.median(flight.rows)),
+            "robust_barrier_rows_max": int(max(flight.rows)),
             "robust_qp_rows_median": float(statistics.median(s.qp_rows)) if s.qp_rows else 0.0,
             "robust_osqp_setups": s.setups, "robust_osqp_updates": s.updates, "robust_relaxed_solves": s.relaxed,
             "robust_status": dict(sorted(flight.status.items())),

@@ -55,6 +55,7 @@ def test_bench_json_control_and_wire(capsys):
     assert rob["velocity_filter_osqp_setups"] + rob["velocity_filter_osqp_updates"] \
         + rob["velocity_filter_without_qp"] == 10
     assert rob["robust_qp_rows_median"] >= 4 * robust_step_rows_per_vehicle()
+    assert 0 <= rob["robust_barrier_rows_median"] <= rob["robust_barrier_rows_max"]
     assert doc["robust_targets"] == []  # neither N = 100, M = 20 nor N = 1000 was measured
     assert set(doc["wire"]) == {"paper", "fleet_10"}
     assert doc["wire"]["fleet_10"]["vehicles"] == 10
