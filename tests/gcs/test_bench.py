@@ -286,10 +286,10 @@ def _random_scenes(count: int, seed: int = 3):
         pos, vel = args[0], args[1]
         j = rng.integers(len(centers))
         away = rng.normal(size=3)
-        pos[0] = centers[j] + away / np.linalg.norm(away) * (radii[j] + 1.0 + rng.uniform(3.0, 5.0))
-        vel[0] += (centers[j] - pos[0]) / np.linalg.norm(centers[j] - pos[0]) * rng.uniform(0.2, 1.0)
-        pos[2] = pos[1] + rng.normal(0, 0.3, 3) + [0.0, rng.uniform(3.6, 4.5), 0.0]
-        vel[2] = vel[1] - [0.0, rng.uniform(0.3, 1.0), 0.0]
+        pos[0] = centers[j] + away / np.linalg.norm(away) * (radii[j] + 1.0 + rng.uniform(1.5, 3.0))
+        vel[0] += (centers[j] - pos[0]) / np.linalg.norm(centers[j] - pos[0]) * rng.uniform(1.0, 3.0)
+        pos[2] = pos[1] + rng.normal(0, 0.3, 3) + [0.0, rng.uniform(3.3, 4.0), 0.0]
+        vel[2] = vel[1] - [0.0, rng.uniform(1.0, 2.0), 0.0]
     return flight.mission, calls
 
 
@@ -310,7 +310,9 @@ def test_robust_filter_speed_ups_keep_its_answers():
             mine, theirs = ours.filter(*copy.deepcopy(a), **kwargs), ref.filter(*copy.deepcopy(a), **kwargs)
             assert mine.status == theirs.status and mine.rows == theirs.rows
             np.testing.assert_allclose(mine.input, theirs.input, atol=1e-6)
-            np.testing.assert_allclose(mine.barrier_margin, theirs.barrier_margin, atol=1e-5)
+            assert (mine.barrier_margin is None) == (theirs.barrier_margin is None)  # None: a fallback
+            if theirs.barrier_margin is not None:
+                np.testing.assert_allclose(mine.barrier_margin, theirs.barrier_margin, atol=1e-5)
             rows.append(mine.rows)
             statuses.add(mine.status)
     assert sum(r > 0 for r in rows) >= len(rows) // 2, rows  # most scenes have barrier rows in their QP
