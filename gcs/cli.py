@@ -32,6 +32,7 @@ from mission.signing import SigningKeyError, load_signing_key
 
 from . import __version__, assemble
 from .bench import command as bench
+from .campaign import command as sweep
 from .control.controller import OBSERVERS
 from .link import faults
 from .link.errors import LinkError
@@ -90,14 +91,21 @@ def cmd_check(args, out: Console, err: Console) -> int:
     status = 0
     for path in args.missions:
         try:
+            if sweep.is_campaign(path):
+                print(sweep.check(path), flush=True)
+                continue
             m = _load(path)
         except MissionError as exc:
             for p in exc.problems:
                 _say(str(p))
             status = EXIT_PROBLEM
             continue
+        warnings = assemble.slot_warnings(m, path)
+        for w in warnings:  # the filter holds the vehicles outside, so these do not fail the check
+            _say(str(w))
+        counted = f"; {len(warnings)} warning{'s' if len(warnings) != 1 else ''}" if warnings else ""
         print(f"{path}: ok ({len(m.vehicles)} followers, {len(m.obstacles)} obstacles, "
-              f"{m.run.duration_s:g} s at {m.run.control_rate_hz:g} Hz)", flush=True)
+              f"{m.run.duration_s:g} s at {m.run.control_rate_hz:g} Hz){counted}", flush=True)
     return status
 
 
@@ -189,11 +197,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"formation-gcs {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     c = sub.add_parser("check", help="validate mission files", description="Validate mission files: schema, units, "
-                       "graph (spanning tree from the leader), IDO design (Metzler and Hurwitz), start positions.")
+                       "graph (spanning tree from the leader), IDO design (Metzler and Hurwitz), start positions.  "
+                       "Warns (on stderr, exit status 0) where a follower's slot, at the end or along the leader's "
+                       "path, lies inside a barrier, so that the safety filter will keep the vehicle from it.")
     c.add_argument("missions", nargs="+", metavar="MISSION")
     c.set_defaults(func=cmd_check)
     for name, helptext, func in (("run", "fly one configuration", cmd_run),
-                                 ("compare", "fly cbf_ido, apf_ido, cbf_eso and cbf_none and write the report", cmd_compare)):
+                                 ("compare", "fly robust_ido beside the paper's cbf_ido, apf_ido, cbf_eso and cbf_none and write the report", cmd_compare)):
         r = sub.add_parser(name, help=helptext, description=helptext[0].upper() + helptext[1:] + ".")
         r.add_argument("mission", metavar="MISSION")
         r.add_argument("--out", metavar="DIR", help="results folder (default runs/<mission name>); replaced whole")
@@ -208,7 +218,9 @@ def parser() -> argparse.ArgumentParser:
                        help="MAVLink 2 signing: a 32-byte key (raw, or 64 hex characters); sign everything sent and "
                             "accept only packets signed with it")
         if name == "run":
-            r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="cbf")
+            r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="robust",
+                           help="robust: the paper's chain and the robust barrier filter on the input (default); "
+                                "cbf: the paper's chain alone; apf: potential fields")
             r.add_argument("--observer", choices=OBSERVERS, default="ido")
             r.add_argument("--connect", action="append", metavar="URL",
                            help="fly external vehicles in real time over this pymavlink URL (udpin:0.0.0.0:14540, "
@@ -219,6 +231,7 @@ def parser() -> argparse.ArgumentParser:
                                 "(default 10 s)")
         r.set_defaults(func=func)
     bench.add_parser(sub)
+    sweep.add_parser(sub)
     return p
 
 
