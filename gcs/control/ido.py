@@ -883,6 +883,7 @@ class ExosystemBound:
         self._integral = np.zeros((p, q))
         self._norm_a = np.abs(design.A).sum(axis=1).max()
         self._max_b = np.abs(design.B).max()
+        self._step: tuple[float, np.ndarray] | None = None  # (dt, expm(A dt)) of the last step
 
     def advance(self, dt: float) -> None:
         """Move the bound on by dt >= 0, s."""
@@ -892,7 +893,9 @@ class ExosystemBound:
         slack = np.expm1(self._norm_a * dt) * self._max_b
         self._integral = self._integral + dt * (np.abs(power @ self.design.B)
                                                 + np.abs(power).sum(axis=1, keepdims=True) * slack)
-        self._power = power @ sla.expm(self.design.A * dt)
+        if self._step is None or self._step[0] != dt:
+            self._step = (dt, sla.expm(self.design.A * dt))
+        self._power = power @ self._step[1]
 
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds on delta now, shape (p,) each."""

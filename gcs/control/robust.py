@@ -217,6 +217,7 @@ class RobustBarrierFilter:
             & ~np.isfinite(limits.load_factor_max)
         self._solver = None
         self._key = None
+        self._data = None  # the constraint data OSQP holds: an unchanged matrix is not factorised again
         self._bounds = None
         self._window = False
         self._structure_key = None
@@ -657,12 +658,16 @@ class RobustBarrierFilter:
         q = -nominal.ravel()
         try:
             if self._solver is not None and qp["key"] == self._key:
-                self._solver.update(q=q, Ax=qp["data"], l=qp["lower"], u=qp["upper"])
+                if self._data is not None and np.array_equal(qp["data"], self._data):
+                    self._solver.update(q=q, l=qp["lower"], u=qp["upper"])
+                else:
+                    self._solver.update(q=q, Ax=qp["data"], l=qp["lower"], u=qp["upper"])
+                self._data = qp["data"]
             else:
                 self._solver = new_solver()
                 self._solver.setup(sp.eye(3 * qp["n"], format="csc"), q, self._matrix(qp), qp["lower"],
                                    qp["upper"], **self._settings())
-                self._key = qp["key"]
+                self._key, self._data = qp["key"], qp["data"]
                 if self.previous is not None and self.previous.size == q.size:
                     self._solver.warm_start(x=self.previous.ravel())
             res = self._solver.solve(raise_error=False)
