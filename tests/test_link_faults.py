@@ -47,7 +47,7 @@ def cut():
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_random_loss_and_latency_keep_the_scheme_safe_converged_and_bounded(seed):
-    """The issue's case: 20% loss, 50 ms latency with 20 ms jitter, each way, on every link."""
+    """The reference case: 20% loss, 50 ms latency with 20 ms jitter, each way, on every link."""
     mission, rec, doc, _ = _fly(LinkFaults(loss=0.2, latency_ms=50, jitter_ms=20, seed=seed))
     s = doc["summary"]
     faults = rec.link["faults"]["packets"]

@@ -1,4 +1,4 @@
-"""What the paper mission must show (issue: "What the paper mission must show"), end to end.
+"""What the paper mission must show, end to end.
 
 Each test flies the shipped mission files through the lockstep runner and
 the embedded emulator, exactly as `gcs compare` does.
