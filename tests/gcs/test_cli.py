@@ -26,6 +26,12 @@ def short_paper(tmp_path):
     return mission_variant(tmp_path, "paper.yaml", run={"duration_s": 19.0})
 
 
+@pytest.fixture
+def brief_paper(tmp_path):
+    """The paper mission cut to 3 s, for what a flight writes rather than how it flies."""
+    return mission_variant(tmp_path, "paper.yaml", run={"duration_s": 3.0})
+
+
 def test_compare_writes_the_report(short_paper, tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["compare", str(short_paper), "--out", str(out)]) == 0
@@ -71,16 +77,16 @@ def test_run_flies_one_configuration(short_paper, tmp_path):
     assert sorted(p.name for p in out.glob("*.tlog")) == ["apf_eso.tlog"]
 
 
-def test_output_folder_is_replaced_whole(short_paper, tmp_path):
+def test_output_folder_is_replaced_whole(brief_paper, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "stale.txt").write_text("from an older run")
-    assert cli.main(["run", str(short_paper), "--out", str(out)]) == 0
+    assert cli.main(["run", str(brief_paper), "--out", str(out)]) == 0
     assert not (out / "stale.txt").exists()
     assert (out / "metrics.json").exists()
 
 
-def test_failure_while_writing_leaves_no_partial_folder(short_paper, tmp_path, monkeypatch, capsys):
+def test_failure_while_writing_leaves_no_partial_folder(brief_paper, tmp_path, monkeypatch, capsys):
     """No results folder, whole or partial; what was flown stays in the in-flight folder, and gcs says where."""
     out = tmp_path / "out"
 
@@ -89,21 +95,21 @@ def test_failure_while_writing_leaves_no_partial_folder(short_paper, tmp_path, m
 
     monkeypatch.setattr(flights.report, "figures", broken)
     with pytest.raises(RuntimeError, match="disk on fire"):
-        cli.main(["run", str(short_paper), "--out", str(out)])
+        cli.main(["run", str(brief_paper), "--out", str(out)])
     assert not out.exists()
     live = tmp_path / "out.inflight"
-    assert sorted(tmp_path.iterdir()) == sorted([short_paper, live])
+    assert sorted(tmp_path.iterdir()) == sorted([brief_paper, live])
     assert sorted(p.name for p in live.iterdir()) == ["robust_ido.telemetry.csv", "robust_ido.tlog"]
     assert f"gcs: the live log of the flight stays in {live}" in capsys.readouterr().err
 
 
-def test_previous_results_survive_a_failed_run(short_paper, tmp_path, monkeypatch):
+def test_previous_results_survive_a_failed_run(brief_paper, tmp_path, monkeypatch):
     out = tmp_path / "out"
-    assert cli.main(["run", str(short_paper), "--out", str(out)]) == 0
+    assert cli.main(["run", str(brief_paper), "--out", str(out)]) == 0
     before = (out / "metrics.json").read_text()
     monkeypatch.setattr(flights, "_telemetry_csv", lambda records: 1 / 0)  # writing the results fails
     with pytest.raises(ZeroDivisionError):
-        cli.main(["run", str(short_paper), "--out", str(out)])
+        cli.main(["run", str(brief_paper), "--out", str(out)])
     assert (out / "metrics.json").read_text() == before
 
 
@@ -159,10 +165,10 @@ def test_bad_mission_exits_1_with_one_message_and_no_folder(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_unwritable_output_location_is_a_clear_error(short_paper, tmp_path, capsys):
+def test_unwritable_output_location_is_a_clear_error(brief_paper, tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    assert cli.main(["run", str(short_paper), "--out", str(blocker / "out")]) == 1
+    assert cli.main(["run", str(brief_paper), "--out", str(blocker / "out")]) == 1
     err = capsys.readouterr().err
     assert "gcs:" in err and "Traceback" not in err
 
@@ -180,9 +186,9 @@ def test_lockstep_flight_is_deterministic(tmp_path):
         np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
 
 
-def test_quiet_when_not_a_terminal(short_paper, tmp_path, capsys):
+def test_quiet_when_not_a_terminal(brief_paper, tmp_path, capsys):
     """One line only: where the live log is while it flies (gone once the results are written)."""
-    assert cli.main(["run", str(short_paper), "--out", str(tmp_path / "q")]) == 0
+    assert cli.main(["run", str(brief_paper), "--out", str(tmp_path / "q")]) == 0
     assert capsys.readouterr().err == f"gcs: live log in {tmp_path / 'q.inflight'}\n"
     assert not (tmp_path / "q.inflight").exists()
 
