@@ -23,8 +23,8 @@ from .control.faults import FaultPolicy
 from .control.formation import FormationLaw
 from .control.graph import GraphError, build_graph
 from .control.ido import IDODesignError, IntervalObserver, design_ido
-from .control.robust import RobustBarrierFilter, RobustConfig
 from .control.reference import MinimumJerkReference, PolynomialReference, StraightReference
+from .control.robust import RobustBarrierFilter, RobustConfig
 from .control.tracking import StateTracker, TrackingConfig
 
 AVOIDANCE = ("robust", "cbf", "apf")

@@ -8,8 +8,8 @@ prints or exits; callers format :class:`MissionError` for their users.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 import yaml
 from pydantic import ValidationError

@@ -16,8 +16,10 @@ from gcs.runner import fly
 from mission import load_mission
 from tests.conftest import MISSIONS
 
+ROBUST_IDO = assemble.Configuration("robust", "ido")
 
-def flown(path, config=assemble.Configuration("robust", "ido")):
+
+def flown(path, config=ROBUST_IDO):
     mission = load_mission(path)
     transport = lockstep_transport(mission)
     try:

@@ -219,7 +219,7 @@ def _lockstep_tables(doc: dict) -> list[Table]:
 
 def _wire_table(doc: dict) -> Table:
     rows = []
-    for name, d in doc.items():
+    for d in doc.values():
         for op in ("encode", "decode"):
             rows.append([f"{op}, N = {d['vehicles']}", f"{d[f'{op}_ours_us']:.1f}",
                          f"{d[f'{op}_ours_per_s']:,.0f}", f"{d[f'{op}_pymavlink_us']:.1f}",

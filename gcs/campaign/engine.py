@@ -188,7 +188,7 @@ class Sweep:
                     result = fut.result()
                 except FlightInterrupted:
                     raise KeyboardInterrupt from None
-                except Exception as exc:  # noqa: BLE001: a flight's error is a result, recorded with the flight
+                except Exception as exc:  # noqa: BLE001  # a flight's error is a result, recorded with the flight
                     if type(exc).__name__ == "KilledWorker":
                         out.lost_tasks.append(row["flight"])
                         continue

@@ -119,7 +119,7 @@ class MovingObstacles:
     """(U,) dg_j/dt, m/s."""
 
     @classmethod
-    def none(cls) -> "MovingObstacles":
+    def none(cls) -> MovingObstacles:
         return cls(np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
 
 
@@ -337,7 +337,7 @@ class CBFSafetyFilter:
         veh = candidates[np.fromiter((i for h in hits for i in sorted(h)), dtype=int, count=len(obs))]
         return veh, obs
 
-    def constraints(self, position: np.ndarray, moving: MovingObstacles | None = None) -> "Rows":
+    def constraints(self, position: np.ndarray, moving: MovingObstacles | None = None) -> Rows:
         """The QP's rows ``A s >= l`` at these positions, with the untrusted vehicles as moving obstacles."""
         n = len(position)
         veh, obs = self._obstacle_rows(position)

@@ -77,7 +77,7 @@ class FormationGraph:
                 "no directed spanning tree from the leader: no path reaches " + ", ".join(label)
             )
 
-    def factorized(self) -> "PinnedSolver":
+    def factorized(self) -> PinnedSolver:
         """A sparse LU factorisation of ``L_r + S``, computed once per topology."""
         return PinnedSolver(self.pinned_laplacian)
 

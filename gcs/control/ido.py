@@ -603,7 +603,7 @@ class IntervalObserver:
         ``2 asin((coarse + dv) / (2 m))`` in gamma, m = v_floor, and in chi with m the horizontal speed);
         whatever the crossings, ``a(r)`` is within delta of a0 or of a1.  Elsewhere ``inf``."""
         k, m = self.drag, self.v_floor
-        (v0, v1), (a0, a1) = velocity, control_accel
+        (v0, _), (a0, a1) = velocity, control_accel
         errs = [self.velocity_error(v) for v in velocity]
         speeds = [_norm(v) for v in velocity]
         en = [_norm(e) for e in errs]

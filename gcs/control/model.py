@@ -242,7 +242,7 @@ class FleetLimits:
     load_factor_max: np.ndarray
 
     @classmethod
-    def of(cls, limits: list[InputLimits]) -> "FleetLimits":
+    def of(cls, limits: list[InputLimits]) -> FleetLimits:
         return cls(
             thrust_min=np.array([-lim.thrust_max_n if lim.reverse_thrust else 0.0 for lim in limits]),
             thrust_max=np.array([lim.thrust_max_n for lim in limits]),

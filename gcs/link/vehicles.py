@@ -326,7 +326,7 @@ class Link:
         for attempt in range(retries + 1):
             for sysid in pending:
                 self.send_command(sysid, command, params, confirmation=attempt)
-            self.wait(lambda: all(answered(s) for s in pending), timeout_s)
+            self.wait(lambda waiting=pending: all(answered(s) for s in waiting), timeout_s)
             results.update({s: self.vehicles[s].acks[command] for s in pending if answered(s)})
             pending = [s for s in pending if s not in results]
             if not pending:

@@ -180,7 +180,7 @@ def mission_yaml() -> str:
     lines += BODY.format(duration=_num(duration), speed=_num(SPEED), altitude=_num(ALTITUDE), margin=_num(MARGIN),
                          separation=_num(PAIR_SEPARATION), **TUNING).splitlines()
     lines += ["", "# Slot offsets on the grid; each starts 1-3 m off its slot at cruise speed (seeded).", "vehicles:"]
-    for k, ((c, r), off) in enumerate(zip(cells, offsets)):
+    for k, off in enumerate(offsets):
         start = np.round(np.array(off) + [-rng.uniform(1, 3), *rng.normal(0, 1.0, 2)] + [0, 0, ALTITUDE], 2)
         lines.append(f"  - {{id: {k + 1}, name: UAV{k + 1}, offset_m: {_vec(off)}, position_m: {_vec(start)}, "
                      f"velocity_mps: [{_num(SPEED)}, 0.0, 0.0]}}")

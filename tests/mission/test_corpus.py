@@ -230,7 +230,7 @@ def test_subprocesses(tmp_path):
             if p.poll() is None:
                 p.kill()
                 p.wait(timeout=10)
-    for (command, name), result in results.items():
+    for (_, name), result in results.items():
         if name is not None:
             assert_problems(result, CORPUS / name, EXPECTED[name])
     check = results[("check", None)]

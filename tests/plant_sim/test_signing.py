@@ -122,7 +122,7 @@ def test_rejection_reports_are_at_most_one_per_second_and_carry_the_counts(vehic
     """Pins signing's reporting: refused packets are counted and reported at most once a second."""
     gs = GroundStation(vehicle)  # unsigned: every packet is refused
     reports = []
-    for k in range(350):  # 3.5 s at 100 packets/s
+    for _ in range(350):  # 3.5 s at 100 packets/s
         gs.set_point(0)
         reports += [(vehicle.time_us, t) for t in texts(gs.read(0))]
         vehicle.advance(0.01)

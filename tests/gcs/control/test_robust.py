@@ -44,15 +44,15 @@ def fly(filt, position, velocity, nominal_of, d_true, box, period, steps, subste
         statuses.append(res.status)
         u = res.input
 
-        def accel(vel):
+        def accel(vel, pos, chi=chi, gamma=gamma, u=u):
             _, c, g = model.flight_path(vel, chi, gamma, 1.0)
-            return model.acceleration(u, c, g, G, model.drift(vel, G)) + d_true(p)
+            return model.acceleration(u, c, g, G, model.drift(vel, G)) + d_true(pos)
 
         for _ in range(substeps):
-            k1v = accel(v)
-            k2v = accel(v + 0.5 * h * k1v)
-            k3v = accel(v + 0.5 * h * k2v)
-            k4v = accel(v + h * k3v)
+            k1v = accel(v, p)
+            k2v = accel(v + 0.5 * h * k1v, p)
+            k3v = accel(v + 0.5 * h * k2v, p)
+            k4v = accel(v + h * k3v, p)
             p = p + h * (v + h / 6 * (k1v + k2v + k3v))
             v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
             path.append(p.copy())
