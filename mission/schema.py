@@ -36,7 +36,8 @@ NonNegativeVec3 = Annotated[list[NonNegative], Field(min_length=3, max_length=3)
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    # The attribute docstrings become the fields' descriptions: the mission reference of the docs lists them.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, use_attribute_docstrings=True)
 
 
 # -- vehicles --------------------------------------------------------------------
@@ -44,11 +45,17 @@ class Limits(Strict):
     """Input limits of a real fixed-wing aircraft.  Omit a key for 'no limit'."""
 
     thrust_max_n: Positive | None = None
+    """Largest thrust, N; omitted: no limit."""
     reverse_thrust: bool = False
+    """Whether the thrust may be negative, down to -thrust_max_n (the paper's model asks for it)."""
     bank_max_deg: Annotated[Number, Field(gt=0, le=180)] | None = None
+    """Largest bank angle |mu|, deg; omitted: no limit."""
     load_factor_min: Number | None = None
+    """Smallest load factor n = L / (m g); omitted: no limit."""
     load_factor_max: Positive | None = None
+    """Largest load factor n = L / (m g); omitted: no limit."""
     stall_speed_mps: NonNegative = 0.0
+    """Stall speed, m/s; 0: none.  The robust filter keeps the speed above it plus safety.robust.stall_margin_mps."""
 
     @model_validator(mode="after")
     def _order(self):
@@ -81,6 +88,7 @@ class Vehicle(Strict):
     id: Annotated[Integer, Field(ge=1)]
     """How edges name the vehicle; also its MAVLink system id (which the MAVLink link limits to 1..255)."""
     name: str | None = None
+    """Label in tables, figures and messages; defaults to UAV<id>."""
     mass_kg: Positive | None = None
     """Defaults to ``vehicle_defaults.mass_kg``."""
     limits: Limits | None = None
@@ -101,6 +109,7 @@ class Vehicle(Strict):
 
 class VehicleDefaults(Strict):
     mass_kg: Positive = 1.0
+    """Mass of every vehicle that does not set its own, kg."""
     limits: Limits | None = None
     v_floor_mps: Positive = 1.0
     """Below this speed the velocity direction is replaced by the commanded one."""
@@ -127,14 +136,19 @@ class PolynomialRef(Strict):
 class StraightRef(Strict):
     kind: Literal["straight"]
     start_m: Vec3
+    """The leader's position at t = 0."""
     velocity_mps: Vec3
+    """The leader's constant velocity."""
 
 
 class MinimumJerkRef(Strict):
     kind: Literal["min_jerk"]
     start_m: Vec3
+    """The leader's position at t = 0."""
     goal_m: Vec3
+    """Where the leader comes to rest."""
     duration_s: Positive
+    """Time to reach the goal on a minimum-jerk path; the leader holds the goal after."""
 
 
 class Leader(Strict):
@@ -182,8 +196,11 @@ class Formation(Strict):
 class SineInputSpec(Strict):
     kind: Literal["sine"]
     amplitude: list[Number]
+    """Amplitude per input of w(t) = amplitude sin(2 pi f t + phase), one entry per column of B."""
     frequency_hz: NonNegative
+    """Frequency f."""
     phase_deg: Number = 0.0
+    """Phase."""
 
 
 class RandomInputSpec(Strict):
@@ -197,19 +214,25 @@ class RandomInputSpec(Strict):
 class ConstantInputSpec(Strict):
     kind: Literal["constant"]
     value: list[Number]
+    """w, one entry per column of B."""
 
 
 class StateBound(Strict):
     lower: list[Number]
+    """Lower bound on each entry of delta(0)."""
     upper: list[Number]
+    """Upper bound on each entry of delta(0)."""
 
 
 class Disturbance(Strict):
     """Exosystem (8): d(delta)/dt = A delta + B w, d = C delta, |w| <= input_bound."""
 
     A: Matrix
+    """Exosystem matrix A, p x p."""
     B: Matrix
+    """Input matrix B, p rows."""
     C: Matrix
+    """Output matrix C, 3 x p: d = C delta."""
     input: Annotated[SineInputSpec | RandomInputSpec | ConstantInputSpec, Field(discriminator="kind")]
     input_bound: list[NonNegative]
     """w*, known to the ground station."""
@@ -308,8 +331,11 @@ class TrackingSpec(Strict):
     jerk_noise_density_m2ps5: Positive = 20.0
     """Spectral density q of the white jerk of the model, m^2/s^5."""
     position_noise_m: Positive = 0.05
+    """Standard deviation of the telemetry's position, m."""
     velocity_noise_mps: Positive = 0.05
+    """Standard deviation of the telemetry's velocity, m/s."""
     initial_acceleration_std_mps2: Positive = 10.0
+    """Standard deviation of the initial acceleration estimate, m/s^2."""
 
 
 class Observer(Strict):
@@ -321,6 +347,7 @@ class Observer(Strict):
 # -- safety ---------------------------------------------------------------------------
 class CBFSpec(Strict):
     class_k_gain_per_s: Positive = 1.0
+    """alpha of the barrier condition h' >= -alpha h of (41)."""
     activation_range_m: Positive = 20.0
     """Obstacle rows exist within this distance of an obstacle's barrier."""
     pair_activation_range_m: Positive = 5.0
@@ -358,9 +385,13 @@ class RobustSpec(Strict):
 
 class APFSpec(Strict):
     obstacle_gain: NonNegative = 50.0
+    """Gain k of the repulsive potential of obstacles."""
     vehicle_gain: NonNegative = 5.0
+    """Gain k of the repulsive potential of other vehicles."""
     influence_m: Positive = 10.0
+    """Distance rho0 from an obstacle's barrier surface within which it repels."""
     max_push_mps: Positive = 30.0
+    """Largest repulsive velocity; a larger push is scaled down to it."""
 
 
 class Safety(Strict):
@@ -383,8 +414,11 @@ class Safety(Strict):
 
 class Obstacle(Strict):
     name: str | None = None
+    """Label in tables, figures and messages."""
     center_m: Vec3
+    """Centre of the sphere (ENU)."""
     radius_m: Positive
+    """Radius of the sphere; the barrier adds safety.margin_m."""
 
 
 # -- run and metrics -------------------------------------------------------------------
@@ -393,14 +427,20 @@ class TelemetryNoise(Strict):
     [-e, e] on each ENU axis, a new draw per message instant, seeded from ``run.seed``."""
 
     velocity_mps: NonNegativeVec3 = [0.0, 0.0, 0.0]
+    """Bound e on the velocity's noise per ENU axis."""
     position_m: NonNegativeVec3 = [0.0, 0.0, 0.0]
+    """Bound e on the position's noise per ENU axis."""
 
 
 class Run(Strict):
     duration_s: Positive
+    """Mission time flown."""
     control_rate_hz: Positive
+    """Control rate: one step of the ground station per period."""
     plant_substep_s: Positive
+    """RK4 step of the emulated plant; at most the control period."""
     seed: Integer = 0
+    """Seed of every random draw (disturbance, noise, link faults) not given its own."""
     telemetry_noise: TelemetryNoise = TelemetryNoise()
     """What the emulator (plant-sim and the embedded one) adds to the telemetry it sends."""
 
@@ -420,6 +460,7 @@ class Metrics(Strict):
     avoidance_window_s: Annotated[list[Number], Field(min_length=2, max_length=2)] | None = None
     """Window of Tables 3/4; omitted: every time a slot comes within avoidance_range_m of an obstacle's barrier."""
     avoidance_range_m: Positive = 5.0
+    """Distance from an obstacle's barrier within which a slot counts for the avoidance window."""
     trapped_vehicle: Integer | None = None
     """Id of a follower whose slot sits next to an obstacle (APF goal non-reachability)."""
 
@@ -435,6 +476,7 @@ class Outage(Strict):
     start_s: NonNegative
     """Mission time the outage begins, s."""
     duration_s: Positive
+    """How long the outage lasts, s."""
     direction: Literal["both", "uplink", "downlink"] = "both"
     """uplink: ground station to vehicle; downlink: vehicle to ground station."""
 
@@ -476,14 +518,20 @@ class LinkFaults(Strict):
 
 class Home(Strict):
     latitude_deg: Annotated[Number, Field(ge=-90, le=90)] = 47.397742
+    """Latitude of the local frame's origin (WGS84)."""
     longitude_deg: Annotated[Number, Field(ge=-180, le=180)] = 8.545594
+    """Longitude of the local frame's origin (WGS84)."""
     altitude_m: Number = 488.0
+    """Altitude of the origin above mean sea level."""
 
 
 class Mission(Strict):
     name: str
+    """The mission's name: the default results folder is runs/<name>."""
     description: str = ""
+    """Free text about the mission."""
     gravity_mps2: Positive = 9.81
+    """Gravity g."""
     home: Home = Home()
     run: Run
     leader: Leader
