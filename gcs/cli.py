@@ -200,12 +200,12 @@ def parser() -> argparse.ArgumentParser:
                        "graph (spanning tree from the leader), IDO design (Metzler and Hurwitz), start positions.  "
                        "Warns (on stderr, exit status 0) where a follower's slot, at the end or along the leader's "
                        "path, lies inside a barrier, so that the safety filter will keep the vehicle from it.")
-    c.add_argument("missions", nargs="+", metavar="MISSION")
+    c.add_argument("missions", nargs="+", metavar="MISSION", help="mission YAML files (or campaign files)")
     c.set_defaults(func=cmd_check)
     for name, helptext, func in (("run", "fly one configuration", cmd_run),
                                  ("compare", "fly robust_ido beside the paper's cbf_ido, apf_ido, cbf_eso and cbf_none and write the report", cmd_compare)):
         r = sub.add_parser(name, help=helptext, description=helptext[0].upper() + helptext[1:] + ".")
-        r.add_argument("mission", metavar="MISSION")
+        r.add_argument("mission", metavar="MISSION", help="mission YAML file")
         r.add_argument("--out", metavar="DIR", help="results folder (default runs/<mission name>); replaced whole")
         r.add_argument("--link-faults", metavar="KEY=VALUE,...",
                        help="inject link faults, over the mission's link_faults: loss, burst_probability, "

@@ -94,7 +94,7 @@ def parse_rates(items: list[str]) -> dict[str, float]:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="plant-sim", description="PX4-flavoured fixed-wing emulator: serve a "
                                 "mission's vehicles over MAVLink/UDP in real time, like PX4 SITL.")
-    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("mission", metavar="MISSION", help="mission YAML file: its vehicles are served")
     p.add_argument("--base-port", type=int, default=14540,
                    help="vehicle i sends to UDP 127.0.0.1:(base + i) until someone talks to it (default 14540)")
     p.add_argument("--gcs-url", metavar="udpout:HOST:PORT",

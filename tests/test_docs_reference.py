@@ -1,0 +1,48 @@
+"""The generated reference pages of the docs (docs/reference/) match the code they are generated from."""
+
+from __future__ import annotations
+
+import typing
+
+import pytest
+
+from mission.schema import Mission
+from tools import docs_reference
+
+COMMAND = "python -m tools.docs_reference"
+
+
+@pytest.mark.parametrize("name", sorted(docs_reference.PAGES))
+def test_the_committed_reference_page_is_what_the_code_generates(tmp_path, name):
+    docs_reference.write(tmp_path)
+    committed = docs_reference.REFERENCE / name
+    assert committed.exists(), f"docs/reference/{name} is missing: run `{COMMAND}`"
+    assert committed.read_text(encoding="utf-8") == (tmp_path / name).read_text(encoding="utf-8"), (
+        f"docs/reference/{name} is stale: run `{COMMAND}` and commit the result")
+
+
+def test_every_mission_key_has_a_description_for_the_reference():
+    """A key added to mission/schema.py without an attribute docstring would show an empty description."""
+    bare = [path for path, field in docs_reference.schema_fields(Mission)
+            if not field.description and not docs_reference._models_in(field.annotation)
+            and not (path.endswith(".kind") and typing.get_origin(field.annotation) is typing.Literal)]
+    assert bare == [], f"mission/schema.py fields without a docstring: {bare}"
+
+
+def test_every_mission_key_is_in_the_reference():
+    page = docs_reference.mission_reference()
+    for path, _ in docs_reference.schema_fields(Mission):
+        section, _, key = path.rpartition(".")
+        heading = f"## `{section}`" if section else "## The top level"
+        assert heading in page, heading
+        table = page.split(heading + "\n", 1)[1].split("\n## ", 1)[0]
+        assert f"| `{key}` |" in table, path
+
+
+def test_units_come_from_the_key_suffix():
+    assert docs_reference.unit_of("duration_s") == "s"
+    assert docs_reference.unit_of("velocity_mps") == "m/s"
+    assert docs_reference.unit_of("input_rate_bound_mps3") == "m/s³"
+    assert docs_reference.unit_of("class_k_gain_per_s") == "1/s"
+    assert docs_reference.unit_of("latency_ms") == "ms"
+    assert docs_reference.unit_of("loss") == ""
