@@ -149,7 +149,12 @@ def default_text(field: FieldInfo) -> str:
 
 
 def _cell(text: str | None) -> str:
-    return " ".join((text or "").split()).replace("|", "\\|")
+    """One table cell: whitespace collapsed, pipes escaped, and ``<`` outside code spans escaped, so that
+    ``runs/<name>`` is not read as HTML."""
+    parts = " ".join((text or "").split()).replace("|", "\\|").split("`")
+    for k in range(0, len(parts), 2):  # the even parts lie outside code spans
+        parts[k] = parts[k].replace("<", "&lt;")
+    return "`".join(parts)
 
 
 def _sections(model: type[BaseModel], path: str, out: list[tuple[str, type[BaseModel]]], seen: dict) -> None:
