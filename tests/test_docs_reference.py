@@ -46,3 +46,26 @@ def test_units_come_from_the_key_suffix():
     assert docs_reference.unit_of("class_k_gain_per_s") == "1/s"
     assert docs_reference.unit_of("latency_ms") == "ms"
     assert docs_reference.unit_of("loss") == ""
+
+
+def test_the_performance_page_holds_the_tables_of_the_committed_bench_document():
+    import json
+
+    from tools import performance_table
+
+    doc = json.loads(performance_table.BENCH.read_text(encoding="utf-8"))
+    page = performance_table.PAGE.read_text(encoding="utf-8")
+    assert performance_table.render(page, doc) == page, (
+        "docs/performance.md's tables differ from docs/bench.json: run `python -m tools.performance_table`")
+
+
+def test_a_missed_target_reads_not_met():
+    from tools import performance_table
+
+    row = {"vehicles": 100, "obstacles": 20, "ours_median_ms": 1.4, "ours_p10_ms": 1.0, "ours_p90_ms": 2.0,
+           "ours_per_vehicle_us": 14.0, "qp_rows_median": 100, "naive_median_ms": 140.0, "naive_scaled_by": 1,
+           "naive_over_ours": 100.0, "ours_safety_median_ms": 0.5, "naive_over_ours_safety": 280.0}
+    (first, *_) = performance_table._control_targets([row])
+    assert first.endswith("| **not met** |") and "1.400 ms" in first
+    (met, *_) = performance_table._control_targets([{**row, "ours_median_ms": 0.9}])
+    assert met.endswith("| met |")
