@@ -38,6 +38,8 @@ from .link import faults
 from .link.errors import LinkError
 from .link.urls import check_url
 from .output import OutputError, destination_problem, inflight_directory
+from .ui import command as ui
+from .ui.bind import ServerError
 
 EXIT_PROBLEM, EXIT_INTERRUPTED = 1, 130
 
@@ -149,13 +151,15 @@ def _fly(args, configs, out: Console, err: Console) -> int:
     _say(f"gcs: live log in {scratch}")
     written = False
     try:
-        with _progress(err, len(configs)) as progress:
+        with _progress(err, len(configs)) as progress, \
+                ui.live_page(mission, configs[0].name, getattr(args, "ui", None), getattr(args, "pace", None),
+                             getattr(args, "ui_control", False)) as watch:
             if getattr(args, "connect", None):
                 _say(f"gcs: waiting for {len(mission.vehicles)} vehicle(s) on {', '.join(args.connect)}")
                 records = fly_connected(mission, configs[0], args.connect, args.connect_timeout, progress, scratch,
-                                        on_event=lambda text: _say(f"gcs: {text}"), signing_key=key)
+                                        on_event=lambda text: _say(f"gcs: {text}"), signing_key=key, watch=watch)
             else:
-                records = fly_all(mission, configs, progress, tlog_dir=scratch, signing_key=key)
+                records = fly_all(mission, configs, progress, tlog_dir=scratch, signing_key=key, watch=watch)
         complete = all(r.complete for r in records.values())
         if not complete:
             _say(f"gcs: interrupted; writing what was flown to {dest} (\"complete\": false)")
@@ -226,6 +230,7 @@ def parser() -> argparse.ArgumentParser:
                            help="fly external vehicles in real time over this pymavlink URL (udpin:0.0.0.0:14540, "
                                 "udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/ttyUSB0:57600); repeat for several "
                                 "links.  Default: the embedded emulator in lockstep")
+            ui.add_run_arguments(r)
             r.add_argument("--connect-timeout", type=_positive, default=10.0, metavar="S",
                            help="with --connect: how long to wait for every vehicle's heartbeat and position "
                                 "(default 10 s)")
@@ -236,7 +241,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    if args.command == "run":
+        ui.check_run_arguments(p, args)
     out, err = Console(), Console(stderr=True)
     try:
         return args.func(args, out, err)
@@ -244,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         for problem in exc.problems:
             _say(str(problem))
         return EXIT_PROBLEM
-    except (OutputError, LinkError, SigningKeyError, faults.FaultSpecError) as exc:
+    except (OutputError, LinkError, SigningKeyError, faults.FaultSpecError, ServerError) as exc:
         _say(f"gcs: {exc}")
         return EXIT_PROBLEM
     except KeyboardInterrupt:

@@ -41,12 +41,13 @@ COMPARISON = (
 runs, its proposed scheme and one change each."""
 
 
-def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress) -> Record:
+def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress, watch=None) -> Record:
     live = None
     try:
         live = LiveTable(tlog.with_name(cfg.name + LIVE_SUFFIX), cfg.name) if tlog is not None else None
+        view = watch(cfg.name, transport) if watch is not None else None  # the page (gcs.ui)
         rec = fly(mission, cfg, transport, progress=(lambda f: progress(cfg.name, f)) if progress else None,
-                  sink=live)
+                  sink=_both(live, view), watch=view.watch if view is not None else None)
     finally:
         try:
             transport.close()  # HOLD first: the live table's last rows can wait a moment
@@ -56,6 +57,18 @@ def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress) -> R
     rec.tlog = tlog
     rec.telemetry = live.path if live is not None and live.written == len(rec.time) else None
     return rec
+
+
+def _both(*sinks):
+    """One runner sink calling each of ``sinks`` that is not None."""
+    sinks = [s for s in sinks if s is not None]
+    if len(sinks) < 2:
+        return sinks[0] if sinks else None
+
+    def each(ticks, flown):
+        for sink in sinks:
+            sink(ticks, flown)
+    return each
 
 
 def _tlog(tlog_dir: Path | None, cfg) -> Path | None:
@@ -70,7 +83,7 @@ WORKER_WAIT_S = 60.0
 
 def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | None = None,
             tlog_dir: Path | None = None, signing_key: bytes | None = None,
-            workers: int | None = None) -> dict[str, Record]:
+            workers: int | None = None, watch=None) -> dict[str, Record]:
     """Fly each configuration in lockstep against the embedded emulator, over MAVLink.
 
     With ``tlog_dir``, each run's packets go to ``tlog_dir/<run>.tlog`` (``Record.tlog``), and its
@@ -78,8 +91,10 @@ def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | 
     FLIGHT_WORKERS) flights run at once, each in a forked process; each is deterministic, so the
     records are those of flying them one after another.
     An interrupted run ends the series: the records so far are returned, the last incomplete.
+    ``watch(run, transport)``, if given, returns a second sink for each flight (the page, :mod:`gcs.ui`);
+    the flights then fly in this process, one after another.
     """
-    workers = FLIGHT_WORKERS if workers is None else workers
+    workers = 1 if watch is not None else FLIGHT_WORKERS if workers is None else workers
     configs = list(configs)
     if workers > 1 and len(configs) > 1 and can_fork():
         return _fly_forked(mission, configs, progress, tlog_dir, signing_key, workers)
@@ -87,7 +102,7 @@ def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | 
     for cfg in configs:
         tlog = _tlog(tlog_dir, cfg)
         records[cfg.name] = rec = _fly_one(mission, cfg, lockstep_transport(mission, tlog, signing_key=signing_key),
-                                                 tlog, progress)
+                                                 tlog, progress, watch)
         if not rec.complete:
             break
     return records
@@ -187,7 +202,8 @@ def _fly_forked(mission: Mission, configs, progress, tlog_dir, signing_key, work
 
 def fly_connected(mission: Mission, cfg, urls: list[str], connect_timeout_s: float,
                   progress: Callable[[str, float], None] | None = None, tlog_dir: Path | None = None,
-                  on_event: Callable[[str], None] | None = None, signing_key: bytes | None = None) -> dict[str, Record]:
+                  on_event: Callable[[str], None] | None = None, signing_key: bytes | None = None,
+                  watch=None) -> dict[str, Record]:
     """Fly one configuration in real time against external vehicles on ``urls``; HOLD on the way out.
 
     With ``signing_key`` every packet is signed and only packets signed with it are accepted."""
@@ -196,7 +212,7 @@ def fly_connected(mission: Mission, cfg, urls: list[str], connect_timeout_s: flo
                         signing_key=signing_key)
     if on_event is not None:
         on_event("all vehicles heard; streaming set-points, then OFFBOARD and arm")
-    return {cfg.name: _fly_one(mission, cfg, transport, tlog, progress)}
+    return {cfg.name: _fly_one(mission, cfg, transport, tlog, progress, watch)}
 
 
 def metrics_document(mission: Mission, records: dict[str, Record], mission_file: str | None = None) -> dict:

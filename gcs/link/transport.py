@@ -100,6 +100,8 @@ class MavlinkTransport:
         for conn, model in zip(link.connections, self.faults):
             conn.faults = model
         self._reengage_at: dict[int, float] = {}
+        self.held: set[int] = set()
+        """Vehicles the operator sent to HOLD during the flight (:meth:`hold_vehicle`): never re-engaged."""
         link.wait_for_vehicles(connect_timeout_s)
         interval_us = round(1e6 * self.period)
         link.require(self.sysids, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [MSG_LOCAL_POSITION_NED, interval_us],
@@ -160,7 +162,7 @@ class MavlinkTransport:
         """
         now = self.link.clock()
         for v in back:
-            if now < self._reengage_at.get(v.sysid, -np.inf):
+            if v.sysid in self.held or now < self._reengage_at.get(v.sysid, -np.inf):
                 continue
             self._reengage_at[v.sysid] = now + REENGAGE_INTERVAL_S
             command = (mavlink.MAV_CMD_DO_SET_MODE, [CUSTOM_MODE, MAIN_OFFBOARD, 0]) if v.armed else \
@@ -364,6 +366,14 @@ class MavlinkTransport:
             except LinkError as exc:
                 problems.append(str(exc))
         return problems
+
+    def hold_vehicle(self, sysid: int) -> None:
+        """Send one vehicle to HOLD, as :meth:`hold` does, and leave it there (it is out of the flight)."""
+        self.held.add(sysid)
+        try:
+            self.link.require(sysid, mavlink.MAV_CMD_DO_SET_MODE, [CUSTOM_MODE, MAIN_AUTO, SUB_LOITER], "HOLD")
+        except LinkError as exc:
+            self.link.event(str(exc))
 
     def close(self) -> None:
         """HOLD for every vehicle that flew, then close the connections."""

@@ -1,0 +1,150 @@
+"""The page's server without a browser: the token, the Origin check, view-only, and the loop's tick timing."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+from websockets.exceptions import InvalidStatus
+from websockets.sync.client import connect as ws_connect
+
+from gcs import assemble
+from gcs.flights import fly_all
+from gcs.ui.bind import is_loopback, parse_bind
+from gcs.ui.command import serving
+from gcs.ui.server import PageServer
+from gcs.ui.snapshot import Publisher, scene
+from mission import load_mission
+from tests.conftest import MISSIONS, mission_variant
+
+
+def _request(url: str, data: dict | None = None, headers: dict | None = None) -> tuple[int, dict | str, dict]:
+    body = None if data is None else json.dumps(data).encode()
+    req = urllib.request.Request(url, data=body, headers={"Content-Type": "application/json", **(headers or {})})
+    try:
+        with urllib.request.urlopen(req, timeout=5) as r:
+            text, status, hdrs = r.read().decode(), r.status, dict(r.headers)
+    except urllib.error.HTTPError as e:
+        text, status, hdrs = e.read().decode(), e.code, dict(e.headers)
+    try:
+        return status, json.loads(text), hdrs
+    except ValueError:
+        return status, text, hdrs
+
+
+@pytest.fixture
+def publisher():
+    mission = load_mission(MISSIONS / "paper.yaml")
+    return Publisher(scene(mission, "robust_ido", control=False))
+
+
+@pytest.fixture
+def served(publisher):
+    started = []
+
+    def start(**kw):
+        server = PageServer(publisher, "127.0.0.1:0", **kw)
+        server.start()
+        started.append(server)
+        return server
+    yield start
+    for s in started:
+        s.stop()
+
+
+def test_only_a_loopback_bind_goes_without_a_token(publisher):
+    assert parse_bind("8000") == ("127.0.0.1", 8000)
+    assert parse_bind("0.0.0.0:8000") == ("0.0.0.0", 8000)
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.10")
+    assert PageServer(publisher, "0.0.0.0:0").token is not None
+    assert PageServer(publisher, "192.168.1.10:8000").token is not None
+    assert PageServer(publisher, "127.0.0.1:0").token is None
+
+
+def test_without_the_token_every_request_and_websocket_is_refused(served):
+    server = served(require_token=True)
+    base = f"http://127.0.0.1:{server.port}"
+    assert server.url == f"{base}/?token={server.token}"
+    for path in ("/", "/static/app.js", "/api/scene", "/api/state"):
+        assert _request(base + path)[0] == 403, path
+        assert _request(f"{base}{path}?token=wrong")[0] == 403, path
+    status, page, headers = _request(server.url)
+    assert status == 200 and "<svg" in page
+    cookie = headers["set-cookie"].split(";")[0]
+    assert _request(base + "/api/scene", headers={"Cookie": cookie})[0] == 200  # the page's own requests
+    with pytest.raises(InvalidStatus):
+        ws_connect(f"ws://127.0.0.1:{server.port}/ws", origin=base, open_timeout=5)
+    with ws_connect(f"ws://127.0.0.1:{server.port}/ws?token={server.token}", origin=base, open_timeout=5) as ws:
+        assert json.loads(ws.recv(timeout=5))["type"] == "scene"
+
+
+def test_a_websocket_from_another_origin_is_refused(served):
+    server = served()
+    url = f"ws://127.0.0.1:{server.port}/ws"
+    for origin in ("http://evil.example", f"http://localhost:{server.port + 1}", None):
+        with pytest.raises(InvalidStatus):
+            ws_connect(url, origin=origin, open_timeout=5)
+    with ws_connect(url, origin=f"http://127.0.0.1:{server.port}", open_timeout=5) as ws:
+        assert json.loads(ws.recv(timeout=5))["scene"]["mission"] == "paper"
+
+
+def test_a_view_only_page_refuses_commands(served, publisher):
+    server = served()
+    base = f"http://127.0.0.1:{server.port}"
+    status, body, _ = _request(base + "/api/hold", {"vehicle": "all"})
+    assert status == 403 and "view-only" in body["error"]
+    assert publisher.commands.empty()
+    publisher.scene = dict(publisher.scene, control=True)
+    assert _request(base + "/api/hold", {"vehicle": 99})[0] == 400
+    assert _request(base + "/api/hold", {"vehicle": 2}, headers={"Origin": "http://evil.example"})[0] == 403
+    assert publisher.commands.empty()
+    assert _request(base + "/api/hold", {"vehicle": 2})[0] == 202
+    assert publisher.commands.get_nowait() == 2
+
+
+FLIGHT_S = 5.0
+
+
+def test_the_page_does_not_slow_the_loop(tmp_path):
+    """Same paced flight: the ticks while a page reads every snapshot take as long as those without one."""
+    path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": FLIGHT_S})
+    mission = load_mission(path)
+    received = []
+
+    def page(url, stop):
+        time.sleep(1.5)
+        with ws_connect(url, origin=url.replace("ws://", "http://").removesuffix("/ws"), open_timeout=5) as ws:
+            while not stop.is_set():
+                received.append(json.loads(ws.recv(timeout=5)))
+                if len(received) > 1 and received[-1]["state"]["t"] > FLIGHT_S - 1.5:
+                    break
+
+    stop = threading.Event()
+    with serving(mission, "cbf_ido", "127.0.0.1:0", pace=1.0, control=False) as live:
+        reader = threading.Thread(target=page, args=(live.url.replace("http://", "ws://") + "ws", stop))
+        reader.start()
+        start = time.perf_counter()
+        try:
+            records = fly_all(mission, [assemble.Configuration("cbf", "ido")], watch=live.watch)
+        finally:
+            stop.set()
+            reader.join(timeout=10)
+        wall = time.perf_counter() - start
+    assert records["cbf_ido"].complete
+    assert wall >= 0.95 * FLIGHT_S  # paced at real time
+    assert len(received) > 20  # the page was sent snapshots at 10 Hz or more while it was open
+    times = [m["state"]["t"] for m in received[1:]]
+    assert len(times) / (times[-1] - times[0]) >= 10
+    seconds, page_open, published = (np.array(x) for x in zip(*live.views[0].tick_s))
+    assert page_open.sum() > 40 and (~page_open).sum() > 40
+    for chosen in (published, np.ones_like(published)):
+        with_page = np.median(seconds[chosen & page_open])
+        without = np.median(seconds[chosen & ~page_open])
+        print(f"tick work median: {1e3 * with_page:.2f} ms open, {1e3 * without:.2f} ms closed")
+        assert with_page <= 1.5 * without + 0.002
