@@ -129,7 +129,7 @@ def app(publisher: Publisher, token: str | None, replay=None) -> FastAPI:
         try:
             await ws.send_text(json.dumps({"type": "scene", "scene": publisher.scene}))
             seq, events_total = 0, -1
-            while True:
+            while not publisher.closing:
                 snap = publisher.latest
                 if snap is not None and snap.seq != seq:
                     seq = snap.seq
@@ -154,11 +154,13 @@ class PageServer:
     def __init__(self, publisher: Publisher, bind: str, replay=None, require_token: bool | None = None):
         self.host, port = parse_bind(bind)
         self._port = port
+        self._publisher = publisher
         if require_token is None:  # a token everywhere but on loopback
             require_token = not is_loopback(self.host)
         self.token = secrets.token_urlsafe(24) if require_token else None
         config = uvicorn.Config(app(publisher, self.token, replay), host=self.host, port=port, log_level="error",
-                                lifespan="off", ws="websockets-sansio", access_log=False)
+                                lifespan="off", ws="websockets-sansio", access_log=False,
+                                timeout_graceful_shutdown=2)
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(target=self._server.run, name="gcs-ui", daemon=True)
 
@@ -181,5 +183,6 @@ class PageServer:
         return f"http://{host}:{self.port}/" + (f"?token={self.token}" if self.token else "")
 
     def stop(self) -> None:
+        self._publisher.closing = True  # the WebSockets end, so that uvicorn need not wait for them
         self._server.should_exit = True
         self._thread.join(timeout=5.0)

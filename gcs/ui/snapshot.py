@@ -84,6 +84,8 @@ class Publisher:
         self.commands: queue.SimpleQueue = queue.SimpleQueue()
         self.clients = 0
         """Pages connected now (the server counts them)."""
+        self.closing = False
+        """Set when the server stops: its WebSockets end."""
         self._seq = 0
         self._events: deque[str] = deque(maxlen=EVENTS_KEPT)
         self._events_total = 0

@@ -197,7 +197,8 @@ function connect() {
   };
   ws.onclose = () => {
     const st = document.getElementById("status");
-    if (!state || state.flying) { st.textContent = "disconnected"; st.className = "status over"; }
+    if (state && !state.flying) return;  // the flight is over and its server gone: nothing to come back to
+    st.textContent = "disconnected"; st.className = "status over";
     setTimeout(connect, 1000);
   };
 }
