@@ -235,6 +235,7 @@ def parser() -> argparse.ArgumentParser:
                            help="with --connect: how long to wait for every vehicle's heartbeat and position "
                                 "(default 10 s)")
         r.set_defaults(func=func)
+    ui.add_replay_parser(sub)
     bench.add_parser(sub)
     sweep.add_parser(sub)
     return p

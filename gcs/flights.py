@@ -1,6 +1,6 @@
 """Fly one or more configurations of a mission and write the results folder.
 
-The folder holds ``metrics.json``, ``tables.md``, ``report.md``,
+The folder holds ``metrics.json``, ``tables.md``, ``report.md``, ``report.html``,
 ``telemetry.csv``, ``figures/`` and one ``<run>.tlog`` of every MAVLink
 packet per run.  It is built beside its destination and renamed into place
 only when everything is written.  While a run flies, its tlog and its live
@@ -29,6 +29,7 @@ from .live import LiveTable
 from .metrics import DEFINITIONS, run_metrics
 from .output import WORKERS, can_fork, staged_directory, write_atomic, write_json
 from .runner import Record, fly
+from .ui import report_html
 
 COMPARISON = (
     assemble.Configuration("robust", "ido"),
@@ -245,7 +246,10 @@ def write_results(out: Path, mission: Mission, mission_file: str, records: dict[
         write_json(stage / "metrics.json", doc)
         write_atomic(stage / "tables.md", tables)
         write_atomic(stage / "telemetry.csv", _telemetry_csv(records))
-        write_atomic(stage / "report.md", report.report_md(doc, figs, tables, mission_file))
+        markdown = report.report_md(doc, figs, tables, mission_file)
+        write_atomic(stage / "report.md", markdown)
+        write_atomic(stage / "report.html", report_html.document(markdown, stage, f"{mission.name}: report",
+                                                                 report_html.trajectories(records, mission)))
         for name, rec in records.items():
             if rec.tlog is not None and rec.tlog.exists():
                 _link_or_copy(rec.tlog, stage / f"{name}.tlog")

@@ -1,6 +1,6 @@
 """A campaign's summary, report and figures, and the mission files of its worst flights.
 
-Written into the results folder: ``summary.json``, ``report.md``,
+Written into the results folder: ``summary.json``, ``report.md`` (and the same as ``report.html``),
 ``figures/*.png`` and ``worst/NN.yaml``.  The failure rate comes with its
 95 % Wilson score interval; with no failure in n flights the report gives
 the interval's upper end as a bound on the rate, never "safe".
@@ -18,6 +18,7 @@ from mission.campaign import LoadedCampaign
 
 from .. import __version__
 from ..output import write_atomic, write_json
+from ..ui import report_html
 from .flight import FAILURE, HEADLINE, REASONS, failure_reasons
 from .results import FLIGHTS, columns_doc
 
@@ -317,5 +318,7 @@ def write_all(out: Path, campaign: LoadedCampaign, outcome, data: dict[int, dict
     doc = summary(campaign, outcome, files)
     figs = figures(out, campaign, outcome)
     write_json(out / "summary.json", doc)
-    write_atomic(out / "report.md", report_md(campaign, doc, figs, outcome.rows))
+    markdown = report_md(campaign, doc, figs, outcome.rows)
+    write_atomic(out / "report.md", markdown)
+    write_atomic(out / "report.html", report_html.document(markdown, out, "sweep report"))
     return doc

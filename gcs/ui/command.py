@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from contextlib import contextmanager
 
 import numpy as np
@@ -121,3 +122,53 @@ def serving(mission: Mission, run: str, bind: str | None, pace: float | None, co
             _say(line)
         if page.server is not None:
             page.server.stop()
+
+
+def add_replay_parser(sub) -> None:
+    """``gcs replay RUN.tlog --ui [HOST:]PORT [--mission FILE] [--speed FACTOR]``."""
+    r = sub.add_parser("replay", help="the live page over a recorded flight (a tlog)",
+                       description="Serve the live page over a recorded flight, at any speed, with pause and seek. "
+                                   "Reads a tlog of gcs or of any MAVLink vehicle that sends LOCAL_POSITION_NED or "
+                                   "GLOBAL_POSITION_INT.  Runs until Ctrl-C.")
+    r.add_argument("tlog", metavar="RUN.tlog")
+    r.add_argument("--ui", type=_bind, metavar="[HOST:]PORT", required=True,
+                   help="where to serve the page (127.0.0.1 unless HOST is given; any other bind needs the token "
+                        "printed in the URL)")
+    r.add_argument("--mission", metavar="MISSION", help="the mission flown: its obstacles, names and slots")
+    r.add_argument("--speed", type=_factor, default=1.0, metavar="FACTOR", help="replay speed (default 1.0)")
+    r.set_defaults(func=cmd_replay)
+
+
+def cmd_replay(args, out, err) -> int:
+    from mission import load_mission
+
+    from .. import assemble
+    from .replay import Player, ReplayError, read_tlog, replay_scene
+    from .server import PageServer
+
+    mission = None
+    if args.mission is not None:
+        mission = load_mission(args.mission)
+        assemble.check(mission, args.mission)
+    try:
+        recording = read_tlog(args.tlog)
+    except ReplayError as exc:
+        _say(f"gcs: {exc}")
+        return 1
+    from pathlib import Path
+    publisher = Publisher(replay_scene(recording, mission, Path(args.tlog).stem))
+    player = Player(recording, publisher, mission, speed=args.speed)
+    server = PageServer(publisher, args.ui, replay=player)
+    player.start()
+    try:
+        url = server.start()
+        _say(f"gcs: replay of {args.tlog} ({recording.duration_s:.1f} s, {len(recording.tracks)} vehicle(s)); "
+             f"the page is at {url} (Ctrl-C ends it)")
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        _say("gcs: replay ended")
+        return 0
+    finally:
+        player.stop()
+        server.stop()

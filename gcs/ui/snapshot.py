@@ -91,10 +91,16 @@ class Publisher:
         self._events_total = 0
         self._lock = threading.Lock()
 
-    def publish(self, state: dict, new_events: list[str] = ()) -> None:
-        """Swap in a new snapshot (called by the loop's thread only)."""
-        self._events.extend(new_events)
-        self._events_total += len(new_events)
+    def publish(self, state: dict, new_events: list[str] = (), replace: bool = False) -> None:
+        """Swap in a new snapshot (called by one thread only); ``replace``: the events are the whole list."""
+        if replace:
+            changed = list(new_events) != list(self._events)
+            self._events = deque(new_events, maxlen=EVENTS_KEPT)
+            self._events_total += changed
+            new_events = list(new_events) if changed else []
+        else:
+            self._events.extend(new_events)
+            self._events_total += len(new_events)
         self._seq += 1
         events = list(self._events) if new_events or self.latest is None else self.latest.events
         self.latest = Snapshot(self._seq, state, events, self._events_total)
@@ -236,7 +242,7 @@ class FlightView:
                 "id": sysid, "name": v.name, "mode": v.mode, "armed": v.armed, "lost": bool(v.lost or rec.lost[k, i]),
                 "link_age_s": _num(age, 2), "stale": bool(v.lost or age > STALE_LINK_S),
                 "pos": [_num(x, 2) for x in pos[i]], "slot": [_num(x, 2) for x in rec.slot[k, i]],
-                "course": _num(math.atan2(vel[i, 0], vel[i, 1]), 4),
+                "heading": _num(math.atan2(vel[i, 0], vel[i, 1]), 4),  # from north towards east
                 "speed": _num(speed, 2), "stalled": bool(speed < self.stall[i]),
                 "bank_deg": _num(np.degrees(rec.bank[k, i]), 1), "load_factor": _num(rec.load_factor[k, i], 2),
                 "barrier_m": _num(barrier[i], 2),

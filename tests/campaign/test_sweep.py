@@ -42,6 +42,8 @@ def test_a_row_per_flight_with_its_seed_parameters_and_metrics(two_workers):
     assert "at most" in report and "Wilson" in report
     for png in ("failure_rate", "margins", "parameters_01"):
         assert (two_workers / "figures" / f"{png}.png").stat().st_size > 1000
+    page = (two_workers / "report.html").read_text()  # the same report as one page, its figures inlined
+    assert "Wilson" in page and page.count('src="data:image/png;base64,') == report.count("](figures/")
 
 
 def _same(a: float, b: float) -> bool:

@@ -47,6 +47,9 @@ def test_compare_writes_the_report(short_paper, tmp_path, capsys):
         assert fig.read_bytes()[:8] == PNG
         assert f"figures/{fig.name}" in report
     assert "Where we differ from the paper" in report
+    page = (out / "report.html").read_text()  # the same report as one page, its figures inlined, every run in 3-D
+    assert page.count('src="data:image/png;base64,') == len(figures) and "figures/" not in page.split("<body>")[1]
+    assert all(f'"{run}":{{"vehicles"' in page for run in doc["runs"])
     summary = doc["runs"]["robust_ido"]["summary"]
     assert summary["barrier_measured_on"] == "plant substeps" and summary["min_barrier_m"] >= 0
     assert summary["disturbance_bound"] == "the IDO's guaranteed interval" and "## Barriers" in report

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -11,12 +12,16 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs import assemble
+from gcs.flights import fly_all
 from gcs.link.enums import MAIN_AUTO, SUB_LOITER
+from gcs.ui.command import serving
+from mission import load_mission
 from tests.conftest import mission_variant, tlog_messages
 from tests.ui.conftest import Gcs
 
-FLIGHT_S = 6.0
-OUTAGE_START_S, OUTAGE_S = 2.0, 2.5
+FLIGHT_S = 5.0
+OUTAGE_START_S, OUTAGE_S = 1.5, 2.0
 SILENCED = 2
 SAMPLE_JS = """() => ({
   t: parseFloat((document.getElementById('clock').textContent.match(/[-\\d.]+/) || ['NaN'])[0]),
@@ -114,25 +119,30 @@ def test_the_screenshot_shows_the_page(watched):
 
 
 def test_hold_all_holds_every_vehicle(browser, tmp_path):
-    path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 10.0})
-    gcs = Gcs("run", str(path), "--avoidance", "cbf", "--out", str(tmp_path / "out"), "--ui", "127.0.0.1:0",
-              "--pace", "1", "--ui-control", cwd=tmp_path)
-    page = browser.new_page()
-    try:
-        page.on("dialog", lambda dialog: dialog.accept())
-        page.goto(gcs.url())
-        page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
-        page.wait_for_function("parseFloat(document.getElementById('clock').textContent.slice(4)) > 1", timeout=20_000)
-        page.click("#hold-all")
-        code = gcs.wait(timeout_s=60)
-    finally:
-        page.close()
-        gcs.stop()
-    assert code == 130, gcs.stderr  # the flight ends as on Ctrl-C
-    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert doc["complete"] is False
+    """With --ui-control, the page's HOLD all ends the flight as Ctrl-C does: every vehicle sent HOLD, and accepting."""
+    mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 10.0}))
+    flown = {}
+    with serving(mission, "cbf_ido", "127.0.0.1:0", pace=1.0, control=True) as live:
+        flight = threading.Thread(target=lambda: flown.update(fly_all(
+            mission, [assemble.Configuration("cbf", "ido")], tlog_dir=tmp_path, watch=live.watch)))
+        flight.start()
+        page = browser.new_page()
+        try:
+            page.on("dialog", lambda dialog: dialog.accept())
+            page.goto(live.url)
+            page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
+            page.wait_for_function("parseFloat(document.getElementById('clock').textContent.slice(4)) > 1",
+                                   timeout=20_000)
+            page.click("#hold-all")
+            flight.join(timeout=30)
+        finally:
+            page.close()
+    assert not flight.is_alive()
+    record = flown["cbf_ido"]
+    assert not record.complete and record.time[-1] < 5.0  # ended there, as on Ctrl-C
+    assert any("operator: HOLD all from the page" in e for e in record.events)
     held, pending = set(), set()  # every vehicle was sent HOLD, and accepted it (read back from the tlog)
-    for m in tlog_messages(tmp_path / "out" / "cbf_ido.tlog"):
+    for m in tlog_messages(tmp_path / "cbf_ido.tlog"):
         if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_MODE \
                 and (m.param2, m.param3) == (MAIN_AUTO, SUB_LOITER):
             pending.add(m.target_system)
@@ -140,4 +150,66 @@ def test_hold_all_holds_every_vehicle(browser, tmp_path):
                 and m.get_srcSystem() in pending and m.result == mavlink.MAV_RESULT_ACCEPTED:
             held.add(m.get_srcSystem())
     assert held == {1, 2, 3, 4}
-    assert any("operator: HOLD all from the page" in e for e in doc["runs"]["cbf_ido"]["events"])
+
+
+def test_report_html_is_self_contained_and_interactive(watched, browser):
+    """report.html opens offline: no request but its own file, no console error; the 3-D view rotates and toggles."""
+    report = watched["out"] / "report.html"
+    page = browser.new_page()
+    requests, errors = [], []
+    page.on("request", lambda r: requests.append(r.url))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        page.goto(report.as_uri())
+        page.wait_for_load_state("load")
+        figures = page.evaluate("[...document.images].map(i => [i.src.slice(0, 22), i.naturalWidth])")
+        tables = page.evaluate("document.querySelectorAll('table').length")
+        canvas = "document.getElementById('view3d').toDataURL()"
+        before = page.evaluate(canvas)
+        box = page.locator("#view3d").bounding_box()
+        page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        page.mouse.down()
+        page.mouse.move(box["x"] + box["width"] / 2 + 120, box["y"] + box["height"] / 2 + 40, steps=5)
+        page.mouse.up()
+        rotated = page.evaluate(canvas)
+        page.screenshot(path=str(watched["out"].parent / "report.png"), full_page=False)
+        page.locator("#runs3d input").first.uncheck()
+        hidden = page.evaluate(canvas)
+    finally:
+        page.close()
+    assert errors == []
+    assert requests == [report.as_uri()]
+    assert figures and all(src.startswith("data:image/png;base64") and width > 0 for src, width in figures)
+    markdown = (watched["out"] / "report.md").read_text()
+    assert tables == markdown.count("\n|---")
+    assert len({before, rotated, hidden}) == 3
+
+
+def test_replay_shows_the_recorded_flight_with_pause_and_seek(watched, browser, tmp_path):
+    mission = next(watched["out"].parent.glob("*.yaml"))
+    gcs = Gcs("replay", str(watched["out"] / "cbf_ido.tlog"), "--mission", str(mission), "--ui", "127.0.0.1:0",
+              "--speed", "2", cwd=tmp_path)
+    page = browser.new_page()
+    try:
+        page.goto(gcs.url())
+        page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
+        clock = "parseFloat(document.getElementById('clock').textContent.slice(4))"
+        page.wait_for_function(f"{clock} > 0.5", timeout=10_000)
+        page.click("#play")  # pause
+        page.wait_for_function("document.getElementById('play').textContent === 'Play'", timeout=5_000)
+        paused = page.evaluate(clock)
+        time.sleep(0.5)
+        assert page.evaluate(clock) == paused
+        seek = page.locator("#seek")
+        seek.evaluate("(s, t) => { s.value = t; s.dispatchEvent(new Event('change')); }",
+                      OUTAGE_START_S + 1.5)
+        page.wait_for_function(f"Math.abs({clock} - {OUTAGE_START_S + 1.5}) < 0.06", timeout=5_000)
+        stale = page.evaluate("[...document.querySelectorAll('#vehicles tbody tr.stale')].map(r => +r.dataset.id)")
+        modes = page.evaluate("[...document.querySelectorAll('#vehicles td.mode')].map(td => td.textContent)")
+        page.screenshot(path=str(tmp_path / "replay.png"))
+    finally:
+        page.close()
+        gcs.stop()
+    assert stale == [SILENCED]  # the outage, read back from the tlog
+    assert modes == ["OFFBOARD"] * 4

@@ -48,19 +48,23 @@ function drawTop() {
     el("text", { x: x + 3, y: y + 3, class: "label" }, svg).textContent = o.name;
   }
   if (!state) return;
-  const [lx, ly] = toScreen(state.leader);
-  el("rect", { x: lx - 4, y: ly - 4, width: 8, height: 8, class: "leader" }, svg)
-    .appendChild(el("title", {})).textContent = "leader's reference";
+  if (state.leader) {
+    const [lx, ly] = toScreen(state.leader);
+    el("rect", { x: lx - 4, y: ly - 4, width: 8, height: 8, class: "leader" }, svg)
+      .appendChild(el("title", {})).textContent = "leader's reference";
+  }
   state.vehicles.forEach((v, i) => {
     const trail = trails.get(v.id) || [];
     if (trail.length > 1)
       el("polyline", { points: trail.map(toScreen).map(p => p.join(",")).join(" "), class: "trail", stroke: color(i) }, svg);
-    const [sx, sy] = toScreen(v.slot);
-    el("circle", { cx: sx, cy: sy, r: 5, class: "slot", stroke: color(i) }, svg);
+    if (v.slot[0] !== null) {
+      const [sx, sy] = toScreen(v.slot);
+      el("circle", { cx: sx, cy: sy, r: 5, class: "slot", stroke: color(i) }, svg);
+    }
     if (v.pos[0] === null) return;
     const [x, y] = toScreen(v.pos);
     const g = el("g", { class: "vehicle", "data-id": v.id, "data-x": v.pos[0], "data-y": v.pos[1],
-                        transform: `translate(${x},${y}) rotate(${(v.course || 0) * 180 / Math.PI})` }, svg);
+                        transform: `translate(${x},${y}) rotate(${(v.heading || 0) * 180 / Math.PI})` }, svg);
     el("path", { d: "M0,-10 L6,7 L0,3 L-6,7 Z", fill: v.stale ? "#ff9800" : color(i), stroke: "#000", "stroke-width": 0.7 }, g);
     el("text", { x: x + 9, y: y - 6, class: "label" }, svg).textContent = v.name;
   });
@@ -106,7 +110,7 @@ function drawTable() {
     const cells = [[v.id], [v.name, "name"], [v.mode, "mode"], [v.armed ? "armed" : "disarmed", "armed"],
                    [fmt(v.link_age_s, 2), "link"], [fmt(v.speed, 1), v.stalled ? "stall" : "speed"], [fmt(v.bank_deg, 0)],
                    [fmt(v.load_factor, 2)], [fmt(v.barrier_m, 1), v.barrier_m !== null && v.barrier_m < 0 ? "hot" : "barrier"],
-                   [fmt(v.ido_width, 3)], [v.relaxed, v.relaxed > 0 ? "hot" : "relaxed"]];
+                   [fmt(v.ido_width, 3)], [v.relaxed ?? "–", v.relaxed > 0 ? "hot" : "relaxed"]];
     for (const [text, cls] of cells) {
       const td = document.createElement("td");
       td.textContent = text;
@@ -183,6 +187,11 @@ function onState(msg) {
     document.getElementById("replay-time").textContent = `${fmt(msg.replay.t, 1)} / ${fmt(msg.replay.duration, 1)} s`;
     const seek = document.getElementById("seek");
     if (document.activeElement !== seek) seek.value = msg.replay.t;
+    const speed = document.getElementById("speed");
+    if (document.activeElement !== speed && Number(speed.value) !== msg.replay.speed) {
+      if (![...speed.options].some(o => Number(o.value) === msg.replay.speed)) speed.add(new Option(String(msg.replay.speed)));
+      speed.value = [...speed.options].find(o => Number(o.value) === msg.replay.speed).value;
+    }
   }
   drawTop(); drawSide(); drawTable();
   if (msg.events) drawEvents(msg.events);

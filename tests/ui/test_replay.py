@@ -1,0 +1,84 @@
+"""gcs replay reads tlogs of any MAVLink vehicle: GLOBAL_POSITION_INT as well as LOCAL_POSITION_NED."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs import cli
+from gcs.link.enums import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER, px4_custom_mode
+from gcs.ui.replay import EARTH_RADIUS_M, Player, ReplayError, read_tlog, replay_scene
+from gcs.ui.snapshot import Publisher
+
+LAT0, LON0 = 47.397742, 8.545594  # degrees
+
+
+def _tlog(path, messages):
+    """A tlog of (seconds, sysid, message): 8-byte big-endian microseconds, then the packet."""
+    with open(path, "wb") as fh:
+        for t, sysid, msg in messages:
+            mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
+            fh.write(struct.pack(">Q", int((1_700_000_000 + t) * 1e6)) + msg.pack(mav))
+
+
+def _heartbeat(main, sub=0, armed=True):
+    flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_PX4, flags,
+                                             px4_custom_mode(main, sub), mavlink.MAV_STATE_ACTIVE, 3)
+
+
+def _global(t, north_m, east_m, up_m):
+    lat = LAT0 + math.degrees(north_m / EARTH_RADIUS_M)
+    lon = LON0 + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(LAT0))))
+    return mavlink.MAVLink_global_position_int_message(int(t * 1e3), round(lat * 1e7), round(lon * 1e7),
+                                                       round((500 + up_m) * 1e3), round(up_m * 1e3), 1500, 0, -100, 0)
+
+
+def test_a_vehicle_sending_global_positions_replays_in_a_local_frame(tmp_path):
+    path = tmp_path / "px4.tlog"
+    messages = [(0.0, 7, _heartbeat(MAIN_OFFBOARD))]
+    messages += [(0.1 * k, 7, _global(0.1 * k, 15.0 * 0.1 * k, 0.0, 1.0 * 0.1 * k)) for k in range(51)]
+    messages += [(2.0, 7, _heartbeat(MAIN_OFFBOARD)), (3.0, 7, _heartbeat(MAIN_AUTO, SUB_LOITER))]
+    _tlog(path, messages)
+    rec = read_tlog(path)
+    track = rec.tracks[7]
+    assert rec.duration_s == pytest.approx(5.0)
+    np.testing.assert_allclose(track.p[-1], [0.0, 75.0, 5.0], atol=0.05)  # east, north, up about the first fix
+    np.testing.assert_allclose(track.v[0], [0.0, 15.0, 1.0])  # NED cm/s to ENU m/s
+    assert [text for _, text in rec.events] == ["sysid 7 mode HOLD"]
+    publisher = Publisher(replay_scene(rec, None, "px4"))
+    player = Player(rec, publisher, None)
+    row = player.state(2.55)["vehicles"][0]
+    assert row["mode"] == "OFFBOARD" and row["armed"] and not row["stale"]
+    np.testing.assert_allclose(row["pos"][1], 37.5, atol=0.1)
+    assert player.state(4.0)["vehicles"][0]["mode"] == "HOLD"
+    player.control("seek", t=1.0)
+    assert publisher.latest.state["t"] == 1.0
+    with pytest.raises(ValueError, match="unknown replay action"):
+        player.control("rewind")
+
+
+def test_a_tlog_without_positions_is_one_clear_error(tmp_path, capsys):
+    path = tmp_path / "empty.tlog"
+    _tlog(path, [(0.0, 7, _heartbeat(MAIN_OFFBOARD))])
+    with pytest.raises(ReplayError, match="empty.tlog: no LOCAL_POSITION_NED or GLOBAL_POSITION_INT"):
+        read_tlog(path)
+    assert cli.main(["replay", str(path), "--ui", "127.0.0.1:0"]) == 1
+    assert capsys.readouterr().err == f"gcs: {path}: no LOCAL_POSITION_NED or GLOBAL_POSITION_INT from any vehicle\n"
+    assert cli.main(["replay", str(tmp_path / "missing.tlog"), "--ui", "0"]) == 1
+    assert "missing.tlog: no such tlog" in capsys.readouterr().err
+
+
+def test_ui_flags_are_checked_before_anything_flies(capsys):
+    for argv, message in ((["run", "m.yaml", "--ui-control"], "--ui-control needs --ui"),
+                          (["run", "m.yaml", "--ui", "host:port"], "the port 'port' is not a number"),
+                          (["run", "m.yaml", "--pace", "0"], "must be a positive factor"),
+                          (["run", "m.yaml", "--pace", "1", "--connect", "udpin:0.0.0.0:14540"], "--pace is for")):
+        with pytest.raises(SystemExit) as exc:
+            cli.main(argv)
+        assert exc.value.code == 2
+        assert message in capsys.readouterr().err
