@@ -48,7 +48,7 @@ def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress, watc
         live = LiveTable(tlog.with_name(cfg.name + LIVE_SUFFIX), cfg.name) if tlog is not None else None
         view = watch(cfg.name, transport) if watch is not None else None  # the page (gcs.ui)
         rec = fly(mission, cfg, transport, progress=(lambda f: progress(cfg.name, f)) if progress else None,
-                  sink=_both(live, view), watch=view.watch if view is not None else None)
+                  sink=_both(live, view), on_start=view.attach if view is not None else None)
     finally:
         try:
             transport.close()  # HOLD first: the live table's last rows can wait a moment

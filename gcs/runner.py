@@ -260,7 +260,7 @@ class _Recorder:
 def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
         progress: Callable[[float], None] | None = None,
         sink: Callable[[int, Callable[[int], Record]], None] | None = None,
-        watch: Callable[[object], None] | None = None) -> Record:
+        on_start: Callable[[object], None] | None = None) -> Record:
     """Fly a mission through a transport and return what happened.
 
     Parameters
@@ -271,12 +271,12 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
         Called after every tick as ``sink(ticks, flown)``: the ticks recorded so far, and
         ``flown(start)``, the Record of ticks ``start`` onwards, for the sink to take in batches
         (:class:`gcs.live.LiveTable` writes them to disk).  It must be cheap: it runs in the loop.
-    watch : callable, optional
-        Called once with the flight's controller before it flies (the page reads its events).
+    on_start : callable, optional
+        Called once with the flight's controller before it flies (the page, gcs.ui, reads its events).
     """
     ctrl = assemble.controller(mission, config)
-    if watch is not None:
-        watch(ctrl)
+    if on_start is not None:
+        on_start(ctrl)
     dt = 1.0 / mission.run.control_rate_hz
     steps = int(round(mission.run.duration_s * mission.run.control_rate_hz))
     bound = mission.disturbance.initial_state_bound

@@ -152,7 +152,7 @@ class FlightView:
         """Per tick: (wall seconds of the loop's own work, including this sink but not its pacing wait,
         whether a page was connected, whether the tick published a snapshot)."""
 
-    def watch(self, controller) -> None:
+    def attach(self, controller) -> None:
         """The runner hands over the flight's controller (for its events: re-pinning, vehicles lost)."""
         self.controller = controller
 
@@ -212,7 +212,7 @@ class FlightView:
         link = self.transport.link
         fresh = link.events[self._events_seen["link"]:]
         self._events_seen["link"] += len(fresh)
-        origin = getattr(self.transport, "_origin", 0.0)
+        origin = link.clock() - self.transport.now()  # link time of mission time 0
         out += [f"t={max(0.0, at - origin):.2f}s: {text}" for at, text in fresh]
         if self.controller is not None:
             mine = self.controller.events[self._events_seen["ctrl"]:]

@@ -100,12 +100,13 @@ def test_the_table_shows_offboard_and_armed(watched):
 
 
 def test_a_silenced_vehicle_turns_stale_within_3_5_s(watched):
+    """Within 3.5 s of mission time, as the page's clock shows it (paced at real time, it is the wall clock's
+    unless the machine is too slow to keep up)."""
     samples = watched["samples"]
-    cut = next(s["wall"] for s in samples if s["t"] >= OUTAGE_START_S)
     stale = [s for s in samples if any(r["stale"] for r in s["rows"])]
     assert stale, "no row turned stale"
     assert {r["id"] for s in stale for r in s["rows"] if r["stale"]} == {SILENCED}
-    assert stale[0]["wall"] - cut < 3.5
+    assert OUTAGE_START_S < stale[0]["t"] < OUTAGE_START_S + 3.5
     assert not any(r["stale"] for r in samples[-1]["rows"])  # back after the outage
 
 
@@ -118,9 +119,10 @@ def test_the_screenshot_shows_the_page(watched):
     assert watched["shot"] is not None and watched["shot"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_hold_all_holds_every_vehicle(browser, tmp_path):
-    """With --ui-control, the page's HOLD all ends the flight as Ctrl-C does: every vehicle sent HOLD, and accepting."""
-    mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 10.0}))
+def test_hold_one_then_hold_all(browser, tmp_path):
+    """With --ui-control: HOLD on one vehicle leaves it in HOLD while the others fly on; HOLD all then ends the
+    flight as Ctrl-C does, every vehicle sent HOLD and accepting it."""
+    mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 12.0}))
     flown = {}
     with serving(mission, "cbf_ido", "127.0.0.1:0", pace=1.0, control=True) as live:
         flight = threading.Thread(target=lambda: flown.update(fly_all(
@@ -131,16 +133,25 @@ def test_hold_all_holds_every_vehicle(browser, tmp_path):
             page.on("dialog", lambda dialog: dialog.accept())
             page.goto(live.url)
             page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
-            page.wait_for_function("parseFloat(document.getElementById('clock').textContent.slice(4)) > 1",
-                                   timeout=20_000)
+            clock = "parseFloat(document.getElementById('clock').textContent.slice(4))"
+            page.wait_for_function(f"{clock} > 1", timeout=20_000)
+            page.click("#vehicles tr[data-id='4'] button.hold-one")
+            modes = "[...document.querySelectorAll('#vehicles td.mode')].map(td => td.textContent)"
+            page.wait_for_function(f"{modes}[3] === 'HOLD'", timeout=10_000)
+            held_at = page.evaluate(clock)
+            # several re-engage intervals and heartbeats: a held vehicle is not asked back into OFFBOARD
+            page.wait_for_function(f"{clock} > {held_at + 3.0}", timeout=20_000)
+            after_one = page.evaluate(modes)
             page.click("#hold-all")
             flight.join(timeout=30)
         finally:
             page.close()
     assert not flight.is_alive()
+    assert after_one == ["OFFBOARD", "OFFBOARD", "OFFBOARD", "HOLD"]
     record = flown["cbf_ido"]
-    assert not record.complete and record.time[-1] < 5.0  # ended there, as on Ctrl-C
+    assert not record.complete and record.time[-1] < 11.0  # ended there, as on Ctrl-C
     assert any("operator: HOLD all from the page" in e for e in record.events)
+    assert any("operator: HOLD UAV4 (sysid 4) from the page" in e for e in record.events)
     held, pending = set(), set()  # every vehicle was sent HOLD, and accepted it (read back from the tlog)
     for m in tlog_messages(tmp_path / "cbf_ido.tlog"):
         if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_MODE \
