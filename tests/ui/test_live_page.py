@@ -135,7 +135,12 @@ def test_hold_one_then_hold_all(browser, tmp_path):
             page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
             clock = "parseFloat(document.getElementById('clock').textContent.slice(4))"
             page.wait_for_function(f"{clock} > 1", timeout=20_000)
-            page.click("#vehicles tr[data-id='4'] button.hold-one")
+            # a person's click: the button is pressed for a while, across several updates of the table
+            box = page.locator("#vehicles tr[data-id='4'] button.hold-one").bounding_box()
+            page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+            page.mouse.down()
+            time.sleep(0.3)
+            page.mouse.up()
             modes = "[...document.querySelectorAll('#vehicles td.mode')].map(td => td.textContent)"
             page.wait_for_function(f"{modes}[3] === 'HOLD'", timeout=10_000)
             held_at = page.evaluate(clock)

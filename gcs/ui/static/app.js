@@ -99,34 +99,51 @@ function drawSide() {
   void k;
 }
 
+// Rows are made once per vehicle and updated in place: a button under the pointer stays the same element
+// between mousedown and mouseup, so a click on HOLD is never lost to a redraw.
+const rows = new Map();
+
+function tableRow(v) {
+  const tr = document.createElement("tr");
+  tr.dataset.id = v.id;
+  for (const cls of ["id", "name", "mode", "armed", "link", "speed", "bank", "n", "barrier", "ido", "relaxed"]) {
+    const td = document.createElement("td");
+    td.dataset.col = cls;
+    tr.appendChild(td);
+  }
+  const td = document.createElement("td");
+  const b = document.createElement("button");
+  b.textContent = "HOLD"; b.className = "hold-one"; b.hidden = true;
+  b.onclick = () => { if (confirm(`Send ${b.dataset.name} (sysid ${v.id}) to HOLD?`)) command({ vehicle: v.id }); };
+  td.appendChild(b);
+  tr.appendChild(td);
+  return tr;
+}
+
 function drawTable() {
   const body = document.querySelector("#vehicles tbody");
-  body.replaceChildren();
-  for (const v of state.vehicles) {
-    const tr = document.createElement("tr");
-    tr.dataset.id = v.id;
-    if (v.stale) tr.classList.add("stale");
-    if (v.lost) tr.classList.add("lost");
-    const cells = [[v.id], [v.name, "name"], [v.mode, "mode"], [v.armed ? "armed" : "disarmed", "armed"],
-                   [fmt(v.link_age_s, 2), "link"], [fmt(v.speed, 1), v.stalled ? "stall" : "speed"], [fmt(v.bank_deg, 0)],
-                   [fmt(v.load_factor, 2)], [fmt(v.barrier_m, 1), v.barrier_m !== null && v.barrier_m < 0 ? "hot" : "barrier"],
-                   [fmt(v.ido_width, 3)], [v.relaxed ?? "–", v.relaxed > 0 ? "hot" : "relaxed"]];
-    for (const [text, cls] of cells) {
-      const td = document.createElement("td");
-      td.textContent = text;
-      if (cls) td.className = cls;
-      tr.appendChild(td);
-    }
-    const td = document.createElement("td");
-    if (scene.control && state.flying) {
-      const b = document.createElement("button");
-      b.textContent = "HOLD"; b.className = "hold-one";
-      b.onclick = () => { if (confirm(`Send ${v.name} (sysid ${v.id}) to HOLD?`)) command({ vehicle: v.id }); };
-      td.appendChild(b);
-    }
-    tr.appendChild(td);
-    body.appendChild(tr);
-  }
+  const seen = new Set();
+  state.vehicles.forEach((v, i) => {
+    let tr = rows.get(v.id);
+    if (!tr) { tr = tableRow(v); rows.set(v.id, tr); }
+    if (body.children[i] !== tr) body.insertBefore(tr, body.children[i] || null);
+    seen.add(v.id);
+    tr.classList.toggle("stale", !!v.stale);
+    tr.classList.toggle("lost", !!v.lost);
+    const cells = [[v.id, ""], [v.name, "name"], [v.mode, "mode"], [v.armed ? "armed" : "disarmed", "armed"],
+                   [fmt(v.link_age_s, 2), "link"], [fmt(v.speed, 1), v.stalled ? "stall" : "speed"], [fmt(v.bank_deg, 0), ""],
+                   [fmt(v.load_factor, 2), ""], [fmt(v.barrier_m, 1), v.barrier_m !== null && v.barrier_m < 0 ? "hot" : "barrier"],
+                   [fmt(v.ido_width, 3), ""], [v.relaxed ?? "–", v.relaxed > 0 ? "hot" : "relaxed"]];
+    cells.forEach(([text, cls], j) => {
+      const td = tr.children[j];
+      if (td.textContent !== String(text)) td.textContent = text;
+      if (td.className !== cls) td.className = cls;
+    });
+    const b = tr.querySelector("button.hold-one");
+    b.dataset.name = v.name;
+    b.hidden = !(scene.control && state.flying);
+  });
+  for (const [id, tr] of rows) if (!seen.has(id)) { tr.remove(); rows.delete(id); }
 }
 
 function drawEvents(events) {
