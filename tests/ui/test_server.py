@@ -111,6 +111,10 @@ def test_a_view_only_page_refuses_commands(served, publisher):
 FLIGHT_S = 5.0
 
 
+OPEN_S, CLOSED_S = 0.4, 0.4
+"""The page opens and closes in turn, so that the machine's other load falls alike on ticks with and without it."""
+
+
 def test_the_page_does_not_slow_the_loop(tmp_path):
     """Same paced flight: the ticks while a page reads every snapshot take as long as those without one."""
     path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": FLIGHT_S})
@@ -118,12 +122,15 @@ def test_the_page_does_not_slow_the_loop(tmp_path):
     received = []
 
     def page(url, stop):
-        time.sleep(1.5)
-        with ws_connect(url, origin=url.replace("ws://", "http://").removesuffix("/ws"), open_timeout=5) as ws:
-            while not stop.is_set():
-                received.append(json.loads(ws.recv(timeout=5)))
-                if len(received) > 1 and received[-1]["state"]["t"] > FLIGHT_S - 1.5:
-                    break
+        origin = url.replace("ws://", "http://").removesuffix("/ws")
+        while not stop.wait(CLOSED_S):
+            with ws_connect(url, origin=origin, open_timeout=5) as ws:
+                until = time.monotonic() + OPEN_S
+                while (left := until - time.monotonic()) > 0 and not stop.is_set():
+                    try:
+                        received.append(json.loads(ws.recv(timeout=left)))
+                    except TimeoutError:  # nothing new in the time left (the flight may be over)
+                        break
 
     stop = threading.Event()
     with serving(mission, "cbf_ido", "127.0.0.1:0", pace=1.0, control=False) as live:
@@ -138,9 +145,9 @@ def test_the_page_does_not_slow_the_loop(tmp_path):
         wall = time.perf_counter() - start
     assert records["cbf_ido"].complete
     assert wall >= 0.95 * FLIGHT_S  # paced at real time
-    assert len(received) > 20  # the page was sent snapshots at 10 Hz or more while it was open
-    times = [m["state"]["t"] for m in received[1:]]
-    assert len(times) / (times[-1] - times[0]) >= 10
+    states = [m for m in received if m["type"] == "state"]
+    assert len(states) > 20  # the page was sent snapshots at 10 Hz or more while it was open
+    assert len(states) / (len(received) - len(states)) >= 10 * OPEN_S * 0.8
     seconds, page_open, published = (np.array(x) for x in zip(*live.views[0].tick_s))
     assert page_open.sum() > 40 and (~page_open).sum() > 40
     for chosen in (published, np.ones_like(published)):
