@@ -9,8 +9,9 @@ hold the loop up.
 Security: on loopback (the default) no token is needed.  A bind to any
 other address gets a token, generated at start and printed once in the URL;
 every request and WebSocket must then carry it (``?token=``, or the cookie
-the page receives with it).  A WebSocket or a command from another Origin is
-refused on every bind.  Commands (HOLD) are refused unless the server was
+the page receives with it).  Without a token, a request whose Host is not a
+loopback name or address is refused (DNS rebinding).  A WebSocket or a
+command from another Origin is refused on every bind.  Commands (HOLD) are refused unless the server was
 started with control allowed (``--ui-control``).
 """
 
@@ -55,6 +56,15 @@ def app(publisher: Publisher, token: str | None, replay=None) -> FastAPI:
         given = conn.query_params.get("token") or conn.cookies.get(COOKIE) or ""
         return secrets.compare_digest(given.encode(), token.encode())
 
+    def local_host(conn) -> bool:
+        """Without a token (a loopback bind) the Host must name this machine's loopback: a page of another
+        site whose name was made to resolve to 127.0.0.1 (DNS rebinding) sends its own name, and is refused."""
+        if token is not None:
+            return True
+        name = conn.headers.get("host", "")
+        name = name[1:name.find("]")] if name.startswith("[") else name.rsplit(":", 1)[0]
+        return is_loopback(name)
+
     def same_origin(conn, required: bool) -> bool:
         origin = conn.headers.get("origin")
         if origin is None:
@@ -63,6 +73,8 @@ def app(publisher: Publisher, token: str | None, replay=None) -> FastAPI:
 
     @api.middleware("http")
     async def guard(request: Request, call_next):
+        if not local_host(request):
+            return JSONResponse({"error": "refused: the Host is not this machine's loopback address"}, status_code=403)
         if not authorised(request):
             return JSONResponse({"error": "a token is required: open the URL printed on stderr"}, status_code=403)
         if request.method != "GET" and not same_origin(request, required=False):
@@ -121,7 +133,7 @@ def app(publisher: Publisher, token: str | None, replay=None) -> FastAPI:
 
     @api.websocket("/ws")
     async def stream(ws: WebSocket):
-        if not authorised(ws) or not same_origin(ws, required=True):
+        if not local_host(ws) or not authorised(ws) or not same_origin(ws, required=True):
             await ws.close(code=1008)
             return
         await ws.accept()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 import threading
 import time
 import urllib.error
@@ -92,6 +93,31 @@ def test_a_websocket_from_another_origin_is_refused(served):
             ws_connect(url, origin=origin, open_timeout=5)
     with ws_connect(url, origin=f"http://127.0.0.1:{server.port}", open_timeout=5) as ws:
         assert json.loads(ws.recv(timeout=5))["scene"]["mission"] == "paper"
+
+
+def _upgrade(port: int, host: str, origin: str) -> str:
+    """A WebSocket handshake with these Host and Origin headers; the status line of the answer."""
+    with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
+        s.sendall((f"GET /ws HTTP/1.1\r\nHost: {host}\r\nOrigin: {origin}\r\nUpgrade: websocket\r\n"
+                   "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                   "Sec-WebSocket-Version: 13\r\n\r\n").encode())
+        return s.recv(4096).decode(errors="replace").split("\r\n", 1)[0]
+
+
+def test_a_loopback_page_refuses_another_host(served):
+    """DNS rebinding: a page of another site whose name resolves to 127.0.0.1 sends its own name as Host and
+    Origin; without a token it is refused all the same."""
+    server = served()
+    port = server.port
+    for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"[::1]:{port}"):
+        assert _request(f"http://127.0.0.1:{port}/api/scene", headers={"Host": host})[0] == 200, host
+        assert " 101 " in _upgrade(port, host, f"http://{host}"), host
+    evil = f"evil.example:{port}"
+    for path in ("/", "/api/scene", "/api/state"):
+        assert _request(f"http://127.0.0.1:{port}{path}", headers={"Host": evil})[0] == 403, path
+    assert _request(f"http://127.0.0.1:{port}/api/hold", {"vehicle": "all"},
+                    headers={"Host": evil, "Origin": f"http://{evil}"})[0] == 403
+    assert " 101 " not in _upgrade(port, evil, f"http://{evil}")
 
 
 def test_a_view_only_page_refuses_commands(served, publisher):
