@@ -1,7 +1,8 @@
 """A headless Chromium for the page's tests: Debian's ``chromium``, driven by Playwright, one per module.
 
 Without the browser (or Playwright) the tests that need it are skipped, and
-say why; with ``GCS_REQUIRE_BROWSER=1`` (set by ``.ci/run``) they fail instead.
+say why; with ``GCS_REQUIRE_BROWSER=1`` (set by ``.ci/run``) or ``CI`` set
+(as CI sets it) they fail instead.
 """
 
 from __future__ import annotations
@@ -25,17 +26,24 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _missing(reason: str):
-    if os.environ.get("GCS_REQUIRE_BROWSER") == "1":
-        pytest.fail(f"GCS_REQUIRE_BROWSER=1 but {reason}")
+    if os.environ.get("GCS_REQUIRE_BROWSER") == "1" or os.environ.get("CI", "").lower() in ("1", "true"):
+        pytest.fail(f"the browser tests must run here (GCS_REQUIRE_BROWSER=1 or CI is set), but {reason}")
     pytest.skip(reason)
+
+
+def pytest_collection_modifyitems(items):
+    """Every test that drives the browser is marked ``browser``: ``-m "not browser"`` leaves them out."""
+    for item in items:
+        if "browser" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.browser)
 
 
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
     """A Playwright browser context of chromium with a fresh user-data-dir; closed after the module."""
-    path = shutil.which("chromium") or CHROMIUM
+    path = os.environ.get("GCS_CHROMIUM") or shutil.which("chromium") or CHROMIUM
     if not Path(path).exists():
-        _missing(f"no browser: {CHROMIUM} is missing (apt-get install chromium)")
+        _missing(f"no browser: {path} is missing (apt-get install chromium, or GCS_CHROMIUM=PATH)")
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
