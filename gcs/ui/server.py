@@ -174,18 +174,24 @@ class PageServer:
                                 lifespan="off", ws="websockets-sansio", access_log=False,
                                 timeout_graceful_shutdown=2)
         self._server = uvicorn.Server(config)
-        self._thread = threading.Thread(target=self._server.run, name="gcs-ui", daemon=True)
+        self._thread: threading.Thread | None = None
 
     def start(self) -> str:
-        """Start serving; return the page's URL (with the token, if one is needed)."""
+        """Start serving; return the page's URL (with the token, if one is needed).
+
+        The socket is bound here, so that a port taken or an address not this machine's is one
+        :class:`ServerError` naming the bind and the reason."""
+        sock = _listen(self.host, self._port)
+        self.port = sock.getsockname()[1]
+        self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [sock]}, name="gcs-ui",
+                                        daemon=True)
         self._thread.start()
         deadline = time.monotonic() + START_TIMEOUT_S
         while not self._server.started and self._thread.is_alive() and time.monotonic() < deadline:
             time.sleep(0.02)
         if not self._server.started:
-            raise ServerError(f"--ui: the page's server could not listen on {self.host}:{self._port} "
-                              "(is the port taken, or the address not this machine's?)")
-        self.port = self._server.servers[0].sockets[0].getsockname()[1]
+            self.stop()
+            raise ServerError(f"--ui {self.host}:{self._port}: the page's server did not start")
         return self.url
 
     @property
@@ -197,4 +203,24 @@ class PageServer:
     def stop(self) -> None:
         self._publisher.closing = True  # the WebSockets end, so that uvicorn need not wait for them
         self._server.should_exit = True
-        self._thread.join(timeout=5.0)
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+
+
+def _listen(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on host:port, or ServerError naming them and the system's reason."""
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM,
+                                                             flags=socket.AI_PASSIVE)[0]
+        sock = socket.socket(family, kind, proto)
+    except OSError as exc:
+        raise ServerError(f"--ui {host}:{port}: {exc.strerror or exc}") from None
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(address)
+        sock.listen(128)
+    except OSError as exc:
+        sock.close()
+        raise ServerError(f"--ui {host}:{port}: the page's server cannot listen there: {exc.strerror or exc}") \
+            from None
+    return sock

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import socket
 import struct
 
 import numpy as np
@@ -82,3 +83,13 @@ def test_ui_flags_are_checked_before_anything_flies(capsys):
             cli.main(argv)
         assert exc.value.code == 2
         assert message in capsys.readouterr().err
+
+
+def test_a_port_taken_is_one_clear_error(tmp_path, capfd):
+    path = tmp_path / "px4.tlog"
+    _tlog(path, [(0.1 * k, 7, _global(0.1 * k, 1.5 * k, 0.0, 0.0)) for k in range(5)])
+    with socket.create_server(("127.0.0.1", 0)) as taken:
+        port = taken.getsockname()[1]
+        assert cli.main(["replay", str(path), "--ui", f"127.0.0.1:{port}"]) == 1
+    err = capfd.readouterr().err
+    assert err == f"gcs: --ui 127.0.0.1:{port}: the page's server cannot listen there: Address already in use\n"
