@@ -1,8 +1,9 @@
 """``gcs replay RUN.tlog --ui [HOST:]PORT``: the live page over a recorded flight, at any speed, with pause and seek.
 
 The tlog is one of ours or one from any MAVLink vehicle that sends
-LOCAL_POSITION_NED or GLOBAL_POSITION_INT (the latter is placed in a local
-east-north-up frame about the first fix).  HEARTBEATs give the mode and
+LOCAL_POSITION_NED or GLOBAL_POSITION_INT.  A vehicle's LOCAL_POSITION_NED
+is used where it sends any; a vehicle that sends only GLOBAL_POSITION_INT is
+placed in a local east-north-up frame about its first fix.  HEARTBEATs give the mode and
 armed state, STATUSTEXTs and mode changes the events.  A mission file, if
 given, supplies the obstacles, the names, the leader's reference and the
 slots.  Mission time 0 is the ground station's accepted arming, where the log
@@ -75,6 +76,8 @@ def read_tlog(path: Path) -> Recording:
     tracks: dict[int, Track] = {}
     events: list[tuple[float, str]] = []
     origin_fix: dict[int, tuple[float, float, float]] = {}
+    fixes: dict[int, list[tuple[float, np.ndarray, np.ndarray]]] = {}
+    """GLOBAL_POSITION_INT per vehicle, used only for a vehicle that sends no LOCAL_POSITION_NED."""
     armed_at = None
     first = None
     try:
@@ -89,7 +92,8 @@ def read_tlog(path: Path) -> Recording:
                     and m.result == mavlink.MAV_RESULT_ACCEPTED and armed_at is None:
                 armed_at = stamp
             elif kind == "HEARTBEAT" and m.type != mavlink.MAV_TYPE_GCS and m.get_srcComponent() == 1:
-                mode = px4_mode_name(m.custom_mode) if m.autopilot == mavlink.MAV_AUTOPILOT_PX4 else f"mode {m.custom_mode}"
+                mode = px4_mode_name(m.custom_mode) if m.autopilot == mavlink.MAV_AUTOPILOT_PX4 \
+                    else mavutil.mode_string_v10(m)  # ArduPilot's names by vehicle type, else Mode(0x...)
                 tracks.setdefault(src, Track(src)).modes.append(
                     (stamp, mode, bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)))
             elif kind == "LOCAL_POSITION_NED":
@@ -99,21 +103,22 @@ def read_tlog(path: Path) -> Recording:
                 track.velocity.append(enu_of_ned(m.vx, m.vy, m.vz))
                 first = stamp if first is None else first
             elif kind == "GLOBAL_POSITION_INT":
-                track = tracks.setdefault(src, Track(src))
-                if track.time and src not in origin_fix:
-                    continue  # the vehicle sends LOCAL_POSITION_NED too: that one is used
+                tracks.setdefault(src, Track(src))
                 lat, lon, alt = m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3
                 lat0, lon0, alt0 = origin_fix.setdefault(src, (lat, lon, alt))
                 east = math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
                 north = math.radians(lat - lat0) * EARTH_RADIUS_M
-                track.time.append(stamp)
-                track.position.append(np.array([east, north, alt - alt0]))
-                track.velocity.append(enu_of_ned(m.vx * 0.01, m.vy * 0.01, m.vz * 0.01))
-                first = stamp if first is None else first
+                fixes.setdefault(src, []).append((stamp, np.array([east, north, alt - alt0]),
+                                                  enu_of_ned(m.vx * 0.01, m.vy * 0.01, m.vz * 0.01)))
             elif kind == "STATUSTEXT":
                 events.append((stamp, f"sysid {src} says: {m.text}"))
     finally:
         log.close()
+    for src, samples in fixes.items():
+        track = tracks[src]
+        if not track.time:  # the vehicle sends no LOCAL_POSITION_NED: its fixes, in a frame about the first
+            track.time, track.position, track.velocity = (list(x) for x in zip(*samples))
+            first = track.time[0] if first is None else min(first, track.time[0])
     tracks = {s: t for s, t in sorted(tracks.items()) if t.time}
     if not tracks:
         raise ReplayError(f"{path}: no LOCAL_POSITION_NED or GLOBAL_POSITION_INT from any vehicle")

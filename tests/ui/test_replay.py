@@ -93,3 +93,37 @@ def test_a_port_taken_is_one_clear_error(tmp_path, capfd):
         assert cli.main(["replay", str(path), "--ui", f"127.0.0.1:{port}"]) == 1
     err = capfd.readouterr().err
     assert err == f"gcs: --ui 127.0.0.1:{port}: the page's server cannot listen there: Address already in use\n"
+
+
+def _ardupilot_heartbeat(custom_mode=10, armed=True):
+    flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, flags,
+                                             custom_mode, mavlink.MAV_STATE_ACTIVE, 3)
+
+
+def _local(t, north_m, east_m, up_m):
+    return mavlink.MAVLink_local_position_ned_message(int(t * 1e3), north_m, east_m, -up_m, 12.0, 0.0, -0.5)
+
+
+def test_a_vehicle_sending_both_is_replayed_from_its_local_positions_alone(tmp_path):
+    """Another autopilot's tlog: LOCAL_POSITION_NED and GLOBAL_POSITION_INT (the global one first); every
+    position comes from LOCAL_POSITION_NED's frame, none from the other.  Its messages are events."""
+    path = tmp_path / "ardupilot.tlog"
+    messages = [(0.0, 3, _ardupilot_heartbeat()), (0.0, 3, _global(0.0, 0.0, 0.0, 0.0))]
+    for k in range(1, 31):
+        t = 0.1 * k
+        messages.append((t, 3, _global(t, 12.0 * t, 0.0, 0.5 * t)))  # about the first fix
+        messages.append((t + 0.01, 3, _local(t, 100.0 + 12.0 * t, -40.0, 80.0 + 0.5 * t)))  # about the home
+    messages.append((1.5, 3, mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, b"Reached waypoint #2")))
+    messages.append((2.0, 3, _ardupilot_heartbeat(custom_mode=11)))
+    _tlog(path, messages)
+    rec = read_tlog(path)
+    track = rec.tracks[3]
+    assert len(track.t) == 30 and track.t[0] == pytest.approx(0.0)  # time 0: its first position (no arming)
+    np.testing.assert_allclose(track.p[:, 0], -40.0, atol=1e-4)  # east, in the local frame throughout
+    np.testing.assert_allclose(track.p[-1], [-40.0, 100.0 + 36.0, 81.5], atol=1e-3)
+    np.testing.assert_allclose(track.v[0], [0.0, 12.0, 0.5], atol=1e-6)
+    assert [text for _, text in rec.events] == ["sysid 3 says: Reached waypoint #2", "sysid 3 mode RTL"]
+    row = Player(rec, Publisher(replay_scene(rec, None, "ardupilot")), None).state(1.0)["vehicles"][0]
+    assert row["mode"] == "AUTO" and row["armed"]  # ArduPlane's name for custom mode 10
+    np.testing.assert_allclose(row["pos"], [-40.0, 100.0 + 12.0 * 1.1, 80.0 + 0.5 * 1.1], atol=1e-3)
