@@ -79,7 +79,8 @@ class LivePage:
         self.views: list[FlightView] = []
         self.url: str | None = None
         if bind is not None:
-            from .server import PageServer  # FastAPI and uvicorn: only when a page is served
+            # FastAPI and uvicorn: only when a page is served
+            from .server import PageServer
             self.server = PageServer(self.publisher, bind)
         else:
             self.server = None

@@ -27,7 +27,14 @@ from mission import Mission
 from .. import assemble
 from ..link.enums import px4_mode_name
 from ..link.frames import enu_of_ned
-from .snapshot import PUBLISH_INTERVAL_S, STALE_LINK_S, Publisher, _barrier_gap, _num, scene
+from .snapshot import (
+    PUBLISH_INTERVAL_S,
+    STALE_LINK_S,
+    Publisher,
+    _barrier_gap,
+    _num,
+    scene,
+)
 
 EARTH_RADIUS_M = 6_371_000.0
 MAX_MESSAGES = 20_000_000
