@@ -6,13 +6,16 @@ only at the control samples; an infeasible step must show up in the metrics and 
 
 from __future__ import annotations
 
+import re
+
+import numpy as np
 import pytest
 import yaml
 
 from gcs import assemble
 from gcs.embedded import lockstep_transport
 from gcs.metrics import run_metrics
-from gcs.runner import fly
+from gcs.runner import fly, nearest_neighbour_distance, surface_distances
 from mission import load_mission
 from tests.conftest import MISSIONS
 
@@ -42,6 +45,30 @@ def reported(rec, metrics) -> bool:
     return len(events) == summary["relaxed_steps"]
 
 
+GAVE_WAY = re.compile(r"^t=([0-9.]+)s: robust filter (?:relaxed|fallback): infeasible, gave way on (.*)$")
+
+
+def crossings_reported(rec) -> bool:
+    """No vehicle is inside a barrier (obstacle radius + margin, or the pair separation + margin) at any plant
+    substep unless an infeasible step that names it was reported at or before that instant (the events give
+    times to 0.01 s)."""
+    m, points, times = rec.mission, rec.substep_position, rec.substep_time
+    inside = np.zeros(points.shape[:2], bool)
+    if m.obstacles:
+        centers = np.array([o.center_m for o in m.obstacles]).reshape(-1, 3)
+        radii = np.array([o.radius_m for o in m.obstacles]) + m.safety.margin_m
+        inside |= surface_distances(points, centers, radii)[0] < 0
+    if len(m.vehicles) > 1:
+        inside |= nearest_neighbour_distance(points) < m.safety.min_separation_m + m.safety.margin_m
+    gave_way = [(float(t), what) for t, what in (GAVE_WAY.match(e).groups() for e in rec.events if GAVE_WAY.match(e))]
+    for i in np.flatnonzero(inside.any(axis=0)):
+        first = times[np.argmax(inside[:, i])]
+        name = re.compile(rf"\b{re.escape(rec.names[i])}\b")
+        if not any(t <= first + 0.005 and name.search(what) for t, what in gave_way):
+            return False
+    return True
+
+
 def test_paper_mission_with_the_robust_filter():
     """The paper mission under the robust filter: no barrier crossed at any substep, every step feasible, and it
     still converges within 5 s to a final slot error below 0.1 m with 100 % IDO coverage."""
@@ -66,7 +93,7 @@ def test_paper_mission_at_10_hz_with_telemetry_noise(tmp_path):
     rec, metrics = flown(variant(tmp_path, "paper.yaml", edit))
     s = metrics["summary"]
     assert s["collisions"] == 0 and s["ido_coverage_min"] == 1.0 and reported(rec, metrics)
-    assert s["min_barrier_m"] >= 0.0 or s["relaxed_steps"] > 0
+    assert crossings_reported(rec)
 
 
 def test_slot_inside_an_obstacle_is_held_outside():
@@ -88,5 +115,40 @@ def test_the_printed_eq43_drags_the_vehicle_through(tmp_path, monkeypatch):
         ctrl.slot_feedback = True
         return ctrl
     monkeypatch.setattr(assemble, "controller", printed)
-    _, metrics = flown(MISSIONS / "slot-in-obstacle.yaml", assemble.Configuration("cbf", "ido"))
+    rec, metrics = flown(MISSIONS / "slot-in-obstacle.yaml", assemble.Configuration("cbf", "ido"))
     assert metrics["summary"]["min_barrier_m"] < 0.0
+    assert not crossings_reported(rec)  # and the check of crossings_reported sees it: no event names it
+
+
+def test_apf_trap_with_the_robust_filter():
+    """The APF-trap mission, whose obstacle sits on the formation's path: no barrier crossed at any substep,
+    every step feasible, no sample below stall."""
+    rec, metrics = flown(MISSIONS / "apf-trap.yaml")
+    s = metrics["summary"]
+    assert s["min_barrier_m"] >= 0.0 and s["collisions"] == 0 and s["samples_below_stall"] == 0
+    assert s["relaxed_steps"] == 0 and crossings_reported(rec)
+
+
+@pytest.mark.slow
+def test_apf_trap_at_10_hz_with_telemetry_noise(tmp_path):
+    """The same at 10 Hz with bounded telemetry noise: a barrier is crossed only where the report names the
+    infeasible step that let it."""
+    def edit(data):
+        data["run"]["control_rate_hz"] = 10
+        data["run"]["telemetry_noise"] = {"velocity_mps": [0.02, 0.02, 0.02]}
+        data["observer"]["ido"]["velocity_noise_mps"] = [0.02, 0.02, 0.02]
+    rec, metrics = flown(variant(tmp_path, "apf-trap.yaml", edit))
+    s = metrics["summary"]
+    assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
+    assert crossings_reported(rec)
+
+
+@pytest.mark.slow
+def test_cruise_with_the_robust_filter():
+    """The cruise mission at its real input limits (bank, load factor, thrust, stall): no collision, no sample
+    below stall, and a barrier crossed only where the report names the infeasible step that let it."""
+    rec, metrics = flown(MISSIONS / "cruise.yaml")
+    s = metrics["summary"]
+    assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
+    assert crossings_reported(rec)
+
