@@ -73,7 +73,7 @@ def free_udp_ports(count: int, attempts: int = 50) -> int:
     """A base port such that base .. base + count - 1 are all free for UDP on 0.0.0.0 right now."""
     rng = random.Random()
     for _ in range(attempts):
-        base = rng.randrange(20000, 60000 - count)
+        base = rng.randrange(20000, 32768 - count)  # below Linux's ephemeral range, which port-0 binds draw from
         socks = []
         try:
             for port in range(base, base + count):

@@ -21,7 +21,7 @@ def test_the_page_follows_a_connected_flight(tmp_path):
     samples = []
     with plant_sim_process(tmp_path / "plant.log", "--base-port", base, mission=mission):
         gcs = Gcs("run", "--avoidance", "cbf", str(mission), "--out", str(tmp_path / "out"), *urls,
-                  "--ui", "127.0.0.1:0", cwd=tmp_path)
+                  "--ui", "127.0.0.1:0", "--connect-timeout", "60", cwd=tmp_path)
         try:
             url = gcs.url(timeout_s=60)
             with urllib.request.urlopen(url + "api/scene", timeout=5) as r:
