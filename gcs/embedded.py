@@ -24,6 +24,7 @@ from plant_sim.emulator import Emulator
 from plant_sim.scenario import fleet_from_mission
 
 from .control.model import Allocation
+from .link import setpoint
 from .link.network import PipeConnection, Tlog
 from .link.transport import MavlinkTransport, SimClock
 from .link.vehicles import Link
@@ -95,6 +96,8 @@ class DirectTransport:
         self.fleet = fleet_from_mission(mission)
         self.substep = mission.run.plant_substep_s
         self.substep_positions = _tracer(self.fleet)
+        self.px4 = setpoint.Px4Encoder(setpoint.Px4Scales.of(mission), 1.0 / mission.run.control_rate_hz) \
+            if mission.px4_profile else None
 
     def read_states(self) -> Telemetry:
         f = self.fleet
@@ -102,6 +105,10 @@ class DirectTransport:
                          disturbance=f.disturbance())
 
     def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
+        if self.px4 is not None:  # the px4 profile: the attitude and throttle, as float32 and decoded as PX4 does
+            sp, applied = self.px4.send(command, chi, gamma, np.linalg.norm(self.fleet.velocity, axis=1))
+            self.fleet.set_attitude(*setpoint.roll_pitch(sp.quaternion), sp.thrust.astype(float))
+            return applied
         wire = [np.asarray(x, dtype=np.float32).astype(float) for x in (command.thrust, command.lift, command.bank)]
         self.fleet.set_command(*wire, chi=np.float32(chi).astype(float), gamma=np.float32(gamma).astype(float))
         return Allocation(*wire)

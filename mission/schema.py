@@ -75,6 +75,91 @@ class Limits(Strict):
         }
 
 
+class Aircraft(Strict):
+    """Aerodynamic, thrust and autopilot model of one aircraft: what the px4 set-point profile flies.
+
+    Lift ``L = 0.5 rho V^2 S C_L(alpha)`` with ``C_L = C_L0 + C_L_alpha alpha``, limited to
+    ``[-C_L_max, C_L_max]`` (stall); drag ``D = 0.5 rho V^2 S (C_D0 + k C_L^2)``; maximum thrust
+    ``T_max(V) = T_static max(0, 1 - V / V_prop)`` reached through a first-order motor lag.  The attitude
+    fields are PX4's fixed-wing attitude controller parameters, named in each description.
+    """
+
+    wing_area_m2: Positive
+    """Reference wing area S, m^2."""
+    lift_coefficient_zero: Number
+    """C_L0, the lift coefficient at zero angle of attack."""
+    lift_curve_slope_per_rad: Positive
+    """C_L_alpha, dC_L/dalpha, 1/rad."""
+    lift_coefficient_max: Positive
+    """C_L_max: the stall; with the wing area, mass and density it gives the stall speed."""
+    drag_coefficient_zero: NonNegative
+    """C_D0 of the drag polar C_D = C_D0 + k C_L^2."""
+    induced_drag_factor: NonNegative
+    """k of the drag polar."""
+    static_thrust_n: Positive
+    """T_static: the thrust at full throttle at rest, N."""
+    propeller_speed_mps: Positive
+    """V_prop: the airspeed at which full-throttle thrust falls to zero, m/s."""
+    motor_time_constant_s: Positive = 0.1
+    """Time constant of the thrust's first-order response to the throttle, s."""
+    air_density_kgpm3: Positive = 1.225
+    """Air density rho, kg/m^3 (ISA sea level by default)."""
+    roll_time_constant_s: Annotated[Number, Field(ge=0.2, le=1.0)] = 0.4
+    """FW_R_TC: time constant of the roll response, s (PX4's range 0.2-1)."""
+    pitch_time_constant_s: Annotated[Number, Field(ge=0.2, le=1.0)] = 0.4
+    """FW_P_TC: time constant of the pitch response, s (PX4's range 0.2-1)."""
+    roll_limit_deg: Annotated[Number, Field(gt=0, lt=90)] = 50.0
+    """FW_R_LIM: the largest roll set-point PX4 flies, deg."""
+    pitch_limit_max_deg: Annotated[Number, Field(gt=0, lt=90)] = 30.0
+    """FW_P_LIM_MAX: the largest pitch set-point, deg."""
+    pitch_limit_min_deg: Annotated[Number, Field(gt=-90, lt=0)] = -30.0
+    """FW_P_LIM_MIN: the smallest (most nose-down) pitch set-point, deg."""
+    roll_rate_max_degps: Positive = 70.0
+    """FW_R_RMAX: the largest roll rate, deg/s."""
+    pitch_rate_max_up_degps: Positive = 60.0
+    """FW_P_RMAX_POS: the largest nose-up pitch rate, deg/s."""
+    pitch_rate_max_down_degps: Positive = 60.0
+    """FW_P_RMAX_NEG: the largest nose-down pitch rate, deg/s."""
+
+    @model_validator(mode="after")
+    def _lift(self):
+        if self.lift_coefficient_max <= self.lift_coefficient_zero:
+            raise ValueError(f"lift_coefficient_max ({self.lift_coefficient_max:g}) must exceed "
+                             f"lift_coefficient_zero ({self.lift_coefficient_zero:g}): the wing must stall "
+                             "at a positive angle of attack")
+        return self
+
+    def stall_speed(self, mass_kg: float, g: float) -> float:
+        """V_s = sqrt(2 m g / (rho S C_L_max)), m/s: the slowest level flight at 1 g."""
+        return math.sqrt(2 * mass_kg * g / (self.air_density_kgpm3 * self.wing_area_m2 * self.lift_coefficient_max))
+
+    def max_thrust(self, speed_mps: float) -> float:
+        """T_max(V) = T_static max(0, 1 - V / V_prop), N."""
+        return self.static_thrust_n * max(0.0, 1.0 - speed_mps / self.propeller_speed_mps)
+
+    def max_load_factor(self, mass_kg: float, g: float, speed_mps: float) -> float:
+        """The largest load factor the wing gives at ``speed_mps``: 0.5 rho V^2 S C_L_max / (m g)."""
+        return (0.5 * self.air_density_kgpm3 * speed_mps ** 2 * self.wing_area_m2 * self.lift_coefficient_max
+                / (mass_kg * g))
+
+    def si(self) -> dict:
+        """The model in SI units and radians, keyword arguments of both sides' aircraft types."""
+        r = math.radians
+        return {
+            "wing_area_m2": self.wing_area_m2, "lift_coefficient_zero": self.lift_coefficient_zero,
+            "lift_curve_slope_per_rad": self.lift_curve_slope_per_rad,
+            "lift_coefficient_max": self.lift_coefficient_max, "drag_coefficient_zero": self.drag_coefficient_zero,
+            "induced_drag_factor": self.induced_drag_factor, "static_thrust_n": self.static_thrust_n,
+            "propeller_speed_mps": self.propeller_speed_mps, "motor_time_constant_s": self.motor_time_constant_s,
+            "air_density_kgpm3": self.air_density_kgpm3, "roll_time_constant_s": self.roll_time_constant_s,
+            "pitch_time_constant_s": self.pitch_time_constant_s, "roll_limit_rad": r(self.roll_limit_deg),
+            "pitch_limit_max_rad": r(self.pitch_limit_max_deg), "pitch_limit_min_rad": r(self.pitch_limit_min_deg),
+            "roll_rate_max_radps": r(self.roll_rate_max_degps),
+            "pitch_rate_max_up_radps": r(self.pitch_rate_max_up_degps),
+            "pitch_rate_max_down_radps": r(self.pitch_rate_max_down_degps),
+        }
+
+
 class Vehicle(Strict):
     """One follower aircraft."""
 
@@ -93,6 +178,8 @@ class Vehicle(Strict):
     """Desired offset kappa_i from the leader (Table 1)."""
     disturbance_initial_state: list[Number] | None = None
     """True delta_i(0); defaults to ``disturbance.initial_state``."""
+    aircraft: Aircraft | None = None
+    """Defaults to ``vehicle_defaults.aircraft``."""
 
     @property
     def label(self) -> str:
@@ -102,6 +189,13 @@ class Vehicle(Strict):
 class VehicleDefaults(Strict):
     mass_kg: Positive = 1.0
     limits: Limits | None = None
+    setpoint_profile: Literal["ideal", "px4"] = "ideal"
+    """How (T, L, mu) become SET_ATTITUDE_TARGET.  ``ideal``: the lift as a body pitch-rate feed-forward, for
+    the paper's idealised point mass; PX4 drops that field, so no PX4 aircraft flies it.  ``px4``: the lift in
+    the quaternion's pitch through the aircraft's lift model, the thrust as a throttle through its thrust
+    model (README, "The set-point contract").  Every mission with an aircraft model flies ``px4``."""
+    aircraft: Aircraft | None = None
+    """The aircraft model of every vehicle that does not set its own; required by the px4 profile."""
     v_floor_mps: Positive = 1.0
     """Below this speed the velocity direction is replaced by the commanded one."""
     drag_per_m: NonNegative = 0.0
@@ -532,6 +626,14 @@ class Mission(Strict):
         t_max = self.limits_si(v)["thrust_max_n"]
         return t_max if math.isfinite(t_max) else 10.0 * self.mass(v) * self.gravity_mps2
 
+    def aircraft(self, v: Vehicle) -> Aircraft | None:
+        return v.aircraft if v.aircraft is not None else self.vehicle_defaults.aircraft
+
+    @property
+    def px4_profile(self) -> bool:
+        """Whether the set-points follow the px4 profile (else the ideal one)."""
+        return self.vehicle_defaults.setpoint_profile == "px4"
+
     def delta0(self, v: Vehicle) -> list[float]:
         return v.disturbance_initial_state or self.disturbance.initial_state
 
@@ -546,6 +648,64 @@ class Mission(Strict):
                     out.append((f"vehicles[{k}].position_m",
                                 f"{v.label} starts {gap:.2f} m from {other.label} (vehicles[{j}]), closer than "
                                 f"safety.min_separation_m {limit:.2f} m: a collision at t = 0"))
+        return out
+
+    def _aircraft_problems(self) -> list[tuple[str, str]]:
+        """The profile against the aircraft models, and each model against the vehicle's limits."""
+        d = self.vehicle_defaults
+        if not self.px4_profile:
+            key = "vehicle_defaults.aircraft" if d.aircraft is not None else next(
+                (f"vehicles[{k}].aircraft" for k, v in enumerate(self.vehicles) if v.aircraft is not None), None)
+            return [] if key is None else [(key, "an aircraft model is flown by the px4 set-point profile; set "
+                                                 "vehicle_defaults.setpoint_profile: px4")]
+        out = []
+        for k, v in enumerate(self.vehicles):
+            model = self.aircraft(v)
+            if model is None:
+                out.append((f"vehicles[{k}]", f"{v.label} has no aircraft model, which the px4 set-point profile "
+                                              "needs: set vehicle_defaults.aircraft or vehicles[k].aircraft"))
+                continue
+            where = f"vehicles[{k}].aircraft" if v.aircraft is not None else "vehicle_defaults.aircraft"
+            for key, m in self._model_vs_limits(k, v, model):
+                problem = (where if key is None else key, m if key and key.startswith("vehicle_defaults") and where
+                           == "vehicle_defaults.aircraft" and v.mass_kg is None else f"{v.label}: {m}")
+                if problem not in out:  # the defaults' problems once, not once per vehicle
+                    out.append(problem)
+        return out
+
+    def _model_vs_limits(self, k: int, v: Vehicle, model: Aircraft) -> list[tuple[str | None, str]]:
+        """What the flight's limits ask beyond what the aircraft model can fly (key None: the model's own)."""
+        lim = self.limits(v)
+        lkey = f"vehicles[{k}].limits" if v.limits is not None else "vehicle_defaults.limits"
+        if lim is None:
+            return [(lkey, "the px4 set-point profile needs limits (thrust_max_n, bank_max_deg, load_factor_min, "
+                           "load_factor_max, stall_speed_mps) that the aircraft can fly")]
+        m, g, cruise = self.mass(v), self.gravity_mps2, self.vehicle_defaults.cruise_speed_mps
+        stall = model.stall_speed(m, g)
+        out: list[tuple[str | None, str]] = []
+        if lim.stall_speed_mps < stall:
+            out.append((f"{lkey}.stall_speed_mps", f"{lim.stall_speed_mps:g} m/s is below the model's stall speed "
+                                                   f"sqrt(2 m g / (rho S C_L_max)) = {stall:.2f} m/s"))
+        if lim.reverse_thrust:
+            out.append((f"{lkey}.reverse_thrust", "a propeller aircraft (the px4 profile) has no reverse thrust"))
+        if lim.thrust_max_n is None or lim.thrust_max_n > model.max_thrust(cruise) + 1e-9:
+            got = "no limit" if lim.thrust_max_n is None else f"{lim.thrust_max_n:g} N"
+            out.append((f"{lkey}.thrust_max_n", f"{got} exceeds the model's full-throttle thrust "
+                                                f"{model.max_thrust(cruise):.2f} N at the cruise speed {cruise:g} m/s"))
+        if lim.bank_max_deg is None or lim.bank_max_deg > model.roll_limit_deg:
+            out.append((f"{lkey}.bank_max_deg", f"must be set and at most the model's roll_limit_deg (FW_R_LIM) "
+                                                f"{model.roll_limit_deg:g}"))
+        n_max = model.max_load_factor(m, g, cruise)
+        if lim.load_factor_max is None or lim.load_factor_max > n_max + 1e-9:
+            out.append((f"{lkey}.load_factor_max", f"must be set and at most {n_max:.2f}, the load factor of C_L_max "
+                                                   f"at the cruise speed {cruise:g} m/s"))
+        n_min = -n_max  # the stall of the inverted wing, taken at -C_L_max
+        if lim.load_factor_min is None or lim.load_factor_min < n_min:
+            out.append((f"{lkey}.load_factor_min", f"must be set and at least {n_min:.2f}, the load factor of "
+                                                   f"-C_L_max at the cruise speed {cruise:g} m/s"))
+        if cruise <= stall:
+            out.append(("vehicle_defaults.cruise_speed_mps", f"{cruise:g} m/s is not above the stall speed "
+                                                             f"{stall:.2f} m/s"))
         return out
 
     def problems(self) -> list[tuple[str, str]]:
@@ -580,6 +740,7 @@ class Mission(Strict):
             if lim is not None and lim.reverse_thrust and lim.thrust_max_n is None:
                 out.append((f"vehicles[{k}].limits", "reverse_thrust needs thrust_max_n"))
         out += self._start_collisions()
+        out += self._aircraft_problems()
         why = None if shape_problems else self.disturbance.check_state(self.disturbance.initial_state)
         if why:
             out.append(("disturbance.initial_state", why))

@@ -30,6 +30,8 @@ BODY_PITCH_RATE_IGNORE = 0x02
 """ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE: no lift in the packet, fly n = cos(gamma) cos(mu)."""
 ATTITUDE_IGNORE = 0x80
 """ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE: a body-rate set-point, which this emulator does not fly."""
+THROTTLE_IGNORE = 0x40
+"""ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE: no thrust in the packet."""
 
 
 def wrap_pi(angle):
@@ -117,6 +119,8 @@ class Airframe:
     thrust_scale_n: float
     """Thrust (N) that the normalised thrust 1.0 stands for."""
     reverse_thrust: bool
+    px4_profile: bool = False
+    """Decode as PX4 does (:func:`decode_px4_set_point`) instead of the ideal profile's contract."""
 
 
 @dataclass(frozen=True)
@@ -152,3 +156,48 @@ def decode_set_point(q, body_pitch_rate: float, thrust: float, type_mask: int, s
     return SetPoint(thrust_n=thrust_newtons(fields[5], a.thrust_scale_n, a.reverse_thrust),
                     lift_n=n * a.mass_kg * a.gravity_mps2, bank_rad=bank, course_rad=course,
                     flight_path_rad=flight_path)
+
+
+@dataclass(frozen=True)
+class AttitudeSetPoint:
+    """A SET_ATTITUDE_TARGET as PX4's fixed-wing flies it: roll and pitch (FRD/NED Euler, rad) and the throttle."""
+
+    roll_rad: float
+    pitch_rad: float
+    throttle: float
+
+
+REFUSED_RATE_ONLY = "rate_only"
+"""A body-rate set-point (attitude ignored), which a px4-profile vehicle refuses."""
+REFUSED_NO_THRUST = "no_thrust"
+"""A set-point with the throttle ignored: not an offboard signal for PX4, so not flown."""
+REFUSED_BAD = "bad_setpoint"
+
+
+def decode_px4_set_point(q, thrust: float, type_mask: int) -> tuple[AttitudeSetPoint | None, str | None]:
+    """Decode one SET_ATTITUDE_TARGET as PX4's ``handle_message_set_attitude_target`` and fixed-wing controller do.
+
+    With the attitude present (bit 0x80 clear) the quaternion's Euler roll and
+    pitch are the set-point; every body rate is dropped (PX4 reads the roll and
+    pitch rates only without an attitude) and the yaw is not flown (the
+    fixed-wing yaw loop coordinates the turn).  The thrust passes through as the
+    throttle.  Returns (set-point, None), or (None, why): ``rate_only`` (bit 0x80,
+    body rates alone, which this emulator does not fly), ``no_thrust`` (bit 0x40:
+    since PX4 PR #27627 an attitude without thrust is no offboard signal) or
+    ``bad_setpoint`` (a non-finite field, a zero quaternion).
+    """
+    if type_mask & ATTITUDE_IGNORE:
+        return None, REFUSED_RATE_ONLY
+    fields = [float(c) for c in q]
+    if not all(math.isfinite(f) for f in fields) or not any(fields):
+        return None, REFUSED_BAD
+    if type_mask & THROTTLE_IGNORE:
+        return None, REFUSED_NO_THRUST
+    if not math.isfinite(float(thrust)):
+        return None, REFUSED_BAD
+    w, x, y, z = fields
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
+    return AttitudeSetPoint(roll, pitch, float(thrust)), None

@@ -35,7 +35,8 @@ import numpy as np
 import mavwire
 from mission import Mission
 
-from .attitude import Airframe
+from .aircraft import Px4Fleet
+from .attitude import Airframe, AttitudeSetPoint
 from .loiter import LoiterGuidance
 from .px4 import COMPONENT_ID, Px4Vehicle
 from .scenario import fleet_from_mission
@@ -55,7 +56,7 @@ def airframe(mission: Mission, index: int) -> Airframe:
     v = mission.vehicles[index]
     return Airframe(mass_kg=mission.mass(v), gravity_mps2=mission.gravity_mps2,
                     v_floor_mps=mission.vehicle_defaults.v_floor_mps, thrust_scale_n=mission.thrust_scale(v),
-                    reverse_thrust=mission.limits_si(v)["reverse_thrust"])
+                    reverse_thrust=mission.limits_si(v)["reverse_thrust"], px4_profile=mission.px4_profile)
 
 
 def system_ids(mission: Mission) -> list[int]:
@@ -201,7 +202,10 @@ class Emulator:
         self._armed[i], self._offboard[i], self._hold[i] = v.armed, v.offboard, v.hold
         if v.set_point is not None:
             sp = v.set_point
-            self._set_point[i] = sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad
+            if isinstance(sp, AttitudeSetPoint):  # the px4 profile: roll, pitch, throttle
+                self._set_point[i] = sp.roll_rad, sp.pitch_rad, sp.throttle, np.nan, np.nan
+            else:
+                self._set_point[i] = sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad
             self._set_point_us[i] = v.set_point_us
         self._commands_changed = True
         loitering = v.armed and v.hold
@@ -232,12 +236,27 @@ class Emulator:
         if not (self._commands_changed or loitering.any()):
             return
         commands = np.where(offboard[:, None], self._set_point, np.nan).T  # NaN rows keep their held command
+        if isinstance(self.fleet, Px4Fleet):
+            self._apply_attitudes(commands[:3], loitering)
+            return
         if loitering.any():
             speed, course, flight_path = self.fleet.flight_path()
             law = np.array(self.loiter.command(self.fleet.position, speed, course, flight_path))
             commands[:, loitering] = law[:, loitering]
         thrust, lift, bank, chi, gamma = commands
         self.fleet.set_command(thrust, lift, bank, chi=chi, gamma=gamma)
+        self._commands_changed = False
+
+    def _apply_attitudes(self, attitude: np.ndarray, loitering: np.ndarray) -> None:
+        """The px4 profile: OFFBOARD rows fly their (roll, pitch, throttle); HOLD rows the loiter law, which the
+        vehicle turns into an attitude itself (as PX4's own guidance does)."""
+        f = self.fleet
+        if loitering.any():
+            speed, course, flight_path = f.flight_path()
+            law = self.loiter.command(f.position, speed, course, flight_path)
+            own = np.array(f.attitude_of(*law[:3]))
+            attitude[:, loitering] = own[:, loitering]
+        f.set_attitude(*attitude)
         self._commands_changed = False
 
     def _integrate(self, dt_s: float) -> None:
@@ -279,7 +298,7 @@ class Emulator:
         rows = np.arange(f.size) if indices is None else np.asarray(indices, dtype=int)
         speed, course, flight_path = (x[rows].tolist() for x in f.flight_path())
         disturbance = f.disturbance()[rows].tolist()
-        throttle = (f.thrust / self.thrust_scale)[rows].tolist()
+        throttle = (f.throttle if isinstance(f, Px4Fleet) else f.thrust / self.thrust_scale)[rows].tolist()
         bank = f.bank[rows].tolist()
         sent_position, sent_velocity = self.sent_state()
         position, velocity = sent_position[rows].tolist(), sent_velocity[rows].tolist()

@@ -26,7 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink
 import mavwire
 from mission.signing import SignedLink, count_refused
 
-from .attitude import Airframe, SetPoint, decode_set_point
+from .attitude import REFUSED_BAD, Airframe, AttitudeSetPoint, SetPoint, decode_px4_set_point, decode_set_point
 from .telemetry import DEFAULT_RATES_HZ, STREAM_IDS, Home, StreamSchedule, TelemetryEncoder, VehicleState
 
 COMPONENT_ID = 1
@@ -68,7 +68,7 @@ STATUSTEXT_LEN = 50
 REJECTION_REPORT_INTERVAL_US = 1_000_000
 """At most one STATUSTEXT about rejected packets per this interval."""
 _REJECTION_WORDS = {"bad_signature": "badsig", "bad_setpoint": "setpoint", "unknown_message": "unknown",
-                    "bad_command": "command"}
+                    "bad_command": "command", "rate_only": "rates", "no_thrust": "nothrust"}
 
 _STREAM_BY_ID = {msg_id: name for name, msg_id in STREAM_IDS.items()}
 
@@ -117,7 +117,7 @@ class Px4Vehicle:
         self._parser = mavwire.Parser(self.mav)  # pymavlink's parse_buffer, with whole valid frames decoded faster
         self.armed = False
         self.main_mode, self.sub_mode = HOLD
-        self.set_point: SetPoint | None = None
+        self.set_point: SetPoint | AttitudeSetPoint | None = None
         """The last flyable set-point, decoded on receipt."""
         self.set_point_us: int | None = None
         """Uptime at which it arrived."""
@@ -128,7 +128,8 @@ class Px4Vehicle:
         self._outbox: list[bytes] = []
         self.rejected: Counter = Counter()
         """Packets and set-points refused, by reason: unsigned, bad_signature, replay, bad_crc, malformed,
-        unknown_message, bad_setpoint, bad_command (a parameter that is not a whole number where one belongs)."""
+        unknown_message, bad_setpoint, bad_command (a parameter that is not a whole number where one belongs);
+        with the px4 profile also rate_only (a body-rate set-point) and no_thrust (the throttle ignored)."""
         self.signing = SignedLink(self.mav, signing_key, 0, self.rejected) if signing_key is not None else None
         self._reported: Counter = Counter()
         self._next_report_us = 0
@@ -215,6 +216,13 @@ class Px4Vehicle:
     def _on_set_attitude_target(self, msg, now_us, state, speed) -> None:
         if msg.target_system != self.sysid:
             return  # MAVSDK sends every packet to every vehicle on a connection
+        if self.airframe.px4_profile:
+            sp, why = decode_px4_set_point(msg.q, msg.thrust, msg.type_mask)
+            if sp is None or not self._flyable(msg.q, 0.0):
+                self.rejected[why or REFUSED_BAD] += 1  # not an offboard signal: the last valid set-point stays
+                return
+            self.set_point, self.set_point_us = sp, now_us
+            return
         sp = decode_set_point(msg.q, msg.body_pitch_rate, msg.thrust, msg.type_mask, speed, self.airframe)
         if sp is None or not self._flyable(msg.q, msg.body_pitch_rate):
             self.rejected["bad_setpoint"] += 1  # the last valid set-point stays in force

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 
 from mission import Mission
 
+from .aircraft import AircraftModel, Px4Fleet
 from .dynamics import ConstantInput, FixedWingFleet, RandomInput, SineInput, VehicleLimits
 
 
@@ -26,9 +28,18 @@ def disturbance_input(mission: Mission):
     return RandomInput(n, d.input_bound, spec.hold_s, seed, period_s=mission.run.duration_s + 60.0)
 
 
+def aircraft_model(mission: Mission) -> AircraftModel | None:
+    """The vehicles' aircraft models (the px4 profile), or None for the ideal profile's point mass."""
+    if not mission.px4_profile:
+        return None
+    return AircraftModel.of([mission.aircraft(v).si() for v in mission.vehicles])
+
+
 def fleet_from_mission(mission: Mission) -> FixedWingFleet:
+    """The point mass of (5) for the ideal profile; for the px4 profile, :class:`Px4Fleet` flying its attitude."""
     d = mission.disturbance
-    return FixedWingFleet(
+    model = aircraft_model(mission)
+    return (FixedWingFleet if model is None else partial(Px4Fleet, model))(
         mass=[mission.mass(v) for v in mission.vehicles],
         limits=vehicle_limits(mission),
         position=[v.position_m for v in mission.vehicles],

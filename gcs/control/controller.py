@@ -231,7 +231,8 @@ class FormationController:
         # (u, its frame) surely in effect at self._t, and those committed since: (u, frame, earliest, latest
         # time it takes effect).  Below v_floor a vehicle's wind axes are its command's, so each keeps its frame.
         self._held = None if held is None else (model.deallocate(held[0], self.mass, self.g), held[1])
-        self._pending: list[tuple[np.ndarray, tuple, float, float]] = []
+        self._pending: list[tuple[np.ndarray, tuple, float, float, np.ndarray]] = []  # ..., u at its ramp's end
+        self._held_end = None  # where the held input's ramp ends this step (None: it is held)
         self._uncommitted = None  # the last command, until commit() says what the vehicle applies
         self._last_delay = (0.0, 0.0)  # the window of the last command committed, after its control instant
         # the imperfect link: topology, trust, per-vehicle samples, and the candidate inputs of a lossy link
@@ -280,22 +281,27 @@ class FormationController:
         if dt <= 0 or (self._held is None and not self._pending):
             return
         if self._held is None:  # the first step: its input holds from the start
-            self._held = self._pending.pop(0)[:2]
+            first = self._pending.pop(0)
+            self._held, self._held_end = first[:2], first[4]
         window = list(itertools.takewhile(lambda p: p[2] < t, self._pending))  # in effect before t, perhaps
         chain = [self._held] + [p[:2] for p in window]
         angles, drift0 = self._angles_at(self._velocity), self._drift(self._velocity)
         at_t0 = [model.acceleration(u, *angles(frame), self.g, drift0) for u, frame in chain]
         u, frame = chain[-1]
-        accel = (at_t0[-1], self._control_accel(u, *model.flight_path(velocity, *frame, self.v_floor)[1:], velocity))
+        end = window[-1][4] if window else (u if self._held_end is None else self._held_end)  # a ramp's end
+        accel = (at_t0[-1], self._control_accel(end, *model.flight_path(velocity, *frame, self.v_floor)[1:], velocity))
         late = [LateInput(min(max(lo - t0, 0.0), dt), min(max(hi - t0, 0.0), dt), before - after)
-                for (_, _, lo, hi), before, after in zip(window, at_t0, at_t0[1:]) if hi > t0]
+                for (_, _, lo, hi, _), before, after in zip(window, at_t0, at_t0[1:]) if hi > t0]
         speeds = (self._velocity, velocity)
         if self.ido is not None:
             self.ido.update(dt, speeds, accel, late)
         if self.eso is not None:  # the baseline takes each input as held from its sample on
             self.eso.update(dt, speeds, accel)
+        if self._held_end is not None:
+            self._held, self._held_end = (self._held_end, self._held[1]), None
         while self._pending and self._pending[0][3] <= t:
-            self._held = self._pending.pop(0)[:2]
+            done = self._pending.pop(0)
+            self._held = (done[4], done[1])
 
     # -- an imperfect link ------------------------------------------------------
     def _candidate_accels(self, idx: np.ndarray, s0: np.ndarray, s1: np.ndarray, v0: np.ndarray, v1: np.ndarray):
@@ -588,7 +594,8 @@ class FormationController:
         lo, hi = (0.0, 0.0) if delay is None else delay
         self._last_delay = (lo, hi)
         u = model.deallocate(applied, self.mass, self.g)
-        self._pending.append((u, self._frame, self._t + lo, self._t + hi))
+        end = u if applied.ramp_to is None else model.deallocate(applied.ramp_to, self.mass, self.g)
+        self._pending.append((u, self._frame, self._t + lo, self._t + hi, end))
         self._uncommitted = None
         if self.faults.input_hold_s is not None:
             if not self._history:  # what the vehicles held before: in effect until this one may have arrived

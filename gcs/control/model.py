@@ -182,6 +182,9 @@ class Allocation:
     thrust: np.ndarray
     lift: np.ndarray
     bank: np.ndarray
+    ramp_to: Allocation | None = None
+    """An applied input that is not held but moves over the control period from this one to ``ramp_to``
+    (the autopilot's attitude lag, :mod:`gcs.control.lag`); None: held."""
 
 
 def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift: np.ndarray | bool = True) -> Allocation:

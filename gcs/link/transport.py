@@ -80,7 +80,9 @@ class MavlinkTransport:
         self.realtime = step_plant is None
         self._step_plant, self._sim = step_plant, sim_clock
         self.period = 1.0 / mission.run.control_rate_hz
-        self.scales = setpoint.SetpointScales.of(mission)
+        self.scales = setpoint.setpoint_scales(mission)
+        self.px4 = setpoint.Px4Encoder(self.scales, self.period) if mission.px4_profile else None
+        """The px4 profile's encoder, which knows the autopilot's lag; None for the ideal profile."""
         self.sysids = list(link.order)
         self._origin = link.clock()
         self._ticks = 0
@@ -195,7 +197,11 @@ class MavlinkTransport:
         return float(np.median([(v.sample_us() - self._origin_us[v.sysid]) * 1e-6 for v in new]))
 
     def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
-        self._last = setpoint.encode(command, chi, gamma, self._speed, self.scales)
+        if self.px4 is not None:
+            self._last, applied = self.px4.send(command, chi, gamma, self._speed)
+        else:
+            self._last = setpoint.encode(command, chi, gamma, self._speed, self.scales)
+            applied = setpoint.held(self._last, self._speed, self.scales)
         before = self.link.clock()
         self._send_last()
         if self.realtime and self.engaged:
@@ -206,7 +212,7 @@ class MavlinkTransport:
             self._time_tick(sent)
         if self.faults and self.engaged:
             self.last_delay = self._with_faults(self.last_delay if self.realtime and self.last_delay else (0.0, 0.0))
-        return setpoint.held(self._last, self._speed, self.scales)
+        return applied
 
     def _with_faults(self, delay: tuple[float, float]) -> tuple[float, float]:
         """Delay bounds widened by the injected latency; a packet held back waits for its successor."""
