@@ -107,7 +107,7 @@ class DirectTransport:
     def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
         if self.px4 is not None:  # the px4 profile: the attitude and throttle, as float32 and decoded as PX4 does
             sp, applied = self.px4.send(command, chi, gamma, np.linalg.norm(self.fleet.velocity, axis=1))
-            self.fleet.set_attitude(*setpoint.roll_pitch(sp.quaternion), sp.thrust.astype(float))
+            self.fleet.set_attitude_setpoint(*setpoint.roll_pitch(sp.quaternion), sp.thrust.astype(float))
             return applied
         wire = [np.asarray(x, dtype=np.float32).astype(float) for x in (command.thrust, command.lift, command.bank)]
         self.fleet.set_command(*wire, chi=np.float32(chi).astype(float), gamma=np.float32(gamma).astype(float))

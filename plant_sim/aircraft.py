@@ -170,7 +170,7 @@ class Px4Fleet(FixedWingFleet):
     """N point-mass aircraft flown by PX4's fixed-wing attitude loop (module docstring).
 
     The held command is an attitude set-point: roll, pitch (FRD/NED, rad) and
-    throttle, per vehicle, set by :meth:`set_attitude`.  :meth:`set_command`
+    throttle, per vehicle, set by :meth:`set_attitude_setpoint`.  :meth:`set_command`
     takes (T, L, mu) as the vehicle's own guidance does (its HOLD loiter) and
     turns it into that set-point at the current velocity.  ``thrust`` and
     ``bank`` are the thrust and wind-axis bank actually flown, after each step.
@@ -198,7 +198,16 @@ class Px4Fleet(FixedWingFleet):
         """The held set-point, after PX4's attitude limits."""
         self._forces(self.velocity, self.roll, self.pitch, self.throttle)
 
-    def set_attitude(self, roll, pitch, throttle) -> np.ndarray:
+    def body_euler(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """FRD/NED Euler (roll, pitch, yaw) of each body now; the yaw is the coordinated turn's (no sideslip)."""
+        speed = np.linalg.norm(self.velocity, axis=1)
+        moving = speed >= self.v_floor
+        _, course, gamma = self.flight_path()
+        direction = np.column_stack([np.cos(gamma) * np.cos(course), np.cos(gamma) * np.sin(course), np.sin(gamma)])
+        yaw, _, _ = coordinated_attitude(np.where(moving[:, None], self.velocity, direction), self.roll, self.pitch)
+        return self.roll, self.pitch, (yaw + np.pi) % (2 * np.pi) - np.pi
+
+    def set_attitude_setpoint(self, roll, pitch, throttle) -> np.ndarray:
         """Hold this attitude set-point from now on; NaN rows keep theirs.  Returns whether each was clipped."""
         roll, pitch, throttle = (np.asarray(x, dtype=float) for x in (roll, pitch, throttle))
         ok = np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(throttle)
@@ -222,7 +231,7 @@ class Px4Fleet(FixedWingFleet):
 
     def set_command(self, thrust, lift, bank, chi=None, gamma=None) -> np.ndarray:
         """(T, L, mu) through the vehicle's own encoding at its current velocity (as its HOLD guidance does)."""
-        return self.set_attitude(*self.attitude_of(thrust, lift, bank))
+        return self.set_attitude_setpoint(*self.attitude_of(thrust, lift, bank))
 
     def _forces(self, velocity, roll, pitch, throttle) -> np.ndarray:
         """Acceleration (N, 3) of thrust, lift and drag (no gravity, no disturbance); sets thrust and bank."""

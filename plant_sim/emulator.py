@@ -256,7 +256,7 @@ class Emulator:
             law = self.loiter.command(f.position, speed, course, flight_path)
             own = np.array(f.attitude_of(*law[:3]))
             attitude[:, loitering] = own[:, loitering]
-        f.set_attitude(*attitude)
+        f.set_attitude_setpoint(*attitude)
         self._commands_changed = False
 
     def _integrate(self, dt_s: float) -> None:
@@ -304,8 +304,10 @@ class Emulator:
         position, velocity = sent_position[rows].tolist(), sent_velocity[rows].tolist()
         armed = [self.vehicles[i].armed for i in rows.tolist()]  # live: a command may have just changed it
         t = self.time_us
-        return [VehicleState(t, *row) for row in zip(position, velocity, speed, course, flight_path, bank, throttle,
-                                                      disturbance, armed)]  # the vectors as lists of 3 floats
+        rows_of = zip(position, velocity, speed, course, flight_path, bank, throttle, disturbance, armed)
+        if isinstance(f, Px4Fleet):  # the body's own attitude, at its angle of attack
+            rows_of = (row + (body,) for row, body in zip(rows_of, zip(*(x[rows].tolist() for x in f.body_euler()))))
+        return [VehicleState(t, *row) for row in rows_of]  # the vectors as lists of 3 floats
 
     # -- telemetry ---------------------------------------------------------------------------
     def _emit(self, due: np.ndarray) -> None:

@@ -74,6 +74,9 @@ class VehicleState:
     disturbance: Sequence[float]
     """True ``d = C delta``, ENU, m/s^2."""
     armed: bool
+    body: tuple[float, float, float] | None = None
+    """The body's FRD/NED Euler (roll, pitch, yaw), rad, where it is not the wind frame's (the px4 profile's
+    aircraft flies at an angle of attack); None: the attitude of (course, flight path, bank)."""
 
 
 def geodetic(home: Home, position) -> tuple[float, float, float]:
@@ -228,7 +231,7 @@ class TelemetryEncoder:
         """Euler angles (roll, pitch, yaw), quaternion (x, y, z, w) and body rates of the state's attitude."""
         if self._attitude_of is not None and self._attitude_of[0] is s:
             return self._attitude_of[1]
-        euler = euler_of(s.course, s.flight_path, s.bank)
+        euler = euler_of(s.course, s.flight_path, s.bank) if s.body is None else s.body
         quat = quaternion_zyx(euler[2], euler[1], euler[0])
         last = self._last_attitude
         if last is None or s.time_us > last[0]:

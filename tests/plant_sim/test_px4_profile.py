@@ -80,6 +80,18 @@ def test_a_rate_only_set_point_is_refused_and_reported(gcs):
     assert "1 rates" in " ".join(m.text for m in of_type(gcs.read(0), "STATUSTEXT"))
 
 
+def test_attitude_telemetry_is_the_body_attitude(gcs):
+    """ATTITUDE of a px4-profile vehicle carries the body's roll and pitch, which flies at an angle of attack: in
+    trimmed flight the pitch is the flight-path angle plus alpha, not the flight-path angle."""
+    gcs.emulator.advance(0.5)
+    f = gcs.emulator.fleet
+    att = of_type(gcs.read(0), "ATTITUDE")[-1]
+    _, _, gamma = f.flight_path()
+    assert att.pitch == pytest.approx(f.pitch[0], abs=1e-6)
+    assert abs(att.pitch - gamma[0]) > math.radians(1.0)  # alpha of about 3 deg at 18 m/s
+    assert att.roll == pytest.approx(f.roll[0], abs=1e-6)
+
+
 def fleet(mission, **changes) -> Px4Fleet:
     f = Emulator(mission).fleet
     f.B[:] = 0.0
@@ -93,7 +105,7 @@ def test_roll_and_pitch_follow_a_first_order_response(mission):
     """A small step (within the rate limits) reaches 1 - 1/e of itself after FW_R_TC / FW_P_TC."""
     f = fleet(mission)
     roll0, pitch0 = f.roll.copy(), f.pitch.copy()
-    f.set_attitude(roll0 + 0.1, pitch0 + 0.05, f.throttle)
+    f.set_attitude_setpoint(roll0 + 0.1, pitch0 + 0.05, f.throttle)
     f.advance(0.4, 0.002)
     np.testing.assert_allclose(f.roll - roll0, 0.1 * (1 - math.exp(-1)), rtol=1e-3)
     np.testing.assert_allclose(f.pitch - pitch0, 0.05 * (1 - math.exp(-1)), rtol=1e-3)
@@ -103,7 +115,7 @@ def test_a_large_step_is_rate_limited(mission):
     """A 40 deg roll step starts at FW_R_RMAX (70 deg/s), a nose-down pitch step at FW_P_RMAX_NEG (60 deg/s)."""
     f = fleet(mission)
     roll0, pitch0 = f.roll.copy(), f.pitch.copy()
-    f.set_attitude(roll0 + math.radians(40), pitch0 - math.radians(35), f.throttle)
+    f.set_attitude_setpoint(roll0 + math.radians(40), pitch0 - math.radians(35), f.throttle)
     f.advance(0.1, 0.002)
     np.testing.assert_allclose(f.roll - roll0, math.radians(7.0), rtol=1e-6)
     np.testing.assert_allclose(f.pitch - pitch0, -math.radians(6.0), rtol=1e-6)
@@ -153,7 +165,7 @@ def test_the_lift_is_limited_by_the_stall(mission):
 def test_the_motor_lags_and_thrust_falls_with_airspeed(mission):
     f = fleet(mission)
     t0 = f.throttle.copy()
-    f.set_attitude(f.roll_set, f.pitch_set, np.ones(f.size))
+    f.set_attitude_setpoint(f.roll_set, f.pitch_set, np.ones(f.size))
     f.advance(0.1, 0.001)
     np.testing.assert_allclose(f.throttle, 1 - (1 - t0) * math.exp(-1), rtol=1e-4)
     speed = np.linalg.norm(f.velocity, axis=1)
@@ -170,7 +182,7 @@ def test_the_ground_stations_lag_model_predicts_the_vehicles_attitude(mission):
     for k in range(100):
         wanted = lag.state + rng.uniform(-0.05, 0.05, (f.size, 3))
         lead = lag.lead(wanted)
-        f.set_attitude(*lead.T)
+        f.set_attitude_setpoint(*lead.T)
         f.advance(0.02, 0.002)
         lag.advance(lead)
     np.testing.assert_allclose(np.column_stack([f.roll, f.pitch, f.throttle]), lag.state, atol=1e-6)
