@@ -124,9 +124,11 @@ class Configuration:
 def interval_observer(mission: Mission) -> IntervalObserver:
     """The IDO with the mission's noise bound, model constants and stated input bounds (``observer.ido``)."""
     spec, d = mission.observer.ido, mission.vehicle_defaults
-    return IntervalObserver(ido_design(mission), velocity_noise=spec.velocity_noise_mps, gravity=mission.gravity_mps2,
-                            drag_per_m=d.drag_per_m, v_floor=d.v_floor_mps, input_rate_bound=spec.input_rate_bound_mps3,
-                            input_curvature_bound=spec.input_curvature_bound_mps4)
+    ido = IntervalObserver(ido_design(mission), velocity_noise=spec.velocity_noise_mps, gravity=mission.gravity_mps2,
+                           drag_per_m=d.drag_per_m, v_floor=d.v_floor_mps, input_rate_bound=spec.input_rate_bound_mps3,
+                           input_curvature_bound=spec.input_curvature_bound_mps4)
+    ido.model_error = np.array(spec.model_error_mps2, dtype=float)
+    return ido
 
 
 def controller(mission: Mission, config: Configuration) -> FormationController:

@@ -377,6 +377,10 @@ class IDOSpec(Strict):
     Omitted (the default): derived every step from the point-mass model, the speed and the interval."""
     input_curvature_bound_mps4: Positive | None = None
     """A stated bound on |d^2/dt^2 (F + G u)| while an input is held, m/s^4; with input_rate_bound_mps3."""
+    model_error_mps2: NonNegativeVec3 = [0.0, 0.0, 0.0]
+    """A stated bound per ENU axis on the plant's departure from the point-mass model, |dv/dt - (F + G u) - d|,
+    m/s^2 (for the px4 profile: what the attitude lag's prediction leaves, docs/setpoint-contract.md).  The
+    IDO's interval widens by it, and the robust filter counts it as more disturbance."""
 
     @model_validator(mode="after")
     def _both_stated(self):

@@ -494,6 +494,10 @@ class FormationController:
                 d_lo, d_hi = np.maximum(d_lo, b_lo), np.minimum(d_hi, b_hi)
             delta = np.maximum(np.abs(lo), np.abs(hi))
             rate = np.linalg.norm(delta @ self._rate_of_state.T + self._rate_of_input, axis=1)
+            error = self.ido.model_error  # the plant's departure from F + G u acts as more disturbance
+            if error.any():
+                d_lo, d_hi = d_lo - error, d_hi + error
+                rate = rate + 4.0 * np.linalg.norm(error) / self.period_s  # a bump of height e within a period
             return (d_lo, d_hi), rate
         bound = np.broadcast_to(self.disturbance_bound, (n, 3))
         return (-bound, bound), np.full(n, self.disturbance_rate_bound)

@@ -467,6 +467,10 @@ class IntervalObserver:
         """expm(|A| dt) and its integral: how far |delta| can grow in a step."""
         self._late_cache: dict[tuple[int, int], np.ndarray] = {}
         self.psi_hi = self.psi_lo = None
+        self.model_error = np.zeros(3)
+        """A stated bound e per ENU axis on |dv/dt - (F + G u) - d|, m/s^2: the plant's departure from the point-mass
+        model (the autopilot lag's residual, gcs.control.lag).  Theta then errs by at most |W^-1 Q| e, and the
+        interval widens by Phi |W^-1 Q| e each step."""
 
     # -- the measured velocity ---------------------------------------------------
     def velocity_error(self, velocity: np.ndarray) -> np.ndarray:
@@ -732,7 +736,7 @@ class IntervalObserver:
         for start in range(0, len(centre), CHUNK_ROWS):  # the bound's temporaries stay small at any N
             rows = slice(start, start + CHUNK_ROWS)
             widen[rows] = self._widening(dt, rows, velocity, control_accel, late, lower[rows], upper[rows])
-        widen += self._input_gain @ phi.T
+        widen += (self._input_gain + self._abs_ta @ self.model_error) @ phi.T
         for switch in late:
             c, w = self._late_input(dt, switch)
             centre, widen = centre + c, widen + w
