@@ -104,9 +104,11 @@ class DirectTransport:
         return Telemetry(time=f.time, position=f.position.copy(), velocity=f.velocity.copy(),
                          disturbance=f.disturbance())
 
-    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
+    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray,
+                      disturbance: np.ndarray | None = None) -> Allocation:
         if self.px4 is not None:  # the px4 profile: the attitude and throttle, as float32 and decoded as PX4 does
-            sp, applied = self.px4.send(command, chi, gamma, np.linalg.norm(self.fleet.velocity, axis=1))
+            sp, applied = self.px4.send(command, chi, gamma, np.linalg.norm(self.fleet.velocity, axis=1),
+                                        disturbance)
             self.fleet.set_attitude_setpoint(*setpoint.roll_pitch(sp.quaternion), sp.thrust.astype(float))
             return applied
         wire = [np.asarray(x, dtype=np.float32).astype(float) for x in (command.thrust, command.lift, command.bank)]

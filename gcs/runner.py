@@ -291,7 +291,7 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
 
     def command(tel):
         out = ctrl.step(tel.time, tel.position, tel.velocity, sample_time=tel.sample_time, lost=tel.lost)
-        applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma)
+        applied = transport.send_commands(out.command, out.frame_chi, out.frame_gamma, out.disturbance_estimate)
         ctrl.commit(applied, transport.last_delay)
         return out, (applied, (out.frame_chi, out.frame_gamma))
 

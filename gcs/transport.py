@@ -53,8 +53,12 @@ class Transport(Protocol):
 
     def read_states(self) -> Telemetry: ...
 
-    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
-        """Send (T, L, mu) and the commanded direction; return the input as the vehicle will apply it."""
+    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray,
+                      disturbance: np.ndarray | None = None) -> Allocation:
+        """Send (T, L, mu) and the commanded direction; return the input as the vehicle will apply it.
+
+        ``disturbance``: the controller's estimate of d (N, 3), which the px4 profile's prediction of the
+        applied input uses; the ideal profile ignores it."""
         ...
 
     def engage(self) -> bool:

@@ -304,8 +304,12 @@ class Px4Encoder:
         sp = encode_px4(trim, course, gamma, speed, s)
         return np.column_stack([*roll_pitch(sp.quaternion), sp.thrust.astype(float)])
 
-    def send(self, command: Allocation, course, flight_path_angle, speed) -> tuple[Setpoints, Allocation]:
-        """The set-points to send now and the (T, L, mu) the vehicles will apply over the coming period."""
+    def send(self, command: Allocation, course, flight_path_angle, speed,
+             disturbance: np.ndarray | None = None) -> tuple[Setpoints, Allocation]:
+        """The set-points to send now and the (T, L, mu) the vehicles will apply over the coming period.
+
+        ``disturbance`` (N, 3), ENU m/s^2: the estimate of d that the path's prediction adds to F + G u (the
+        disturbance turns the path, and so the angle of attack of a held pitch); None: none."""
         if self.lag.state is None:
             self.lag.reset(self._trim(course, flight_path_angle, speed))
         wanted = encode_px4(command, course, flight_path_angle, speed, self.scales)
@@ -320,18 +324,24 @@ class Px4Encoder:
         start = self.lag.state
         end = self.lag.advance(wire)
         first = flown(*start.T, course, flight_path_angle, speed, self.scales)
-        return sp, Allocation(first.thrust, first.lift, first.bank,
-                              ramp_to=flown(*end.T, *self._predicted_path(first, course, flight_path_angle, speed),
-                                            self.scales))
+        last = flown(*end.T, *self._predicted_path(first, course, flight_path_angle, speed, disturbance),
+                     self.scales)
+        mean = Allocation(*((a + b) / 2 for a, b in ((first.thrust, last.thrust), (first.lift, last.lift),
+                                                        (first.bank, last.bank))))
+        last = flown(*end.T, *self._predicted_path(mean, course, flight_path_angle, speed, disturbance),
+                     self.scales)
+        return sp, Allocation(first.thrust, first.lift, first.bank, ramp_to=last)
 
-    def _predicted_path(self, applied: Allocation, course, flight_path_angle, speed):
-        """(chi, gamma, V) at the period's end under ``applied``, without the disturbance: the held pitch's angle
-        of attack follows the path's turn, and the lift the speed."""
+    def _predicted_path(self, applied: Allocation, course, flight_path_angle, speed, disturbance=None):
+        """(chi, gamma, V) at the period's end under ``applied`` and the estimated disturbance: the held pitch's
+        angle of attack follows the path's turn, and the lift the speed.  :meth:`send` predicts it twice, first under the
+        input at the period's start, then under the mean of that and the end's input so predicted."""
         s = self.scales
         gamma = np.asarray(flight_path_angle, dtype=float)
         v = np.asarray(speed, dtype=float)[:, None] * np.column_stack(
             [np.cos(gamma) * np.cos(course), np.cos(gamma) * np.sin(course), np.sin(gamma)])
         u = deallocate(applied, s.mass, s.g)
-        v1 = v + self.lag.period * acceleration(u, course, gamma, s.g, drift(v, s.g, s.drag_per_m))
+        a = acceleration(u, course, gamma, s.g, drift(v, s.g, s.drag_per_m))
+        v1 = v + self.lag.period * (a if disturbance is None else a + disturbance)
         horizontal = np.hypot(v1[:, 0], v1[:, 1])
         return np.arctan2(v1[:, 1], v1[:, 0]), np.arctan2(v1[:, 2], horizontal), np.linalg.norm(v1, axis=1)

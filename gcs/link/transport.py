@@ -196,9 +196,10 @@ class MavlinkTransport:
                                     for v in vs]))
         return float(np.median([(v.sample_us() - self._origin_us[v.sysid]) * 1e-6 for v in new]))
 
-    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray) -> Allocation:
+    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray,
+                      disturbance: np.ndarray | None = None) -> Allocation:
         if self.px4 is not None:
-            self._last, applied = self.px4.send(command, chi, gamma, self._speed)
+            self._last, applied = self.px4.send(command, chi, gamma, self._speed, disturbance)
         else:
             self._last = setpoint.encode(command, chi, gamma, self._speed, self.scales)
             applied = setpoint.held(self._last, self._speed, self.scales)

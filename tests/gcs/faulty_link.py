@@ -75,7 +75,7 @@ class FaultyPlant:
         return Telemetry(time=self.t, position=pos, velocity=vel, disturbance=dist, sample_time=when,
                          lost=lost if self.report_lost else None)
 
-    def send_commands(self, command: Allocation, chi, gamma) -> Allocation:
+    def send_commands(self, command: Allocation, chi, gamma, disturbance=None) -> Allocation:
         applied = Allocation(*(np.float32(x).astype(float) for x in (command.thrust, command.lift, command.bank)))
         if self.sent == 0:  # the first set-points stream before the vehicles engage: they have them
             for j in range(self.n):
