@@ -7,6 +7,12 @@
 # to [0, T_max] drag is what lets it slow down at all.  Decelerations beyond
 # drag, turns beyond 45 deg of bank and pull-ups beyond 3 g saturate; the
 # report shows what that costs in clearance and tracking.
+# It flies the px4 set-point profile (docs/setpoint-contract.md): the lift in the
+# quaternion's pitch through the aircraft's lift curve, the thrust as a throttle,
+# through PX4's attitude lag (FW_R_TC = FW_P_TC = 0.4 s).  The formation gains
+# are about half the ideal point mass's: at the paper's gains the lag and the
+# rate limits make the followers' commands chatter between their limits, and
+# the robust flight hits an obstacle (12.6 m deep).
 name: cruise
 description: Paper formation and obstacles scaled to an 18 m/s, 3 kg fixed-wing with bank, load-factor, thrust and stall limits.
 gravity_mps2: 9.81
@@ -34,6 +40,29 @@ vehicle_defaults:
     stall_speed_mps: 11.0
   v_floor_mps: 1.0
   drag_per_m: 0.0038            # D/m = k V^2: 1.2 m/s^2 at 18 m/s, L/D about 8; the ground station models it too
+  cruise_speed_mps: 18.0        # the HOLD loiter's speed, and where the load-factor limit is checked
+  setpoint_profile: px4         # flown as PX4 flies SET_ATTITUDE_TARGET: lift in the pitch, thrust as a throttle
+  aircraft:
+    # The Aerosonde's lift curve (Beard and McLain, Small Unmanned Aircraft, 2012, App. E: C_L0 0.28,
+    # C_L_alpha 3.45 /rad, e 0.9 at aspect ratio 15.2, so k = 1/(pi e AR) = 0.023) on a wing sized for 3 kg:
+    # S = 0.33 m^2 gives a stall speed of 10.2 m/s at C_L_max 1.4, below the limit of 11 m/s, and 3.1 g at 18 m/s.
+    wing_area_m2: 0.33
+    lift_coefficient_zero: 0.28
+    lift_curve_slope_per_rad: 3.45
+    lift_coefficient_max: 1.4
+    drag_coefficient_zero: 0.056  # the parasite drag of drag_per_m: 2 m k / (rho S); the Aerosonde's C_D_p is 0.044
+    induced_drag_factor: 0.023
+    static_thrust_n: 30.0         # T_max(V) = 30 (1 - V / 60): 21 N at 18 m/s, above thrust_max_n
+    propeller_speed_mps: 60.0
+    motor_time_constant_s: 0.1
+    roll_time_constant_s: 0.4     # FW_R_TC (PX4's default)
+    pitch_time_constant_s: 0.4    # FW_P_TC (PX4's default)
+    roll_limit_deg: 50            # FW_R_LIM
+    pitch_limit_max_deg: 30       # FW_P_LIM_MAX
+    pitch_limit_min_deg: -30      # FW_P_LIM_MIN
+    roll_rate_max_degps: 70       # FW_R_RMAX
+    pitch_rate_max_up_degps: 60   # FW_P_RMAX_POS
+    pitch_rate_max_down_degps: 60 # FW_P_RMAX_NEG
 
 # In formation at cruise speed, 1.5-2.5 m off each slot.
 vehicles:
@@ -45,8 +74,8 @@ vehicles:
 formation:
   edges: [[2, 1], [3, 1], [1, 2], [4, 2], [1, 3], [4, 3], [2, 4], [3, 4]]
   pinned: [1]
-  position_gain: [3, 3, 8]
-  velocity_gain: [5, 5, 7]
+  position_gain: [1.5, 1.5, 3]   # lower than an ideal point mass takes: the attitude lags by 0.4 s
+  velocity_gain: [3, 3, 4]
   command_filter_s: 0.05
 
 disturbance:
@@ -67,6 +96,9 @@ observer:
     # A - Q C real distinct eigenvalues {-8, -12, -15}; H = diag of them and
     # W follows from Lemma 2.
     Q: [[10, 3, 0], [1, 10, 0], [0, 1, 15]]
+    # What the attitude lag's prediction leaves of the acceleration, stated: measured at most 0.044 m/s^2
+    # (docs/setpoint-contract.md); the IDO widens by it and the robust filter counts it as disturbance.
+    model_error_mps2: [0.05, 0.05, 0.05]
   eso:
     bandwidth_radps: 10         # choice: both ESO poles at -10 rad/s, between the IDO's -8 and -15
 

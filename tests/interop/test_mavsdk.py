@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import math
 
+import yaml
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
@@ -16,6 +17,8 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 from mission import load_mission
 from plant_sim.telemetry import EARTH_RADIUS_M
+
+from tests.px4_support import px4_data
 
 from .conftest import PAPER, plant_sim_process
 
@@ -38,19 +41,19 @@ def mode_name(x) -> str:
     return FlightMode(int(x)).name
 
 
-def expected_position(index: int) -> tuple[float, float, float]:
-    m = load_mission(PAPER)
+def expected_position(index: int, mission=PAPER) -> tuple[float, float, float]:
+    m = load_mission(mission)
     east, north, up = m.vehicles[index].position_m
     lat0 = m.home.latitude_deg
     return (lat0 + math.degrees(north / EARTH_RADIUS_M),
             m.home.longitude_deg + math.degrees(east / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))), up)
 
 
-async def fly_offboard(system, index: int, roll_deg: float) -> None:
+async def fly_offboard(system, index: int, roll_deg: float, mission=PAPER) -> None:
     """Check one vehicle end to end: position, attitude, HOLD; arm; OFFBOARD and the roll; back to HOLD."""
     tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
     pos = await first(tel.subscribe_position())
-    lat, lon, up = expected_position(index)
+    lat, lon, up = expected_position(index, mission)
     assert abs(pos.latitude_deg - lat) < 1e-6 and abs(pos.longitude_deg - lon) < 1e-6
     assert abs(pos.relative_altitude_m - up) < 0.1
     att = await first(tel.subscribe_attitude_euler())
@@ -113,4 +116,21 @@ def test_mavsdk_flies_three_vehicles_at_once(tmp_path, base_port):
             m.destroy()
 
     with plant_sim_process(tmp_path / "plant-sim.log", "--base-port", base_port):
+        asyncio.run(asyncio.wait_for(scenario(), 15.0))
+
+
+def test_mavsdk_flies_a_px4_profile_vehicle(tmp_path, base_port):
+    """MAVSDK's offboard attitude (roll, pitch, yaw, thrust; every rate ignored) flies a vehicle that decodes as PX4
+    does: its position and trimmed attitude at the start, OFFBOARD, the roll reached through the attitude lag, HOLD."""
+    path = tmp_path / "px4.yaml"
+    path.write_text(yaml.safe_dump(px4_data(), sort_keys=False))
+
+    async def scenario():
+        async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+            await m.add_any_connection(f"udpin://0.0.0.0:{base_port}")
+            system = await m.first_autopilot(timeout_s=10.0)
+            assert system is not None, "MAVSDK discovered no autopilot"
+            await fly_offboard(system, 0, roll_deg=20.0, mission=path)
+
+    with plant_sim_process(tmp_path / "plant-sim.log", "--base-port", base_port, mission=path):
         asyncio.run(asyncio.wait_for(scenario(), 15.0))

@@ -9,11 +9,15 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs.control import model
 from gcs.control.lag import AttitudeLag, LagModel
+from gcs.control.model import Allocation
+from gcs.link import setpoint
+from mission import load_mission
 from plant_sim.aircraft import Px4Fleet, coordinated_attitude
 from plant_sim.emulator import Emulator
 from tests.plant_sim.support import GroundStation, of_type
-from tests.px4_support import px4_mission
+from tests.px4_support import MISSIONS, px4_mission
 
 RATES = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
          | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
@@ -186,3 +190,37 @@ def test_the_ground_stations_lag_model_predicts_the_vehicles_attitude(mission):
         f.advance(0.02, 0.002)
         lag.advance(lead)
     np.testing.assert_allclose(np.column_stack([f.roll, f.pitch, f.throttle]), lag.state, atol=1e-6)
+
+
+def test_the_residual_of_the_lag_prediction_is_within_the_stated_model_error():
+    """The ground station's Px4Encoder (lead, and the input as a ramp) against the vehicle in cruise.yaml's
+    disturbance, told d with an error of up to 0.3 m/s^2 per axis, a new random command every period (load factor
+    0.5-1.5, bank +-29 deg, thrust +-3 N off the drag): the plant's acceleration departs from F + G u along the ramp
+    plus d by no more than cruise.yaml's observer.ido.model_error_mps2, at every substep of every period (6 s)."""
+    m = load_mission(MISSIONS / "cruise.yaml")
+    stated = np.array(m.observer.ido.model_error_mps2)
+    f = Emulator(m).fleet
+    period = 1.0 / m.run.control_rate_hz
+    encoder = setpoint.Px4Encoder(setpoint.Px4Scales.of(m), period)
+    mass, g, k = encoder.scales.mass, m.gravity_mps2, m.vehicle_defaults.drag_per_m
+    rng = np.random.default_rng(1)
+    worst, substeps, peak = np.zeros(3), 20, 0.0
+    for _ in range(300):
+        speed, chi, gamma = f.flight_path()
+        peak = max(peak, np.abs(f.delta @ f.C.T).max())
+        command = Allocation(thrust=np.clip(mass * k * speed**2 + rng.uniform(-3.0, 3.0, f.size), 0.0, None),
+                             lift=mass * g * (1 + rng.uniform(-0.5, 0.5, f.size)), bank=rng.uniform(-0.5, 0.5, f.size))
+        estimate = f.delta @ f.C.T + rng.uniform(-0.3, 0.3, (f.size, 3))
+        sp, applied = encoder.send(command, chi, gamma, speed, estimate)
+        f.set_attitude_setpoint(*setpoint.roll_pitch(sp.quaternion), sp.thrust.astype(float))
+        u0, u1 = model.deallocate(applied, mass, g), model.deallocate(applied.ramp_to, mass, g)
+        for j in range(1, substeps + 1):
+            f.advance(period / substeps, period / substeps)
+            v = f.velocity
+            plant = f._forces(v, f.roll, f.pitch, f.throttle) - [0.0, 0.0, g]  # without d
+            _, c, gm = model.flight_path(v, chi, gamma, m.vehicle_defaults.v_floor_mps)
+            known = model.acceleration(u0 + (u1 - u0) * j / substeps, c, gm, g, model.drift(v, g, k))
+            worst = np.maximum(worst, np.abs(plant - known).max(axis=0))
+    assert peak > 0.5, peak  # the disturbance is there, and turns the path
+    assert np.all(worst <= stated), worst
+    assert np.all(worst >= 0.2 * stated)  # the bound is not vacuous: the residual reaches a fair part of it
