@@ -159,7 +159,8 @@ class PairedFlight:
             else:
                 _, t_cbf = self._step(self.cbf)
                 ours, t_robust = self._step(self.robust)
-            applied = self.plant.send_commands(ours.command, ours.frame_chi, ours.frame_gamma)
+            applied = self.plant.send_commands(ours.command, ours.frame_chi, ours.frame_gamma,
+                                               ours.disturbance_estimate)
             self.robust.commit(applied)
             self.cbf.commit(applied)
             self.cbf_step.append(t_cbf)
