@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pymavlink.dialects.v20 import common as mavlink
 from scipy.spatial.transform import Rotation
 
-from mission import load_mission
+from mission import Mission, load_mission
 
 MISSIONS = Path(__file__).resolve().parents[2] / "mission"
 GCS_SYSID, GCS_COMPID = 255, 190
@@ -20,6 +21,18 @@ def paper():
 
 def cruise():
     return load_mission(MISSIONS / "cruise.yaml")
+
+
+def cruise_ideal():
+    """cruise.yaml flown by the ideal profile: its point mass without the aircraft model, whose attitude is the
+    wind frame's (course, flight path, bank), and its HOLD loiter at the default cruise speed."""
+    data = yaml.safe_load((MISSIONS / "cruise.yaml").read_text())
+    for key in ("aircraft", "cruise_speed_mps"):  # the HOLD loiter at the default 15 m/s, as the recorded bytes have
+        data["vehicle_defaults"].pop(key)
+    data["vehicle_defaults"]["setpoint_profile"] = "ideal"
+    mission = Mission.model_validate(data)
+    assert not mission.problems()
+    return mission
 
 
 def quaternion(roll=0.0, pitch=0.0, yaw=0.0) -> list[float]:

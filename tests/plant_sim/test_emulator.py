@@ -11,7 +11,7 @@ from mission import load_mission
 from plant_sim.emulator import Emulator
 from plant_sim.telemetry import DEFAULT_RATES_HZ, EARTH_RADIUS_M
 
-from .support import MISSIONS, GroundStation, cruise, of_type, paper, speed_and_centre_distance
+from .support import MISSIONS, GroundStation, cruise, cruise_ideal, of_type, paper, speed_and_centre_distance
 
 
 def counts_over(gcs, index: int, seconds: float, step: float = 0.02) -> Counter:
@@ -139,7 +139,9 @@ def test_home_position():
 
 
 def test_attitude_reports_the_held_bank_and_the_course():
-    gcs = GroundStation(Emulator(cruise()))
+    """The ideal profile's vehicle: its attitude is the wind frame's (tests/plant_sim/test_px4_profile.py has the
+    px4 profile's body attitude)."""
+    gcs = GroundStation(Emulator(cruise_ideal()))
     gcs.emulator.advance(0.0)
     gcs.offboard(0, roll=0.4, pitch=0.05, yaw=math.radians(45), thrust=0.3)  # a right bank: mu = -0.4
     gcs.emulator.advance(0.1)

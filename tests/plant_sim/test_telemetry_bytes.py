@@ -13,7 +13,7 @@ from mission import load_mission
 from plant_sim.emulator import Emulator
 from plant_sim.telemetry import STREAM_CLASSES
 
-from .support import MISSIONS, cruise, paper
+from .support import MISSIONS, cruise_ideal, paper
 from .telemetry_script import DATA, read, record
 
 
@@ -22,7 +22,7 @@ def describe(packet: bytes) -> str:
     return f"{msg} seq {msg.get_seq()}"
 
 
-@pytest.mark.parametrize("name, load", [("paper", paper), ("cruise", cruise)])
+@pytest.mark.parametrize("name, load", [("paper", paper), ("cruise", cruise_ideal)])  # the scalar one: ideal only
 def test_telemetry_bytes_are_those_of_the_scalar_emulator(name, load):
     expected = read(DATA / f"telemetry_{name}.bin")
     got = record(load())
