@@ -17,9 +17,21 @@ def mission_dir() -> Path:
     return MISSIONS
 
 
-def mission_variant(tmp_path: Path, name: str, **changes) -> Path:
-    """Write a copy of a shipped mission with top-level sections updated (dicts merge one level deep)."""
+def as_ideal(data: dict) -> dict:
+    """A mission's data flown by the ideal set-point profile: no aircraft model (so no attitude lag) and no stated
+    model error.  For tests whose plant is the ideal point mass (tests/gcs/faulty_link.py's) or that pin it."""
+    data["vehicle_defaults"].pop("aircraft", None)
+    data["vehicle_defaults"]["setpoint_profile"] = "ideal"
+    data["observer"]["ido"].pop("model_error_mps2", None)
+    return data
+
+
+def mission_variant(tmp_path: Path, name: str, ideal: bool = False, **changes) -> Path:
+    """Write a copy of a shipped mission with top-level sections updated (dicts merge one level deep);
+    ``ideal``: flown by the ideal profile (:func:`as_ideal`)."""
     data = yaml.safe_load((MISSIONS / name).read_text())
+    if ideal:
+        data = as_ideal(data)
     for key, value in changes.items():
         if isinstance(value, dict) and isinstance(data.get(key), dict):
             data[key] = {**data[key], **value}

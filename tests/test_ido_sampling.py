@@ -2,7 +2,9 @@
 
 Each flight runs the lockstep runner and the embedded emulator; the truth is
 the plant's own disturbance, which the emulator sends as DEBUG_VECT DIST.
-``cruise.yaml`` is a real fixed-wing at 18 m/s with drag and limits; the
+``cruise.yaml`` is a real fixed-wing at 18 m/s with drag and limits, flown
+here by the ideal profile (its point mass, without the attitude lag and the
+model error stated for it, so that the terms pinned are the sampling's); the
 disturbance input is held at ``+w*`` or ``-w*`` (``kind: constant``), the
 hardest constant the guarantee allows, and the telemetry carries uniform
 velocity noise at the bound the observer is told.
@@ -31,9 +33,9 @@ def fly(tmp_path, rate_hz, w, *, noise=NOISE_MPS, told=None, duration=4.0, name=
     the observer told the bound ``told`` (default: the noise); returns the cbf_ido record."""
     import yaml
 
-    from tests.conftest import MISSIONS
+    from tests.conftest import MISSIONS, as_ideal
 
-    data = yaml.safe_load((MISSIONS / name).read_text())
+    data = as_ideal(yaml.safe_load((MISSIONS / name).read_text()))
     observer = data["observer"]
     observer["ido"] = {**observer["ido"], "velocity_noise_mps": [noise if told is None else told] * 3}
     changes = dict(run={"duration_s": duration, "control_rate_hz": rate_hz, "seed": seed,
@@ -41,7 +43,7 @@ def fly(tmp_path, rate_hz, w, *, noise=NOISE_MPS, told=None, duration=4.0, name=
                         "telemetry_noise": {"velocity_mps": [noise] * 3}}, observer=observer)
     if w is not None:
         changes["disturbance"] = {"input": {"kind": "constant", "value": [w]}}
-    mission = load_mission(mission_variant(tmp_path, name, **changes))
+    mission = load_mission(mission_variant(tmp_path, name, ideal=True, **changes))
     return fly_all(mission, [assemble.Configuration("cbf", "ido")])["cbf_ido"]
 
 

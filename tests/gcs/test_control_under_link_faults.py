@@ -25,7 +25,7 @@ def flight(tmp_path, name, duration, faults, tracking=None, config=("cbf", "ido"
     if tracking is not None or not predict:
         observer = load_mission(MISSIONS / name).observer.model_dump(exclude_none=True)
         changes["observer"] = {**observer, "tracking": {"enabled": bool(tracking), "predict_commands": predict}}
-    mission = load_mission(mission_variant(tmp_path, name, **changes))
+    mission = load_mission(mission_variant(tmp_path, name, ideal=True, **changes))  # FaultyPlant: a point mass
     link = FaultyPlant(mission, **plant)
     return fly(mission, assemble.Configuration(*config), link), link
 
@@ -98,7 +98,7 @@ def test_outage_takes_a_vehicle_out_and_back(tmp_path):
 
 def test_outage_without_repinning_stops_the_flight(tmp_path):
     changes = {"formation": {"repin_lost": False}}
-    mission = load_mission(mission_variant(tmp_path, "cruise.yaml", run={"duration_s": 8.0},
+    mission = load_mission(mission_variant(tmp_path, "cruise.yaml", ideal=True, run={"duration_s": 8.0},
                                            link_faults={"outages": [{"vehicle": 1, "start_s": 1.0,
                                                                       "duration_s": 5.0}]}, **changes))
     rec = fly(mission, assemble.Configuration("cbf", "ido"), FaultyPlant(mission, outages=[(0, 1.0, 6.0)]))
