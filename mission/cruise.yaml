@@ -35,7 +35,7 @@ vehicle_defaults:
     thrust_max_n: 20.0          # thrust to weight about 0.7
     reverse_thrust: false       # 0 <= T <= T_max
     bank_max_deg: 45
-    load_factor_min: -1.0
+    load_factor_min: 0.0         # no push-over: the filter switching between +3 g and -1 g is not flown through the lag
     load_factor_max: 3.0
     stall_speed_mps: 11.0
   v_floor_mps: 1.0

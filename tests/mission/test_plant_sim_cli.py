@@ -40,7 +40,7 @@ def test_describes_the_limits_of_the_cruise_mission(plant_sim):
     result = plant_sim(MISSION_DIR / "cruise.yaml", "--duration", 0)
     assert result.code == 0, result.err
     assert [mass for *_, mass in vehicles(result.err)] == ["3"] * 4
-    assert result.err.count("T <= 20 N, |bank| <= 45 deg, n in [-1, 3], stall 11 m/s") == 4
+    assert result.err.count("T <= 20 N, |bank| <= 45 deg, n in [0, 3], stall 11 m/s") == 4
 
 
 def test_bad_base_port_is_a_usage_error(plant_sim):
