@@ -1,0 +1,231 @@
+"""The live page of a paced emulator flight, in headless Chromium: markers, table, stale links, HOLD."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs import assemble
+from gcs.flights import fly_all
+from gcs.link.enums import MAIN_AUTO, SUB_LOITER
+from gcs.ui.command import serving
+from mission import load_mission
+from tests.conftest import mission_variant, tlog_messages
+from tests.ui.conftest import Gcs
+
+FLIGHT_S = 5.0
+OUTAGE_START_S, OUTAGE_S = 1.5, 2.0
+SILENCED = 2
+SAMPLE_JS = """() => ({
+  t: parseFloat((document.getElementById('clock').textContent.match(/[-\\d.]+/) || ['NaN'])[0]),
+  status: document.getElementById('status').textContent,
+  markers: [...document.querySelectorAll('#top g.vehicle')].map(g => [+g.dataset.id, +g.dataset.x, +g.dataset.y]),
+  rows: [...document.querySelectorAll('#vehicles tbody tr')].map(r => ({
+    id: +r.dataset.id, stale: r.classList.contains('stale'),
+    mode: r.querySelector('td.mode').textContent, armed: r.querySelector('td.armed').textContent})),
+  events: [...document.querySelectorAll('#events li')].map(li => li.textContent),
+  errors: window.__errors || [],
+})"""
+
+
+def _post(url: str, body: dict) -> int:
+    req = urllib.request.Request(url, data=json.dumps(body).encode(), headers={"Content-Type": "application/json"})
+    try:
+        with urllib.request.urlopen(req, timeout=5) as r:
+            return r.status
+    except urllib.error.HTTPError as e:
+        return e.code
+
+
+@pytest.fixture(scope="module")
+def watched(browser, tmp_path_factory):
+    """A paced, view-only flight with vehicle 2's link cut for a while, sampled from the page every 100 ms."""
+    tmp = tmp_path_factory.mktemp("live")
+    path = mission_variant(tmp, "paper.yaml", run={"duration_s": FLIGHT_S})
+    gcs = Gcs("run", str(path), "--avoidance", "cbf", "--out", str(tmp / "out"), "--ui", "127.0.0.1:0",
+              "--pace", "1", "--outage", f"{SILENCED}:{OUTAGE_START_S}:{OUTAGE_S}", cwd=tmp)
+    page = browser.new_page()
+    try:
+        url = gcs.url()
+        refused = _post(url + "api/hold", {"vehicle": "all"})
+        page.goto(url)
+        samples, shot = [], None
+        deadline = time.monotonic() + 60
+        while gcs.proc.poll() is None and time.monotonic() < deadline:
+            s = page.evaluate(SAMPLE_JS)
+            s["wall"] = time.monotonic()
+            samples.append(s)
+            if shot is None and s["t"] >= OUTAGE_START_S + 1.5:
+                shot = tmp / "live.png"
+                page.screenshot(path=str(shot))
+            time.sleep(0.1)
+        code = gcs.wait()
+    finally:
+        page.close()
+        gcs.stop()
+    return {"samples": [s for s in samples if np.isfinite(s["t"])], "code": code, "refused": refused,
+            "out": tmp / "out", "shot": shot, "stderr": gcs.stderr}
+
+
+def test_the_flight_completes_with_the_page_open(watched):
+    assert watched["code"] == 0, watched["stderr"]
+    assert "loop work per tick" in watched["stderr"]
+
+
+def test_one_marker_per_vehicle_and_they_move(watched):
+    flying = [s for s in watched["samples"] if s["markers"]]
+    assert len(flying) > 20
+    assert all(sorted(m[0] for m in s["markers"]) == [1, 2, 3, 4] for s in flying)
+    first = {m[0]: np.array(m[1:]) for m in flying[0]["markers"]}
+    last = {m[0]: np.array(m[1:]) for m in flying[-1]["markers"]}
+    for sysid in (1, 3, 4):
+        assert np.linalg.norm(last[sysid] - first[sysid]) > 1.0
+    distinct_times = {s["t"] for s in flying}
+    assert len(distinct_times) > 3 * FLIGHT_S  # updated several times a second
+
+
+def test_the_table_shows_offboard_and_armed(watched):
+    engaged = [s for s in watched["samples"] if s["rows"] and 0.5 < s["t"] < OUTAGE_START_S]
+    assert engaged
+    for s in engaged:
+        assert [r["mode"] for r in s["rows"]] == ["OFFBOARD"] * 4
+        assert [r["armed"] for r in s["rows"]] == ["armed"] * 4
+
+
+def test_a_silenced_vehicle_turns_stale_within_3_5_s(watched):
+    """Within 3.5 s of mission time, as the page's clock shows it (paced at real time, it is the wall clock's
+    unless the machine is too slow to keep up)."""
+    samples = watched["samples"]
+    stale = [s for s in samples if any(r["stale"] for r in s["rows"])]
+    assert stale, "no row turned stale"
+    assert {r["id"] for s in stale for r in s["rows"] if r["stale"]} == {SILENCED}
+    assert OUTAGE_START_S < stale[0]["t"] < OUTAGE_START_S + 3.5
+    assert not any(r["stale"] for r in samples[-1]["rows"])  # back after the outage
+
+
+def test_a_view_only_page_refuses_hold(watched):
+    assert watched["refused"] == 403
+    assert not any("operator" in line for line in watched["samples"][-1]["events"])
+
+
+def test_the_screenshot_shows_the_page(watched):
+    assert watched["shot"] is not None and watched["shot"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_hold_one_then_hold_all(browser, tmp_path):
+    """With --ui-control: HOLD on one vehicle leaves it in HOLD while the others fly on; HOLD all then ends the
+    flight as Ctrl-C does, every vehicle sent HOLD and accepting it."""
+    mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 12.0}))
+    flown = {}
+    with serving(mission, "cbf_ido", "127.0.0.1:0", pace=1.0, control=True) as live:
+        flight = threading.Thread(target=lambda: flown.update(fly_all(
+            mission, [assemble.Configuration("cbf", "ido")], tlog_dir=tmp_path, watch=live.watch)))
+        flight.start()
+        page = browser.new_page()
+        try:
+            page.on("dialog", lambda dialog: dialog.accept())
+            page.goto(live.url)
+            page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
+            clock = "parseFloat(document.getElementById('clock').textContent.slice(4))"
+            page.wait_for_function(f"{clock} > 1", timeout=20_000)
+            # a person's click: the button is pressed for a while, across several updates of the table
+            box = page.locator("#vehicles tr[data-id='4'] button.hold-one").bounding_box()
+            page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+            page.mouse.down()
+            time.sleep(0.3)
+            page.mouse.up()
+            modes = "[...document.querySelectorAll('#vehicles td.mode')].map(td => td.textContent)"
+            page.wait_for_function(f"{modes}[3] === 'HOLD'", timeout=10_000)
+            held_at = page.evaluate(clock)
+            # several re-engage intervals and heartbeats: a held vehicle is not asked back into OFFBOARD
+            page.wait_for_function(f"{clock} > {held_at + 3.0}", timeout=20_000)
+            after_one = page.evaluate(modes)
+            page.click("#hold-all")
+            flight.join(timeout=30)
+        finally:
+            page.close()
+    assert not flight.is_alive()
+    assert after_one == ["OFFBOARD", "OFFBOARD", "OFFBOARD", "HOLD"]
+    record = flown["cbf_ido"]
+    assert not record.complete and record.time[-1] < 11.0  # ended there, as on Ctrl-C
+    assert any("operator: HOLD all from the page" in e for e in record.events)
+    assert any("operator: HOLD UAV4 (sysid 4) from the page" in e for e in record.events)
+    held, pending = set(), set()  # every vehicle was sent HOLD, and accepted it (read back from the tlog)
+    for m in tlog_messages(tmp_path / "cbf_ido.tlog"):
+        if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_MODE \
+                and (m.param2, m.param3) == (MAIN_AUTO, SUB_LOITER):
+            pending.add(m.target_system)
+        elif m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DO_SET_MODE \
+                and m.get_srcSystem() in pending and m.result == mavlink.MAV_RESULT_ACCEPTED:
+            held.add(m.get_srcSystem())
+    assert held == {1, 2, 3, 4}
+
+
+def test_report_html_is_self_contained_and_interactive(watched, browser):
+    """report.html opens offline: no request but its own file, no console error; the 3-D view rotates and toggles."""
+    report = watched["out"] / "report.html"
+    page = browser.new_page()
+    requests, errors = [], []
+    page.on("request", lambda r: requests.append(r.url))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        page.goto(report.as_uri())
+        page.wait_for_load_state("load")
+        figures = page.evaluate("[...document.images].map(i => [i.src.slice(0, 22), i.naturalWidth])")
+        tables = page.evaluate("document.querySelectorAll('table').length")
+        canvas = "document.getElementById('view3d').toDataURL()"
+        before = page.evaluate(canvas)
+        box = page.locator("#view3d").bounding_box()
+        page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        page.mouse.down()
+        page.mouse.move(box["x"] + box["width"] / 2 + 120, box["y"] + box["height"] / 2 + 40, steps=5)
+        page.mouse.up()
+        rotated = page.evaluate(canvas)
+        page.screenshot(path=str(watched["out"].parent / "report.png"), full_page=False)
+        page.locator("#runs3d input").first.uncheck()
+        hidden = page.evaluate(canvas)
+    finally:
+        page.close()
+    assert errors == []
+    assert requests == [report.as_uri()]
+    assert figures and all(src.startswith("data:image/png;base64") and width > 0 for src, width in figures)
+    markdown = (watched["out"] / "report.md").read_text()
+    assert tables == markdown.count("\n|---")
+    assert len({before, rotated, hidden}) == 3
+
+
+def test_replay_shows_the_recorded_flight_with_pause_and_seek(watched, browser, tmp_path):
+    mission = next(watched["out"].parent.glob("*.yaml"))
+    gcs = Gcs("replay", str(watched["out"] / "cbf_ido.tlog"), "--mission", str(mission), "--ui", "127.0.0.1:0",
+              "--speed", "2", cwd=tmp_path)
+    page = browser.new_page()
+    try:
+        page.goto(gcs.url())
+        page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
+        clock = "parseFloat(document.getElementById('clock').textContent.slice(4))"
+        page.wait_for_function(f"{clock} > 0.5", timeout=10_000)
+        page.click("#play")  # pause
+        page.wait_for_function("document.getElementById('play').textContent === 'Play'", timeout=5_000)
+        paused = page.evaluate(clock)
+        time.sleep(0.5)
+        assert page.evaluate(clock) == paused
+        seek = page.locator("#seek")
+        seek.evaluate("(s, t) => { s.value = t; s.dispatchEvent(new Event('change')); }",
+                      OUTAGE_START_S + 1.5)
+        page.wait_for_function(f"Math.abs({clock} - {OUTAGE_START_S + 1.5}) < 0.06", timeout=5_000)
+        stale = page.evaluate("[...document.querySelectorAll('#vehicles tbody tr.stale')].map(r => +r.dataset.id)")
+        modes = page.evaluate("[...document.querySelectorAll('#vehicles td.mode')].map(td => td.textContent)")
+        page.screenshot(path=str(tmp_path / "replay.png"))
+    finally:
+        page.close()
+        gcs.stop()
+    assert stale == [SILENCED]  # the outage, read back from the tlog
+    assert modes == ["OFFBOARD"] * 4
