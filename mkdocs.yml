@@ -22,11 +22,10 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.details
 
-# A nav entry whose page is not in docs/ is reported, not fatal; a page left out of the nav, a link
+# A nav entry whose page is not in docs/, a page left out of the nav, a link
 # inside a page to a missing page and a missing anchor fail `mkdocs build --strict`.
 validation:
   nav:
-    not_found: info
     omitted_files: warn
   links:
     anchors: warn

@@ -17,7 +17,6 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 from mission import load_mission
 from plant_sim.telemetry import EARTH_RADIUS_M
-
 from tests.px4_support import px4_data
 
 from .conftest import PAPER, plant_sim_process

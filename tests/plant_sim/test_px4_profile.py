@@ -183,7 +183,7 @@ def test_the_ground_stations_lag_model_predicts_the_vehicles_attitude(mission):
     lag = AttitudeLag(LagModel.of(a), 0.02)
     lag.reset(np.column_stack([f.roll, f.pitch, f.throttle]))
     rng = np.random.default_rng(3)
-    for k in range(100):
+    for _ in range(100):
         wanted = lag.state + rng.uniform(-0.05, 0.05, (f.size, 3))
         lead = lag.lead(wanted)
         f.set_attitude_setpoint(*lead.T)

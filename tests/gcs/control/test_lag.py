@@ -13,7 +13,7 @@ from gcs import assemble
 from gcs.control.ido import design_ido
 from gcs.control.lag import AttitudeLag, LagModel
 from mission import load_mission
-from tests.gcs.control.test_ido import B, C, Q_VALID, W_STAR, A, observer_of, run_observer, simulate
+from tests.gcs.control.test_ido import Q_VALID, W_STAR, A, B, C, observer_of, run_observer, simulate
 
 PERIOD = 0.02
 MISSIONS = Path(__file__).resolve().parents[3] / "mission"
