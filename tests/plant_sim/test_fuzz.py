@@ -122,6 +122,6 @@ def test_fuzz_udp_port_of_a_server_thread():
 
 
 def test_zz_print_fuzz_counts(capsys):
-    """Prints the examples run per target by this test run (the counts RELIABILITY.md quotes)."""
+    """Prints the examples run per target by this test run (the counts docs/reliability.md quotes)."""
     with capsys.disabled():
         print("\nfuzz examples:", ", ".join(f"{k}: {n}" for k, n in EXAMPLES.items()))
