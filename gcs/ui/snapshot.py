@@ -60,6 +60,23 @@ def scene(mission: Mission, run: str, control: bool, kind: str = "live") -> dict
     }
 
 
+
+def relaxed_by_vehicle(names: list[str], gave_way: np.ndarray, causes: list[tuple[int, list[str]]]) -> np.ndarray:
+    """Steps on which the safety filter gave way, per vehicle, (N,) from the ticks' ``gave_way`` (K,) bool.
+
+    A step of the robust filter counts for each vehicle that its causes name (``obstacle UAV1-Obstacle5``,
+    ``pair UAV1-UAV2``, ``speed UAV3``: :meth:`gcs.control.robust.RobustBarrierFilter.filter`); a step that
+    names none, as the paper's CBF-QP (one problem for the whole formation) never does, counts for every vehicle.
+    """
+    out = np.zeros(len(names), int)
+    named = dict(causes)
+    for k in np.flatnonzero(gave_way):
+        rows = [c.split(" ", 1)[-1] for c in named.get(int(k), [])]
+        hit = [i for i, n in enumerate(names)
+               if any(r == n or r.startswith(n + "-") or r.endswith("-" + n) for r in rows)]
+        out[hit if hit else slice(None)] += 1
+    return out
+
 @dataclass
 class Snapshot:
     """One publication: the flight's state at a tick, as plain numbers the server turns into JSON."""
@@ -203,7 +220,7 @@ class FlightView:
         gave_way = (status == RELAXED) | (status == FALLBACK)
         guard = rec.guard_status if rec.guard_status is not None else np.zeros(len(status), int)
         gave_way |= np.isin(guard, GUARD_GAVE_WAY)
-        self.relaxed += int(gave_way.sum())
+        self.relaxed += relaxed_by_vehicle(self.names, gave_way, rec.guard_causes)
         events = self._new_events(rec.time[-1], int(gave_way.sum()))
         self.publisher.publish(self._state(rec, -1), events)
 
