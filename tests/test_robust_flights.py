@@ -84,18 +84,24 @@ def test_paper_mission_with_the_robust_filter():
     assert s["disturbance_bound"] == "the IDO's guaranteed interval"
 
 
+def at_10_hz_with_telemetry_noise(data):
+    """A 10 Hz control rate, and bounded telemetry noise that the observer and the filter are told of."""
+    data["run"]["control_rate_hz"] = 10
+    data["run"]["telemetry_noise"] = {"velocity_mps": [0.02, 0.02, 0.02]}
+    data["observer"]["ido"]["velocity_noise_mps"] = [0.02, 0.02, 0.02]
+
+
 @pytest.mark.slow
-def test_paper_mission_at_10_hz_with_telemetry_noise(tmp_path):
-    """The same at a 10 Hz control rate, with bounded telemetry noise that the observer and the filter are told
-    of: no barrier crossed unless reported, no collision, coverage 100 %."""
-    def edit(data):
-        data["run"]["control_rate_hz"] = 10
-        data["run"]["telemetry_noise"] = {"velocity_mps": [0.02, 0.02, 0.02]}
-        data["observer"]["ido"]["velocity_noise_mps"] = [0.02, 0.02, 0.02]
-    rec, metrics = flown(variant(tmp_path, "paper.yaml", edit))
+@pytest.mark.parametrize("name", ["paper.yaml", "apf-trap.yaml", "slot-in-obstacle.yaml", pytest.param(
+    "cruise.yaml", marks=pytest.mark.xfail(strict=True, reason="not safe yet on the px4 profile at 10 Hz: 29 collision "
+                                           "samples, every crossing reported (docs/robust-filter.md)"))])
+def test_shipped_missions_at_10_hz_with_telemetry_noise(tmp_path, name):
+    """Every shipped formation mission at 10 Hz with telemetry noise: no collision, no sample below stall, IDO
+    coverage 100 %, and a barrier crossed only where the report names the infeasible step that let it."""
+    rec, metrics = flown(variant(tmp_path, name, at_10_hz_with_telemetry_noise))
     s = metrics["summary"]
-    assert s["collisions"] == 0 and s["ido_coverage_min"] == 1.0 and reported(rec, metrics)
-    assert crossings_reported(rec)
+    assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
+    assert s["ido_coverage_min"] == 1.0 and crossings_reported(rec)
 
 
 def test_slot_inside_an_obstacle_is_held_outside():
@@ -129,20 +135,6 @@ def test_apf_trap_with_the_robust_filter():
     s = metrics["summary"]
     assert s["min_barrier_m"] >= 0.0 and s["collisions"] == 0 and s["samples_below_stall"] == 0
     assert s["relaxed_steps"] == 0 and crossings_reported(rec)
-
-
-@pytest.mark.slow
-def test_apf_trap_at_10_hz_with_telemetry_noise(tmp_path):
-    """The same at 10 Hz with bounded telemetry noise: a barrier is crossed only where the report names the
-    infeasible step that let it."""
-    def edit(data):
-        data["run"]["control_rate_hz"] = 10
-        data["run"]["telemetry_noise"] = {"velocity_mps": [0.02, 0.02, 0.02]}
-        data["observer"]["ido"]["velocity_noise_mps"] = [0.02, 0.02, 0.02]
-    rec, metrics = flown(variant(tmp_path, "apf-trap.yaml", edit))
-    s = metrics["summary"]
-    assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
-    assert crossings_reported(rec)
 
 
 @pytest.mark.slow
