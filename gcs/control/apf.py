@@ -59,7 +59,25 @@ class PotentialFieldFilter:
         self.pair_distance = config.min_separation_m + config.margin_m
 
     def repulsion(self, position: np.ndarray) -> np.ndarray:
-        """Total repulsive velocity on each vehicle, shape (N, 3)."""
+        """Total repulsive velocity on each vehicle from the obstacles and the other vehicles.
+
+        Per obstacle, the negative gradient of ``U = k/2 (1/rho - 1/rho0)^2``,
+        ``k (1/rho - 1/rho0) / rho^2`` along the direction away from its centre, for
+        rho (the distance to the safety surface, floored at ``RHO_MIN_M``) below
+        ``rho0 = influence_m``; per vehicle pair the same about the separation
+        distance, equal and opposite on the two.  The paper gives the APF baseline
+        no equation.  The sum on one vehicle is capped at ``max_push_mps``.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Vehicle positions, m.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            Repulsive velocity per vehicle, m/s.
+        """
         cfg = self.config
         push = np.zeros_like(position)
         if len(self.centers):
@@ -80,5 +98,18 @@ class PotentialFieldFilter:
         return push * np.minimum(1.0, cfg.max_push_mps / np.maximum(norm, 1e-12))
 
     def filter(self, position: np.ndarray, nominal_velocity: np.ndarray) -> np.ndarray:
-        """Commanded velocity: the attractive s'_d plus the repulsion, shape (N, 3)."""
+        """Commanded velocity of the APF baseline: the attractive s'_d of (33) plus the repulsion.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Vehicle positions, m.
+        nominal_velocity : ndarray, shape (N, 3)
+            The formation law's virtual velocity s'_d, m/s.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            ``nominal_velocity + repulsion(position)``, m/s.
+        """
         return nominal_velocity + self.repulsion(position)

@@ -35,7 +35,13 @@ class ExtendedStateObserver:
         self.velocity = self.disturbance = None
 
     def reset(self, velocity: np.ndarray) -> None:
-        """Start at the measured velocity with a zero disturbance estimate."""
+        """Start at the measured velocity with a zero disturbance estimate.
+
+        Parameters
+        ----------
+        velocity : array_like, shape (N, 3)
+            Measured velocity, m/s.
+        """
         self.velocity = np.array(velocity, dtype=float)
         self.disturbance = np.zeros_like(self.velocity)
 
@@ -56,13 +62,38 @@ class ExtendedStateObserver:
 
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
                control_accel: tuple[np.ndarray, np.ndarray]) -> None:
-        """Advance one period, with the same arguments as the IDO's update."""
+        """Advance every vehicle one period, with the same arguments as the IDO's update.
+
+        The observer (module docstring) is discretised exactly with its inputs
+        (v, a) held at the mean of their values at the two ends of the period.
+
+        Parameters
+        ----------
+        dt : float
+            Length of the period, s.
+        velocity : tuple of ndarray, each shape (N, 3)
+            Measured velocity at the start and at the end of the period, m/s.
+        control_accel : tuple of ndarray, each shape (N, 3)
+            Known acceleration ``F + G u`` of the applied input at the start and at the end, m/s^2.
+        """
         self.velocity, self.disturbance = self._advance(*self._step(dt), self.velocity, self.disturbance,
                                                         velocity, control_accel)
 
     def update_vehicles(self, index: np.ndarray, dt: np.ndarray, velocity: tuple[np.ndarray, np.ndarray],
                         control_accel: tuple[np.ndarray, np.ndarray]) -> None:
-        """Advance some vehicles, each over its own period dt (M,); the other arguments are (M, 3) pairs."""
+        """Advance some vehicles, each over its own period.
+
+        Parameters
+        ----------
+        index : array_like of int, shape (M,)
+            Rows of the vehicles to advance.
+        dt : array_like, shape (M,)
+            Each vehicle's period, s.
+        velocity : tuple of ndarray, each shape (M, 3)
+            Measured velocity at the start and at the end of each period, m/s.
+        control_accel : tuple of ndarray, each shape (M, 3)
+            ``F + G u`` at the start and at the end of each period, m/s^2.
+        """
         for sel, (ad, bd) in self._step.groups(dt):
             rows = np.asarray(index)[sel]
             self.velocity[rows], self.disturbance[rows] = self._advance(
@@ -70,9 +101,28 @@ class ExtendedStateObserver:
                 (velocity[0][sel], velocity[1][sel]), (control_accel[0][sel], control_accel[1][sel]))
 
     def restart_vehicles(self, index, velocity: np.ndarray) -> None:
-        """After a gap: the velocity estimate jumps to the measured one; the disturbance estimate is kept."""
+        """After a gap: the velocity estimate jumps to the measured one; the disturbance estimate is kept.
+
+        Parameters
+        ----------
+        index : array_like of int, shape (M,)
+            Rows of the vehicles that restart.
+        velocity : ndarray, shape (M, 3)
+            Their measured velocity, m/s.
+        """
         self.velocity[index] = velocity
 
     def estimate(self, velocity: np.ndarray | None = None) -> np.ndarray:
-        """Disturbance estimate, shape (N, 3)."""
+        """Disturbance estimate d_hat.
+
+        Parameters
+        ----------
+        velocity : ndarray, optional
+            Not used; accepted so that the call matches the IDO's ``estimate``.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            The estimate, m/s^2 (the observer's own array, not a copy).
+        """
         return self.disturbance

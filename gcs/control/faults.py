@@ -51,16 +51,50 @@ class FaultPolicy:
 
 
 def untrusted(age: np.ndarray, lost: np.ndarray, policy: FaultPolicy) -> np.ndarray:
-    """(N,) bool: states too old, or vehicles lost."""
+    """Which vehicles the safety filter does not trust: states too old, or vehicles lost.
+
+    Parameters
+    ----------
+    age : ndarray, shape (N,)
+        Age of each vehicle's freshest state at the control instant, s.
+    lost : ndarray of bool, shape (N,)
+        Vehicles the link reports lost.
+    policy : FaultPolicy
+        Gives ``stale_after_s``.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+        ``lost | (age > stale_after_s)``.
+    """
     return lost | (age > policy.stale_after_s)
 
 
 def moving_obstacles(index: np.ndarray, position: np.ndarray, velocity: np.ndarray, age: np.ndarray,
                      policy: FaultPolicy) -> MovingObstacles:
-    """The untrusted vehicles ``index`` as moving obstacles, from their last sampled states (N, 3) and ages (N,).
+    """The untrusted vehicles ``index`` as moving obstacles, from their last sampled states.
 
-    Centre ``l_j + v_j age_j``, velocity v_j, radius growth ``g_j = min(age_j (V_j + |v_j|), grow_max_m)``
-    and its rate (module docstring).
+    Centre ``p_j = l_j + v_j age_j``, velocity v_j, radius growth
+    ``g_j = min(age_j (V_j + |v_j|), grow_max_m)`` and its rate ``V_j + |v_j|``
+    (0 once capped), with V_j the speed bound of the module docstring.  Negative
+    ages count as zero.
+
+    Parameters
+    ----------
+    index : array_like of int, shape (U,)
+        Rows of the untrusted vehicles.
+    position : ndarray, shape (N, 3)
+        Last sampled positions of all vehicles, m.
+    velocity : ndarray, shape (N, 3)
+        Last sampled velocities, m/s.
+    age : ndarray, shape (N,)
+        Age of each state, s.
+    policy : FaultPolicy
+
+    Returns
+    -------
+    MovingObstacles
+        Centres (U, 3) m, velocities (U, 3) m/s, growth (U,) m and growth rate (U,) m/s.
     """
     index = np.asarray(index, dtype=int)
     v, a = velocity[index], np.maximum(age[index], 0.0)

@@ -45,20 +45,79 @@ class FormationLaw:
         self.pinned = graph.factorized()
 
     def slot_error(self, position: np.ndarray, leader_position: np.ndarray) -> np.ndarray:
-        """``l_i - kappa_i - l_d``: each follower's distance from its slot, shape (N, 3)."""
+        """Each follower's distance from its slot, ``l_i - kappa_i - l_d``.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Follower positions l_i, m.
+        leader_position : ndarray, shape (3,)
+            Leader position l_d, m.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            Slot error, m.
+        """
         return position - self.offsets - leader_position
 
     def formation_error(self, position: np.ndarray, leader_position: np.ndarray) -> np.ndarray:
-        """Consensus position error z_l of (28), shape (N, 3)."""
+        """Consensus position error z_l of (28), stacked as (30): ``z_l = L_l (l - kappa - l_d)``.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Follower positions l_i, m.
+        leader_position : ndarray, shape (3,)
+            Leader position l_d, m.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            z_l, m.
+        """
         return self.pinned.apply(self.slot_error(position, leader_position))
 
     def velocity_error(self, velocity: np.ndarray, reference_velocity: np.ndarray) -> np.ndarray:
-        """Consensus velocity error z_z of (29)/(31) about ``reference_velocity``, shape (N, 3)."""
+        """Consensus velocity error z_z of (29)/(31) about ``reference_velocity``: ``z_z = L_l (v - s_ref)``.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (N, 3)
+            Follower velocities, m/s.
+        reference_velocity : ndarray, shape (N, 3) or (3,)
+            The velocity s_ref the followers are asked to follow (in the full scheme the
+            command-filtered safe velocity), m/s.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            z_z, m/s.
+        """
         return self.pinned.apply(velocity - reference_velocity)
 
     def virtual_velocity(self, position: np.ndarray, leader_position: np.ndarray,
                          leader_velocity: np.ndarray) -> np.ndarray:
-        """Virtual formation velocity s'_d of (33), shape (N, 3)."""
+        """Virtual formation velocity s'_d of (33): ``s'_d = -L_l^-1 lambda_l z_l + dl_d/dt``.
+
+        With gains that are the same for every follower, ``L_l^-1 lambda_l z_l`` is
+        computed as ``lambda_l (l - kappa - l_d)``, which it equals exactly (NOTES.md);
+        otherwise through the sparse LU of ``L_r + S``.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Follower positions, m.
+        leader_position : ndarray, shape (3,)
+            Leader position l_d, m.
+        leader_velocity : ndarray, shape (3,)
+            Leader velocity dl_d/dt, m/s.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            s'_d, m/s.
+        """
         slot_error = self.slot_error(position, leader_position)
         if self.uniform:
             correction = self.position_gain * slot_error

@@ -34,24 +34,83 @@ from . import model
 
 
 def effect_times(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """``c_m``: the middle of each set-point's arrival window, made non-decreasing, (K,)."""
+    """``c_m``: the middle of each set-point's arrival window, made non-decreasing.
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (K,)
+        Earliest and latest time each set-point takes effect, s; a lower bound of
+        ``-inf`` (the input in effect before the flight) gives ``c_m = -inf``.
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        The likeliest effect times, s.
+    """
     middle = 0.5 * (np.asarray(lower, float) + np.asarray(upper, float))
     middle = np.where(np.isneginf(lower), -np.inf, middle)
     return np.maximum.accumulate(middle)
 
 
 def input_at(effect: np.ndarray, time) -> np.ndarray:
-    """Index of the likeliest set-point in effect at each time (the last one whose c_m <= time), clipped to 0."""
+    """Index of the likeliest set-point in effect at each time.
+
+    Parameters
+    ----------
+    effect : ndarray, shape (K,)
+        Non-decreasing effect times c_m (:func:`effect_times`), s.
+    time : float or array_like
+        Times, s.
+
+    Returns
+    -------
+    ndarray of int, same shape as ``time``
+        The last m with ``c_m <= time``, clipped to 0.
+    """
     return np.maximum(np.searchsorted(effect, np.asarray(time, float), side="right") - 1, 0)
 
 
 def predict(position: np.ndarray, velocity: np.ndarray, sample: np.ndarray, until: float, effect: np.ndarray,
             inputs: tuple[np.ndarray, np.ndarray, np.ndarray], disturbance: np.ndarray, g: float, drag: np.ndarray,
             v_floor: float, max_step_s: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-    """Each vehicle's state carried from its sample time to ``until`` with the likeliest inputs, (M, 3) each.
+    """Each vehicle's state carried from its sample time to ``until`` with the likeliest inputs.
 
-    ``inputs``: (u, chi, gamma) of every set-point, (K, M, 3), (K, M), (K, M); ``effect``: their c_m (K,);
-    ``disturbance``: d_hat, (M, 3), held.  A sample at or after ``until`` is kept.
+    Integrates ``dp/dt = v``, ``dv/dt = F(v) + G(v) u(r) + d_hat``, the corrected
+    form of (6) (NOTES.md: ``G = g [e_V, e_chi, e_gamma]``), in equal substeps of
+    at most ``max_step_s`` per vehicle: explicit midpoint in velocity, position
+    from the mean velocity.  The input of a substep is the one in effect at its
+    middle (:func:`input_at`).  A sample at or after ``until`` is kept.
+
+    Parameters
+    ----------
+    position : ndarray, shape (M, 3)
+        Sampled positions, m.
+    velocity : ndarray, shape (M, 3)
+        Sampled velocities, m/s.
+    sample : array_like, shape (M,)
+        Sample time of each state, s.
+    until : float
+        Time to predict to, s.
+    effect : ndarray, shape (K,)
+        Effect times c_m of the set-points, s.
+    inputs : tuple of ndarray
+        (u, chi, gamma) of every set-point: equivalent input (K, M, 3) in g, and
+        the course and flight-path angles of its wind axes (K, M) each, rad.
+    disturbance : ndarray, shape (M, 3)
+        Disturbance estimate d_hat, held, m/s^2.
+    g : float
+        Gravitational acceleration, m/s^2.
+    drag : ndarray, shape (M,)
+        Quadratic drag k of the drift F, 1/m.
+    v_floor : float
+        Speed below which the wind axes are the set-point's, m/s.
+    max_step_s : float
+        Longest substep, s.
+
+    Returns
+    -------
+    position, velocity : ndarray, shape (M, 3) each
+        The state at ``until``, m and m/s.
     """
     u, chi, gamma = inputs
     horizon = np.maximum(until - np.asarray(sample, float), 0.0)

@@ -32,8 +32,23 @@ class StepCache:
         return hit
 
     def groups(self, dt) -> Iterator[tuple[np.ndarray, tuple]]:
-        """Per-vehicle step lengths ``dt`` (M,) grouped by length: ``(selection, matrices)`` for each length,
-        the selection an (M,) bool mask."""
+        """Per-vehicle step lengths grouped by length, with the matrices of each length.
+
+        Lengths equal to the nanosecond form one group; the matrices are those of
+        the first ``dt`` of the group.
+
+        Parameters
+        ----------
+        dt : array_like, shape (M,)
+            Step length of each vehicle, s.
+
+        Yields
+        ------
+        selection : ndarray of bool, shape (M,)
+            The vehicles of one length.
+        matrices : tuple
+            ``compute(dt)`` for that length.
+        """
         dt = np.asarray(dt, dtype=float)
         keys = np.round(dt * 1e9).astype(np.int64)
         for key in np.unique(keys).tolist():
