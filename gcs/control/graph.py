@@ -36,25 +36,55 @@ class FormationGraph:
 
     @property
     def size(self) -> int:
+        """Number of followers N.
+
+        Returns
+        -------
+        int
+        """
         return self.adjacency.shape[0]
 
     @property
     def degree(self) -> np.ndarray:
-        """Diagonal of D_r: ``d_i = sum_j a_ij`` (in-degree), shape (N,)."""
+        """Diagonal of the degree matrix D_r of (1): ``d_i = sum_j a_ij`` (in-degree).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+        """
         return np.asarray(self.adjacency.sum(axis=1)).ravel()
 
     @property
     def laplacian(self) -> sp.csr_matrix:
-        """L_r = D_r - A_r."""
+        """Laplacian ``L_r = D_r - A_r`` of the follower graph (1).
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix, shape (N, N)
+        """
         return (sp.diags(self.degree) - self.adjacency).tocsr()
 
     @property
     def pinned_laplacian(self) -> sp.csc_matrix:
-        """L_r + S, the matrix behind L_l = (L_r + S) kron I_3 of (30)."""
+        """``L_r + S``, the matrix behind ``L_l = (L_r + S) kron I_3`` of (30).
+
+        Returns
+        -------
+        scipy.sparse.csc_matrix, shape (N, N)
+        """
         return (self.laplacian + sp.diags(self.pinning)).tocsc()
 
     def unreachable(self) -> list[int]:
-        """Followers with no directed path from the leader (Assumption 2)."""
+        """Followers with no directed path from the leader (Assumption 2).
+
+        A breadth-first search from the pinned followers (``s_i > 0``) along the
+        edges j -> i.
+
+        Returns
+        -------
+        list of int
+            Indices of the followers the leader cannot reach, increasing.
+        """
         n = self.size
         listeners = self.adjacency.T.tocsr()  # row j: who listens to j
         seen = np.zeros(n, dtype=bool)
@@ -69,7 +99,18 @@ class FormationGraph:
         return [int(i) for i in np.flatnonzero(~seen)]
 
     def check_spanning_tree(self, names: list[str] | None = None) -> None:
-        """Raise :class:`GraphError` naming the followers the leader cannot reach."""
+        """Raise :class:`GraphError` naming the followers the leader cannot reach (Assumption 2).
+
+        Parameters
+        ----------
+        names : list of str, optional
+            Follower names for the message; indices without them.
+
+        Raises
+        ------
+        GraphError
+            If some follower has no directed path from the leader.
+        """
         missing = self.unreachable()
         if missing:
             label = [names[i] if names else str(i) for i in missing]
@@ -78,7 +119,13 @@ class FormationGraph:
             )
 
     def factorized(self) -> PinnedSolver:
-        """A sparse LU factorisation of ``L_r + S``, computed once per topology."""
+        """A sparse LU factorisation of ``L_r + S``, computed once per topology.
+
+        Returns
+        -------
+        PinnedSolver
+            Applies ``L_l`` and ``L_l^-1`` of (30).
+        """
         return PinnedSolver(self.pinned_laplacian)
 
 
@@ -90,11 +137,31 @@ class PinnedSolver:
         self._lu = spla.splu(matrix.tocsc())
 
     def apply(self, x: np.ndarray) -> np.ndarray:
-        """``L_l x`` for x of shape (N, 3)."""
+        """``L_l x`` of (30), the same matrix ``L_r + S`` on each axis.
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, 3)
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            In the unit of ``x``.
+        """
         return self.matrix @ x
 
     def solve(self, x: np.ndarray) -> np.ndarray:
-        """``L_l^-1 x`` for x of shape (N, 3)."""
+        """``L_l^-1 x``, through the LU of ``L_r + S`` on each axis.
+
+        Parameters
+        ----------
+        x : array_like, shape (N, 3)
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            In the unit of ``x``.
+        """
         return self._lu.solve(np.ascontiguousarray(x, dtype=float))
 
 
@@ -114,11 +181,29 @@ def without(graph: FormationGraph, lost: np.ndarray, repin: bool = True, pin_wei
     leader is pinned with ``pin_weight``, or, without ``repin``,
     :class:`TopologyError` names them.
 
+    Parameters
+    ----------
+    graph : FormationGraph
+        The graph with every follower.
+    lost : array_like of bool, shape (N,)
+        The followers lost.
+    repin : bool
+        Re-pin the followers cut off from the leader; False: raise instead.
+    pin_weight : float
+        Pinning weight s_i given to a re-pinned follower.
+    names : list of str, optional
+        Follower names for the error message.
+
     Returns
     -------
     graph : FormationGraph
     repinned : list of int
         Followers pinned here that ``graph`` did not pin.
+
+    Raises
+    ------
+    TopologyError
+        Without ``repin``, if a remaining follower has no path from the leader.
     """
     lost = np.asarray(lost, dtype=bool)
     a = graph.adjacency.tocoo()
@@ -139,18 +224,27 @@ def without(graph: FormationGraph, lost: np.ndarray, repin: bool = True, pin_wei
 
 def build_graph(n: int, edges: list[tuple[int, int]], pinned: list[int], weights: list[float] | None = None,
                 pin_weights: list[float] | None = None) -> FormationGraph:
-    """Build the graph from an edge list.
+    """Build the graph (1) with its pinning S from an edge list.
 
     Parameters
     ----------
     n : int
         Number of followers.
     edges : list of (j, i)
-        Information flows from j to i (0-based follower indices).
+        Information flows from j to i (0-based follower indices), so ``a_ij`` is set.
     pinned : list of int
         Followers that receive the leader's state.
     weights, pin_weights : list of float, optional
         Edge and pinning weights (default 1).
+
+    Returns
+    -------
+    FormationGraph
+
+    Raises
+    ------
+    GraphError
+        No followers, an index out of range, a self-loop, or an edge listed twice.
     """
     if n <= 0:
         raise GraphError("the formation has no followers")

@@ -50,7 +50,21 @@ class LagModel:
 
     @classmethod
     def of(cls, aircraft: dict) -> LagModel:
-        """From ``mission.schema.Aircraft.si()`` keys -> (N,) arrays."""
+        """The lag constants of N vehicles from ``mission.schema.Aircraft.si()`` keys.
+
+        Parameters
+        ----------
+        aircraft : dict of str to ndarray, each shape (N,)
+            ``roll_time_constant_s``, ``pitch_time_constant_s``, ``motor_time_constant_s`` (s);
+            ``roll_rate_max_radps``, ``pitch_rate_max_up_radps``, ``pitch_rate_max_down_radps`` (rad/s);
+            ``roll_limit_rad``, ``pitch_limit_min_rad``, ``pitch_limit_max_rad`` (rad).
+
+        Returns
+        -------
+        LagModel
+            Arrays of shape (N, 3) over (roll, pitch, throttle); the throttle has no
+            rate limit and the set-point range [0, 1].
+        """
         a = aircraft
         inf = np.full_like(a["roll_time_constant_s"], np.inf)
         stack = lambda *cols: np.stack(cols, axis=-1)  # noqa: E731
@@ -81,26 +95,87 @@ class AttitudeLag:
         """Predicted (roll, pitch, throttle) now, (N, 3); None until :meth:`reset`."""
 
     def reset(self, state: np.ndarray) -> None:
-        """Start from a known (or trimmed) attitude, (N, 3)."""
+        """Start from a known (or trimmed) attitude.
+
+        Parameters
+        ----------
+        state : array_like, shape (N, 3)
+            (roll rad, pitch rad, throttle 0..1) per vehicle.
+        """
         self.state = np.array(state, dtype=float)
 
     def lead(self, wanted: np.ndarray) -> np.ndarray:
-        """The set-points (N, 3) that bring the state nearest ``wanted`` by the end of the period (module docstring)."""
+        """The set-points that bring the state nearest ``wanted`` by the end of the period.
+
+        ``s = x0 + (x_w - x0) / (1 - exp(-T / tau))``, clipped to
+        ``[x0 - r_down tau, x0 + r_up tau]`` (so that the rate limit never acts) and
+        then to the set-point limits (module docstring).
+
+        Parameters
+        ----------
+        wanted : ndarray, shape (N, 3)
+            Wanted (roll rad, pitch rad, throttle) at the end of the period.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            Set-points to send, same units.
+        """
         m, x0 = self.model, self.state
         s = x0 + (wanted - x0) / (1.0 - self.decay)
         s = np.clip(s, x0 - m.rate_down * m.time_constant_s, x0 + m.rate_up * m.time_constant_s)
         return np.clip(s, m.low, m.high)
 
     def mean(self, set_point: np.ndarray) -> np.ndarray:
-        """Mean of the response over the coming period under ``set_point`` (within the rate limits)."""
+        """Mean of the response over the coming period under ``set_point`` (within the rate limits).
+
+        ``s + (x0 - s) tau (1 - exp(-T / tau)) / T``; the state is not changed.
+
+        Parameters
+        ----------
+        set_point : ndarray, shape (N, 3)
+            Set-points held over the period (roll rad, pitch rad, throttle).
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            Mean (roll, pitch, throttle) over the period, same units.
+        """
         m, x0 = self.model, self.state
         return set_point + (x0 - set_point) * m.time_constant_s * (1.0 - self.decay) / self.period
 
     def residual_bound(self, set_point: np.ndarray) -> np.ndarray:
-        """Bound (N, 3) on |x(r) - mean| over the period: the whole change ``|x0 - s| (1 - exp(-T / tau))``."""
+        """Bound on how far the response strays from its mean over the period.
+
+        The whole change over the period, ``|x0 - s| (1 - exp(-T / tau))``.
+
+        Parameters
+        ----------
+        set_point : ndarray, shape (N, 3)
+            Set-points held over the period (roll rad, pitch rad, throttle).
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            Bound on ``|x(r) - mean|`` at any instant of the period, same units.
+        """
         return np.abs(self.state - set_point) * (1.0 - self.decay)
 
     def advance(self, set_point: np.ndarray) -> np.ndarray:
-        """The state at the end of the period under ``set_point`` (which :meth:`lead` kept within the rate limits)."""
+        """The state at the end of the period under ``set_point``: ``s + (x0 - s) exp(-T / tau)``.
+
+        Exact while the rate limit does not act, as for a set-point from :meth:`lead`.
+        The predicted state moves on to it.
+
+        Parameters
+        ----------
+        set_point : ndarray, shape (N, 3)
+            Set-points held over the period (roll rad, pitch rad, throttle).
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            The new predicted state (the object's own array), same units.
+        """
         self.state = set_point + (self.state - set_point) * self.decay
         return self.state

@@ -56,7 +56,18 @@ class TrackingConfig:
 
 
 def transition(dt: float) -> np.ndarray:
-    """F(dt) of the constant-acceleration model, shape (3, 3)."""
+    """Transition matrix F(dt) of the constant-acceleration model.
+
+    Parameters
+    ----------
+    dt : float
+        Step length, s.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        ``[[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]`` acting on ``[p, v, a]``.
+    """
     return np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
 
 
@@ -93,7 +104,13 @@ class StateTracker:
         """F and Q of a step length."""
 
     def forget(self, index) -> None:
-        """Start the given vehicles afresh at their next sample (after a gap in their link)."""
+        """Start the given vehicles afresh at their next sample (after a gap in their link).
+
+        Parameters
+        ----------
+        index : int, array_like of int or bool, or slice
+            The vehicles to forget.
+        """
         self.time[index] = np.nan
 
     def _matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,8 +128,19 @@ class StateTracker:
     def update(self, sample_time: np.ndarray, position: np.ndarray, velocity: np.ndarray) -> None:
         """Fuse every vehicle's sample that is newer than the last one fused.
 
-        Samples no newer than the last (a state repeated while the link is
-        quiet, a duplicate, a reordered old packet) are ignored.
+        A vehicle not yet heard starts at its sample with zero acceleration and the
+        prior covariance.  Samples no newer than the last (a state repeated while
+        the link is quiet, a duplicate, a reordered old packet) are ignored.  The
+        others go through one Kalman predict and update (Joseph form).
+
+        Parameters
+        ----------
+        sample_time : float or array_like, shape (N,)
+            When each state was sampled, s.
+        position : ndarray, shape (N, 3)
+            Sampled ENU positions, m.
+        velocity : ndarray, shape (N, 3)
+            Sampled ENU velocities, m/s.
         """
         sample_time = np.broadcast_to(np.asarray(sample_time, dtype=float), (self.n,))
         fresh = np.isnan(self.time)
@@ -136,9 +164,21 @@ class StateTracker:
         self.state[idx], self.covariance[idx], self.time[idx] = x, p, sample_time[idx]
 
     def predict(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Position and velocity of every vehicle predicted to time t, (N, 3) each.
+        """Position and velocity of every vehicle predicted to time t.
 
         ``p + v tau + a tau^2 / 2`` and ``v + a tau`` with ``tau = t - sample time``.
+
+        Parameters
+        ----------
+        t : float
+            Time to predict to, s.
+
+        Returns
+        -------
+        position : ndarray, shape (N, 3)
+            m (NaN for a vehicle not yet heard).
+        velocity : ndarray, shape (N, 3)
+            m/s (NaN for a vehicle not yet heard).
         """
         tau = (t - self.time)[:, None]
         p, v, a = self.state[:, 0], self.state[:, 1], self.state[:, 2]
