@@ -29,12 +29,26 @@ GRAVITY = 9.81
 
 
 def gravity_vector(g: float = GRAVITY) -> np.ndarray:
-    """Drift term F of (6): ``[0, 0, -g]``."""
+    """Drift term F of (6): ``[0, 0, -g]``.
+
+    Parameters
+    ----------
+    g : float
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        F, m/s^2 (ENU, z up).
+    """
     return np.array([0.0, 0.0, -g])
 
 
 def wind_axes(chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
     """Rotation ``R = [e_V, e_chi, e_gamma]`` (columns) for each vehicle.
+
+    The columns of the corrected (7), divided by g (NOTES.md: ``G = g [e_V, e_chi,
+    e_gamma]``, from differentiating ``V e_V`` of (5)).
 
     Parameters
     ----------
@@ -60,12 +74,42 @@ def wind_axes(chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
 
 
 def input_matrix(chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
-    """Input matrix G of (6), corrected form ``g [e_V, e_chi, e_gamma]``, shape (N, 3, 3)."""
+    """Input matrix G of (6), corrected (7): ``G = g [e_V, e_chi, e_gamma]``.
+
+    NOTES.md: the printed (7) is wrong in four entries (it matches only when
+    chi == gamma) and singular at chi - gamma = +-90 deg; the corrected G is g
+    times a rotation, so ``det G = g^3``.
+
+    Parameters
+    ----------
+    chi, gamma : array_like, shape (N,)
+        Course and flight-path angles, rad.
+    g : float
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    ndarray, shape (N, 3, 3)
+        G, m/s^2 per unit of the equivalent input u (which is in g).
+    """
     return g * wind_axes(chi, gamma)
 
 
 def input_matrix_inverse(chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
-    """``G^-1 = G^T / g^2``, shape (N, 3, 3); G is never singular."""
+    """Inverse of the corrected (7): ``G^-1 = G^T / g^2``; G is never singular.
+
+    Parameters
+    ----------
+    chi, gamma : array_like, shape (N,)
+        Course and flight-path angles, rad.
+    g : float
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    ndarray, shape (N, 3, 3)
+        G^-1, s^2/m.
+    """
     return np.swapaxes(wind_axes(chi, gamma), -1, -2) / g
 
 
@@ -77,8 +121,9 @@ def flight_path(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Speed V, course chi and flight-path angle gamma from velocity vectors.
 
-    (5) is singular at V = 0.  Below ``v_floor`` the direction of the velocity
-    is meaningless, so the given fallback direction (the reference or the
+    The angles of (5) from ``v = V [cos g cos c, cos g sin c, sin g]``.  (5) is
+    singular at V = 0.  Below ``v_floor`` the direction of the velocity is
+    meaningless, so the given fallback direction (the reference or the
     commanded direction) is returned instead.  The plant uses the same rule
     with the direction the ground station sent, so both sides agree on G.
 
@@ -93,7 +138,10 @@ def flight_path(
 
     Returns
     -------
-    speed, chi, gamma : ndarray, shape (N,)
+    speed : ndarray, shape (N,)
+        V, m/s.
+    chi, gamma : ndarray, shape (N,)
+        Course and flight-path angle, rad.
     """
     v = np.asarray(velocity, dtype=float)
     speed = np.linalg.norm(v, axis=-1)
@@ -106,11 +154,25 @@ def flight_path(
 
 
 def drift(velocity: np.ndarray, g: float = GRAVITY, drag_per_m=0.0) -> np.ndarray:
-    """Drift F of (6), shape (N, 3): gravity, plus an optional quadratic drag ``-k |v| v``.
+    """Drift F of (6): gravity, plus an optional quadratic drag ``-k |v| v``.
 
     The paper's model has no drag (``k = 0``, ``F = [0, 0, -g]``).  A real
     aircraft's drag, ``D / m = k V^2`` along -e_V, is what lets it slow down
     with thrust limited to ``T >= 0``; ``k`` (1/m) lumps ``rho S C_D / (2 m)``.
+
+    Parameters
+    ----------
+    velocity : array_like, shape (N, 3)
+        ENU velocity, m/s.
+    g : float
+        Gravitational acceleration, m/s^2.
+    drag_per_m : float or array_like, shape (N,)
+        Drag coefficient k, 1/m.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        F, m/s^2.
     """
     v = np.asarray(velocity, dtype=float)
     k = np.asarray(drag_per_m, dtype=float).reshape(-1, 1) if np.ndim(drag_per_m) else drag_per_m
@@ -119,10 +181,26 @@ def drift(velocity: np.ndarray, g: float = GRAVITY, drag_per_m=0.0) -> np.ndarra
 
 def acceleration(u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY,
                  drift: np.ndarray | None = None) -> np.ndarray:
-    """Acceleration ``F + G u`` without disturbance, shape (N, 3); F defaults to gravity alone.
+    """Acceleration ``F + G u`` of (6) without disturbance, with the corrected G of (7).
 
     ``G u = g (u_1 e_V + u_2 e_chi + u_3 e_gamma)`` with the columns of :func:`wind_axes`, written out
     (the (N, 3, 3) matrix and an einsum cost more than the sum on a few vehicles).
+
+    Parameters
+    ----------
+    u : array_like, shape (N, 3)
+        Equivalent input, in g.
+    chi, gamma : array_like, shape (N,)
+        Course and flight-path angles of the wind axes, rad.
+    g : float
+        Gravitational acceleration, m/s^2.
+    drift : ndarray, shape (N, 3) or (3,), optional
+        F, m/s^2; gravity alone (:func:`gravity_vector`) if None.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        ENU acceleration, m/s^2.
     """
     f = gravity_vector(g) if drift is None else drift
     u = np.asarray(u, dtype=float)
@@ -134,8 +212,28 @@ def acceleration(u: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = G
 
 def equivalent_input(accel: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY,
                      drift: np.ndarray | None = None) -> np.ndarray:
-    """Equivalent input u that produces ``accel = F + G u``: ``u = G^-1 (accel - F) = G^T (accel - F) / g^2``,
-    i.e. the components of ``(accel - F) / g`` along e_V, e_chi and e_gamma (written out)."""
+    """Equivalent input u that produces ``accel = F + G u``, with the corrected G of (7).
+
+    ``u = G^-1 (accel - F) = G^T (accel - F) / g^2``, i.e. the components of
+    ``(accel - F) / g`` along e_V, e_chi and e_gamma (written out).  This is the
+    outer ``G^-1 [... - F ...]`` of (43).
+
+    Parameters
+    ----------
+    accel : array_like, shape (N, 3)
+        Wanted ENU acceleration, m/s^2.
+    chi, gamma : array_like, shape (N,)
+        Course and flight-path angles of the wind axes, rad.
+    g : float
+        Gravitational acceleration, m/s^2.
+    drift : ndarray, shape (N, 3) or (3,), optional
+        F, m/s^2; gravity alone if None.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        u, in g.
+    """
     f = gravity_vector(g) if drift is None else drift
     w = (np.asarray(accel, dtype=float) - f) / g
     cc, sc, cg, sg = np.cos(chi), np.sin(chi), np.cos(gamma), np.sin(gamma)
@@ -166,6 +264,14 @@ class InputLimits:
 
     @property
     def unlimited(self) -> bool:
+        """Whether thrust, bank and load factor are all unlimited (the paper's idealised point mass).
+
+        The stall speed does not count.
+
+        Returns
+        -------
+        bool
+        """
         return (
             np.isinf(self.thrust_max_n)
             and self.reverse_thrust
@@ -188,22 +294,29 @@ class Allocation:
 
 
 def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift: np.ndarray | bool = True) -> Allocation:
-    """Allocation (47) in its robust form: ``mu = atan2(u_y, u_z)``, ``L = m g sqrt(u_y^2 + u_z^2)``.
+    """Allocation (47), corrected: ``mu = atan2(u_y, u_z)``, ``L = m g sqrt(u_y^2 + u_z^2)``, ``T = u_x m g``.
 
-    The printed ``L = u_y m g / sin(mu)`` is 0/0 in wings-level flight.  Where
-    the vehicle may fly negative lift (``negative_lift``) and ``u_z < 0``, the
-    same point of the (u_y, u_z) plane is reached with ``L < 0`` and
-    ``|mu| <= 90 deg``, which is how a real aircraft pushes over; otherwise
+    NOTES.md: the printed ``L = u_y m g / sin(mu)`` is 0/0 in wings-level
+    flight.  Where the vehicle may fly negative lift (``negative_lift``) and
+    ``u_z < 0``, the same point of the (u_y, u_z) plane is reached with ``L < 0``
+    and ``|mu| <= 90 deg``, which is how a real aircraft pushes over; otherwise
     ``L >= 0`` and the bank may exceed 90 deg.
 
     Parameters
     ----------
     u : array_like, shape (N, 3)
-        Equivalent input.
+        Equivalent input, in g.
     mass : array_like, shape (N,)
         Vehicle masses, kg.
+    g : float
+        Gravitational acceleration, m/s^2.
     negative_lift : bool or array_like of bool, shape (N,)
         Per vehicle: whether negative lift is allowed.
+
+    Returns
+    -------
+    Allocation
+        Thrust T (N), lift L (N) and bank mu (rad), each shape (N,).
     """
     u = np.asarray(u, dtype=float)
     mg = np.asarray(mass, dtype=float) * g
@@ -214,7 +327,24 @@ def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift:
 
 
 def deallocate(alloc: Allocation, mass: np.ndarray, g: float = GRAVITY) -> np.ndarray:
-    """Inverse of (47): the equivalent input u from (T, L, mu), shape (N, 3)."""
+    """Inverse of (47): the equivalent input u from (T, L, mu).
+
+    ``u_x = T / (m g)``, ``u_y = L sin(mu) / (m g)``, ``u_z = L cos(mu) / (m g)``, as defined after (5).
+
+    Parameters
+    ----------
+    alloc : Allocation
+        Thrust (N), lift (N) and bank (rad), each shape (N,).
+    mass : array_like, shape (N,)
+        Vehicle masses, kg.
+    g : float
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        u, in g.
+    """
     mg = np.asarray(mass, dtype=float) * g
     return np.stack(
         [alloc.thrust / mg, alloc.lift * np.sin(alloc.bank) / mg, alloc.lift * np.cos(alloc.bank) / mg], axis=-1
@@ -231,6 +361,12 @@ class Saturation:
 
     @property
     def any(self) -> np.ndarray:
+        """Whether any limit clipped each vehicle's command.
+
+        Returns
+        -------
+        ndarray of bool, shape (N,)
+        """
         return self.thrust | self.bank | self.load_factor
 
 
@@ -246,6 +382,18 @@ class FleetLimits:
 
     @classmethod
     def of(cls, limits: list[InputLimits]) -> FleetLimits:
+        """The limits of N vehicles as arrays.
+
+        Parameters
+        ----------
+        limits : list of InputLimits, length N
+
+        Returns
+        -------
+        FleetLimits
+            Arrays of shape (N,): thrust range in N (``thrust_min`` is ``-T_max`` with
+            reverse thrust, else 0), bank in rad, load factors.
+        """
         return cls(
             thrust_min=np.array([-lim.thrust_max_n if lim.reverse_thrust else 0.0 for lim in limits]),
             thrust_max=np.array([lim.thrust_max_n for lim in limits]),
@@ -271,14 +419,31 @@ def _project_sector(y: np.ndarray, z: np.ndarray, mu_max: np.ndarray, r_lo: np.n
 
 def project_input(u: np.ndarray, mass: np.ndarray, limits: list[InputLimits] | FleetLimits,
                   g: float = GRAVITY) -> np.ndarray:
-    """The flyable equivalent input nearest to u (Euclidean in u), shape (N, 3).
+    """The flyable equivalent input nearest to u (Euclidean in u).
 
     The flyable set is the thrust range for u_x, and for (u_y, u_z) the bank
     sector ``|mu| <= mu_max`` with a load factor in ``[max(n_min, 0), n_max]``
     (positive lift), together with, where ``n_min < 0``, the pushed-over sector
     (negative lift down to n_min, ``|mu| <= mu_max``).  Unlike clipping the
-    bank with the lift held, this never turns a push-over into a pull-up:
-    with negative lift disallowed, ``u = (., 0, -0.5)`` becomes ``(., 0, 0)``.
+    bank with the lift held, this never turns a push-over into a pull-up
+    (NOTES.md): with negative lift disallowed and no lift floor (``n_min = 0``),
+    ``u = (., 0, -0.5)`` becomes ``(., 0, 0)``.  The paper sets no input limits.
+
+    Parameters
+    ----------
+    u : array_like, shape (N, 3)
+        Equivalent input, in g.
+    mass : array_like, shape (N,)
+        Vehicle masses, kg.
+    limits : list of InputLimits or FleetLimits
+        The limits of the N vehicles.
+    g : float
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        The nearest flyable u, in g.
     """
     lim = limits if isinstance(limits, FleetLimits) else FleetLimits.of(limits)
     u = np.asarray(u, dtype=float)
@@ -312,6 +477,24 @@ def saturate(
     flip the sign of a vertical command).  Thrust is in ``[0, T_max]``, or
     ``[-T_max, T_max]`` with reverse thrust.  A command that is already
     flyable comes back unchanged.
+
+    Parameters
+    ----------
+    alloc : Allocation
+        Commanded thrust (N), lift (N) and bank (rad), each shape (N,).
+    mass : array_like, shape (N,)
+        Vehicle masses, kg.
+    limits : list of InputLimits or FleetLimits
+        The limits of the N vehicles.
+    g : float
+        Gravitational acceleration, m/s^2.
+
+    Returns
+    -------
+    command : Allocation
+        The flyable (T, L, mu), each shape (N,).
+    saturation : Saturation
+        Per vehicle, whether the thrust, the bank or the load factor was changed.
     """
     lim = limits if isinstance(limits, FleetLimits) else FleetLimits.of(limits)
     mg = np.asarray(mass, dtype=float) * g
