@@ -76,7 +76,13 @@ backend (CUDA, MKL) on construction, and a failed import is not cached (0.39 ms 
 
 
 def new_solver() -> osqp.OSQP:
-    """An OSQP object on the backend OSQP itself would pick, without looking it up again."""
+    """An OSQP object on the backend OSQP itself would pick, without looking it up again.
+
+    Returns
+    -------
+    osqp.OSQP
+        Not yet set up.
+    """
     return osqp.OSQP(algebra=OSQP_ALGEBRA)
 
 
@@ -120,6 +126,13 @@ class MovingObstacles:
 
     @classmethod
     def none(cls) -> MovingObstacles:
+        """No moving obstacles.
+
+        Returns
+        -------
+        MovingObstacles
+            Every array of length zero.
+        """
         return cls(np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
 
 
@@ -140,6 +153,21 @@ class NeighbourList:
     second: np.ndarray
 
     def holds(self, position: np.ndarray) -> bool:
+        """Whether the list still holds every row within its range at ``position``.
+
+        It holds while no vehicle has moved more than ``skin`` since the list was
+        built (for pairs, ``skin / 2`` relative to the fleet's mean motion).  False
+        for a different number of vehicles or a non-finite position.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Vehicle positions now, m.
+
+        Returns
+        -------
+        bool
+        """
         if position.shape != self.position.shape:
             return False
         moved = position - self.position
@@ -192,23 +220,58 @@ class Rows:
 
     @property
     def count(self) -> int:
+        """Number of rows.
+
+        Returns
+        -------
+        int
+        """
         return len(self.lower)
 
     @property
     def is_obstacle(self) -> np.ndarray:
-        """Rows of a fixed obstacle (not a vehicle pair, not a moving obstacle)."""
+        """Rows of a fixed obstacle (not a vehicle pair, not a moving obstacle).
+
+        Returns
+        -------
+        ndarray of bool, shape (count,)
+        """
         return np.arange(self.count) < len(self.vehicles) - self.moving
 
     @property
     def slack_weight(self) -> np.ndarray:
-        """Penalty on each row's slack in the relaxed problem: fixed obstacles give last."""
+        """Penalty on each row's slack in the relaxed problem: fixed obstacles give last.
+
+        Returns
+        -------
+        ndarray, shape (count,)
+            ``OBSTACLE_SLACK_WEIGHT`` on fixed-obstacle rows, ``PAIR_SLACK_WEIGHT`` on the others.
+        """
         return np.where(self.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
 
     def matrix(self) -> sp.csc_matrix:
+        """The constraint matrix A of ``A s >= l``.
+
+        Returns
+        -------
+        scipy.sparse.csc_matrix, shape (count, 3 N)
+            Coefficients on the stacked velocities s, m.
+        """
         return sp.csc_matrix((self.data, self.indices, self.indptr), shape=(self.count, 3 * self.n))
 
     def values(self, velocity: np.ndarray) -> np.ndarray:
-        """``A s`` for s of shape (N, 3), without forming A."""
+        """``A s`` without forming A: ``2 (l_i - c)^T s_i`` per single-vehicle row, ``2 (l_i - l_j)^T (s_i - s_j)`` per pair.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (N, 3) or (3 N,)
+            Velocities s, m/s.
+
+        Returns
+        -------
+        ndarray, shape (count,)
+            m^2/s.
+        """
         s = velocity.reshape(self.n, 3)
         obs = 2 * np.einsum("ij,ij->i", self.diff_obstacle, s[self.vehicles])
         rel = s[self.pairs[:, 0]] - s[self.pairs[:, 1]]
@@ -338,7 +401,29 @@ class CBFSafetyFilter:
         return veh, obs
 
     def constraints(self, position: np.ndarray, moving: MovingObstacles | None = None) -> Rows:
-        """The QP's rows ``A s >= l`` at these positions, with the untrusted vehicles as moving obstacles."""
+        """The QP's rows ``A s >= l`` at these positions, with the untrusted vehicles as moving obstacles.
+
+        Obstacle rows are (38)-(40) with the condition of corrected (41),
+        ``2 (l_i - c_o)^T s_i >= -alpha h_io`` (NOTES.md: the printed ``h_dot >= 0``
+        has no class-K term and keeps vehicles from ever approaching an obstacle;
+        one row per obstacle per vehicle, within range).  Pair rows
+        ``2 (l_i - l_j)^T (s_i - s_j) >= -alpha h_ij`` are the vehicle-vehicle barriers
+        the paper claims but does not write.  Moving-obstacle rows are those of the
+        module docstring.  Rows are culled by distance, with hysteresis.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Vehicle positions, m.
+        moving : MovingObstacles, optional
+            The untrusted vehicles; no pair row joins a trusted and an untrusted vehicle.
+
+        Returns
+        -------
+        Rows
+            Obstacle rows, then moving-obstacle rows, then pair rows; coefficients in m,
+            lower bounds in m^2/s.
+        """
         n = len(position)
         veh, obs = self._obstacle_rows(position)
         pairs = self._pair_rows(position)
@@ -450,11 +535,30 @@ class CBFSafetyFilter:
 
     def filter(self, position: np.ndarray, nominal_velocity: np.ndarray,
                moving: MovingObstacles | None = None) -> SafetyResult:
-        """Safe virtual velocity s_c of (41) nearest to ``nominal_velocity``.
+        """Safe virtual velocity s_c of corrected (41) nearest to ``nominal_velocity``.
 
-        ``moving``: the untrusted vehicles, which become moving obstacles for the others.  Never raises
-        for a failing solver and never returns a non-finite velocity: a vehicle whose position or nominal
-        velocity is not finite keeps its last safe velocity (or zero), and the step counts as 'fallback'.
+        ``min sum_i |s_i - s'_d,i|^2`` subject to the rows of :meth:`constraints`
+        (corrected (41): ``h_dot >= -alpha h`` per obstacle and per pair, not the
+        printed ``h_dot >= 0``).  Never raises for a failing solver and never returns
+        a non-finite velocity: a vehicle whose position or nominal velocity is not
+        finite keeps its last safe velocity (or zero), and the step counts as
+        'fallback'.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Vehicle positions, m.
+        nominal_velocity : ndarray, shape (N, 3)
+            The formation law's virtual velocity s'_d of (33), m/s.
+        moving : MovingObstacles, optional
+            The untrusted vehicles, which become moving obstacles for the others.
+
+        Returns
+        -------
+        SafetyResult
+            s_c (N, 3) in m/s, the active rows per vehicle, the row count, the status
+            ('inactive', 'solved', 'relaxed' or 'fallback'), the largest slack and
+            OSQP's run time.
         """
         n = len(position)
         position = np.asarray(position, dtype=float)
