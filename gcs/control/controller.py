@@ -209,9 +209,30 @@ class FormationController:
               held: tuple[Allocation, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         """Start the observers and filters at time t from the measured velocity.
 
-        ``held`` is what the vehicles fly until the first command takes
-        effect, with its commanded (chi, gamma), where known; otherwise the
-        first command is taken to hold from t.
+        The IDO's interval starts from the bound on delta(0) (NOTES.md: the initial
+        interval needs a known bound on delta(0), mapped into psi(0)); the ESO from
+        the velocity with a zero estimate; the command filter at the first safe
+        velocity.  The formation graph, trust and link bookkeeping start afresh.
+
+        Parameters
+        ----------
+        t : float
+            Mission time, s.
+        velocity : ndarray, shape (N, 3)
+            Measured ENU velocity, m/s.
+        delta_bounds : tuple of ndarray, each shape (p,), optional
+            Lower and upper bound on the exosystem state delta(0) of (8); required with an IDO.
+        heading : tuple of float
+            (chi, gamma) of the wind axes of a vehicle below ``v_floor`` before any command, rad.
+        held : tuple, optional
+            What the vehicles fly until the first command takes effect: an Allocation
+            (thrust N, lift N, bank rad, each (N,)) and its commanded (chi, gamma), each
+            (N,) in rad; None: the first command is taken to hold from t.
+
+        Raises
+        ------
+        ValueError
+            With an IDO and no ``delta_bounds``.
         """
         n = len(velocity)
         self._exosystem = None
@@ -517,10 +538,35 @@ class FormationController:
 
     def step(self, t: float, position: np.ndarray, velocity: np.ndarray, sample_time: np.ndarray | None = None,
              lost: np.ndarray | None = None) -> ControlOutput:
-        """One control period at time t from the measured ENU position and velocity, (N, 3) each.
+        """One control period: the chain (33) -> corrected (41) -> command filter -> corrected (43) -> (47).
 
-        ``sample_time`` (N,): when each state was sampled (None: at t); ``lost`` (N,) bool: the vehicles the
-        link lost (None: none).  See the module docstring.
+        ``s'_d`` of (33), the safe ``s_c`` of corrected (41) (CBF-QP, or the APF
+        baseline), the command filter's ``s_f``, and then, corrected (43),
+        ``u = G^-1 (ds_f/dt - L_l^-1 lambda_z z_z - F - d_hat)`` with ``z_z = L_l (v -
+        s_f)``: the printed ``-L_l^-1 z_l`` is left out unless ``slot_feedback``
+        (NOTES.md: it pulls each vehicle to its slot past the filter).  d_hat is the
+        IDO's midpoint ``(d_hi + d_lo) / 2`` of (43), on a lossy link the point of the
+        IDO interval nearest zero, the ESO's estimate, or zero.  The robust filter,
+        if given, then decides u; allocation (47) in its corrected form and the
+        projection onto the flyable inputs follow (module docstring).
+
+        Parameters
+        ----------
+        t : float
+            Control instant, s.
+        position : array_like, shape (N, 3)
+            Measured ENU positions, m.
+        velocity : array_like, shape (N, 3)
+            Measured ENU velocities, m/s.
+        sample_time : array_like, shape (N,), optional
+            When each state was sampled, s; None: at t.
+        lost : array_like of bool, shape (N,), optional
+            The vehicles the link lost; None: none.
+
+        Returns
+        -------
+        ControlOutput
+            The command (T N, L N, mu rad) and every intermediate, per vehicle.
         """
         position = np.asarray(position, dtype=float)
         velocity = np.asarray(velocity, dtype=float)
@@ -591,9 +637,18 @@ class FormationController:
         """Record the input the vehicle will actually apply (after the wire's quantisation).
 
         The observers must see this, not the request: otherwise a clipped or
-        rounded command looks like a disturbance.  ``delay`` bounds how long
-        after this step's sample the input takes effect, s (a real link; the
-        previous input holds until then); None: at the sample, as in lockstep.
+        rounded command looks like a disturbance (NOTES.md).  Without a call the
+        observers take the command of the last :meth:`step` as applied.
+
+        Parameters
+        ----------
+        applied : Allocation
+            Thrust (N), lift (N) and bank (rad), each shape (N,), as applied; its
+            ``ramp_to``, if set, is where the applied input ends the period.
+        delay : tuple of float, optional
+            Bounds (lo, hi) on how long after this step's sample the input takes
+            effect, s (a real link; the previous input holds until then); None: at the
+            sample, as in lockstep.
         """
         lo, hi = (0.0, 0.0) if delay is None else delay
         self._last_delay = (lo, hi)
