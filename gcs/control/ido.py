@@ -152,28 +152,77 @@ class IDODesignError(ValueError):
 
 
 def positive_part(x: np.ndarray) -> np.ndarray:
-    """``X+ = max(X, 0)`` elementwise."""
+    """``X+ = max(X, 0)`` elementwise, the positive part of corrected (19)-(20).
+
+    Parameters
+    ----------
+    x : ndarray
+
+    Returns
+    -------
+    ndarray, shape of ``x``
+    """
     return np.maximum(x, 0.0)
 
 
 def negative_part(x: np.ndarray) -> np.ndarray:
-    """``X- = X+ - X`` elementwise, so ``X = X+ - X-`` with both parts non-negative."""
+    """``X- = X+ - X`` elementwise, so ``X = X+ - X-`` with both parts non-negative.
+
+    Parameters
+    ----------
+    x : ndarray
+
+    Returns
+    -------
+    ndarray, shape of ``x``
+    """
     return np.maximum(-x, 0.0)
 
 
 def is_metzler(h: np.ndarray, tol: float = 1e-9) -> bool:
-    """True if every off-diagonal entry of ``h`` is >= -tol (relative to its scale)."""
+    """Whether ``h`` is Metzler (Theorem 1): every off-diagonal entry is >= -tol, relative to its scale.
+
+    Parameters
+    ----------
+    h : ndarray, shape (p, p)
+    tol : float
+        Tolerance, relative to ``max(1, max|h|)``.
+
+    Returns
+    -------
+    bool
+    """
     off = h - np.diag(np.diag(h))
     return bool(np.all(off >= -tol * max(1.0, np.abs(h).max())))
 
 
 def is_hurwitz(h: np.ndarray) -> bool:
-    """True if every eigenvalue of ``h`` has a negative real part."""
+    """Whether ``h`` is Hurwitz (Theorem 1): every eigenvalue has a negative real part.
+
+    Parameters
+    ----------
+    h : ndarray, shape (p, p)
+
+    Returns
+    -------
+    bool
+    """
     return bool(np.all(np.linalg.eigvals(h).real < 0.0))
 
 
 def observability_matrix(a: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``[q; q a; ...; q a^(n-1)]`` for a row vector q, as in Lemma 2."""
+    """The observability matrix ``[q; q a; ...; q a^(p-1)]`` of Lemma 2 (O_1s, O_2s).
+
+    Parameters
+    ----------
+    a : ndarray, shape (p, p)
+    q : ndarray, shape (p,) or (1, p)
+        A row vector.
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+    """
     rows = [np.atleast_2d(q)]
     for _ in range(a.shape[0] - 1):
         rows.append(rows[-1] @ a)
@@ -207,7 +256,13 @@ class IDODesign:
 
     @property
     def input_gain(self) -> np.ndarray:
-        """``|W^-1 B| w*`` of (15)-(18), shape (p,)."""
+        """``|W^-1 B| w*`` of (17)-(18), and of corrected (15)-(16) (NOTES.md: the printed (15)-(16) drop the absolute value).
+
+        Returns
+        -------
+        ndarray, shape (p,)
+            In the unit of psi per second.
+        """
         return np.abs(self.W_inv @ self.B) @ self.input_bound
 
 
@@ -244,20 +299,38 @@ def design_ido(
 ) -> IDODesign:
     """Check or complete an IDO design and raise :class:`IDODesignError` if it is invalid.
 
-    With ``W`` given, ``H = W^-1 (A - Q C) W`` must be Metzler and Hurwitz.
-    Without ``W``, H defaults to ``diag(eig(A - Q C))`` (which needs real,
-    distinct, negative eigenvalues) and W comes from Lemma 2:
-    ``W^-1 = O2^-1 O1`` with the observability matrices of ``(A - Q C, q1)``
-    and ``(H, q2)``; q1 and q2 default to rows of ones.
+    With ``W`` given, ``H = W^-1 (A - Q C) W`` (Theorem 1) must be Metzler and
+    Hurwitz.  Without ``W``, H defaults to ``diag(eig(A - Q C))`` (which needs
+    real, distinct, negative eigenvalues) and W comes from Lemma 2:
+    ``W^-1 = O2^-1 O1`` with the observability matrices of ``(A - Q C, q1)`` and
+    ``(H, q2)``; q1 and q2 default to rows of ones.  NOTES.md: none of the
+    paper's four printed designs is valid (every H is Hurwitz, none Metzler).
 
     Parameters
     ----------
-    A, B, C, Q : array_like
-        Exosystem (8) and observer gain (13).
+    A, B, C : array_like, shapes (p, p), (p, q), (3, p)
+        Exosystem (8).
+    Q : array_like, shape (p, 3)
+        Observer gain of (13).
     input_bound : array_like, shape (q,)
-        w*, the known bound on |w|.
-    W, H : array_like, optional
-        A given coordinate change, or a target Metzler Hurwitz H.
+        w*, the known bound on |w| of (8).
+    W : array_like, shape (p, p), optional
+        A given coordinate change of (9).
+    H : array_like, shape (p, p), optional
+        A target Metzler and Hurwitz H with the spectrum of ``A - Q C`` (without W).
+    q1, q2 : array_like, shape (p,), optional
+        The row vectors of Lemma 2 (without W).
+
+    Returns
+    -------
+    IDODesign
+
+    Raises
+    ------
+    IDODesignError
+        Wrong shapes, a singular W, an H that is not Metzler or not Hurwitz (with
+        the reason when no W can make it Metzler), or pairs of Lemma 2 that are
+        not observable.
     """
     A, B, C, Q = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (A, B, C, Q))
     w_star = np.atleast_1d(np.asarray(input_bound, dtype=float))
@@ -315,6 +388,17 @@ def integral_expm(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.
     """``E = expm(H dt)``, ``Phi = int_0^dt expm(H r) dr`` and ``Psi = int_0^dt expm(H r) (dt - r) dr``.
 
     One augmented expm; all three are non-negative when H is Metzler.
+
+    Parameters
+    ----------
+    h : ndarray, shape (p, p)
+    dt : float
+        Step length, s.
+
+    Returns
+    -------
+    E, Phi, Psi : ndarray, shape (p, p) each
+        Dimensionless, s and s^2.
     """
     n = h.shape[0]
     aug = np.zeros((3 * n, 3 * n))
@@ -326,11 +410,27 @@ def integral_expm(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def input_integral_bound(a: np.ndarray, b: np.ndarray, duration: float, max_nodes: int = 20000) -> np.ndarray:
-    """An upper bound on ``int_0^duration |expm(A s) B| ds``, elementwise, shape (p, q).
+    """An upper bound on ``int_0^duration |expm(A s) B| ds``, elementwise.
 
     On a grid of m steps eta: ``eta sum_i (|expm(A s_i) B| + |expm(A s_i)| 1 (exp(|A| eta) - 1) max|B|)``
     with |A| the infinity norm: the second term bounds ``|expm(A s_i) (expm(A sigma) - I) B|`` for sigma in
     [0, eta].
+
+    Parameters
+    ----------
+    a : ndarray, shape (p, p)
+        Exosystem A of (8), 1/s.
+    b : ndarray, shape (p, q)
+        Exosystem B of (8).
+    duration : float
+        Length of the integral, s (0 or less: zero).
+    max_nodes : int
+        Most grid steps (at least 1000, else one per ms).
+
+    Returns
+    -------
+    ndarray, shape (p, q)
+        In the unit of B times s.
     """
     p, q = b.shape
     if duration <= 0:
@@ -348,9 +448,23 @@ def input_integral_bound(a: np.ndarray, b: np.ndarray, duration: float, max_node
 
 def propagate_state_bound(design: IDODesign, lower: np.ndarray, upper: np.ndarray,
                           duration: float) -> tuple[np.ndarray, np.ndarray]:
-    """Where the exosystem state can be ``duration`` s after it lay in [lower, upper], shape (..., p) each.
+    """Where the exosystem (8) state can be ``duration`` after it lay in [lower, upper], whatever ``|w| <= w*``.
 
-    ``expm(A tau) c +- (|expm(A tau)| rho + int_0^tau |expm(A s) B| ds w*)`` (module docstring).
+    ``expm(A tau) c +- (|expm(A tau)| rho + int_0^tau |expm(A s) B| ds w*)`` with c the centre and rho the
+    half-width of the box (module docstring, "Re-initialising after a gap").
+
+    Parameters
+    ----------
+    design : IDODesign
+    lower, upper : array_like, shape (..., p)
+        The box delta lay in.
+    duration : float
+        Time since, s (negative counts as 0).
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (..., p) each
+        The box delta lies in now, in the unit of delta.
     """
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     e = sla.expm(design.A * max(duration, 0.0))
@@ -368,6 +482,18 @@ def step_matrices(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.
     whose last block is ``P3 = int_0^dt expm(H s) (dt - s)^2 / 2 ds``, ``Gamma = dt Psi / 2 - P3``
     (``s (dt - s) = dt (dt - s) - (dt - s)^2``).  All four are non-negative when H is Metzler (Gamma's
     round-off below zero is clipped: it is of order 1e-16 of dt^3).
+
+    Parameters
+    ----------
+    h : ndarray, shape (p, p)
+        The observer matrix H of Theorem 1, 1/s.
+    dt : float
+        Step length, s.
+
+    Returns
+    -------
+    E, Phi, Psi, Gamma : ndarray, shape (p, p) each
+        Dimensionless, s, s^2 and s^3.
     """
     n = h.shape[0]
     aug = np.zeros((4 * n, 4 * n))
@@ -474,8 +600,18 @@ class IntervalObserver:
 
     # -- the measured velocity ---------------------------------------------------
     def velocity_error(self, velocity: np.ndarray) -> np.ndarray:
-        """Bound on ``|v_measured - v_true|`` per axis at a measured velocity, shape (..., 3):
-        ``e + velocity_rounding |v|``."""
+        """Bound on ``|v_measured - v_true|`` per axis at a measured velocity: ``e + velocity_rounding |v|``.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (..., 3)
+            Measured velocity, m/s.
+
+        Returns
+        -------
+        ndarray, shape (..., 3)
+            m/s.
+        """
         return self.velocity_noise + self.velocity_rounding * np.abs(velocity)
 
     def _drive(self, velocity: np.ndarray, control_accel: np.ndarray) -> np.ndarray:
@@ -528,19 +664,34 @@ class IntervalObserver:
         + 1/V^2`` times ``|G u|``; drag ``2 k V`` and ``3 k``), and R from ``v' = a + d``: a moves by at most
         L times the path's diameter, d by ``|d'| dt``, each switch of input adds its jump.  The path
         stays within D of its chord, ``D <= R dt / 4``, which closes the bound (while ``L dt / 2 < 1/2``).
+        Theta is that of (12) with the corrected G of (7).  With stated input bounds
+        (``input_rate_bound``, ``input_curvature_bound``) those replace the derivation.
 
         Parameters
         ----------
-        dt : float or ndarray (M,)
-        velocity : measured (v(t0), v(t1)), each (M, 3)
-        drive : (..., M) bound on ``|G u|`` of each input that may be applied (0 for one that may not)
-        disturbance : bounds on |d| and |d'| per axis over the step, (M, 3) each (:meth:`_reach`)
-        switches : optional (|jumps| (M,), |jumps| per axis (M, 3), count): the inputs switch within the
-            step by these sums of ``|a_before - a_after|`` at t0 (late inputs)
-        spread : optional (M, 3): the applied input switches among candidates at unknown times, whose
-            ``F + G u`` at the ends span this range per axis
-        control_accel : optional measured (a(t0), a(t1)) of the one input held: where the speed surely
-            crosses v_floor, ``rough`` is refined by :meth:`_crossing_deviation`
+        dt : float or ndarray, shape (M,)
+            Step length, s.
+        velocity : tuple of ndarray, each shape (M, 3)
+            Measured (v(t0), v(t1)), m/s.
+        drive : ndarray, shape (M,) or (K, M)
+            Bound on ``|G u|`` of each input that may be applied (0 for one that may not), m/s^2.
+        disturbance : tuple of ndarray, each shape (M, 3)
+            Bounds on |d| (m/s^2) and |d'| (m/s^3) per axis over the step (:meth:`_reach`).
+        switches : tuple, optional
+            (|jumps| (M,), |jumps| per axis (M, 3), count): the inputs switch within the
+            step by these sums of ``|a_before - a_after|`` at t0 (late inputs), m/s^2.
+        spread : ndarray, shape (M, 3), optional
+            The applied input switches among candidates at unknown times, whose
+            ``F + G u`` at the ends span this range per axis, m/s^2.
+        control_accel : tuple of ndarray, each shape (M, 3), optional
+            Measured (a(t0), a(t1)) of the one input held, m/s^2: where the speed surely
+            crosses v_floor, ``rough`` is refined by :meth:`_crossing_deviation`.
+
+        Returns
+        -------
+        ChordBound
+            Per vehicle: whether the smooth bound holds, its velocity (m/s^3) and
+            acceleration (m/s^4) curvature bounds, and the rough bound elsewhere.
         """
         g, k = self.gravity, self.drag
         v0, v1 = velocity
@@ -645,10 +796,22 @@ class IntervalObserver:
                           np.zeros(n), 2.0 * rate)
 
     def chord_deviation(self, dt: float, bound: ChordBound) -> np.ndarray:
-        """What Theta's deviation from its chord adds to each side of psi(t0 + dt), (M, p)::
+        """What Theta's deviation from its chord adds to each side of psi(t0 + dt)::
 
             Gamma (|theta_v| kappa_v + |theta_a| 1 kappa_a)     where smooth (second order in dt)
             Phi rough                                          elsewhere
+
+        Parameters
+        ----------
+        dt : float
+            Step length, s.
+        bound : ChordBound
+            From :meth:`chord_bound`.
+
+        Returns
+        -------
+        ndarray, shape (M, p)
+            In the unit of psi.
         """
         _, phi, _, gamma = self._step(dt)
         kappa = bound.velocity @ self._abs_tv.T + bound.accel[..., None] * self._ta_rows
@@ -657,13 +820,33 @@ class IntervalObserver:
     def noise_widening(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
                        control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput],
                        bound: ChordBound, frames=None) -> np.ndarray:
-        """What the velocity's noise adds to each side of psi(t0 + dt), (M, p).
+        """What the velocity's noise adds to each side of psi(t0 + dt).
 
         Theta at each end is off by at most ``b_j = |theta_v| e_j + |theta_a| 1 (rel_j |G u| + drag_j)``
-        (:meth:`_frame_error`), so the chord by ``(Phi - Psi / dt) b_0 + (Psi / dt) b_1``; each late switch's
-        ``J = -W^-1 Q (a_before - a_after)`` by ``|theta_a| 1 rel_0 |a_before - a_after|`` for as long as it
-        may hold, ``M(s_hi)`` (:meth:`_late_input`); and the wind axes turn that difference by
+        (:meth:`_frame_error`), so the chord by ``(Phi - Psi / dt) b_0 + (Psi / dt) b_1``;
+        each late switch's ``J = -W^-1 Q (a_before - a_after)`` by ``|theta_a| 1 rel_0 |a_before - a_after|``
+        for as long as it may hold, ``M(s_hi)`` (:meth:`_late_input`); and the wind axes turn that difference by
         ``ChordBound.turning`` of its size meanwhile.
+
+        Parameters
+        ----------
+        dt : float
+            Step length, s.
+        velocity : tuple of ndarray, each shape (M, 3)
+            Measured (v(t0), v(t1)), m/s.
+        control_accel : tuple of ndarray, each shape (M, 3)
+            ``F + G u`` at t0 and at t1, m/s^2.
+        late : sequence of LateInput
+            The switches of input within the step.
+        bound : ChordBound
+            From :meth:`chord_bound`.
+        frames : list of tuple, optional
+            The wind-axes error ``(rel, drag)`` at each end, each (M,); computed if None.
+
+        Returns
+        -------
+        ndarray, shape (M, p)
+            In the unit of psi.
         """
         _, phi, psi, _ = self._step(dt)
         if frames is None:
@@ -685,8 +868,16 @@ class IntervalObserver:
     def reset(self, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
         """Start from the known bound ``delta_lower <= delta(0) <= delta_upper``.
 
-        The bound maps into psi(0) with the parts of ``W^-1``; v(0) is measured, so psi(0) widens by
-        ``|W^-1 Q| e``.
+        psi(0) of (10) with ``vartheta = Q v`` (13), ``psi = W^-1 delta - W^-1 Q v``: the
+        bound maps into psi(0) with the parts of ``W^-1``; v(0) is measured, so
+        psi(0) widens by ``|W^-1 Q| e``.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (N, 3)
+            Measured velocity, m/s.
+        delta_lower, delta_upper : array_like, shape (p,) or (N, p)
+            Bound on the exosystem state delta(0) of (8).
         """
         m = self.design.W_inv
         m_pos, m_neg = positive_part(m), negative_part(m)
@@ -698,7 +889,17 @@ class IntervalObserver:
         self.psi_lo = lo @ m_pos.T - hi @ m_neg.T - known - noise
 
     def reset_vehicles(self, index, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
-        """Re-start the intervals of some vehicles from bounds on their delta now, shape (M, p) each."""
+        """Re-start the intervals of some vehicles from bounds on their delta now, as :meth:`reset` does.
+
+        Parameters
+        ----------
+        index : array_like of int, shape (M,)
+            Rows of the vehicles.
+        velocity : ndarray, shape (M, 3)
+            Their measured velocity, m/s.
+        delta_lower, delta_upper : ndarray, shape (M, p)
+            Bounds on their exosystem state now.
+        """
         m = self.design.W_inv
         m_pos, m_neg = positive_part(m), negative_part(m)
         known = velocity @ (m @ self.design.Q).T
@@ -707,20 +908,43 @@ class IntervalObserver:
         self.psi_lo[index] = delta_lower @ m_pos.T - delta_upper @ m_neg.T - known - noise
 
     def theta(self, velocity: np.ndarray, control_accel: np.ndarray) -> np.ndarray:
-        """Theta of (12) with ``control_accel = F + G u``, shape (N, p)."""
+        """Theta of (12) with ``vartheta = Q v`` (13): ``Theta = W^-1 (A - Q C) Q v - W^-1 Q (F + G u)``.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (N, 3)
+            Velocity, m/s.
+        control_accel : ndarray, shape (N, 3)
+            ``F + G u``, m/s^2.
+
+        Returns
+        -------
+        ndarray, shape (N, p)
+            In the unit of psi per second.
+        """
         return velocity @ self._theta_v.T - control_accel @ self._theta_a.T
 
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
                control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput] = ()) -> None:
-        """Advance the interval over one period ``[t0, t0 + dt]``::
+        """Advance the interval over one period ``[t0, t0 + dt]``: corrected (15)-(16), discretised.
+
+        Corrected (15)-(16) carry ``|W^-1 B| w*`` (NOTES.md: the printed ones drop the
+        absolute value); the discretisation keeps the order of the bounds (module
+        docstring)::
 
             psi_hi(t1) = E psi_hi(t0) + Phi Theta(t0) + Psi (Theta(t1) - Theta(t0)) / dt + widening
-            widening   = Phi |W^-1 B| w* + chord deviation (Gamma kappa) + noise
+            widening   = Phi |W^-1 B| w* + chord deviation (Gamma kappa) + noise + Phi |W^-1 Q| model_error
+
+        and psi_lo with the widening subtracted.
 
         Parameters
         ----------
-        velocity : measured (v(t0), v(t0 + dt)), each shape (N, 3)
-        control_accel : ``F + G u`` at t0 and at t0 + dt for the applied u, each shape (N, 3)
+        dt : float
+            Length of the period, s.
+        velocity : tuple of ndarray, each shape (N, 3)
+            Measured (v(t0), v(t0 + dt)), m/s.
+        control_accel : tuple of ndarray, each shape (N, 3)
+            ``F + G u`` at t0 and at t0 + dt for the applied u, m/s^2.
         late : sequence of LateInput
             Inputs that took effect only some time after t0 (a real link's
             latency), each switch from the input before it; ``control_accel``
@@ -759,15 +983,34 @@ class IntervalObserver:
 
     def theta_hull(self, velocity: tuple[np.ndarray, np.ndarray], control_accel: tuple[np.ndarray, np.ndarray],
                    candidate: np.ndarray, dt=None, index=None) -> tuple[np.ndarray, np.ndarray]:
-        """``[Theta_lo, Theta_hi]`` over the candidate inputs of a step, each (M, p) (module docstring).
+        """``[Theta_lo, Theta_hi]`` over the candidate inputs of a step (module docstring, a lossy link).
+
+        Each candidate's Theta of (12) lies within its chord's box widened by the
+        chord bound (``kappa dt^2 / 8``) and the noise; the hull is taken over the
+        candidates that may be applied.
 
         Parameters
         ----------
-        velocity : measured (v(t0), v(t1)), each (M, 3)
-        control_accel : ``F + G u_k`` of each candidate k at t0 and at t1, each (K, M, 3)
-        candidate : (K, M) bool, whether input k may be applied to vehicle m within the step
-        dt : (M,) the step of each vehicle, s
-        index : (M,) the rows of those vehicles (their intervals at t0 bound the disturbance in the step)
+        velocity : tuple of ndarray, each shape (M, 3)
+            Measured (v(t0), v(t1)), m/s.
+        control_accel : tuple of ndarray, each shape (K, M, 3)
+            ``F + G u_k`` of each candidate k at t0 and at t1, m/s^2.
+        candidate : ndarray of bool, shape (K, M)
+            Whether input k may be applied to vehicle m within the step.
+        dt : array_like, shape (M,)
+            The step of each vehicle, s.
+        index : array_like of int, shape (M,)
+            The rows of those vehicles (their intervals at t0 bound the disturbance in the step).
+
+        Returns
+        -------
+        theta_lo, theta_hi : ndarray, shape (M, p) each
+            In the unit of psi per second.
+
+        Raises
+        ------
+        ValueError
+            Without ``dt`` or ``index``.
         """
         if dt is None or index is None:
             raise ValueError("theta_hull needs each vehicle's step dt and its row index to bound Theta "
@@ -796,9 +1039,19 @@ class IntervalObserver:
         return lo, hi
 
     def update_hull(self, index: np.ndarray, dt: np.ndarray, theta_lo: np.ndarray, theta_hi: np.ndarray) -> None:
-        """Advance the intervals of vehicles ``index`` each over its own period dt (M,), with Theta in a box.
+        """Advance the intervals of vehicles ``index`` each over its own period, with Theta in a box.
 
+        Corrected (15)-(16) with Theta anywhere in ``[Theta_lo, Theta_hi]``:
         ``psi_hi = E psi_hi + Phi (Theta_hi + |W^-1 B| w*)``, ``psi_lo = E psi_lo + Phi (Theta_lo - |W^-1 B| w*)``.
+
+        Parameters
+        ----------
+        index : array_like of int, shape (M,)
+            Rows of the vehicles.
+        dt : ndarray, shape (M,)
+            Each vehicle's period, s.
+        theta_lo, theta_hi : ndarray, shape (M, p)
+            The box of Theta over the period (:meth:`theta_hull`), in the unit of psi per second.
         """
         index = np.asarray(index)
         gain = self._input_gain
@@ -843,9 +1096,24 @@ class IntervalObserver:
         return self._late_cache[key]
 
     def state_bounds(self, velocity: np.ndarray, index=None) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on the exosystem state delta, shape (N, p) each (of the rows ``index`` if given).
+        """Bounds on the exosystem state delta, from corrected (19)-(20).
 
-        ``delta = W psi + Q v`` with v measured: ``delta_hi = W+ psi_hi - W- psi_lo + Q v~ + |Q| e``.
+        NOTES.md: since ``delta = W psi + Q v`` (9), the bounds use the parts of W,
+        not of ``W^-1`` as printed; v is measured, so
+        ``delta_hi = W+ psi_hi - W- psi_lo + Q v~ + |Q| e`` and
+        ``delta_lo = W+ psi_lo - W- psi_hi + Q v~ - |Q| e``.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (N, 3) or (M, 3)
+            Measured velocity of the vehicles, m/s.
+        index : array_like of int, shape (M,), optional
+            Rows to take; every vehicle if None.
+
+        Returns
+        -------
+        lower, upper : ndarray, shape (N, p) or (M, p) each
+            In the unit of delta.
         """
         psi_hi, psi_lo = (self.psi_hi, self.psi_lo) if index is None else (self.psi_hi[index], self.psi_lo[index])
         known = velocity @ self.design.Q.T
@@ -855,14 +1123,40 @@ class IntervalObserver:
         return lo, hi
 
     def disturbance_bounds(self, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper disturbance bounds (19)-(20), corrected, each shape (N, 3)."""
+        """Lower and upper disturbance bounds, corrected (19)-(20): ``d = C delta`` split with C+ and C-.
+
+        NOTES.md: the bounds come from ``delta = W psi + Q v`` with the parts of W
+        (:meth:`state_bounds`), not the printed parts of ``W^-1``; C is split the same
+        way where it has negative entries.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (N, 3)
+            Measured velocity, m/s.
+
+        Returns
+        -------
+        d_lo, d_hi : ndarray, shape (N, 3) each
+            m/s^2.
+        """
         lo, hi = self.state_bounds(velocity)
         d_hi = hi @ self._c_pos.T - lo @ self._c_neg.T
         d_lo = lo @ self._c_pos.T - hi @ self._c_neg.T
         return d_lo, d_hi
 
     def estimate(self, velocity: np.ndarray) -> np.ndarray:
-        """Midpoint estimate ``d_hat = (d_hi + d_lo) / 2`` used by (43), shape (N, 3)."""
+        """Midpoint estimate ``d_hat = (d_hi + d_lo) / 2`` used by (43).
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (N, 3)
+            Measured velocity, m/s.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            m/s^2.
+        """
         lo, hi = self.disturbance_bounds(velocity)
         return 0.5 * (lo + hi)
 
@@ -890,7 +1184,13 @@ class ExosystemBound:
         self._step: tuple[float, np.ndarray] | None = None  # (dt, expm(A dt)) of the last step
 
     def advance(self, dt: float) -> None:
-        """Move the bound on by dt >= 0, s."""
+        """Move the bound on by dt.
+
+        Parameters
+        ----------
+        dt : float
+            Time step, s; zero or negative leaves the bound unchanged.
+        """
         if dt <= 0:
             return
         power = self._power
@@ -902,13 +1202,25 @@ class ExosystemBound:
         self._power = power @ self._step[1]
 
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds on delta now, shape (p,) each."""
+        """Lower and upper bounds on the exosystem state delta of (8) now.
+
+        Returns
+        -------
+        lower, upper : ndarray, shape (p,) each
+            In the unit of delta.
+        """
         mid = self._power @ self._centre
         spread = np.abs(self._power) @ self._radius + self._integral @ self.design.input_bound
         return mid - spread, mid + spread
 
     def disturbance_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds on d = C delta now, shape (3,) each."""
+        """Lower and upper bounds on ``d = C delta`` of (8) now, with C split into C+ and C-.
+
+        Returns
+        -------
+        d_lo, d_hi : ndarray, shape (3,) each
+            m/s^2.
+        """
         lo, hi = self.state_bounds()
         c_pos, c_neg = positive_part(self.design.C), negative_part(self.design.C)
         return c_pos @ lo - c_neg @ hi, c_pos @ hi - c_neg @ lo
