@@ -155,10 +155,24 @@ class RobustConfig:
 
     @property
     def c1(self) -> float:
+        """``c1 = a1 + a2``, the coefficient of h' in ``psi = h'' + c1 h' + c0 h``.
+
+        Returns
+        -------
+        float
+            1/s.
+        """
         return self.position_gain + self.velocity_gain
 
     @property
     def c0(self) -> float:
+        """``c0 = a1 a2``, the coefficient of h in ``psi = h'' + c1 h' + c0 h``.
+
+        Returns
+        -------
+        float
+            1/s^2.
+        """
         return self.position_gain * self.velocity_gain
 
 
@@ -485,11 +499,43 @@ class RobustBarrierFilter:
     # -- the step --------------------------------------------------------------
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
                moving: MovingObstacles | None = None) -> RobustResult:
-        """The input nearest to ``nominal`` (N, 3) that keeps every barrier over the coming ``horizon``.
+        """The input nearest to ``nominal`` that keeps every barrier over the coming ``horizon``.
 
-        ``rot`` (N, 3, 3) are the wind axes the input is applied in (G = g rot), ``drift`` (N, 3) F at the
-        velocity, ``box`` the disturbance's (lower, upper) at the sample, each (N, 3), ``rate_bound`` (N,) a bound
-        on |d'|, ``moving`` the untrusted vehicles.
+        The barriers are the h of (38) for obstacles and ``|p_i - p_j|^2 - D^2`` for
+        pairs, kept by the high-order condition ``h'' + (a1 + a2) h' + a1 a2 h >= 0``
+        with the disturbance at its worst over the box and a sampled-data tightening
+        (module docstring; NOTES.md, "a robust form that is a guarantee": the
+        paper's velocity-level barrier (41) on a second-order plant keeps no
+        margin).  The paper has no equation for this filter.  Input limits and the
+        speed barriers are rows of the same QP.  Tries the box around the nominal,
+        then wider boxes, then the window rows, then slack; the status says which.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Vehicle positions, m.
+        velocity : ndarray, shape (N, 3)
+            Vehicle velocities, m/s.
+        nominal : array_like, shape (N, 3)
+            The nominal equivalent input u of (43), in g.
+        rot : ndarray, shape (N, 3, 3)
+            Wind axes the input is applied in (``G = g rot``, the corrected (7)).
+        drift : ndarray, shape (N, 3)
+            F at the velocity, m/s^2.
+        box : tuple of ndarray, each shape (N, 3)
+            The disturbance's (lower, upper) at the sample, m/s^2.
+        rate_bound : ndarray, shape (N,)
+            Bound on |d'|, m/s^3.
+        horizon : float
+            How long the input is held after the sample, s.
+        moving : MovingObstacles, optional
+            The untrusted vehicles, as moving obstacles; no pair row joins a trusted and an untrusted vehicle.
+
+        Returns
+        -------
+        RobustResult
+            The filtered u (N, 3) in g, the status ('solved', 'widened', 'relaxed' or
+            'fallback'), the row count, the causes of a relaxed step, and diagnostics.
         """
         n = len(position)
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
@@ -741,12 +787,34 @@ class RobustBarrierFilter:
         return out
 
     def verify(self, position, velocity, u, rot, drift, box, horizon) -> np.ndarray:
-        """Whether every obstacle and pair barrier of the fleet holds over the coming window at input u, culled
-        or not, with the window bounds of the last step (for tests).
+        """Whether every obstacle and pair barrier of the fleet holds over the coming window at input u, culled or not.
 
-        Returns one margin per (vehicle, obstacle) and per pair, >= 0 where the barrier is kept: the larger of
-        its two rows' ``value - lower`` (scaled to unit coefficients) and its culling certificate's
-        ``psi1 - drop``.
+        Uses the window bounds of the last :meth:`filter` call, so it must follow one (for tests).
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            Vehicle positions, m.
+        velocity : ndarray, shape (N, 3)
+            Vehicle velocities, m/s.
+        u : ndarray, shape (N, 3)
+            Equivalent input, in g.
+        rot : ndarray, shape (N, 3, 3)
+            Wind axes of the input.
+        drift : ndarray, shape (N, 3)
+            F at the velocity, m/s^2.
+        box : tuple of ndarray, each shape (N, 3)
+            The disturbance's (lower, upper), m/s^2.
+        horizon : float
+            The window, s.
+
+        Returns
+        -------
+        ndarray, shape (N M + N (N - 1) / 2,)
+            One margin per (vehicle, obstacle), vehicle by vehicle, then per pair in
+            ``np.triu_indices`` order, >= 0 where the barrier is kept: the larger of
+            its two rows' ``value - lower`` (scaled to unit coefficients, in g) and its
+            culling certificate's ``psi1 - drop`` (m^2/s).
         """
         n, m = len(position), len(self.centers)
         a_bound, jerk, jump = self._bounds
