@@ -123,6 +123,7 @@ class ExtendedStateObserver:
         Returns
         -------
         ndarray, shape (N, 3)
-            The estimate, m/s^2 (the observer's own array, not a copy).
+            The estimate, m/s^2: a copy, which later updates of some vehicles (``update_vehicles``, in place)
+            leave as it was.
         """
-        return self.disturbance
+        return self.disturbance.copy()

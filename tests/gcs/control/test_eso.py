@@ -68,3 +68,17 @@ def test_reset_starts_at_zero_estimate():
     eso.reset(v)
     np.testing.assert_array_equal(eso.velocity, v)
     np.testing.assert_array_equal(eso.estimate(), np.zeros((1, 3)))
+
+
+def test_an_estimate_handed_out_is_not_changed_by_a_later_update():
+    """A step's disturbance estimate stays what it was when a later update advances some vehicles in place
+    (the lossy-link path), so a recorded ControlOutput does not change afterwards."""
+    eso = ExtendedStateObserver(5.0)
+    eso.reset(np.zeros((2, 3)))
+    eso.update(0.02, (np.zeros((2, 3)), np.full((2, 3), 0.1)), (np.zeros((2, 3)), np.zeros((2, 3))))
+    before = eso.estimate()
+    kept = before.copy()
+    eso.update_vehicles(np.array([0]), np.array([0.02]), (np.zeros((1, 3)), np.full((1, 3), 0.3)),
+                        (np.zeros((1, 3)), np.zeros((1, 3))))
+    np.testing.assert_array_equal(before, kept)
+    assert not np.array_equal(eso.estimate()[0], kept[0])  # the update did move vehicle 0's estimate
