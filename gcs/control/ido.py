@@ -1042,7 +1042,8 @@ class IntervalObserver:
         """Advance the intervals of vehicles ``index`` each over its own period, with Theta in a box.
 
         Corrected (15)-(16) with Theta anywhere in ``[Theta_lo, Theta_hi]``:
-        ``psi_hi = E psi_hi + Phi (Theta_hi + |W^-1 B| w*)``, ``psi_lo = E psi_lo + Phi (Theta_lo - |W^-1 B| w*)``.
+        ``psi_hi = E psi_hi + Phi (Theta_hi + |W^-1 B| w* + |W^-1 Q| e)``, ``psi_lo = E psi_lo + Phi (Theta_lo -
+        |W^-1 B| w* - |W^-1 Q| e)``, with e the stated ``model_error``.
 
         Parameters
         ----------
@@ -1054,7 +1055,7 @@ class IntervalObserver:
             The box of Theta over the period (:meth:`theta_hull`), in the unit of psi per second.
         """
         index = np.asarray(index)
-        gain = self._input_gain
+        gain = self._input_gain + self._abs_ta @ self.model_error  # as update: the stated model error widens it
         for sel, (e, phi, *_) in self._step.groups(dt):
             rows = index[sel]
             self.psi_hi[rows] = self.psi_hi[rows] @ e.T + (theta_hi[sel] + gain) @ phi.T

@@ -81,6 +81,22 @@ def test_the_stated_model_error_keeps_the_interval(design):
     assert not np.all((out["lo"] <= out["d"]) & (out["d"] <= out["hi"]))
 
 
+def test_the_lossy_link_update_widens_by_the_model_error_too(design):
+    """update_hull (the lossy link's step) widens the interval by Phi |W^-1 Q| e as update does."""
+    plain, told = observer_of(design), observer_of(design)
+    told.model_error = np.array([0.1, 0.2, 0.3])
+    for obs in (plain, told):
+        obs.reset(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+    lo, hi = np.zeros((1, plain.psi_hi.shape[1])), np.zeros((1, plain.psi_hi.shape[1]))
+    for obs in (plain, told):
+        obs.update_hull(np.array([0]), np.array([0.05]), lo, hi)
+    _, phi, *_ = next(iter(plain._step.groups(np.array([0.05]))))[1]
+    extra = (told._abs_ta @ told.model_error) @ phi.T
+    np.testing.assert_allclose(told.psi_hi - plain.psi_hi, extra[None], atol=1e-12)
+    np.testing.assert_allclose(plain.psi_lo - told.psi_lo, extra[None], atol=1e-12)
+    assert np.all(extra > 0)
+
+
 def test_the_robust_filter_counts_the_model_error_as_disturbance():
     """A stated model error e: the robust rows' disturbance box is the IDO's interval widened by e on each axis, and
     the rate bound grows by 4 |e| / T; with e = 0 both are the IDO's own."""
