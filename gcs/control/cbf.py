@@ -17,8 +17,8 @@ vehicles fly their decision, and an untrusted one may not receive it.  Each
 becomes a moving obstacle for the trusted vehicles near it: centred on its
 predicted position ``p_j = l_j + v_j age_j`` (its last state extrapolated),
 moving at its last velocity v_j, with the barrier radius grown by ``g_j =
-age_j V_j`` for a speed bound V_j on how fast it can leave that straight line
-(``gcs.control.controller``).  With ``h_ij = |l_i - p_j|^2 - (D_s + g_j)^2``,
+min(age_j (V_j + |v_j|), grow_max_m)`` for a speed bound V_j on how fast it can
+leave that straight line (``gcs.control.faults.moving_obstacles``).  With ``h_ij = |l_i - p_j|^2 - (D_s + g_j)^2``,
 ``h_dot = 2 (l_i - p_j)^T (s_i - v_j) - 2 (D_s + g_j) dg_j/dt >= -alpha h_ij``
 is the row of s_i alone::
 
