@@ -59,11 +59,22 @@ def control(vehicles: list[int], obstacles: int, repeats: int, chunk: int) -> No
               f"(medians of {len(ta)} each); this / base {ma / mb:.3f}", flush=True)
 
 
+def _base_embedded():
+    """The base commit's embedded emulator: ``gcs.flight.embedded``, or ``gcs.embedded`` in commits before
+    the flight's modules had their own package."""
+    try:
+        return importlib.import_module("gcs_base.flight.embedded")
+    except ModuleNotFoundError as e:
+        if e.name not in ("gcs_base.flight", "gcs_base.flight.embedded"):
+            raise
+        return importlib.import_module("gcs_base.embedded")
+
+
 def lockstep(repeats: int) -> None:
-    from gcs import embedded as ours
     from gcs.bench import lockstep as ours_bench
+    from gcs.flight import embedded as ours
     from mission import load_mission
-    base, base_bench = (importlib.import_module(f"gcs_base.{m}") for m in ("embedded", "bench.lockstep"))
+    base, base_bench = _base_embedded(), importlib.import_module("gcs_base.bench.lockstep")
     mission = load_mission(ours_bench.PAPER)
     times: dict[str, list[float]] = {k: [] for k in ("this wire", "base wire", "this direct", "base direct")}
     for _ in range(repeats):

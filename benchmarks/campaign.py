@@ -6,7 +6,7 @@ The campaign is campaign/paper-mc.yaml (the full 31.6 s paper mission) cut
 to ``--flights`` flights.  Each repeat, interleaved in this process:
 
 - *serial*: the campaign's flights flown one after another in this process
-  through gcs run's path (gcs.campaign.flight.fly_flight: gcs.runner.fly over
+  through gcs run's path (gcs.campaign.flight.fly_flight: gcs.flight.runner.fly over
   MAVLink against the embedded emulator in lockstep);
 - *sweep*: the same flights as a sweep on an embedded Dask LocalCluster of
   ``--workers`` processes, timed with the cluster's start and stop (what

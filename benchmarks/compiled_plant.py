@@ -38,7 +38,7 @@ except ImportError:
 
 from gcs.bench.fleet import PAPER, fleet_mission
 from gcs.bench.lockstep import _flight_seconds
-from gcs.embedded import lockstep_transport
+from gcs.flight.embedded import lockstep_transport
 from mission import load_mission
 from plant_sim.dynamics import FixedWingFleet
 from plant_sim.scenario import fleet_from_mission

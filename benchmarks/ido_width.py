@@ -21,8 +21,8 @@ from rich.console import Console
 from rich.progress import track
 from rich.table import Table
 
-from gcs import assemble
-from gcs.flights import fly_all
+from gcs.flight import assemble
+from gcs.flight.flights import fly_all
 from mission import load_mission
 
 MISSIONS = Path(__file__).resolve().parents[1] / "mission"

@@ -3,7 +3,7 @@
     python benchmarks/live_log.py [--repeats 7]
 
 Each repeat flies cbf_ido twice in this process, with its tlog, once
-without and once with the live table (gcs.live.LiveTable) as the runner's
+without and once with the live table (gcs.results.live.LiveTable) as the runner's
 sink, in alternating order.  The figures are the median of the per-pair
 ratios (with the live table / without), so a load change on the shared
 machine touches both flights of a pair alike, and, less noisy, the share of
@@ -19,10 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from gcs import assemble
-from gcs.embedded import lockstep_transport
-from gcs.live import LiveTable
-from gcs.runner import fly
+from gcs.flight import assemble
+from gcs.flight.embedded import lockstep_transport
+from gcs.flight.runner import fly
+from gcs.results.live import LiveTable
 from mission import load_mission
 
 PAPER = Path(__file__).resolve().parents[1] / "mission" / "paper.yaml"

@@ -4,7 +4,7 @@
 
 Each figure is the median over the repeats; the spread is min..max.  Every
 flight goes over MAVLink; the baseline, interleaved with it in this process,
-drives the same plant directly (gcs.embedded.DirectTransport; gcs.bench.lockstep), so the difference is
+drives the same plant directly (gcs.flight.embedded.DirectTransport; gcs.bench.lockstep), so the difference is
 what the wire costs.
 """
 
@@ -18,8 +18,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from gcs import assemble, cli
+from gcs import cli
 from gcs.bench.lockstep import realtime_factor
+from gcs.flight import assemble
 from mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]

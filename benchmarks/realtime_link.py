@@ -20,7 +20,7 @@ from pathlib import Path
 import yaml
 
 from gcs.bench.realtime import fly_over_udp
-from gcs.metrics import run_metrics, samples_skipped
+from gcs.results.metrics import run_metrics, samples_skipped
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs import assemble
 from gcs.bench import robust_step
+from gcs.flight import assemble
 
 ROOT = Path(__file__).resolve().parent.parent
 

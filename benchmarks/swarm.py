@@ -4,7 +4,7 @@
 
 Each flight goes over MAVLink against the embedded emulator (``fly_all``);
 the baseline, interleaved with it in this process, drives the same plant
-directly (``gcs.embedded.DirectTransport``), so the difference is what the
+directly (``gcs.flight.embedded.DirectTransport``), so the difference is what the
 wire costs at N = 100.  Figures are medians over the repeats with min..max.
 Then, once, from the last MAVLink flight: the time to compute the metrics,
 draw the figures and format telemetry.csv and report.md, and each file's
@@ -22,10 +22,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from gcs import assemble, report
-from gcs.embedded import DirectTransport
-from gcs.flights import fly_all, metrics_document
-from gcs.runner import fly
+from gcs.flight import assemble
+from gcs.flight.embedded import DirectTransport
+from gcs.flight.flights import fly_all, metrics_document
+from gcs.flight.runner import fly
+from gcs.results import report
 from mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,7 +10,7 @@ link or the flight (one clear message each, no traceback), 2 a usage error,
 written with ``"complete": false``).
 
 While a flight runs, its live log (each run's tlog and live telemetry table,
-:mod:`gcs.live`) is in a visible in-flight folder beside the results folder.
+:mod:`gcs.results.live`) is in a visible in-flight folder beside the results folder.
 It is removed once the results are written, and stays if gcs dies first.
 """
 
@@ -30,14 +30,15 @@ from rich.table import Table
 from mission import Mission, MissionError, load_mission
 from mission.signing import SigningKeyError, load_signing_key
 
-from . import __version__, assemble
+from . import __version__
 from .bench import command as bench
 from .campaign import command as sweep
 from .control.controller import OBSERVERS
+from .flight import assemble
 from .link import faults
 from .link.errors import LinkError
 from .link.urls import check_url
-from .output import OutputError, destination_problem, inflight_directory
+from .results.output import OutputError, destination_problem, inflight_directory
 from .ui import command as ui
 from .ui.bind import ServerError
 
@@ -113,7 +114,7 @@ def cmd_check(args, out: Console, err: Console) -> int:
 
 def _end_inflight(folder: Path, written: bool) -> None:
     """Remove the in-flight folder once the results hold its logs, or if nothing was flown; else keep it."""
-    from .live import holds_flight
+    from .results.live import holds_flight
     if written or not holds_flight(folder):
         shutil.rmtree(folder, ignore_errors=True)
     else:
@@ -139,7 +140,7 @@ def _with_faults(mission: Mission, args) -> Mission:
 
 
 def _fly(args, configs, out: Console, err: Console) -> int:
-    from .flights import fly_all, fly_connected, write_results  # with matplotlib: only for the commands that fly
+    from .flight.flights import fly_all, fly_connected, write_results  # with matplotlib: only for the commands that fly
     mission = _with_faults(_load(args.mission), args)
     dest = Path(args.out) if args.out else Path("runs") / mission.name
     _check_out(dest)
@@ -180,7 +181,7 @@ def cmd_run(args, out: Console, err: Console) -> int:
 
 
 def cmd_compare(args, out: Console, err: Console) -> int:
-    from .flights import COMPARISON
+    from .flight.flights import COMPARISON
     return _fly(args, list(COMPARISON), out, err)
 
 

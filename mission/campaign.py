@@ -351,7 +351,7 @@ def apply(campaign: LoadedCampaign, values: dict[str, float], seed: int) -> dict
 def validate_flight(data: dict) -> tuple[Mission | None, list[str]]:
     """The schema's and the cross-field checks of one sampled mission: (mission, []) or (None, problems).
 
-    Each problem is ``key.path: what is wrong``; ``gcs.assemble.check`` adds the ground station's own.
+    Each problem is ``key.path: what is wrong``; ``gcs.flight.assemble.check`` adds the ground station's own.
     """
     try:
         mission = Mission.model_validate(data)

@@ -59,7 +59,7 @@ def tlog_messages(path: Path, limit: int = 500_000) -> list:
 @pytest.fixture(scope="session")
 def paper_flights():
     """The four configurations of `gcs compare` on the full paper mission, flown once per session."""
-    from gcs.flights import COMPARISON, fly_all, metrics_document
+    from gcs.flight.flights import COMPARISON, fly_all, metrics_document
 
     mission = load_mission(MISSIONS / "paper.yaml")
     records = fly_all(mission, COMPARISON)
@@ -68,8 +68,8 @@ def paper_flights():
 
 @pytest.fixture(scope="session")
 def trap_flights():
-    from gcs import assemble
-    from gcs.flights import fly_all, metrics_document
+    from gcs.flight import assemble
+    from gcs.flight.flights import fly_all, metrics_document
 
     mission = load_mission(MISSIONS / "apf-trap.yaml")
     records = fly_all(mission, [assemble.Configuration("cbf", "ido"), assemble.Configuration("apf", "ido")])

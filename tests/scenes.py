@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import yaml
 
-from gcs import assemble
-from gcs.embedded import lockstep_pair
-from gcs.runner import Record, fly
+from gcs.flight import assemble
+from gcs.flight.embedded import lockstep_pair
+from gcs.flight.runner import Record, fly
 from mission import Mission
 from tests.conftest import MISSIONS
 

@@ -127,13 +127,13 @@ def test_control_math_calls_no_io_builtins(path):
 #: planted imports: (file, line appended, contract that must break, edge lint-imports must name)
 PLANTS = [
     ("gcs/control/steps.py", "from ..link import network", "control-is-pure", "gcs.control.steps -> gcs.link.network"),
-    ("gcs/control/steps.py", "from .. import embedded", "control-is-pure", "gcs.control.steps -> gcs.embedded"),
+    ("gcs/control/steps.py", "from ..flight import embedded", "control-is-pure", "gcs.control.steps -> gcs.flight.embedded"),
     ("gcs/control/steps.py", "import time", "control-is-pure", "gcs.control.steps -> time"),
     ("gcs/control/formation.py", "import matplotlib.pyplot", "control-is-pure", "gcs.control.formation -> matplotlib"),
-    ("plant_sim/scenario.py", "import gcs.runner", "plant-never-imports-gcs", "plant_sim.scenario -> gcs.runner"),
+    ("plant_sim/scenario.py", "import gcs.flight.runner", "plant-never-imports-gcs", "plant_sim.scenario -> gcs.flight.runner"),
     ("mission/signing.py", "from plant_sim import dynamics", "mission-imports-neither", "mission.signing -> plant_sim.dynamics"),
     ("mavwire/__init__.py", "import mission", "mavwire-is-a-library", "mavwire -> mission"),
-    ("gcs/report.py", "from plant_sim import loiter", "gcs-imports-plant-only-in-embedded", "gcs.report -> plant_sim.loiter"),
+    ("gcs/results/report.py", "from plant_sim import loiter", "gcs-imports-plant-only-in-embedded", "gcs.results.report -> plant_sim.loiter"),
 ]
 
 
@@ -148,7 +148,7 @@ def planted(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
         with open(root / file, "a") as f:
             f.write(f"\n{line}\n")
     plant = root / "plant_sim" / "loiter.py"
-    plant.write_text(plant.read_text() + '\nimport importlib\n_runner = importlib.import_module("gcs.runner")\n')
+    plant.write_text(plant.read_text() + '\nimport importlib\n_runner = importlib.import_module("gcs.flight.runner")\n')
     return root, lint_imports(root)
 
 
@@ -168,7 +168,7 @@ def test_planted_import_is_named_under_its_contract(planted, file, line, contrac
 
 
 def test_planted_dynamic_import_is_found(planted):
-    """``importlib.import_module("gcs.runner")`` in plant_sim is invisible to import-linter; the
+    """``importlib.import_module("gcs.flight.runner")`` in plant_sim is invisible to import-linter; the
     syntax check finds both the import of importlib and the call."""
     root, _ = planted
     found = dynamic_imports(root / "plant_sim" / "loiter.py")

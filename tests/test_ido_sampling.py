@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs import assemble
 from gcs.control import ido
-from gcs.flights import fly_all
+from gcs.flight import assemble
+from gcs.flight.flights import fly_all
 from mission import load_mission
 from tests.conftest import mission_variant
 

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs import assemble
-from gcs.embedded import lockstep_pair
-from gcs.metrics import run_metrics
-from gcs.runner import fly
+from gcs.flight import assemble
+from gcs.flight.embedded import lockstep_pair
+from gcs.flight.runner import fly
+from gcs.results.metrics import run_metrics
 from mission import load_mission
 from mission.schema import LinkFaults
 from tests.conftest import MISSIONS

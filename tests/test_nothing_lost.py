@@ -22,14 +22,15 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs import assemble, report
 from gcs.bench.realtime import stop
-from gcs.embedded import lockstep_transport
-from gcs.flights import fly_all, write_results
+from gcs.flight import assemble
+from gcs.flight.embedded import lockstep_transport
+from gcs.flight.flights import fly_all, write_results
+from gcs.flight.runner import fly
 from gcs.link.network import Tlog
-from gcs.live import SUFFIX, LiveTable, holds_flight
-from gcs.output import FLUSH_INTERVAL_S, FlushPolicy, OutputError, inflight_directory
-from gcs.runner import fly
+from gcs.results import report
+from gcs.results.live import SUFFIX, LiveTable, holds_flight
+from gcs.results.output import FLUSH_INTERVAL_S, FlushPolicy, OutputError, inflight_directory
 from mission import load_mission
 from tests.conftest import mission_variant, tlog_messages
 from tests.test_end_to_end import held_at_the_end

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs import assemble
-from gcs.embedded import lockstep_transport
-from gcs.metrics import run_metrics
-from gcs.runner import fly, nearest_neighbour_distance, surface_distances
+from gcs.flight import assemble
+from gcs.flight.embedded import lockstep_transport
+from gcs.flight.runner import fly, nearest_neighbour_distance, surface_distances
+from gcs.results.metrics import run_metrics
 from mission import load_mission
 from tests.conftest import MISSIONS
 

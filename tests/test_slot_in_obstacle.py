@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs import assemble, cli, report
+from gcs import cli
+from gcs.flight import assemble
+from gcs.results import report
 from mission import load_mission
 from tests.conftest import MISSIONS
 from tests.scenes import fly_scene
@@ -50,7 +52,7 @@ def robust(mission):
 
 @pytest.fixture(scope="module")
 def printed(mission):
-    with mock.patch("gcs.assemble.controller", _printed_43):
+    with mock.patch("gcs.flight.assemble.controller", _printed_43):
         return fly_scene(mission, "cbf")
 
 

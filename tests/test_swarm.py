@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs import assemble, cli
+from gcs import cli
+from gcs.flight import assemble
 from mission import load_mission
 
 from .conftest import MISSIONS, mission_variant

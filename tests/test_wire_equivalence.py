@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from gcs import assemble
-from gcs.embedded import lockstep_transport
-from gcs.runner import fly
+from gcs.flight import assemble
+from gcs.flight.embedded import lockstep_transport
+from gcs.flight.runner import fly
 from mission import load_mission
 from tests.conftest import mission_variant
 from tests.wire_baseline import DirectTransport

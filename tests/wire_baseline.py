@@ -1,5 +1,5 @@
-"""The plant without the wire, now :class:`gcs.embedded.DirectTransport`; kept for the tests that import it here."""
+"""The plant without the wire, now :class:`gcs.flight.embedded.DirectTransport`; kept for the tests that import it here."""
 
-from gcs.embedded import DirectTransport
+from gcs.flight.embedded import DirectTransport
 
 __all__ = ["DirectTransport"]

@@ -6,7 +6,7 @@
 - ``mission.md``: every key of the mission schema (:mod:`mission.schema`) with its type, unit,
   default and description, from the pydantic fields and their attribute docstrings;
 - ``cli.md``: every command and option of ``gcs`` and ``plant-sim``, from their argparse parsers;
-- ``metrics.md``: what each key of ``metrics.json`` means, from :data:`gcs.metrics.DEFINITIONS`.
+- ``metrics.md``: what each key of ``metrics.json`` means, from :data:`gcs.results.metrics.DEFINITIONS`.
 
 ``tests/test_docs_reference.py`` fails when the committed pages differ from what this writes.
 """
@@ -288,7 +288,7 @@ def cli_reference() -> str:
 
 # -- metrics.json -------------------------------------------------------------------------------------------------
 def metrics_reference() -> str:
-    from gcs.metrics import DEFINITIONS
+    from gcs.results.metrics import DEFINITIONS
 
     lines = [HEADER, "# `metrics.json` reference\n\n",
              "`gcs run` and `gcs compare` write `metrics.json` into the results folder.  Its top level holds ",
@@ -299,7 +299,7 @@ def metrics_reference() -> str:
              "holds `avoidance`, `observer`, `complete`, `samples`, `duration_s`, `avoidance_window_s`, ",
              "`summary` (the fleet's headline numbers), `qp`, `link`, `safety_events`, `events` (a line per ",
              "notable step) and `followers` (per follower, by name).\n\n",
-             "The definitions, from `gcs.metrics.DEFINITIONS`, as each file carries them:\n\n",
+             "The definitions, from `gcs.results.metrics.DEFINITIONS`, as each file carries them:\n\n",
              "| key | definition |\n|---|---|\n"]
     for key, text in DEFINITIONS.items():
         lines.append(f"| `{key}` | {_cell(text)} |\n")

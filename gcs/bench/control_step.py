@@ -20,7 +20,7 @@ import numpy as np
 
 from mission import Mission
 
-from .. import assemble
+from ..flight import assemble
 from .fleet import fleet_mission, scatter_state
 from .naive import BENCH_TIME_S, NaiveStep
 

@@ -11,7 +11,7 @@ import yaml
 import mission as mission_package
 from mission import Mission
 
-from .. import assemble
+from ..flight import assemble
 
 PAPER = Path(mission_package.__file__).resolve().parent / "paper.yaml"
 """The paper mission, whose dynamics, gains and limits every synthetic fleet borrows."""

@@ -1,9 +1,9 @@
 """Lockstep simulation speed: real-time factor over the in-memory MAVLink path, and where a tick's time goes.
 
-A flight is :func:`gcs.runner.fly` against the embedded emulator (every
+A flight is :func:`gcs.flight.runner.fly` against the embedded emulator (every
 set-point and every telemetry message packed and parsed by pymavlink).  The
 baseline, interleaved with it in this process, flies the same mission against
-the same plant driven directly (:class:`gcs.embedded.DirectTransport`), so
+the same plant driven directly (:class:`gcs.flight.embedded.DirectTransport`), so
 baseline / ours of the wall times is what the wire leaves of the speed.
 
 The profile times sections of one MAVLink flight by wrapping the methods
@@ -24,9 +24,9 @@ from pathlib import Path
 
 from mission import Mission, load_mission
 
-from .. import assemble
-from ..embedded import DirectTransport, lockstep_pair, lockstep_transport
-from ..runner import fly
+from ..flight import assemble
+from ..flight.embedded import DirectTransport, lockstep_pair, lockstep_transport
+from ..flight.runner import fly
 from .fleet import PAPER
 
 SWARM = PAPER.parent / "swarm-100.yaml"

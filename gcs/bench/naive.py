@@ -16,8 +16,8 @@ import scipy.sparse as sp
 
 from mission import Mission
 
-from .. import assemble
 from ..control.cbf import new_solver
+from ..flight import assemble
 from .fleet import scatter_state
 
 BENCH_TIME_S = 20.0

@@ -41,11 +41,11 @@ import yaml
 
 from mission import load_mission
 
-from .. import assemble
+from ..flight import assemble
+from ..flight.runner import fly
 from ..link.errors import LinkError
 from ..link.transport import connect
-from ..metrics import samples_skipped
-from ..runner import fly
+from ..results.metrics import samples_skipped
 from .fleet import fleet_data
 
 HOST = "127.0.0.1"

@@ -31,8 +31,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .. import assemble
-from ..embedded import DirectTransport
+from ..flight import assemble
+from ..flight.embedded import DirectTransport
 from .fleet import fleet_mission
 from .naive import BENCH_TIME_S
 

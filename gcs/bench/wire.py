@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from mission import Mission
 
 from ..control.model import Allocation
-from ..embedded import set_point_receiver
+from ..flight.embedded import set_point_receiver
 from ..link import setpoint
 from ..link.enums import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 

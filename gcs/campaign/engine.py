@@ -100,7 +100,7 @@ Flyer = Callable[[dict, str, str], dict]
 
 def sample(campaign: LoadedCampaign, index: int, point: np.ndarray) -> tuple[dict, dict]:
     """(row so far, mission data) of flight ``index`` at a unit-cube point; the row says if it is invalid."""
-    from gcs import assemble
+    from gcs.flight import assemble
     from mission import MissionError
 
     seed = flight_seed(campaign.spec.seed, index)

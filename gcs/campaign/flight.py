@@ -1,9 +1,9 @@
 """One campaign flight, in a Dask worker: the mission flown exactly as ``gcs run`` flies it, reduced to a row.
 
-The flight goes through :func:`gcs.runner.fly` over MAVLink bytes against
-the embedded emulator in lockstep (:func:`gcs.embedded.lockstep_transport`),
+The flight goes through :func:`gcs.flight.runner.fly` over MAVLink bytes against
+the embedded emulator in lockstep (:func:`gcs.flight.embedded.lockstep_transport`),
 the path of ``gcs run`` without a live log.  Its row holds the headline
-metrics of :func:`gcs.metrics.run_metrics`, which :func:`headline` picks
+metrics of :func:`gcs.results.metrics.run_metrics`, which :func:`headline` picks
 out, and whether the flight failed (:func:`failed`).
 """
 
@@ -108,10 +108,10 @@ def fly_flight(data: dict, avoidance: str, observer: str) -> dict:
 
     Runs in a Dask worker; imports the flight code there.
     """
-    from gcs import assemble
-    from gcs.embedded import lockstep_transport
-    from gcs.flights import _fly_one
-    from gcs.metrics import run_metrics
+    from gcs.flight import assemble
+    from gcs.flight.embedded import lockstep_transport
+    from gcs.flight.flights import _fly_one
+    from gcs.results.metrics import run_metrics
 
     mission = Mission.model_validate(data)
     record = _fly_one(mission, assemble.Configuration(avoidance, observer), lockstep_transport(mission), None, None)

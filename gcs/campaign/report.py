@@ -17,7 +17,7 @@ import yaml
 from mission.campaign import LoadedCampaign
 
 from .. import __version__
-from ..output import write_atomic, write_json
+from ..results.output import write_atomic, write_json
 from ..ui import report_html
 from .flight import FAILURE, HEADLINE, REASONS, failure_reasons
 from .results import FLIGHTS, columns_doc

@@ -20,7 +20,7 @@ import pyarrow.parquet as pq
 
 from mission.campaign import LoadedCampaign
 
-from ..output import OutputError, write_atomic, write_json
+from ..results.output import OutputError, write_atomic, write_json
 from .flight import DERIVED, HEADLINE
 
 STATUS = {"flown": "the flight was flown", "invalid": "the sampled mission fails gcs check: not flown (problem says why)",

@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink
 import mavwire
 from mission.signing import SignedLink, count_refused
 
-from ..output import FlushPolicy
+from ..results.output import FlushPolicy
 from .enums import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from .errors import LinkError
 from .faults import DOWNLINK, UPLINK, LinkFaultModel
@@ -50,7 +50,7 @@ class Tlog:
         Seconds to stamp with; the wall clock by default.  A lockstep run
         stamps its simulated time from the start of the run.
     flush_policy : FlushPolicy, optional
-        When to flush; every :data:`gcs.output.FLUSH_INTERVAL_S` of wall time by default.
+        When to flush; every :data:`gcs.results.output.FLUSH_INTERVAL_S` of wall time by default.
     """
 
     def __init__(self, path: Path, clock: Callable[[], float] | None = None,

@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from mission import Mission
 
 from ..control.model import Allocation
-from ..transport import Telemetry
+from ..flight.transport import Telemetry
 from . import setpoint
 from .enums import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
 from .errors import LinkError

@@ -86,7 +86,7 @@ class LivePage:
             self.server = None
 
     def watch(self, name: str, transport) -> FlightView:
-        """The runner's sink for one flight (:func:`gcs.flights.fly_all`'s ``watch``)."""
+        """The runner's sink for one flight (:func:`gcs.flight.flights.fly_all`'s ``watch``)."""
         self.publisher.scene = dict(self.publisher.scene, run=name)
         view = FlightView(self.mission, transport, self.publisher, pace=self.pace, control=self.control)
         self.views.append(view)
@@ -143,7 +143,7 @@ def add_replay_parser(sub) -> None:
 def cmd_replay(args, out, err) -> int:
     from mission import load_mission
 
-    from .. import assemble
+    from ..flight import assemble
     from .replay import Player, ReplayError, read_tlog, replay_scene
     from .server import PageServer
 

@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from mission import Mission
 
-from .. import assemble
+from ..flight import assemble
 from ..link.enums import px4_mode_name
 from ..link.frames import enu_of_ned
 from .snapshot import (

@@ -24,7 +24,7 @@ import numpy as np
 
 from mission import Mission
 
-from .. import assemble
+from ..flight import assemble
 
 PUBLISH_INTERVAL_S = 0.05
 """The page's update period at most (20 Hz), in wall time."""

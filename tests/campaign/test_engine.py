@@ -8,7 +8,7 @@ import pytest
 from gcs.campaign.engine import Sweep
 from gcs.campaign.flight import HEADLINE
 from gcs.campaign.results import Store
-from gcs.output import OutputError
+from gcs.results.output import OutputError
 from mission.campaign import load_campaign
 from tests.campaign.support import same_rows, write_campaign
 

@@ -5,11 +5,11 @@ import math
 
 import pytest
 
-from gcs import assemble
 from gcs.campaign.flight import HEADLINE, row_of
 from gcs.cli import main
-from gcs.flights import fly_all
-from gcs.metrics import run_metrics
+from gcs.flight import assemble
+from gcs.flight.flights import fly_all
+from gcs.results.metrics import run_metrics
 from mission import load_mission
 from tests.campaign.support import rows, same_rows
 

@@ -2,7 +2,7 @@
 
 No MAVLink: the runner's Transport interface over ``plant_sim.dynamics`` (tests
 may use the plant), with what the lead's fault model promises the control
-side (gcs/transport.py):
+side (gcs/flight/transport.py):
 
 - telemetry sampled every control period, delivered ``latency_s`` plus a
   uniform jitter later, each sample lost with probability ``loss``; the
@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from gcs.control.model import Allocation
-from gcs.transport import Telemetry
+from gcs.flight.transport import Telemetry
 from plant_sim.scenario import fleet_from_mission
 
 LOST_AFTER_S = 3.0

@@ -10,9 +10,10 @@ import time
 import numpy as np
 import pytest
 
-from gcs import assemble, cli
+from gcs import cli
 from gcs.bench import naive, realtime, robust_step
 from gcs.bench.fleet import fleet_mission, shifted_polynomial
+from gcs.flight import assemble
 
 
 def _bench(capsys, *args) -> str:

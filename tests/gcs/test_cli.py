@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs import cli, flights
-from gcs.embedded import lockstep_pair
+from gcs import cli
+from gcs.flight import flights
+from gcs.flight.embedded import lockstep_pair
 from tests.conftest import MISSIONS, mission_variant
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -177,7 +178,7 @@ def test_unwritable_output_location_is_a_clear_error(brief_paper, tmp_path, caps
 
 
 def test_lockstep_flight_is_deterministic(tmp_path):
-    from gcs import assemble
+    from gcs.flight import assemble
     from mission import load_mission
 
     path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 8.0})
@@ -225,9 +226,9 @@ def test_system_ids_beyond_mavlink_are_refused_by_check(tmp_path, capsys):
 
 def test_vehicles_without_truth_give_no_coverage_rather_than_zero(tmp_path):
     """Real aircraft send no DIST: the coverage is unknown (null, 'n/a'), not 0 %, and the report still renders."""
-    from gcs import assemble
-    from gcs.embedded import lockstep_transport
-    from gcs.runner import fly
+    from gcs.flight import assemble
+    from gcs.flight.embedded import lockstep_transport
+    from gcs.flight.runner import fly
     from mission import load_mission
 
     path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 2.0})

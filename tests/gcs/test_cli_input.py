@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs import cli, flights
+from gcs import cli
+from gcs.flight import flights
 from tests.conftest import MISSIONS
 from tests.ports import free_port
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs import assemble
-from gcs.metrics import run_metrics
-from gcs.runner import fly
+from gcs.flight import assemble
+from gcs.flight.runner import fly
+from gcs.results.metrics import run_metrics
 from mission import load_mission
 from tests.conftest import MISSIONS, mission_variant
 from tests.gcs.faulty_link import FaultyPlant

@@ -11,8 +11,8 @@ import time
 import numpy as np
 import pytest
 
-from gcs import assemble, flights
 from gcs.bench.realtime import stop
+from gcs.flight import assemble, flights
 from gcs.link.errors import LinkError
 from mission import load_mission
 from tests.conftest import mission_variant

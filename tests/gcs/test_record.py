@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs import runner
-from gcs.runner import nearest_neighbour_distance, surface_distances
+from gcs.flight import runner
+from gcs.flight.runner import nearest_neighbour_distance, surface_distances
 
 
 def dense_surface(points, centers, radii):

@@ -5,7 +5,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pytest
 
-from gcs import report
+from gcs.results import report
 
 
 def small_figure(path: Path, k: int) -> Path:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gcs import assemble
+from gcs.flight import assemble
 from mission import Mission, load_mission
 
 from .support import MISSION_DIR, PAPER, SHIPPED

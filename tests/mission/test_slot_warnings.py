@@ -1,6 +1,6 @@
 """`gcs check` warns where a follower's slot lies inside a barrier: at the end of the run, or on the way.
 
-The geometry (``gcs.assemble.slot_crossings``) is checked against the
+The geometry (``gcs.flight.assemble.slot_crossings``) is checked against the
 analytic chord of a straight slot path through a sphere, and on the shipped
 missions against a dense sampling of the slot path; the command line against
 ``mission/slot-in-obstacle.yaml``, which has one slot of each kind.
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from gcs import assemble
+from gcs.flight import assemble
 from mission import Mission, load_mission
 
 from .support import MISSION_DIR, SHIPPED, line_of, parse_problem

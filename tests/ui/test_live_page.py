@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs import assemble
-from gcs.flights import fly_all
+from gcs.flight import assemble
+from gcs.flight.flights import fly_all
 from gcs.link.enums import MAIN_AUTO, SUB_LOITER
 from gcs.ui.command import serving
 from mission import load_mission

@@ -14,8 +14,8 @@ import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect as ws_connect
 
-from gcs import assemble
-from gcs.flights import fly_all
+from gcs.flight import assemble
+from gcs.flight.flights import fly_all
 from gcs.ui.bind import is_loopback, parse_bind
 from gcs.ui.command import serving
 from gcs.ui.server import PageServer

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import gcs.assemble
+import gcs.flight.assemble
 from gcs.control import model
 from mission import load_mission
 
@@ -30,7 +30,7 @@ def mission():
 
 
 def make(mission, observer="ido"):
-    return gcs.assemble.controller(mission, gcs.assemble.Configuration("cbf", observer))
+    return gcs.flight.assemble.controller(mission, gcs.flight.assemble.Configuration("cbf", observer))
 
 
 def commanded_acceleration(ctl, out, velocity):

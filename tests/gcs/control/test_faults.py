@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg as sla
 from scipy.integrate import quad_vec
 
-import gcs.assemble
+import gcs.flight.assemble
 from gcs.control import controller as controller_module
 from gcs.control.cbf import CBFConfig, CBFSafetyFilter, MovingObstacles
 from gcs.control.faults import FaultPolicy, moving_obstacles, untrusted
@@ -140,7 +140,7 @@ class TestTopology:
 
     def test_controller_rebuilds_the_law_once_per_change_and_logs_it(self, monkeypatch):
         mission = load_mission(MISSION)
-        ctl = gcs.assemble.controller(mission, gcs.assemble.Configuration("cbf", "ido"))
+        ctl = gcs.flight.assemble.controller(mission, gcs.flight.assemble.Configuration("cbf", "ido"))
         built = []
         real = controller_module.FormationLaw
         monkeypatch.setattr(controller_module, "FormationLaw", lambda *a: built.append(1) or real(*a))

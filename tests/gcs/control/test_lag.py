@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs import assemble
 from gcs.control.ido import design_ido
 from gcs.control.lag import AttitudeLag, LagModel
+from gcs.flight import assemble
 from mission import load_mission
 from tests.gcs.control.test_ido import Q_VALID, W_STAR, A, B, C, observer_of, run_observer, simulate
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.embedded import lockstep_pair
+from gcs.flight.embedded import lockstep_pair
 from gcs.link.faults import DOWNLINK, UPLINK, FaultSpecError, LinkFaultModel, from_cli
 from gcs.link.network import PipeConnection
 from mission import load_mission
@@ -163,8 +163,8 @@ def test_bad_cli_arguments_name_the_key(faults, outages, message):
 def test_lockstep_delivers_a_delayed_set_point_at_its_own_time():
     mission = load_mission(MISSIONS / "paper.yaml").model_copy(update={"link_faults": LinkFaults(latency_ms=47)})
     transport, emulator = lockstep_pair(mission)
-    from gcs import assemble
-    from gcs.runner import fly
+    from gcs.flight import assemble
+    from gcs.flight.runner import fly
     short = mission.model_copy(update={"run": mission.run.model_copy(update={"duration_s": 0.2})})
     fly(short, assemble.Configuration("cbf", "ido"), transport)
     # the last set-point of each vehicle was sent at a tick (a multiple of 20 ms) and arrived 47 ms later

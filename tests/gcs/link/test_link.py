@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs.embedded import lockstep_transport
+from gcs.flight.embedded import lockstep_transport
 from gcs.link.errors import LinkError
 from gcs.link.network import PipeConnection
 from gcs.link.transport import MavlinkTransport, SimClock
@@ -101,8 +101,8 @@ def test_system_ids_beyond_255_are_refused():
 
 
 def test_tlog_reads_back_with_pymavlink(paper, tmp_path):
-    from gcs import assemble
-    from gcs.runner import fly
+    from gcs.flight import assemble
+    from gcs.flight.runner import fly
 
     path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": 2.0})
     mission = load_mission(path)
@@ -142,8 +142,8 @@ def test_transport_refuses_to_start_without_vehicles(paper):
 
 
 def test_lockstep_at_a_rate_that_is_not_whole_milliseconds(tmp_path):
-    from gcs import assemble
-    from gcs.runner import fly
+    from gcs.flight import assemble
+    from gcs.flight.runner import fly
 
     mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 2.0, "control_rate_hz": 30}))
     transport = lockstep_transport(mission)

@@ -12,12 +12,12 @@ from functools import partial
 import numpy as np
 import pytest
 
-from gcs import assemble
-from gcs.embedded import lockstep_pair
+from gcs.flight import assemble
+from gcs.flight.embedded import lockstep_pair
+from gcs.flight.runner import fly
 from gcs.link.errors import LinkError
 from gcs.link.network import PipeConnection
 from gcs.link.vehicles import Link
-from gcs.runner import fly
 from mission import load_mission
 from plant_sim.emulator import Emulator
 from tests.conftest import MISSIONS, mission_variant

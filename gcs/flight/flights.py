@@ -4,7 +4,7 @@ The folder holds ``metrics.json``, ``tables.md``, ``report.md``, ``report.html``
 ``telemetry.csv``, ``figures/`` and one ``<run>.tlog`` of every MAVLink
 packet per run.  It is built beside its destination and renamed into place
 only when everything is written.  While a run flies, its tlog and its live
-telemetry table (:mod:`gcs.live`) are written into ``tlog_dir``, the
+telemetry table (:mod:`gcs.results.live`) are written into ``tlog_dir``, the
 in-flight folder.
 """
 
@@ -21,15 +21,17 @@ from pathlib import Path
 
 from mission import Mission
 
-from . import __version__, assemble, report
+from .. import __version__
+from ..link.transport import connect
+from ..results import report
+from ..results.live import SUFFIX as LIVE_SUFFIX
+from ..results.live import LiveTable
+from ..results.metrics import DEFINITIONS, run_metrics
+from ..results.output import WORKERS, can_fork, staged_directory, write_atomic, write_json
+from ..ui import report_html
+from . import assemble
 from .embedded import lockstep_transport
-from .link.transport import connect
-from .live import SUFFIX as LIVE_SUFFIX
-from .live import LiveTable
-from .metrics import DEFINITIONS, run_metrics
-from .output import WORKERS, can_fork, staged_directory, write_atomic, write_json
 from .runner import Record, fly
-from .ui import report_html
 
 COMPARISON = (
     assemble.Configuration("robust", "ido"),

@@ -6,7 +6,7 @@ its ``<run>.tlog``.  It has the columns and the row text of the final
 ``telemetry.csv``.  The runner hands every control tick to a
 :class:`LiveTable` (``runner.fly(..., sink=table)``); the table keeps only a
 clock check in the loop and, once per flush interval of wall time
-(:class:`gcs.output.FlushPolicy`), formats the ticks since the last flush
+(:class:`gcs.results.output.FlushPolicy`), formats the ticks since the last flush
 and appends them in one write.  A killed run leaves a CSV whose every
 complete line parses and which lacks at most the last interval.
 """
@@ -16,9 +16,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from ..flight.runner import Record
 from . import report
 from .output import FlushPolicy
-from .runner import Record
 
 SUFFIX = ".telemetry.csv"
 """A run's live table is ``<run>.telemetry.csv`` in the in-flight folder."""
@@ -34,7 +34,7 @@ class LiveTable:
     run : str
         The run's name, the first column of every row.
     flush_policy : FlushPolicy, optional
-        When to write; every :data:`gcs.output.FLUSH_INTERVAL_S` of wall time by default.
+        When to write; every :data:`gcs.results.output.FLUSH_INTERVAL_S` of wall time by default.
     """
 
     def __init__(self, path: Path, run: str, flush_policy: FlushPolicy | None = None):

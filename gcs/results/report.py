@@ -18,9 +18,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..flight.runner import Record  # noqa: E402
 from .metrics import DEFINITIONS, avoidance_window  # noqa: E402
 from .output import WORKERS, can_fork, write_atomic  # noqa: E402
-from .runner import Record  # noqa: E402
 
 PRINTED_MAE = {"cbf": [1.00, 3.19, 4.71, 3.07, 4.40, 5.74], "apf": [4.15, 6.23, 8.41, 2.74, 3.73, 11.92]}
 """Table 3 of the paper: MAE of e3x, e3y, e3z, e4x, e4y, e4z (m)."""
@@ -44,7 +44,7 @@ _VECTORS = [("position", "pos", "m"), ("velocity", "vel", "mps"), ("slot", "slot
 TELEMETRY_COLUMNS = (["run", "t_s", "vehicle"] + [f"{short}_{a}_{unit}" for _, short, unit in _VECTORS for a in AXES]
                      + ["thrust_n", "lift_n", "bank_deg", "load_factor", "speed_mps", "course_deg", "flight_path_deg",
                         "qp_active", "saturated"])
-"""The columns of ``telemetry.csv`` and of the live telemetry table (gcs.live)."""
+"""The columns of ``telemetry.csv`` and of the live telemetry table (gcs.results.live)."""
 _ROW_FORMAT = "%s,%.4f,%s," + ",".join(["%.6g"] * (len(TELEMETRY_COLUMNS) - 3)) + "\n"
 _CHUNK_ROWS = 4096
 

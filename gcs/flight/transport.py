@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .control.model import Allocation
+from ..control.model import Allocation
 
 
 @dataclass

@@ -5,7 +5,7 @@ them, engages the vehicles (OFFBOARD, armed), and then at each control period
 reads, computes, sends and advances: in lockstep the plant moves exactly one
 period, in real time the loop waits for the vehicles' next samples.  In
 lockstep, given a seed, it is deterministic.  The loop sees only the
-:class:`~gcs.transport.Transport` interface, so the same code flies the
+:class:`~gcs.flight.transport.Transport` interface, so the same code flies the
 embedded emulator and real links.  Ctrl-C ends the flight early; the record
 is then marked incomplete.
 """
@@ -22,10 +22,10 @@ from scipy.spatial import cKDTree
 
 from mission import Mission
 
+from ..control import model
+from ..control.controller import ControlOutput
+from ..control.graph import TopologyError
 from . import assemble
-from .control import model
-from .control.controller import ControlOutput
-from .control.graph import TopologyError
 from .transport import Telemetry, Transport
 
 QP_STATUS = {"inactive": 0, "solved": 1, "relaxed": 2, "fallback": 3, "apf": 4}
@@ -139,7 +139,7 @@ class Record:
     tlog: Path | None = None
     """The run's MAVLink log, while it waits to be written into the results folder."""
     telemetry: Path | None = None
-    """The run's live telemetry table (:mod:`gcs.live`), holding every tick of this record, while it waits to be
+    """The run's live telemetry table (:mod:`gcs.results.live`), holding every tick of this record, while it waits to be
     written into the results folder; None if there is none, or it lacks ticks."""
     link: dict | None = None
     """How the flight went over the link (Transport.summary)."""
@@ -270,7 +270,7 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     sink : callable, optional
         Called after every tick as ``sink(ticks, flown)``: the ticks recorded so far, and
         ``flown(start)``, the Record of ticks ``start`` onwards, for the sink to take in batches
-        (:class:`gcs.live.LiveTable` writes them to disk).  It must be cheap: it runs in the loop.
+        (:class:`gcs.results.live.LiveTable` writes them to disk).  It must be cheap: it runs in the loop.
     on_start : callable, optional
         Called once with the flight's controller before it flies (the page, gcs.ui, reads its events).
     """

@@ -14,18 +14,18 @@ import numpy as np
 
 from mission import Mission, MissionError, Problem, locate, locator
 
-from .control import model
-from .control.apf import APFConfig, PotentialFieldFilter
-from .control.cbf import CBFConfig, CBFSafetyFilter
-from .control.controller import FormationController
-from .control.eso import ExtendedStateObserver
-from .control.faults import FaultPolicy
-from .control.formation import FormationLaw
-from .control.graph import GraphError, build_graph
-from .control.ido import IDODesignError, IntervalObserver, design_ido
-from .control.reference import MinimumJerkReference, PolynomialReference, StraightReference
-from .control.robust import RobustBarrierFilter, RobustConfig
-from .control.tracking import StateTracker, TrackingConfig
+from ..control import model
+from ..control.apf import APFConfig, PotentialFieldFilter
+from ..control.cbf import CBFConfig, CBFSafetyFilter
+from ..control.controller import FormationController
+from ..control.eso import ExtendedStateObserver
+from ..control.faults import FaultPolicy
+from ..control.formation import FormationLaw
+from ..control.graph import GraphError, build_graph
+from ..control.ido import IDODesignError, IntervalObserver, design_ido
+from ..control.reference import MinimumJerkReference, PolynomialReference, StraightReference
+from ..control.robust import RobustBarrierFilter, RobustConfig
+from ..control.tracking import StateTracker, TrackingConfig
 
 AVOIDANCE = ("robust", "cbf", "apf")
 """robust: the paper's chain with the velocity CBF (41), then the robust barrier filter on the input

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .runner import GUARD_STATUS, QP_STATUS, Record, nearest_neighbour_distance, surface_distances
+from ..flight.runner import GUARD_STATUS, QP_STATUS, Record, nearest_neighbour_distance, surface_distances
 
 DEFINITIONS = {
     "min_barrier_m": "summary: the smallest barrier value the flight reached, as a signed distance to the nearest "
@@ -43,7 +43,7 @@ DEFINITIONS = {
     "avoidance_window_s": "first to last sample at which any follower's slot lies within metrics.avoidance_range_m "
                           "of an obstacle's barrier surface (radius + margin), unless the mission states it; it "
                           "depends only on the reference, so every method is measured over the same window",
-    "slot_warnings": "what `gcs check` warns about the mission (gcs.assemble.slot_warnings): each stretch of the "
+    "slot_warnings": "what `gcs check` warns about the mission (gcs.flight.assemble.slot_warnings): each stretch of the "
                      "run during which a follower's slot, the leader's reference plus its offset, lies inside an "
                      "obstacle's barrier (radius + safety.margin_m), at the end of the run or on the way, and each "
                      "pair of offsets closer than the pair barrier (safety.min_separation_m + safety.margin_m); the "

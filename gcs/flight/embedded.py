@@ -23,11 +23,11 @@ from mission import Mission
 from plant_sim.emulator import Emulator
 from plant_sim.scenario import fleet_from_mission
 
-from .control.model import Allocation
-from .link import setpoint
-from .link.network import PipeConnection, Tlog
-from .link.transport import MavlinkTransport, SimClock
-from .link.vehicles import Link
+from ..control.model import Allocation
+from ..link import setpoint
+from ..link.network import PipeConnection, Tlog
+from ..link.transport import MavlinkTransport, SimClock
+from ..link.vehicles import Link
 from .transport import Telemetry
 
 
