@@ -1,0 +1,1 @@
+"""Tests of gcs.flight: assembling a flight, flying it and its record."""
