@@ -47,16 +47,7 @@ def record(n: int, m: int, steps: int, warmup: int = robust_step.WARMUP_STEPS):
     """The mission and the arguments of ``steps`` filter calls of a flight, after ``warmup`` periods."""
     flight = robust_step.PairedFlight(n, m)
     flight.fly(warmup)
-    calls = []
-    guard = flight.robust.guard
-    inner = guard.filter
-
-    def recorded(*args, **kwargs):
-        calls.append(copy.deepcopy((args, kwargs)))
-        return inner(*args, **kwargs)
-    guard.filter = recorded
-    flight.fly(steps)
-    return flight.mission, calls
+    return flight.mission, flight.filter_calls(steps)
 
 
 def twin(mission, cls):

@@ -24,6 +24,7 @@ the last, or had no rows (no QP).
 
 from __future__ import annotations
 
+import copy
 import statistics
 import time
 from collections import Counter
@@ -169,6 +170,21 @@ class PairedFlight:
             self.status[ours.guard.status] += 1
             self.plant.advance(self.dt)
             self.tel = self.plant.read_states()
+
+    def filter_calls(self, steps: int) -> list[tuple[tuple, dict]]:
+        """Fly ``steps`` periods and return a deep copy of the robust filter's arguments on each, to replay."""
+        guard, calls = self.robust.guard, []
+        inner = guard.filter
+
+        def recorded(*args, **kwargs):
+            calls.append(copy.deepcopy((args, kwargs)))
+            return inner(*args, **kwargs)
+        guard.filter = recorded
+        try:
+            self.fly(steps)
+        finally:
+            guard.filter = inner
+        return calls
 
     def clear(self) -> None:
         """Forget what was timed and counted so far (after the warm-up)."""

@@ -268,18 +268,9 @@ def _random_scenes(count: int, seed: int = 3):
     """Arguments of robust filter calls on random scenes: those of a flight's controller, with a vehicle moved
     next to an obstacle and heading for it, and two vehicles a few metres apart and closing, so that barrier
     rows enter the QP."""
-    import copy
-
     flight = robust_step.PairedFlight(12, 6, start_s=20.0, ahead_s=(1.2, 2.2))
     flight.fly(5)  # past the observers' first, wide intervals
-    guard, calls = flight.robust.guard, []
-    inner = guard.filter
-
-    def recorded(*args, **kwargs):
-        calls.append(copy.deepcopy((args, kwargs)))
-        return inner(*args, **kwargs)
-    guard.filter = recorded
-    flight.fly(count)
+    calls = flight.filter_calls(count)
     rng = np.random.default_rng(seed)
     centers = np.array([o.center_m for o in flight.mission.obstacles])
     radii = np.array([o.radius_m for o in flight.mission.obstacles])
