@@ -582,7 +582,7 @@ class IntervalObserver:
         self._ta_rows = self._abs_ta.sum(axis=1)  # |theta_a| 1: a norm bound spread over the three axes
         self._w_pos, self._w_neg = positive_part(d.W), negative_part(d.W)
         self._c_pos, self._c_neg = positive_part(d.C), negative_part(d.C)
-        self._abs_q, self._abs_winv_q = np.abs(d.Q), np.abs(self._theta_a)
+        self._abs_q = np.abs(d.Q)
         self._abs_c, self._abs_ca = np.abs(d.C), np.abs(d.C @ d.A)
         self._cb_rate = np.abs(d.C @ d.B) @ d.input_bound
         self._reach_in = np.abs(d.B) @ d.input_bound
@@ -884,7 +884,7 @@ class IntervalObserver:
         lo = np.broadcast_to(delta_lower, (velocity.shape[0], m.shape[0]))
         hi = np.broadcast_to(delta_upper, (velocity.shape[0], m.shape[0]))
         known = velocity @ (m @ self.design.Q).T
-        noise = self.velocity_error(velocity) @ self._abs_winv_q.T
+        noise = self.velocity_error(velocity) @ self._abs_ta.T
         self.psi_hi = hi @ m_pos.T - lo @ m_neg.T - known + noise
         self.psi_lo = lo @ m_pos.T - hi @ m_neg.T - known - noise
 
@@ -903,7 +903,7 @@ class IntervalObserver:
         m = self.design.W_inv
         m_pos, m_neg = positive_part(m), negative_part(m)
         known = velocity @ (m @ self.design.Q).T
-        noise = self.velocity_error(velocity) @ self._abs_winv_q.T
+        noise = self.velocity_error(velocity) @ self._abs_ta.T
         self.psi_hi[index] = delta_upper @ m_pos.T - delta_lower @ m_neg.T - known + noise
         self.psi_lo[index] = delta_lower @ m_pos.T - delta_upper @ m_neg.T - known - noise
 
@@ -960,7 +960,7 @@ class IntervalObserver:
         for start in range(0, len(centre), CHUNK_ROWS):  # the bound's temporaries stay small at any N
             rows = slice(start, start + CHUNK_ROWS)
             widen[rows] = self._widening(dt, rows, velocity, control_accel, late, lower[rows], upper[rows])
-        widen += (self._input_gain + self._abs_ta @ self.model_error) @ phi.T
+        widen += self._input_widening() @ phi.T
         for switch in late:
             c, w = self._late_input(dt, switch)
             centre, widen = centre + c, widen + w
@@ -980,6 +980,11 @@ class IntervalObserver:
                                  control_accel=control_accel)
         frames = [self._frame_error(v, self.velocity_error(v)) for v in velocity]
         return self.chord_deviation(dt, bound) + self.noise_widening(dt, velocity, control_accel, late, bound, frames)
+
+    def _input_widening(self) -> np.ndarray:
+        """``|W^-1 B| w* + |W^-1 Q| e`` (p,): what Theta's unknown part adds per unit of Phi, the disturbance's
+        input and the stated model error e."""
+        return self._input_gain + self._abs_ta @ self.model_error
 
     def theta_hull(self, velocity: tuple[np.ndarray, np.ndarray], control_accel: tuple[np.ndarray, np.ndarray],
                    candidate: np.ndarray, dt=None, index=None) -> tuple[np.ndarray, np.ndarray]:
@@ -1055,7 +1060,7 @@ class IntervalObserver:
             The box of Theta over the period (:meth:`theta_hull`), in the unit of psi per second.
         """
         index = np.asarray(index)
-        gain = self._input_gain + self._abs_ta @ self.model_error  # as update: the stated model error widens it
+        gain = self._input_widening()
         for sel, (e, phi, *_) in self._step.groups(dt):
             rows = index[sel]
             self.psi_hi[rows] = self.psi_hi[rows] @ e.T + (theta_hi[sel] + gain) @ phi.T
