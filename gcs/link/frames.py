@@ -48,9 +48,8 @@ def euler_from_wind(bank, course, flight_path_angle) -> tuple[np.ndarray, np.nda
     return -np.asarray(bank, dtype=float), np.asarray(flight_path_angle, dtype=float), yaw
 
 
-def quaternion_from_wind(bank, course, flight_path_angle) -> np.ndarray:
-    """The attitude quaternion ``[w, x, y, z]`` (N, 4) of bank mu, course chi, flight-path angle gamma."""
-    roll, pitch, yaw = euler_from_wind(np.atleast_1d(bank), np.atleast_1d(course), np.atleast_1d(flight_path_angle))
+def quaternion_zyx(roll, pitch, yaw) -> np.ndarray:
+    """``[w, x, y, z]`` (N, 4) of ZYX Euler angles (FRD body in NED)."""
     cr, sr = np.cos(roll / 2), np.sin(roll / 2)
     cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
     cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
@@ -58,11 +57,22 @@ def quaternion_from_wind(bank, course, flight_path_angle) -> np.ndarray:
                             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
-def wind_from_quaternion(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Inverse of :func:`quaternion_from_wind`: ``[w, x, y, z]`` (N, 4) -> (mu, chi, gamma)."""
+def euler_of_quaternion(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`quaternion_zyx`: ``[w, x, y, z]`` (N, 4), normalised here -> (roll, pitch, yaw)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return (np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+            np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
+            np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def quaternion_from_wind(bank, course, flight_path_angle) -> np.ndarray:
+    """The attitude quaternion ``[w, x, y, z]`` (N, 4) of bank mu, course chi, flight-path angle gamma."""
+    return quaternion_zyx(*euler_from_wind(np.atleast_1d(bank), np.atleast_1d(course),
+                                           np.atleast_1d(flight_path_angle)))
+
+
+def wind_from_quaternion(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`quaternion_from_wind`: ``[w, x, y, z]`` (N, 4) -> (mu, chi, gamma)."""
+    roll, pitch, yaw = euler_of_quaternion(q)
     return -roll, wrap_pi(np.pi / 2 - yaw), pitch

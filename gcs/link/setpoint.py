@@ -207,26 +207,14 @@ def encode_px4(command: Allocation, course, flight_path_angle, speed, scales: Px
     wanted = np.asarray(command.thrust, dtype=float) + scales.polar_drag_less_model(speed, c_l)
     throttle = np.clip(wanted / np.where(t_max > 0, t_max, 1.0), 0.0, 1.0)
     f32 = np.float32
-    return Setpoints(quaternion=quaternion_zyx(roll, pitch, yaw).astype(f32),
+    return Setpoints(quaternion=frames.quaternion_zyx(roll, pitch, yaw).astype(f32),
                      body_pitch_rate=np.zeros(len(throttle), dtype=f32), thrust=throttle.astype(f32),
                      type_mask=PX4_TYPE_MASK)
 
 
-def quaternion_zyx(roll, pitch, yaw) -> np.ndarray:
-    """``[w, x, y, z]`` (N, 4) of ZYX Euler angles."""
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return np.column_stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
-
-
 def roll_pitch(q) -> tuple[np.ndarray, np.ndarray]:
     """Euler roll and pitch of ``[w, x, y, z]`` quaternions (N, 4): all that PX4's fixed-wing flies of them."""
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
-    return (np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-            np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)))
+    return frames.euler_of_quaternion(q)[:2]
 
 
 def coordinated(roll, pitch, course, flight_path_angle) -> tuple[np.ndarray, np.ndarray]:
@@ -248,7 +236,7 @@ def coordinated(roll, pitch, course, flight_path_angle) -> tuple[np.ndarray, np.
     v_body = np.einsum("nji,nj->ni", body, v_ned)
     alpha = np.arctan2(v_body[:, 2], v_body[:, 0])
     wind = np.einsum("nij,njk->nik", body, rotation_zyx(np.zeros_like(alpha), -alpha, np.zeros_like(alpha)))
-    mu, _, _ = frames.wind_from_quaternion(quaternion_zyx(*euler_zyx(wind)))
+    mu, _, _ = frames.wind_from_quaternion(frames.quaternion_zyx(*euler_zyx(wind)))
     return alpha, mu
 
 
@@ -317,7 +305,7 @@ class Px4Encoder:
         yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         lead = self.lag.lead(np.column_stack([*roll_pitch(wanted.quaternion), wanted.thrust.astype(float)]))
         f32 = np.float32
-        sp = Setpoints(quaternion=quaternion_zyx(lead[:, 0], lead[:, 1], yaw).astype(f32),
+        sp = Setpoints(quaternion=frames.quaternion_zyx(lead[:, 0], lead[:, 1], yaw).astype(f32),
                        body_pitch_rate=np.zeros(len(lead), dtype=f32), thrust=lead[:, 2].astype(f32),
                        type_mask=PX4_TYPE_MASK)
         wire = np.column_stack([*roll_pitch(sp.quaternion), sp.thrust.astype(float)])  # as the vehicle reads it
