@@ -52,6 +52,8 @@ def watched(browser, tmp_path_factory):
     gcs = Gcs("run", str(path), "--avoidance", "cbf", "--out", str(tmp / "out"), "--ui", "127.0.0.1:0",
               "--pace", "1", "--outage", f"{SILENCED}:{OUTAGE_START_S}:{OUTAGE_S}", cwd=tmp)
     page = browser.new_page()
+    requests = []
+    page.on("request", lambda r: requests.append(r.url))
     try:
         url = gcs.url()
         refused = _post(url + "api/hold", {"vehicle": "all"})
@@ -71,7 +73,7 @@ def watched(browser, tmp_path_factory):
         page.close()
         gcs.stop()
     return {"samples": [s for s in samples if np.isfinite(s["t"])], "code": code, "refused": refused,
-            "out": tmp / "out", "shot": shot, "stderr": gcs.stderr}
+            "out": tmp / "out", "shot": shot, "stderr": gcs.stderr, "url": url, "requests": requests}
 
 
 def test_the_flight_completes_with_the_page_open(watched):
@@ -113,6 +115,15 @@ def test_a_silenced_vehicle_turns_stale_within_3_5_s(watched):
 def test_a_view_only_page_refuses_hold(watched):
     assert watched["refused"] == 403
     assert not any("operator" in line for line in watched["samples"][-1]["events"])
+
+
+def test_the_live_page_loads_nothing_from_elsewhere(watched):
+    """Offline: every request the page made (its HTML, scripts, styles, the API and the WebSocket) went to the
+    ground station's own server."""
+    origin = watched["url"].rstrip("/")
+    assert watched["requests"] and any(u.endswith(".js") for u in watched["requests"])
+    assert all(u.startswith((origin, origin.replace("http://", "ws://"))) for u in watched["requests"]), \
+        watched["requests"]
 
 
 def test_the_screenshot_shows_the_page(watched):
