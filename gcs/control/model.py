@@ -500,7 +500,9 @@ def saturate(
     mg = np.asarray(mass, dtype=float) * g
     u = deallocate(alloc, mass, g)
     projected = project_input(u, mass, lim, g)
-    moved = np.abs(projected - u) > 1e-9 * np.maximum(1.0, np.abs(u))
+    # A command within the QP solver's tolerance of the flyable set (1e-6 g) is flyable: moving it would only
+    # turn the bank of a near-zero lift, and report a limit that did not act.
+    moved = np.abs(projected - u) > 1e-6 * np.maximum(1.0, np.abs(u))
     moved_any = moved.any(axis=1)
     thrust = np.where(moved[:, 0], projected[:, 0] * mg, alloc.thrust)
     flip = lim.load_factor_min < 0
