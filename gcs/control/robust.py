@@ -65,9 +65,15 @@ lift has a positive floor.  Vehicles without limits (the paper's idealised
 point mass) get a box ``|u_k| <= ideal_input_bound_g``, which the sampled-data
 bound needs.  A speed barrier ``h_v = V^2 - V_min^2`` with ``V_min`` the stall
 speed plus a margin (and ``V_max^2 - V^2`` where a maximum speed is given) has
-relative degree one: ``h_v' = 2 v . a = 2 V g u_x + 2 v . (F + d)``, with the
-rows ``psi_v = h_v' + a_v h_v >= eps_v`` at both ends of the window by the same
-argument (``2 |a|^2 >= 0`` is dropped from psi_v' as it only helps).
+relative degree one in the thrust: ``h_v' = 2 v . a = 2 V g u_x + 2 v . (F + d)``,
+with the rows ``psi_v = h_v' + a_v h_v >= eps_v`` at both ends of the window.
+With u held in wind axes the lift turns the velocity but never changes its
+length, so ``h_v'' = 2 V'^2 + 2 V V''`` with ``|V''| <= Jt = 2 k Vb Ab + (g + |d|) Ab
+/ V_low + |d'|`` (the drag, the flight-path angle's turn and the disturbance's
+direction), and ``eps_v = Vb Jt H (2 + a_v H)``.  The lift acts on the speed
+only through the flight-path angle, at relative degree two: a nominal that
+holds a pull-up can climb the vehicle to where full thrust no longer holds
+V_min; the QP is then infeasible and the step is reported ('speed').
 
 Near rest, or where the wind axes may turn fast, eps of the high-order rows can
 exceed what any input can give.  The filter then keeps the weaker condition
@@ -472,13 +478,22 @@ class RobustBarrierFilter:
             rows.append((coef_i, coef_j, eps - const - known))
         return rows, eps
 
-    def _speed_rows(self, velocity, drift, box, a_bound, jerk, jump, horizon):
-        """Rows of the speed barriers at both ends of the window: coefficients on u_x (N, 4) and lower (N, 4)."""
+    def _speed_rows(self, velocity, drift, box, a_bound, d_abs, rate_bound, jump, horizon):
+        """Rows of the speed barriers at both ends of the window: coefficients on u_x (N, 4) and lower (N, 4).
+
+        ``h_v'' = 2 V'^2 + 2 V V''`` and, with u held in wind axes, ``V' = g u_x + F.t + d.t`` changes only
+        through the drag, the flight-path angle and the disturbance: ``|V''| <= Jt = 2 k Vb Ab + (g + |d|) Ab /
+        V_low + |d'|`` (the lift turns the velocity, never its length).  So ``h_v'' >= -2 Vb Jt`` and
+        ``psi_v(s) >= (1 + a_v s) h_v'(0) + a_v h_v(0) - Vb Jt (2 s + a_v s^2)``: the rows at s = 0 and s = H
+        with ``eps_v = Vb Jt H (2 + a_v H)`` keep ``psi_v >= 0`` over the whole window.
+        """
         cfg, h, g = self.config, horizon, self.g
         speed = np.linalg.norm(velocity, axis=1)
         vb = speed + h * a_bound
         av = cfg.speed_gain
-        eps = 2 * h * vb * jerk + h * h * av * (a_bound**2 + vb * jerk) + 2 * vb * jump * (1 + h * av)
+        v_low = np.maximum(speed - h * a_bound, self.v_floor)
+        tangential = 2 * self.drag * vb * a_bound + (g + d_abs) * a_bound / v_low + rate_bound
+        eps = vb * tangential * h * (2 + av * h) + 2 * vb * jump * (1 + h * av)
         ev = np.sqrt(3.0) * cfg.velocity_noise_mps
         if ev:
             eps = eps + ev * (2 * a_bound + 2 * av * vb) * (1 + h * av)
@@ -635,7 +650,8 @@ class RobustBarrierFilter:
                                            drift[i] - drift[j], (box[0][i], box[1][i]), (box[0][j], box[1][j]),
                                            a_bound[i] + a_bound[j], jerk[i] + jerk[j], jump[i] + jump[j], horizon)
             add(1, i, j, made, eps)
-        speed_coef, speed_lower = self._speed_rows(velocity, drift, box, a_bound, jerk, jump, horizon)
+        speed_coef, speed_lower = self._speed_rows(velocity, drift, box, a_bound, d_abs, rate_bound, jump,
+                                                     horizon)
         cat = lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape)  # noqa: E731
         kind, first, second = cat(kinds, 0).astype(int), cat(firsts, 0).astype(int), cat(seconds, 0).astype(int)
         c_i, c_j, lower = cat(rows_i, (0, 3)), cat(rows_j, (0, 3)), cat(lowers, 0)

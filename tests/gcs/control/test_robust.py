@@ -217,3 +217,63 @@ def test_box_growth_is_ordered():
     """The input box opens in widening steps, and the last step is the vehicle's whole input set."""
     growth = robust_module.BOX_GROWTH
     assert np.all(np.diff(growth[np.isfinite(growth)]) > 0) and np.isinf(growth[-1])
+
+
+
+def speed_invariant_over_holds(untightened=False, cases=60, rate_hz=10.0, substeps=40):
+    """Random banked, climbing and diving states of a limited aircraft near its speed floor (V_min 12), each
+    with a nominal that brakes, and a constant true disturbance at a corner of its box: the filter decides u,
+    the truth flies it held for the period.  Returns the smallest ``psi_v = h_v' + a_v h_v`` (h_v = V^2 -
+    V_min^2) over every instant of every hold, with the true acceleration, over the feasible steps."""
+    rng = np.random.default_rng(3)
+    lim = model.InputLimits(thrust_max_n=0.7 * G, reverse_thrust=False, bank_max_rad=np.radians(45),
+                            load_factor_min=0.0, load_factor_max=3.0, stall_speed_mps=11.0)
+    drag, config = 0.0038, RobustConfig()
+    filt = RobustBarrierFilter(np.zeros((0, 3)), np.zeros(0), config, model.FleetLimits.of([lim]), np.ones(1),
+                               np.full(1, 11.0), G, 1.0, drag, ["V0"], [])
+    if untightened:  # the rows at the samples only: no bound on how far V' moves within the hold
+        original = filt._speed_rows
+        filt._speed_rows = lambda velocity, drift, box, a_bound, d_abs, rate_bound, jump, horizon: original(
+            velocity, drift, box, 0.0 * a_bound, 0.0 * d_abs, 0.0 * rate_bound, 0.0 * jump, horizon)
+    period, worst, solved = 1.0 / rate_hz, np.inf, 0
+    h = period / substeps
+    for _ in range(cases):
+        speed, gamma, heading = rng.uniform(12.3, 14.0), rng.uniform(-0.3, 0.3), rng.uniform(-np.pi, np.pi)
+        v = speed * np.array([[np.cos(gamma) * np.cos(heading), np.cos(gamma) * np.sin(heading), np.sin(gamma)]])
+        d = rng.choice([-1.5, 1.5], size=3)
+        box = (np.full((1, 3), -1.5), np.full((1, 3), 1.5))
+        chi, gam, rot = frame(v)
+        drift = model.drift(v, G, drag)
+        nominal = np.array([[-1.0, rng.uniform(-1.5, 1.5), rng.uniform(0.5, 2.5)]])
+        res = filt.filter(np.zeros((1, 3)), v, nominal, rot, drift, box, np.zeros(1), period)
+        if res.status not in ("solved", "widened"):
+            continue
+        solved += 1
+        u = res.input
+
+        def accel(vel, chi=chi, gam=gam, u=u, d=d):
+            _, c, g = model.flight_path(vel, chi, gam, 1.0)
+            return model.acceleration(u, c, g, G, model.drift(vel, G, drag)) + d
+
+        for _ in range(substeps + 1):
+            a = accel(v)
+            worst = min(worst, float(2 * v[0] @ a[0] + config.speed_gain * (v[0] @ v[0] - 12.0**2)))
+            k1 = a
+            k2 = accel(v + 0.5 * h * k1)
+            k3 = accel(v + 0.5 * h * k2)
+            k4 = accel(v + h * k3)
+            v = v + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    assert solved >= cases // 2
+    return worst
+
+
+def test_speed_barrier_invariant_holds_over_each_hold():
+    """The speed rows keep ``h_v' + a_v h_v >= 0`` at every instant a 10 Hz command is held, not only at the
+    sample: their tightening bounds how far V' moves within the hold (the drag, the flight-path angle's turn
+    and the disturbance's direction; the lift turns the velocity, never its length)."""
+    assert speed_invariant_over_holds() >= -1e-6
+
+
+def test_speed_rows_without_their_tightening_break_the_invariant():
+    """Negative control: the same holds with the speed rows kept at the samples only leave the invariant."""
+    assert speed_invariant_over_holds(untightened=True) < -1.0
