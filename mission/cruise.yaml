@@ -103,11 +103,20 @@ observer:
     bandwidth_radps: 10         # choice: both ESO poles at -10 rad/s, between the IDO's -8 and -15
 
 safety:
-  margin_m: 6.0                 # 3 m is not enough with these limits (the barrier leaks ~3 m: collisions); 6 m is
+  margin_m: 1.5                 # a margin for the task: GPS-grade position error plus the wingspan
   min_separation_m: 5.0
   cbf:
     class_k_gain_per_s: 1.0
     activation_range_m: 40.0
+  robust:
+    # Gains for an aircraft that cannot brake: psi1 = h' + a2 h >= 0 becomes active about 2 V / a2 from an
+    # obstacle it flies at (36 m at 18 m/s), farther than its 33 m turn radius at 45 degrees of bank needs to
+    # turn away.  At the defaults (2, 4) it is active at 18 m: UAV1 crosses obstacle 5's barrier by 2.6 m and
+    # touches the obstacle (every step that gave is reported, but it is not safe).
+    position_gain_per_s: 1.0
+    velocity_gain_per_s: 2.0
+    speed_gain_per_s: 3.0         # V_min approached at 3/s: the sampled-data tightening eps_v then lifts the
+                                  # floor the filter keeps to sqrt(V_min^2 + eps_v / a_v), less than at 1/s
   apf:
     obstacle_gain: 400.0        # scaled with the field (k ~ length^3 / time)
     vehicle_gain: 40.0

@@ -14,7 +14,7 @@ import yaml
 
 from gcs.flight import assemble
 from gcs.flight.embedded import lockstep_transport
-from gcs.flight.runner import fly, nearest_neighbour_distance, surface_distances
+from gcs.flight.runner import GUARD_STATUS, fly, nearest_neighbour_distance, surface_distances
 from gcs.results.metrics import run_metrics
 from mission import load_mission
 from tests.conftest import MISSIONS
@@ -92,9 +92,7 @@ def at_10_hz_with_telemetry_noise(data):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper.yaml", "apf-trap.yaml", "slot-in-obstacle.yaml", pytest.param(
-    "cruise.yaml", marks=pytest.mark.xfail(strict=True, reason="not safe yet on the px4 profile at 10 Hz: 29 collision "
-                                           "samples, every crossing reported (docs/robust-filter.md)"))])
+@pytest.mark.parametrize("name", ["paper.yaml", "apf-trap.yaml", "slot-in-obstacle.yaml", "cruise.yaml"])
 def test_shipped_missions_at_10_hz_with_telemetry_noise(tmp_path, name):
     """Every shipped formation mission at 10 Hz with telemetry noise: no collision, no sample below stall, IDO
     coverage 100 %, and a barrier crossed only where the report names the infeasible step that let it."""
@@ -102,6 +100,7 @@ def test_shipped_missions_at_10_hz_with_telemetry_noise(tmp_path, name):
     s = metrics["summary"]
     assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
     assert s["ido_coverage_min"] == 1.0 and crossings_reported(rec)
+    assert saturation_only_where_infeasible(rec)
 
 
 def test_slot_inside_an_obstacle_is_held_outside():
@@ -145,4 +144,14 @@ def test_cruise_with_the_robust_filter():
     s = metrics["summary"]
     assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
     assert crossings_reported(rec)
+    assert s["min_barrier_m"] >= 0.0  # with its 1.5 m margin
+    assert saturation_only_where_infeasible(rec)
+
+
+def saturation_only_where_infeasible(rec) -> bool:
+    """The saturation after the robust filter changed a command only on steps the filter could not solve: its
+    answer is flyable as it is."""
+    acted = rec.saturation_acted.any(axis=1)
+    infeasible = np.isin(rec.guard_status, [GUARD_STATUS["relaxed"], GUARD_STATUS["fallback"]])
+    return not (acted & ~infeasible).any()
 
