@@ -4,7 +4,7 @@
 # link_faults.seed defaults to).
 name: cruise-faults
 description: >
-  Cruise under 0-30 % packet loss and 0-100 ms one-way latency, CBF-QP with the IDO.
+  Cruise under 0-30 % packet loss and 0-100 ms one-way latency, the robust filter with the IDO.
 mission: ../mission/cruise.yaml
 flights: 30
 seed: 2

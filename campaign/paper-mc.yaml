@@ -4,7 +4,7 @@
 name: paper-mc
 description: >
   The paper mission over its disturbance (amplitude up to w*, phase, initial
-  state) and start errors of up to 3 m per axis, CBF-QP with the IDO.
+  state) and start errors of up to 3 m per axis, the robust filter with the IDO.
 mission: ../mission/paper.yaml
 flights: 50
 seed: 1

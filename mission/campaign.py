@@ -128,7 +128,8 @@ class Campaign(Strict):
     flights: Annotated[Integer, Field(ge=1, le=1_000_000)]
     seed: Annotated[Integer, Field(ge=0)] = 0
     sampler: Sampler = RandomSampler(kind="random")
-    avoidance: Literal["cbf", "apf"] = "cbf"
+    avoidance: Literal["robust", "cbf", "apf"] = "robust"
+    """The safety filter flown, as `gcs run --avoidance`: the robust filter by default."""
     observer: Literal["ido", "eso", "none"] = "ido"
     fixed: dict[str, Number] = {}
     """Key path -> value set in every flight before the parameters are drawn (e.g. ``run.duration_s``)."""
