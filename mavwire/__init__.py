@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 import inspect
 import operator
+import re
 import struct
 import types
 from collections.abc import Callable, Sequence
@@ -174,39 +175,63 @@ class Parser:
     def __init__(self, mav: mavlink.MAVLink):
         self.mav = mav
 
+    def idle(self) -> bool:
+        """Whether this parser may decode frames itself: pymavlink holds no bytes, and neither a signing key nor a
+        callback asks for pymavlink's own path."""
+        mav = self.mav
+        return not mav.buf_len() and mav.signing.secret_key is None and mav.callback is None
+
     def parse(self, data: bytes) -> list:
         """The messages in ``data`` (any bytes: whole packets, parts of one, garbage), in order."""
         mav = self.mav
-        if mav.buf_len() or mav.signing.secret_key is not None or mav.callback is not None:
+        if not self.idle():
             return mav.parse_buffer(data) or []
         data = bytes(data)  # slices are then the payload's bytes, whatever buffer came in
-        out, k, n = [], 0, len(data)
         view = memoryview(data)
-        while n - k >= MIN_FRAME and data[k] == MAGIC_V2 and data[k + 2] == 0:
-            end = k + data[k + 1] + MIN_FRAME
-            msgid = data[k + 7] | data[k + 8] << 8 | data[k + 9] << 16
-            decoder = _DECODERS.get(msgid)
-            if end > n or decoder is None:
-                break
-            crc = data[end - 2] | data[end - 1] << 8
-            if crc != mcrf4xx(decoder.extra, mcrf4xx(view[k + 1:end - 2])):
-                break  # pymavlink's BAD_DATA, from here on
-            header = {"mlen": data[k + 1], "seq": data[k + 4], "srcSystem": data[k + 5], "srcComponent": data[k + 6],
-                      "msgId": msgid, "incompat_flags": 0, "compat_flags": data[k + 3]}
-            msg = decoder.message(data[k + HEADER_LEN:end - 2], header)
-            buf = bytearray(view[k:end])
-            msg._msgbuf = buf
-            msg._payload = buf[6:-2]  # sic: pymavlink's offset, kept so that the messages are equal in every field
-            msg._crc = crc
-            out.append(msg)
-            k = end
-        if k:
-            mav.total_bytes_received += k
-            mav.total_packets_received += len(out)
-            mav.have_prefix_error = False
-        if k < n:
+        found, k = whole_frames(data, view)
+        out = [_message(data, view, *f) for f in found]
+        self.count(k, len(out))
+        if k < len(data):
             out.extend(mav.parse_buffer(data[k:]) or ())
         return out
+
+    def count(self, nbytes: int, packets: int) -> None:
+        """What pymavlink's parser counts of the whole frames decoded here."""
+        if nbytes:
+            mav = self.mav
+            mav.total_bytes_received += nbytes
+            mav.total_packets_received += packets
+            mav.have_prefix_error = False
+
+
+def whole_frames(data: bytes, view: memoryview) -> tuple[list[tuple[int, int, _Decoder, int]], int]:
+    """The frames at the start of ``data`` that pymavlink would decode to messages: whole, MAVLink 2, unsigned
+    (no incompatibility flag), of a known id, with a valid CRC (CRC_EXTRA included); as (start, end, decoder,
+    CRC) each, and the offset where they stop (the rest is pymavlink's: garbage, a bad CRC, a part, ...)."""
+    out, k, n = [], 0, len(data)
+    while n - k >= MIN_FRAME and data[k] == MAGIC_V2 and data[k + 2] == 0:
+        end = k + data[k + 1] + MIN_FRAME
+        decoder = _DECODERS.get(data[k + 7] | data[k + 8] << 8 | data[k + 9] << 16)
+        if end > n or decoder is None:
+            break
+        crc = data[end - 2] | data[end - 1] << 8
+        if crc != mcrf4xx(decoder.extra, mcrf4xx(view[k + 1:end - 2])):
+            break  # pymavlink's BAD_DATA, from here on
+        out.append((k, end, decoder, crc))
+        k = end
+    return out, k
+
+
+def _message(data: bytes, view: memoryview, k: int, end: int, decoder: _Decoder, crc: int):
+    """The pymavlink message of the whole frame ``data[k:end]``, equal to ``parse_buffer``'s in every attribute."""
+    header = {"mlen": data[k + 1], "seq": data[k + 4], "srcSystem": data[k + 5], "srcComponent": data[k + 6],
+              "msgId": decoder.cls.id, "incompat_flags": 0, "compat_flags": data[k + 3]}
+    msg = decoder.message(data[k + HEADER_LEN:end - 2], header)
+    buf = bytearray(view[k:end])
+    msg._msgbuf = buf
+    msg._payload = buf[6:-2]  # sic: pymavlink's offset, kept so that the messages are equal in every field
+    msg._crc = crc
+    return msg
 
 
 def _numpy_format(fmt: str) -> list[tuple[str, str]]:
@@ -311,3 +336,121 @@ class RowPacker:
         system = np.broadcast_to(system, (n,)).tolist()
         return [frame(self.unpacker.pack(*row), self.msgid, self.extra, s, sysid, component)[0]
                 for row, s, sysid in zip(zip(*values), seq, system)]
+
+
+_DTYPE_CODES = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8", "q": "<i8",
+                "f": "<f4", "d": "<f8"}
+
+
+@functools.cache
+def field_dtype(cls) -> np.dtype:
+    """The payload of ``cls`` as a numpy structured dtype, read off its ``struct`` format: one field per
+    message field, named as pymavlink names it, in wire order (an array field is a subarray, a char array
+    ``S<n>``: its bytes with the trailing NULs stripped, as pymavlink keeps them in ``_<name>_raw`` beside
+    the text it makes of them)."""
+    items = re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format.lstrip("<"))
+    assert len(items) == len(cls.ordered_fieldnames), cls
+    fields = []
+    for name, (count, code) in zip(cls.ordered_fieldnames, items):
+        n = int(count or 1)
+        if code in "sc":
+            fields.append((name, f"S{n}"))
+        else:
+            fields.append((name, _DTYPE_CODES[code], (n,)) if n > 1 else (name, _DTYPE_CODES[code]))
+    dtype = np.dtype(fields)
+    assert dtype.itemsize == cls.unpacker.size, cls
+    return dtype
+
+
+_HEADER_DTYPE = np.dtype([("magic", "u1"), ("mlen", "u1"), ("incompat_flags", "u1"), ("compat_flags", "u1"),
+                          ("seq", "u1"), ("system", "u1"), ("component", "u1"), ("msgid", "u1", (3,))])
+
+
+class Rows:
+    """Whole, CRC-valid frames of one message type, from any senders, decoded at once: row r is one packet.
+
+    The payloads are zero-padded to the full size (MAVLink 2 trims trailing
+    zeros; bytes past the dialect's fields are dropped), as pymavlink's
+    ``decode`` does, and read as one numpy structured array of
+    :func:`field_dtype`: ``rows["x"]`` is every packet's ``x`` as pymavlink
+    would decode it, bit for bit.
+    """
+
+    def __init__(self, decoder: _Decoder, frames: list[bytes]):
+        self.cls = decoder.cls
+        self._decoder = decoder
+        self.frames = frames
+        """Each packet's bytes (what a tlog records)."""
+        size = decoder.size
+        full, zeros = size + MIN_FRAME, bytes(size)
+        payloads = b"".join([f[HEADER_LEN:-2] if len(f) == full else (f[HEADER_LEN:-2] + zeros)[:size] for f in frames])
+        self.fields = np.frombuffer(payloads, dtype=field_dtype(decoder.cls))
+        header = np.frombuffer(b"".join([f[:HEADER_LEN] for f in frames]), dtype=_HEADER_DTYPE)
+        self.seq, self.system, self.component = header["seq"], header["system"], header["component"]
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """Field ``name`` of every row: (rows,) or, for an array field, (rows, length)."""
+        return self.fields[name]
+
+    def message(self, r: int) -> mavlink.MAVLink_message:
+        """Row ``r`` as the pymavlink message ``parse_buffer`` gives for it."""
+        f = self.frames[r]
+        return _message(f, memoryview(f), 0, len(f), self._decoder, f[-2] | f[-1] << 8)
+
+
+class Batch:
+    """What :func:`parse_fleet` found: the decoded frames by message id, and every message in order."""
+
+    def __init__(self, rows: dict[int, Rows], events: list[tuple[int, int, object]]):
+        self.rows = rows
+        """Message id -> the frames of that type decoded here."""
+        self.events = events
+        """In arrival order: (chunk index, message id, row of ``rows[message id]``) for a frame decoded here,
+        (chunk index, -1, message) for pymavlink's (BAD_DATA, a signed packet, ...)."""
+
+    def messages(self) -> list:
+        """Every event as a pymavlink message (as ``parser.parse`` of each chunk gives them), in order."""
+        return [self.rows[kind].message(x) if kind >= 0 else x for _, kind, x in self.events]
+
+
+def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
+                tail: Callable[[int, bytes], list | None] | None = None) -> Batch:
+    """``parser.parse(data)`` of every (parser, data) in order, with the frames of each message type decoded
+    for all chunks at once (:class:`Rows`).
+
+    A chunk is walked as :meth:`Parser.parse` walks it: its leading whole,
+    unsigned, CRC-valid frames are decoded here (when the parser is idle);
+    the rest goes to ``tail(chunk index, bytes)``, by default the chunk's
+    parser's ``mav.parse_buffer``: garbage, bad CRCs, partial, signed and
+    unknown packets are pymavlink's alone.  ``tail`` returning None drops
+    the whole chunk (the emulator's rule for a datagram pymavlink chokes on).
+    """
+    groups: dict[int, list[bytes]] = {}
+    decoders: dict[int, _Decoder] = {}
+    events: list[tuple[int, int, object]] = []
+    for c, (parser, data) in enumerate(chunks):
+        first = len(events)
+        k = 0
+        if parser.idle():
+            data = bytes(data)
+            found, k = whole_frames(data, memoryview(data))
+            for start, end, decoder, _ in found:
+                msgid = decoder.cls.id
+                group = groups.get(msgid)
+                if group is None:
+                    group = groups[msgid] = []
+                    decoders[msgid] = decoder
+                events.append((c, msgid, len(group)))
+                group.append(data[start:end])
+            parser.count(k, len(found))
+        if k < len(data):
+            rest = data[k:] if k else data
+            messages = tail(c, rest) if tail is not None else parser.mav.parse_buffer(rest) or []
+            if messages is None:
+                del events[first:]
+                continue
+            events.extend((c, -1, m) for m in messages)
+    return Batch({msgid: Rows(decoders[msgid], group) for msgid, group in groups.items()}, events)

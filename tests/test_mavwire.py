@@ -2,6 +2,7 @@
 
 import math
 import random
+import struct
 
 import numpy as np
 import pytest
@@ -140,3 +141,132 @@ def test_row_packer_rounds_to_float32_as_struct_does():
     wide = packer.pack([0] * 40, [1] * 40, 1, (7, np.resize(values, 40), 0.0, 0.0, b"X"))
     narrow = packer.pack([0] * 5, [1] * 5, 1, (7, values, 0.0, 0.0, b"X"))
     assert wide[:5] == narrow
+
+
+def bits(value):
+    """A decoded field compared bit for bit: floats by their IEEE bytes (NaN payloads too), lists elementwise."""
+    if isinstance(value, list):
+        return [bits(v) for v in value]
+    return ("f", struct.pack("<d", value)) if isinstance(value, float) else value
+
+
+def random_frame(cls, rng: random.Random, extra_bytes: int = 0) -> bytes:
+    """A frame of ``cls`` from random payload bytes (zeros often, so that MAVLink 2 trims trailing ones),
+    with ``extra_bytes`` past the dialect's fields (a newer sender's extensions)."""
+    size = min(cls.unpacker.size + extra_bytes, 255)
+    payload = bytes(rng.randrange(256) if rng.random() < 0.6 else 0 for _ in range(size))
+    if rng.random() < 0.3:  # a long run of zeros at the end: a short MAVLink 2 payload
+        cut = rng.randrange(1, size + 1)
+        payload = payload[:cut] + bytes(size - cut)
+    return mavwire.frame(payload, cls.id, cls.crc_extra, rng.randrange(256), rng.randrange(1, 256),
+                         rng.randrange(256))[0]
+
+
+@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.msgname)
+def test_fleet_parse_gives_pymavlinks_fields_bit_for_bit_for_every_message(cls):
+    rng = random.Random(1000 + cls.id)
+    frames = [random_frame(cls, rng, extra_bytes=rng.choice([0, 0, 0, 3])) for _ in range(12)]
+    frames.append(mavwire.frame(bytes(cls.unpacker.size), cls.id, cls.crc_extra, 0, 1, 1)[0])  # all zero: 1 byte
+    for _ in range(3):  # float fields of every kind: NaN, inf, denormal, -0.0 at random places
+        payload = bytearray(rng.randrange(256) for _ in range(cls.unpacker.size))
+        for at in range(0, len(payload) - 3, 4):
+            if rng.random() < 0.3:
+                payload[at:at + 4] = rng.choice([b"\x00\x00\xc0\x7f", b"\x01\x00\x80\x7f", b"\x00\x00\x80\xff",
+                                                 b"\x01\x00\x00\x00", b"\x00\x00\x00\x80"])
+        frames.append(mavwire.frame(bytes(payload), cls.id, cls.crc_extra, 7, 9, 1)[0])
+    senders = [mavwire.Parser(mavlink.MAVLink(None)) for _ in range(3)]
+    batch = mavwire.parse_fleet([(senders[i % 3], f) for i, f in enumerate(frames)])
+    want = [mavlink.MAVLink(None).parse_buffer(f)[0] for f in frames]
+    assert [state(m) for m in batch.messages()] == [state(m) for m in want]
+    assert [kind for _, kind, _ in batch.events] == [cls.id] * len(frames)  # every one decoded in numpy
+    rows = batch.rows[cls.id]
+    for name in cls.fieldnames:  # a char array: its bytes, which pymavlink keeps beside the text it makes of them
+        assert bits(rows[name].tolist()) == [bits(getattr(m, f"_{name}_raw", getattr(m, name))) for m in want], name
+    assert rows.system.tolist() == [m.get_srcSystem() for m in want]
+    assert rows.component.tolist() == [m.get_srcComponent() for m in want]
+    assert rows.seq.tolist() == [m.get_seq() for m in want]
+    assert sum(p.mav.total_packets_received for p in senders) == len(frames)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_fleet_parse_of_damaged_streams_is_each_parsers_parse(seed):
+    """Several senders' damaged streams, cut anywhere and interleaved: the messages, the bytes each parser
+    holds and its counters are those of pymavlink parsing each sender's chunks in order."""
+    rng = random.Random(seed)
+    senders = 3
+    cuts = []
+    for _ in range(senders):
+        data = stream(rng, 30)
+        at = sorted(rng.sample(range(1, len(data)), 8))
+        cuts.append([data[a:b] for a, b in zip([0, *at], [*at, len(data)])])
+    order = [s for s in range(senders) for _ in cuts[s]]
+    rng.shuffle(order)
+    slow = [mavlink.MAVLink(None) for _ in range(senders)]
+    fast = [mavlink.MAVLink(None) for _ in range(senders)]
+    for mav in slow + fast:
+        mav.robust_parsing = True
+    parsers = [mavwire.Parser(m) for m in fast]
+    taken = [0] * senders
+    chunks, want = [], []
+    for count, s in enumerate(order, 1):
+        chunk = cuts[s][taken[s]]
+        taken[s] += 1
+        chunks.append((parsers[s], chunk))
+        want.extend(slow[s].parse_buffer(chunk) or [])
+        if count % 5 == 0 or count == len(order):  # several batches, each parser's state carried over
+            got = mavwire.parse_fleet(chunks).messages()
+            assert [state(m) for m in got] == [state(m) for m in want]
+            chunks, want = [], []
+    for a, b in zip(fast, slow):
+        assert bytes(a.buf[a.buf_index:]) == bytes(b.buf[b.buf_index:])
+        assert (a.total_bytes_received, a.total_packets_received, a.total_receive_errors) == (
+            b.total_bytes_received, b.total_packets_received, b.total_receive_errors)
+
+
+def test_fleet_parse_rejects_corrupted_frames_as_pymavlink_does():
+    mav = mavlink.MAVLink(None, srcSystem=4, srcComponent=1)
+    good = mav.local_position_ned_encode(5, 1.0, 2.0, 3.0, 0.5, 0.0, 0.0).pack(mav)
+    rng = random.Random(5)
+    damaged = []
+    for _ in range(200):
+        frame = bytearray(good)
+        for _ in range(rng.randrange(1, 3)):
+            frame[rng.randrange(len(frame))] ^= 1 << rng.randrange(8)
+        damaged.append(bytes(frame))
+    damaged.append(good[:-1])  # cut short
+    damaged.append(good + good[:5])  # a whole frame and the start of the next
+    for frame in damaged:
+        slow, fast = mavlink.MAVLink(None), mavlink.MAVLink(None)
+        slow.robust_parsing = fast.robust_parsing = True
+        want = slow.parse_buffer(frame) or []
+        batch = mavwire.parse_fleet([(mavwire.Parser(fast), frame)])
+        assert [state(m) for m in batch.messages()] == [state(m) for m in want]
+        for (_, kind, _), m in zip(batch.events, want):  # what pymavlink refuses never reaches the columns
+            assert kind == -1 or m.get_type() == "LOCAL_POSITION_NED"
+        assert bytes(fast.buf[fast.buf_index:]) == bytes(slow.buf[slow.buf_index:])
+
+
+def test_fleet_parse_leaves_signed_links_to_pymavlink():
+    key = bytes(range(1, 33))
+    sender, receiver = mavlink.MAVLink(None, srcSystem=2, srcComponent=1), mavlink.MAVLink(None)
+    receiver.robust_parsing = True
+    SignedLink(sender, key)
+    SignedLink(receiver, key)
+    packet = mavwire.pack(sender, sender.local_position_ned_encode(5, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0))
+    batch = mavwire.parse_fleet([(mavwire.Parser(receiver), packet)])
+    assert not batch.rows and [kind for _, kind, _ in batch.events] == [-1]
+    (msg,) = batch.messages()
+    assert msg.get_type() == "LOCAL_POSITION_NED" and msg.get_signed()
+    unsigned = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    (bad,) = mavwire.parse_fleet([(mavwire.Parser(receiver), unsigned.heartbeat_encode(1, 2, 3, 4, 5).pack(
+        unsigned))]).messages()
+    assert bad.get_type() == "BAD_DATA"
+
+
+def test_a_tail_returning_none_drops_its_whole_chunk():
+    mav = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    good = mav.heartbeat_encode(1, 2, 3, 4, 5).pack(mav)
+    parsers = [mavwire.Parser(mavlink.MAVLink(None)) for _ in range(2)]
+    batch = mavwire.parse_fleet([(parsers[0], good + b"\x01garbage"), (parsers[1], good)],
+                                tail=lambda c, data: None)
+    assert [c for c, _, _ in batch.events] == [1]
