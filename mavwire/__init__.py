@@ -300,9 +300,10 @@ class RowPacker:
         self.size = cls.unpacker.size
         assert self.layout.itemsize == HEADER_LEN + self.size + 2, cls
 
-    def pack(self, seq: Sequence[int], system: Sequence[int], component: int, columns: Sequence) -> list[bytes]:
+    def pack(self, seq: Sequence[int], system: Sequence[int], component: int | Sequence[int],
+             columns: Sequence) -> list[bytes]:
         """Packets of the rows: ``columns`` are the payload's values in wire order (``struct`` order), arrays
-        or scalars broadcast over the rows."""
+        or scalars broadcast over the rows; ``component`` one id for all rows or one each."""
         if len(seq) < NUMPY_ROWS:
             return self._pack_each(seq, system, component, columns)
         n = len(seq)
@@ -333,9 +334,9 @@ class RowPacker:
         """The same packets with one ``struct`` call per row: cheaper than numpy's set-up for a few rows."""
         n = len(seq)
         values = [np.broadcast_to(c, (n,)).tolist() if not isinstance(c, bytes) else [c] * n for c in columns]
-        system = np.broadcast_to(system, (n,)).tolist()
-        return [frame(self.unpacker.pack(*row), self.msgid, self.extra, s, sysid, component)[0]
-                for row, s, sysid in zip(zip(*values), seq, system)]
+        system, component = (np.broadcast_to(x, (n,)).tolist() for x in (system, component))
+        return [frame(self.unpacker.pack(*row), self.msgid, self.extra, s, sysid, comp)[0]
+                for row, s, sysid, comp in zip(zip(*values), seq, system, component)]
 
 
 _DTYPE_CODES = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8", "q": "<i8",
@@ -376,11 +377,13 @@ class Rows:
     would decode it, bit for bit.
     """
 
-    def __init__(self, decoder: _Decoder, frames: list[bytes]):
+    def __init__(self, decoder: _Decoder, frames: list[bytes], chunks: list[int] | None = None):
         self.cls = decoder.cls
         self._decoder = decoder
         self.frames = frames
         """Each packet's bytes (what a tlog records)."""
+        self.chunks = chunks
+        """Each packet's chunk, the index in what :func:`parse_fleet` was given (None outside it)."""
         size = decoder.size
         full, zeros = size + MIN_FRAME, bytes(size)
         payloads = b"".join([f[HEADER_LEN:-2] if len(f) == full else (f[HEADER_LEN:-2] + zeros)[:size] for f in frames])
@@ -429,28 +432,39 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
     the whole chunk (the emulator's rule for a datagram pymavlink chokes on).
     """
     groups: dict[int, list[bytes]] = {}
+    owners: dict[int, list[int]] = {}
     decoders: dict[int, _Decoder] = {}
     events: list[tuple[int, int, object]] = []
+
     for c, (parser, data) in enumerate(chunks):
-        first = len(events)
-        k = 0
-        if parser.idle():
-            data = bytes(data)
-            found, k = whole_frames(data, memoryview(data))
+        mav, k, first = parser.mav, 0, len(events)
+        if len(mav.buf) == mav.buf_index and mav.signing.secret_key is None and mav.callback is None:  # idle
+            if type(data) is not bytes:
+                data = bytes(data)
+            n, found = len(data), None
+            if n >= MIN_FRAME and data[0] == MAGIC_V2 and data[2] == 0 and data[1] + MIN_FRAME == n:
+                decoder = _DECODERS.get(data[7] | data[8] << 8 | data[9] << 16)  # one whole frame: the usual chunk
+                if decoder is not None and data[-2] | data[-1] << 8 == mcrf4xx(decoder.extra, mcrf4xx(data[1:-2])):
+                    found = [(0, n, decoder, 0)]  # what whole_frames finds in it, without its loop
+            if found is None:
+                found = whole_frames(data, memoryview(data))[0]
             for start, end, decoder, _ in found:
                 msgid = decoder.cls.id
                 group = groups.get(msgid)
                 if group is None:
                     group = groups[msgid] = []
+                    owners[msgid] = []
                     decoders[msgid] = decoder
                 events.append((c, msgid, len(group)))
-                group.append(data[start:end])
+                group.append(data if end - start == n else data[start:end])
+                owners[msgid].append(c)
+                k = end
             parser.count(k, len(found))
         if k < len(data):
             rest = data[k:] if k else data
             messages = tail(c, rest) if tail is not None else parser.mav.parse_buffer(rest) or []
-            if messages is None:
+            if messages is None:  # its frames stay in the rows, but no event names them
                 del events[first:]
                 continue
             events.extend((c, -1, m) for m in messages)
-    return Batch({msgid: Rows(decoders[msgid], group) for msgid, group in groups.items()}, events)
+    return Batch({msgid: Rows(decoders[msgid], group, owners[msgid]) for msgid, group in groups.items()}, events)

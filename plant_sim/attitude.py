@@ -138,24 +138,49 @@ def decode_set_point(q, body_pitch_rate: float, thrust: float, type_mask: int, s
                      airframe: Airframe) -> SetPoint | None:
     """Decode one SET_ATTITUDE_TARGET with the vehicle's current speed; None if it is not flyable.
 
-    A set-point whose attitude is ignored (bit 0x80: body rates only) or with
-    a non-finite field is not flyable.  Bit 0x02 (pitch rate ignored, as
-    MAVSDK's ``offboard.set_attitude`` sends) means ``n = cos(gamma) cos(mu)``.
-    ``speed`` may also be a callable returning it, called only when it is needed.
+    :func:`decode_set_points` for one set-point.  ``speed`` may also be a
+    callable returning it, called only when it is needed (the pitch rate
+    is read).
     """
-    if type_mask & ATTITUDE_IGNORE:
-        return None
-    fields = [float(c) for c in q] + [float(body_pitch_rate), float(thrust)]
-    if not all(math.isfinite(f) for f in fields) or not any(fields[:4]):
-        return None
-    course, flight_path, bank = flight_path_of(*fields[:4])
-    pitch_rate = 0.0 if type_mask & BODY_PITCH_RATE_IGNORE else fields[4]
+    needs_speed = not type_mask & (ATTITUDE_IGNORE | BODY_PITCH_RATE_IGNORE)
+    v = float(speed() if callable(speed) else speed) if needs_speed else 0.0
     a = airframe
-    n = load_factor(pitch_rate, float(speed() if callable(speed) else speed), flight_path, bank, a.v_floor_mps,
-                    a.gravity_mps2)
-    return SetPoint(thrust_n=thrust_newtons(fields[5], a.thrust_scale_n, a.reverse_thrust),
-                    lift_n=n * a.mass_kg * a.gravity_mps2, bank_rad=bank, course_rad=course,
-                    flight_path_rad=flight_path)
+    ok, *decoded = decode_set_points(np.array([q], dtype=float), [body_pitch_rate], [thrust], [type_mask], v,
+                                     a.mass_kg, a.gravity_mps2, a.v_floor_mps, a.thrust_scale_n, a.reverse_thrust)
+    return SetPoint(*(float(x[0]) for x in decoded)) if ok[0] else None
+
+
+def decode_set_points(q, body_pitch_rate, thrust, type_mask, speed, mass, gravity, v_floor, thrust_scale,
+                      reverse_thrust) -> tuple[np.ndarray, ...]:
+    """Decode N SET_ATTITUDE_TARGETs at once, each with its vehicle's speed and airframe (arrays or scalars).
+
+    ``q`` is (N, 4) [w, x, y, z].  Returns (flyable, thrust N, lift N, bank,
+    course, flight path), (N,) each.  A set-point whose attitude is ignored
+    (bit 0x80: body rates only) or with a non-finite field or a zero
+    quaternion is not flyable (its other values are meaningless).  Bit 0x02
+    (pitch rate ignored, as MAVSDK's ``offboard.set_attitude`` sends) means
+    ``n = cos(gamma) cos(mu)``; the speed is then not used.  The operations
+    are those of :func:`flight_path_of`, :func:`load_factor` and
+    :func:`thrust_newtons`, in their order, on every row.
+    """
+    q = np.asarray(q, dtype=float)
+    rate, thrust = np.asarray(body_pitch_rate, dtype=float), np.asarray(thrust, dtype=float)
+    mask = np.asarray(type_mask)
+    finite = np.isfinite(q).all(axis=1) & np.isfinite(rate) & np.isfinite(thrust) & (q != 0).any(axis=1)
+    flyable = finite & (mask & ATTITUDE_IGNORE == 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w, x, y, z = q.T
+        norm = np.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+        pitch = np.arcsin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0))
+        yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        course, bank = (np.pi / 2 - yaw + np.pi) % (2.0 * np.pi) - np.pi, -roll
+        pitch_rate = np.where(mask & BODY_PITCH_RATE_IGNORE, 0.0, rate)
+        n = pitch_rate * np.maximum(speed, v_floor) / gravity + np.cos(pitch) * np.cos(bank)
+        low = np.where(reverse_thrust, -1.0, 0.0)
+        thrust_n = np.minimum(np.maximum(thrust, low), 1.0) * thrust_scale
+        return flyable, thrust_n, n * mass * gravity, bank, course, pitch
 
 
 @dataclass(frozen=True)

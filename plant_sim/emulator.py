@@ -35,10 +35,11 @@ import numpy as np
 import mavwire
 from mission import Mission
 
+from . import px4
 from .aircraft import Px4Fleet
 from .attitude import Airframe, AttitudeSetPoint
 from .loiter import LoiterGuidance
-from .px4 import COMPONENT_ID, Px4Vehicle
+from .px4 import COMPONENT_ID, HOLD, OFFBOARD, Px4Vehicle
 from .scenario import fleet_from_mission
 from .telemetry import STREAM_CLASSES, STREAMS, FleetSchedule, Home, VehicleState
 
@@ -148,9 +149,15 @@ class Emulator:
 
         Returns whether they held a packet that passed every check (with a key: a signed one).
         """
-        accepted = self.vehicles[index].receive(data, self.time_us, lambda: self._states([index])[0],
-                                                lambda: self._speed(index))
-        self._sync(index)
+        return self.receive_all([(index, data)])[0]
+
+    def receive_all(self, items: list[tuple[int, bytes]]) -> list[bool]:
+        """:meth:`receive` of every (vehicle index, bytes) in order, parsed together (:func:`plant_sim.px4.receive_all`:
+        the set-points of the whole fleet decoded at once)."""
+        accepted = px4.receive_all([(self.vehicles[i], data) for i, data in items], self.time_us,
+                                   lambda c: self._states([items[c][0]])[0], lambda c: self._speed(items[c][0]),
+                                   lambda c: self._sync_modes(items[c][0]))
+        self._sync_set_points(dict.fromkeys(i for i, _ in items))  # nothing reads them in between: the last ones
         return accepted
 
     def advance(self, dt_s: float) -> None:
@@ -198,23 +205,41 @@ class Emulator:
     # -- inside ------------------------------------------------------------------------------
     def _sync(self, i: int) -> None:
         """Copy vehicle ``i``'s endpoint state (modes, set-point) into the arrays; start its loiter if it must."""
+        self._sync_modes(i)
+        self._sync_set_points([i])
+
+    def _sync_modes(self, i: int) -> None:
+        """Vehicle ``i``'s armed state and modes into the arrays; start its loiter if it must."""
         v = self.vehicles[i]
-        self._armed[i], self._offboard[i], self._hold[i] = v.armed, v.offboard, v.hold
-        if v.set_point is not None:
-            sp = v.set_point
-            if isinstance(sp, AttitudeSetPoint):  # the px4 profile: roll, pitch, throttle
-                self._set_point[i] = sp.roll_rad, sp.pitch_rad, sp.throttle, np.nan, np.nan
-            else:
-                self._set_point[i] = sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad
-            self._set_point_us[i] = v.set_point_us
+        mode = v.main_mode, v.sub_mode
+        self._armed[i], self._offboard[i], self._hold[i] = v.armed, mode == OFFBOARD, mode == HOLD
         self._commands_changed = True
-        loitering = v.armed and v.hold
+        loitering = v.armed and mode == HOLD
         if loitering and not self._loitering[i]:
             started = np.zeros(self.fleet.size, dtype=bool)
             started[i] = True
             _, course, _ = self.fleet.flight_path()
             self.loiter.enter(started, self.fleet.position, course)
         self._loitering[i] = loitering
+
+    def _sync_set_points(self, indices) -> None:
+        """The last set-points of the vehicles ``indices`` into the arrays, all at once."""
+        rows, values, times = [], [], []
+        for i in indices:
+            v = self.vehicles[i]
+            sp = v.set_point
+            if sp is None:
+                continue
+            rows.append(i)
+            times.append(v.set_point_us)
+            if isinstance(sp, AttitudeSetPoint):  # the px4 profile: roll, pitch, throttle
+                values.append((sp.roll_rad, sp.pitch_rad, sp.throttle, np.nan, np.nan))
+            else:
+                values.append((sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad))
+        if rows:
+            self._set_point[rows] = values
+            self._set_point_us[rows] = times
+        self._commands_changed = True
 
     def _check_offboard_loss(self) -> None:
         """The offboard-loss failsafe of every vehicle at once; only those that lose their set-points are touched."""

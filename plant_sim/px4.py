@@ -19,14 +19,25 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 import mavwire
 from mission.signing import SignedLink, count_refused
 
-from .attitude import REFUSED_BAD, Airframe, AttitudeSetPoint, SetPoint, decode_px4_set_point, decode_set_point
+from .attitude import (
+    ATTITUDE_IGNORE,
+    BODY_PITCH_RATE_IGNORE,
+    REFUSED_BAD,
+    Airframe,
+    AttitudeSetPoint,
+    SetPoint,
+    decode_px4_set_point,
+    decode_set_point,
+    decode_set_points,
+)
 from .telemetry import DEFAULT_RATES_HZ, STREAM_IDS, Home, StreamSchedule, TelemetryEncoder, VehicleState
 
 COMPONENT_ID = 1
@@ -111,6 +122,9 @@ class Px4Vehicle:
                  schedule: StreamSchedule, signing_key: bytes | None = None):
         self.sysid = sysid
         self.airframe = airframe
+        a = airframe
+        self.decoding = (a.mass_kg, a.gravity_mps2, a.v_floor_mps, a.thrust_scale_n, a.reverse_thrust)
+        """The airframe's arguments of :func:`plant_sim.attitude.decode_set_points`."""
         self.home = home
         self.mav = mavlink.MAVLink(file=None, srcSystem=sysid, srcComponent=COMPONENT_ID)
         self.mav.robust_parsing = True  # bad CRCs become BAD_DATA messages, not exceptions
@@ -178,25 +192,34 @@ class Px4Vehicle:
         Returns whether it held a packet of a known message that passed every
         check (its sender may be answered; with a key, it had the signature).
         """
-        try:
-            messages = self._parser.parse(data)
-        except Exception:  # noqa: BLE001 - malformed input must never stop the vehicle
-            messages = []
-            self.rejected["malformed"] += 1
-        self._reset_parser()
-        accepted = False
         if speed is None:
             speed = lambda: state().speed  # noqa: E731
-        for msg in messages:
-            if count_refused(msg, self.rejected, self.signing) is not None:
-                continue  # bad, or an unknown id whose CRC and signature were not checked: never act on it
-            handler = self._handlers.get(msg.get_type())
-            if handler is not None:
-                handler(msg, now_us, state, speed)
-            accepted = True
-        if self.rejected != self._reported:
+        return receive_all([(self, data)], now_us, lambda c: state(), lambda c: speed())[0]
+
+    def _parse_rest(self, data: bytes) -> list | None:
+        """pymavlink's parse of what the fleet parse leaves of a datagram; None if it choked (counted malformed).
+        The parser is reset after: the next datagram starts afresh."""
+        try:
+            return self.mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - malformed input must never stop the vehicle
+            self.rejected["malformed"] += 1
+            return None
+        finally:
+            self._reset_parser()
+
+    def _take(self, msg, now_us: int, state, speed) -> bool:
+        """Handle one parsed message; whether it passed every check."""
+        if count_refused(msg, self.rejected, self.signing) is not None:
+            return False  # bad, or an unknown id whose CRC and signature were not checked: never act on it
+        handler = self._handlers.get(msg.get_type())
+        if handler is not None:
+            handler(msg, now_us, state, speed)
+        return True
+
+    def _finish(self, now_us: int) -> None:
+        """After each datagram: report what was rejected (at most once per REJECTION_REPORT_INTERVAL_US)."""
+        if (self.rejected or self._reported) and self.rejected != self._reported:
             self._report_rejections(now_us)
-        return accepted
 
     def _report_rejections(self, now_us: int) -> None:
         """A STATUSTEXT with what was rejected since the last one, at most once per REJECTION_REPORT_INTERVAL_US."""
@@ -214,26 +237,33 @@ class Px4Vehicle:
         self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
 
     def _on_set_attitude_target(self, msg, now_us, state, speed) -> None:
-        if msg.target_system != self.sysid:
+        self._set_attitude_target(msg.target_system, msg.q, msg.body_pitch_rate, msg.thrust, msg.type_mask, now_us,
+                                  speed)
+
+    def _set_attitude_target(self, target_system: int, q, body_pitch_rate: float, thrust: float, type_mask: int,
+                             now_us: int, speed, decoded=None, flyable: bool | None = None) -> None:
+        """SET_ATTITUDE_TARGET's fields (a message's, or a row of the fleet parse's columns).
+
+        ``decoded`` and ``flyable``, where given, are what :func:`decode_set_point` and :func:`flyable` make of
+        them, computed for the fleet at once (:func:`receive_all`)."""
+        if target_system != self.sysid:
             return  # MAVSDK sends every packet to every vehicle on a connection
-        if self.airframe.px4_profile:
-            sp, why = decode_px4_set_point(msg.q, msg.thrust, msg.type_mask)
-            if sp is None or not self._flyable(msg.q, 0.0):
+        px4 = self.airframe.px4_profile
+        if flyable is None:
+            flyable = bool(flyable_set_points(np.array([q], dtype=float), 0.0 if px4 else body_pitch_rate)[0])
+        if px4:
+            sp, why = decode_px4_set_point(q, thrust, type_mask)
+            if sp is None or not flyable:
                 self.rejected[why or REFUSED_BAD] += 1  # not an offboard signal: the last valid set-point stays
                 return
             self.set_point, self.set_point_us = sp, now_us
             return
-        sp = decode_set_point(msg.q, msg.body_pitch_rate, msg.thrust, msg.type_mask, speed, self.airframe)
-        if sp is None or not self._flyable(msg.q, msg.body_pitch_rate):
+        sp = decoded if decoded is not None else decode_set_point(q, body_pitch_rate, thrust, type_mask, speed,
+                                                                  self.airframe)
+        if not sp or not flyable:
             self.rejected["bad_setpoint"] += 1  # the last valid set-point stays in force
             return
         self.set_point, self.set_point_us = sp, now_us
-
-    @staticmethod
-    def _flyable(q, body_pitch_rate: float) -> bool:
-        """A unit quaternion and a pitch rate an aircraft could mean (the decoder checked finiteness)."""
-        norm = math.sqrt(sum(c * c for c in q))
-        return abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE and abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS
 
     def _on_ping(self, msg, now_us, state, speed) -> None:
         if msg.target_system == 0 and msg.target_component == 0:  # a request; otherwise an answer to us
@@ -340,3 +370,70 @@ class Px4Vehicle:
         capabilities = mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
         return self.mav.autopilot_version_encode(capabilities, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                                  0, 0, self.sysid)
+
+
+_SET_ATTITUDE_TARGET = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET
+_NEEDS_SPEED = ATTITUDE_IGNORE | BODY_PITCH_RATE_IGNORE
+
+
+def flyable_set_points(q, body_pitch_rate) -> np.ndarray:
+    """Unit quaternions (N, 4) and pitch rates an aircraft could mean (the decoder checks finiteness), (N,)."""
+    w, x, y, z = np.asarray(q, dtype=float).T
+    with np.errstate(invalid="ignore"):
+        norm = np.sqrt(w * w + x * x + y * y + z * z)
+        return (np.abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE) & (np.abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS)
+
+
+def _set_point_columns(rows: mavwire.Rows, vehicles: list[Px4Vehicle], speed: Callable[[int], float]) -> tuple:
+    """SET_ATTITUDE_TARGET rows as the arguments of ``Px4Vehicle._set_attitude_target``: the fields as plain
+    Python values, and what the set-point decoders make of them, all rows at once (row r is vehicle r's)."""
+    f = rows.fields
+    q, rate, thrust, mask = (f[name].astype(float) if name != "type_mask" else f[name]
+                             for name in ("q", "body_pitch_rate", "thrust", "type_mask"))
+    px4 = np.array([v.airframe.px4_profile for v in vehicles])
+    flyable = flyable_set_points(q, np.where(px4, 0.0, rate))
+    needs = ((mask & _NEEDS_SPEED) == 0).tolist()
+    speeds = [speed(c) if need else 0.0 for c, need in zip(rows.chunks, needs)]
+    a = np.array([v.decoding for v in vehicles]).T
+    ok, *decoded = decode_set_points(q, rate, thrust, mask, speeds, *a)
+    set_points = [SetPoint(*row) if good and not profile else False
+                  for good, profile, row in zip(ok.tolist(), px4.tolist(), zip(*(x.tolist() for x in decoded)))]
+    return (f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(), f["thrust"].tolist(),
+            f["type_mask"].tolist(), set_points, flyable.tolist())
+
+
+def receive_all(items: Sequence[tuple[Px4Vehicle, bytes]], now_us: int, state: Callable[[int], VehicleState],
+                speed: Callable[[int], float], after: Callable[[int], None] | None = None) -> list[bool]:
+    """:meth:`Px4Vehicle.receive` of every (vehicle, datagram) in order, parsed together.
+
+    The datagrams are parsed fleet-wide (:func:`mavwire.parse_fleet`): the
+    set-points' fields come from one numpy decode of all of them; the rest
+    (commands, pings, whatever pymavlink refuses or a signed link checks)
+    from pymavlink's messages, as one vehicle's receive handles them.
+    ``state(c)`` and ``speed(c)`` are those of datagram c's vehicle, asked
+    only when needed; ``after(c)`` runs after each datagram is handled.
+    Returns, per datagram, whether it held a packet that passed every check.
+    """
+    batch = mavwire.parse_fleet([(v._parser, data) for v, data in items], lambda c, data: items[c][0]._parse_rest(data))
+    events, e, out = batch.events, 0, []
+    set_points = None
+    for c, (vehicle, _) in enumerate(items):
+        accepted = False
+        state_c, speed_c = (lambda c=c: state(c)), (lambda c=c: speed(c))
+        while e < len(events) and events[e][0] == c:
+            _, kind, x = events[e]
+            e += 1
+            if kind == _SET_ATTITUDE_TARGET:
+                if set_points is None:
+                    rows = batch.rows[kind]
+                    set_points = _set_point_columns(rows, [items[c][0] for c in rows.chunks], speed)
+                target, q, rate, thrust, mask, decoded, flyable = (column[x] for column in set_points)
+                vehicle._set_attitude_target(target, q, rate, thrust, mask, now_us, speed_c, decoded, flyable)
+                accepted = True
+            else:
+                accepted |= vehicle._take(batch.rows[kind].message(x) if kind >= 0 else x, now_us, state_c, speed_c)
+        vehicle._finish(now_us)
+        if after is not None:
+            after(c)
+        out.append(accepted)
+    return out

@@ -8,7 +8,7 @@ baseline / ours of the wall times is what the wire leaves of the speed.
 
 The profile times sections of one MAVLink flight by wrapping the methods
 that bound them: the plant's integration (``fleet.advance``), the emulated
-vehicles' MAVLink work (``Emulator.advance`` and ``receive`` less the
+vehicles' MAVLink work (``Emulator.advance`` and ``receive_all`` less the
 plant: parsing set-points, encoding telemetry, the PX4 logic), the ground
 station's link (the transport's read/send/advance less the emulator), and
 the rest of the loop (the controller and the recorder).
@@ -81,7 +81,7 @@ def profile(mission: Mission) -> dict:
     for method in ("read_states", "send_commands", "advance"):
         timers.wrap(transport, method, "transport")
     timers.wrap(emulator, "advance", "emulator")  # the plant and the telemetry it emits
-    timers.wrap(emulator, "receive", "emulator")  # set-points parsed and decoded
+    timers.wrap(emulator, "receive_all", "emulator")  # set-points parsed and decoded (receive goes through it)
     timers.wrap(emulator.fleet, "advance", "plant")
     total = _flight_seconds(mission, transport)
     s = timers.seconds

@@ -49,8 +49,10 @@ def lockstep_pair(mission: Mission, tlog_path: Path | None = None,
     start = time.time()
     tlog = Tlog(tlog_path, clock=lambda: start + clock()) if tlog_path is not None else None
     # looked up on each call, so that gcs bench can time the emulator's methods
+    def receive_all(items):  # the fleet's set-points of a tick in one call (Link.send_rows)
+        emulator.receive_all(items)
     pipes = [PipeConnection(f"pipe:{sysid}", lambda data, i=i: emulator.receive(i, data), partial(emulator.outgoing, i),
-                            tlog) for i, sysid in enumerate(emulator.sysids)]
+                            tlog, write_many=receive_all, key=i) for i, sysid in enumerate(emulator.sysids)]
     for pipe, sysid in zip(pipes, emulator.sysids):
         pipe.vehicle = sysid
         if signing_key is not None:

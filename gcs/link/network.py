@@ -81,6 +81,9 @@ class Connection:
         mav.robust_parsing = True  # bad CRCs become BAD_DATA messages (counted), not exceptions
         self._parser = mavwire.Parser(mav)  # mav.parse_buffer, with whole valid frames decoded faster
         self.tlog = tlog
+        self.write_many: Callable[[list[tuple[object, bytes]]], None] | None = None
+        """Where several connections' packets may go in one call (with :attr:`key`); None: one write each."""
+        self.key: object = None
         self.faults: LinkFaultModel | None = None
         """Injected faults between this end and the vehicles (tests, ``link_faults:``); None: a clean link."""
         self.vehicle: int = 0
@@ -133,6 +136,31 @@ class Connection:
                 self.tlog.write(m.get_msgbuf())
         return msgs
 
+    @property
+    def faulty(self) -> bool:
+        """Injected faults act on this connection now: what it receives goes through the fault model."""
+        return self.faults is not None and self.faults.active
+
+    def read_chunks(self) -> list[bytes]:
+        """The bytes waiting, unparsed, as they came (datagrams, stream reads, pipe packets)."""
+        raise NotImplementedError
+
+    def _read(self) -> Iterable[mavlink.MAVLink_message]:
+        out = []
+        for chunk in self.read_chunks():
+            out.extend(self._parser.parse(chunk))
+        return out
+
+    def parse_rest(self, data: bytes) -> list[mavlink.MAVLink_message]:
+        """pymavlink's parse of ``data`` (what :func:`mavwire.parse_fleet` leaves it), less what is refused
+        (counted as :meth:`receive` counts it)."""
+        return self._counted(self.mav.parse_buffer(data) or ())
+
+    def sent(self, buf: bytes) -> None:
+        """Count a packet packed elsewhere with this connection's sequence number (already advanced)."""
+        self.mav.total_packets_sent += 1
+        self.mav.total_bytes_sent += len(buf)
+
     def _counted(self, messages) -> list[mavlink.MAVLink_message]:
         """The messages without BAD_DATA (unknown ids are passed on); what was refused, and why, counted in
         :attr:`rejected`."""
@@ -145,9 +173,6 @@ class Connection:
                 self._emit(item)
             else:
                 self._arrived.append(item)
-
-    def _read(self) -> Iterable[mavlink.MAVLink_message]:
-        raise NotImplementedError
 
     def fileno(self) -> int | None:
         """A descriptor to wait on with select(), or None."""
@@ -179,9 +204,9 @@ class UrlConnection(Connection):
     def _write_packet(self, buf: bytes) -> None:
         self._file.write(buf)
 
-    def _read(self):
-        # Raw reads and one parse of each whole read (mavwire), not mavutil's recv_msg: that parses byte by
-        # byte and copies every message into its own tables, about half of a real-time tick at 50 vehicles.
+    def read_chunks(self) -> list[bytes]:
+        # Raw reads, parsed whole (mavwire), not mavutil's recv_msg: that parses byte by byte and copies every
+        # message into its own tables, about half of a real-time tick at 50 vehicles.
         out = []
         for _ in range(MAX_MESSAGES_PER_POLL):
             try:
@@ -190,7 +215,7 @@ class UrlConnection(Connection):
                 break
             if not data:
                 break
-            out.extend(self._parser.parse(bytes(data)))
+            out.append(bytes(data))
         return out
 
     def fileno(self) -> int | None:
@@ -202,13 +227,20 @@ class UrlConnection(Connection):
 
 
 class PipeConnection(Connection):
-    """A connection over in-memory byte pipes: ``write(bytes)`` and ``read() -> list[bytes]``."""
+    """A connection over in-memory byte pipes: ``write(bytes)`` and ``read() -> list[bytes]``.
+
+    ``write_many``, optional, takes several pipes' packets in one call, as a
+    list of (``key``, bytes): :meth:`~gcs.link.vehicles.Link.send_rows`
+    hands the fleet's set-points to the pipes that share it at once.
+    """
 
     def __init__(self, name: str, write: Callable[[bytes], None], read: Callable[[], list[bytes]],
-                 tlog: Tlog | None = None):
+                 tlog: Tlog | None = None, write_many: Callable[[list[tuple[object, bytes]]], None] | None = None,
+                 key: object = None):
         self._write, self._read_bytes = write, read
         mav = mavlink.MAVLink(self, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID)
         super().__init__(name, mav, tlog)
+        self.write_many, self.key = write_many, key
 
     def write(self, buf: bytes) -> None:
         """The pymavlink file interface: ``MAVLink.send`` writes the packed packet here."""
@@ -216,8 +248,5 @@ class PipeConnection(Connection):
 
     _write_packet = write
 
-    def _read(self):
-        out = []
-        for chunk in self._read_bytes():
-            out.extend(self._parser.parse(chunk))
-        return out
+    def read_chunks(self) -> list[bytes]:
+        return self._read_bytes()

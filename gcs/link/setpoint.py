@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+import mavwire
 from mission import Mission
 
 from ..control.lag import AttitudeLag, LagModel
@@ -103,12 +104,28 @@ def held(sp: Setpoints, speed, scales: SetpointScales | Px4Scales, course=None, 
                       lift=load * scales.mass * scales.g, bank=mu)
 
 
+SET_ATTITUDE_TARGET = mavlink.MAVLink_set_attitude_target_message
+PACKER = mavwire.RowPacker(SET_ATTITUDE_TARGET)
+"""Packs the fleet's SET_ATTITUDE_TARGETs at once (:func:`columns`)."""
+
+
+def _arguments(sp: Setpoints, target_system, time_boot_ms: int, q, body_pitch_rate, thrust) -> list:
+    """SET_ATTITUDE_TARGET's constructor arguments: addressed to component 1, roll and yaw rates 0."""
+    return [time_boot_ms & 0xFFFFFFFF, target_system, 1, sp.type_mask, q, 0.0, body_pitch_rate, 0.0, thrust]
+
+
 def message(sp: Setpoints, i: int, target_system: int,
             time_boot_ms: int) -> mavlink.MAVLink_set_attitude_target_message:
     """The SET_ATTITUDE_TARGET of vehicle ``i`` addressed to ``target_system``, component 1."""
-    return mavlink.MAVLink_set_attitude_target_message(
-        time_boot_ms & 0xFFFFFFFF, target_system, 1, sp.type_mask, sp.quaternion[i].tolist(),
-        0.0, float(sp.body_pitch_rate[i]), 0.0, float(sp.thrust[i]))
+    return SET_ATTITUDE_TARGET(*_arguments(sp, target_system, time_boot_ms, sp.quaternion[i].tolist(),
+                                           float(sp.body_pitch_rate[i]), float(sp.thrust[i])))
+
+
+def columns(sp: Setpoints, target_systems, time_boot_ms: int) -> list:
+    """The payload columns (wire order) of :func:`message` for every vehicle i, addressed to ``target_systems[i]``:
+    what :data:`PACKER` packs, the same bytes."""
+    return mavwire.wire_values(SET_ATTITUDE_TARGET, _arguments(sp, np.asarray(target_systems), time_boot_ms,
+                                                               sp.quaternion.T, sp.body_pitch_rate, sp.thrust))
 
 
 # -- the px4 profile ----------------------------------------------------------------------------------

@@ -259,8 +259,9 @@ class MavlinkTransport:
 
     def _send_last(self) -> None:
         ms = int(1e3 * (self.link.clock() - self._origin)) if self.realtime else round(1e3 * self._ticks * self.period)
-        for i, sysid in enumerate(self.sysids):
-            self.link.send(sysid, setpoint.message(self._last, i, sysid, ms))
+        sp, sysids = self._last, self.sysids
+        self.link.send_rows(sysids, setpoint.PACKER, setpoint.columns(sp, sysids, ms),
+                            lambda i: setpoint.message(sp, i, sysids[i], ms))
 
     def engage(self) -> bool:
         """After the first set-points: stream them (real time), switch every vehicle to OFFBOARD, arm it.

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+import mavwire
+
 from . import frames
 from .enums import AUTOPILOT_COMPONENT_ID, RESULT_NAMES, px4_mode_name
 from .errors import LinkError
@@ -33,6 +35,9 @@ REBOOT_BACKWARDS_MS = 10_000
 """A state this much older than the newest is a rebooted vehicle, not a late packet."""
 LAG_WINDOW = 250
 """Samples over which a vehicle's clock offset is taken as its least arrival lag (5 s at 50 Hz)."""
+_ENU_SIGNS = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
+"""NED (north, east, down) -> ENU, after the swap of the first two: the sign of each component."""
+_DIST = np.frombuffer(b"DIST\x00", dtype=np.uint8)
 HEARTBEAT_LOST_S = 3.0
 """A vehicle without a heartbeat for this long is lost (MAVSDK and QGroundControl use 3 s too)."""
 POLL_INTERVAL_S = 0.005
@@ -78,6 +83,10 @@ class VehicleStatus:
     """``min(lags)``, kept up to date by :meth:`add_lag` (read twice a tick for every vehicle)."""
     truth: dict[int, tuple[int, np.ndarray]] = field(default_factory=dict)
     """Recent DIST samples by their time in ms: (us, ENU disturbance)."""
+    truth_newest: int = 0
+    """The latest time in :attr:`truth`, ms."""
+    truth_in_order: bool = True
+    """Every sample in :attr:`truth` came after the ones before it in time: the first key is the oldest."""
     ignored_states: int = 0
     """Positions dropped as older than, or the same as, the newest (late, reordered or duplicated packets)."""
     resync: bool = False
@@ -164,6 +173,10 @@ class Link:
             "HEARTBEAT": self._on_heartbeat, "LOCAL_POSITION_NED": self._on_local_position,
             "DEBUG_VECT": self._on_debug_vect, "COMMAND_ACK": self._on_ack, "STATUSTEXT": self._on_statustext,
         }
+        self._handled_ids = {getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in self._handlers}
+        self._columns = {mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position_columns,
+                         mavlink.MAVLINK_MSG_ID_DEBUG_VECT: self._debug_vect_columns}
+        """Telemetry taken from a fleet parse's columns: message id -> (sysid per row, handler, its arguments per row)."""
 
     def _block(self, seconds: float) -> None:
         """Wait up to ``seconds`` for a packet on any connection."""
@@ -181,13 +194,81 @@ class Link:
 
     # -- receiving ---------------------------------------------------------------------
     def poll(self) -> None:
-        """Take everything waiting on every connection."""
+        """Take everything waiting on every connection, in order.
+
+        The connections without injected faults are read together and parsed
+        fleet-wide (:func:`mavwire.parse_fleet`): each message type's frames
+        from all of them decoded at once, the telemetry taken from the
+        columns (:meth:`_fleet`); a connection under faults hands its
+        messages through its fault model (``Connection.receive``).
+        """
+        run: list[Connection] = []
         for conn in self._ready():
-            for msg in conn.receive():
-                vehicle = self.vehicles.get(msg.get_srcSystem())
-                handler = self._handlers.get(msg.get_type())
-                if vehicle is not None and handler is not None:
-                    handler(vehicle, msg, conn)
+            if conn.faulty:
+                self._fleet(run)
+                run = []
+                for msg in conn.receive():
+                    self._dispatch(msg, conn)
+            else:
+                run.append(conn)
+        self._fleet(run)
+
+    def _dispatch(self, msg, conn: Connection) -> None:
+        vehicle = self.vehicles.get(msg.get_srcSystem())
+        handler = self._handlers.get(msg.get_type())
+        if vehicle is not None and handler is not None:
+            handler(vehicle, msg, conn)
+
+    def _fleet(self, conns: list[Connection]) -> None:
+        """Read and handle the connections ``conns`` together; what each receives is logged as
+        ``Connection.receive`` logs it."""
+        chunks, owner = [], []
+        for conn in conns:
+            for data in conn.read_chunks():
+                chunks.append((conn._parser, data))
+                owner.append(conn)
+        if not chunks:
+            return
+        batch = mavwire.parse_fleet(chunks, lambda c, data: owner[c].parse_rest(data))
+        columns: dict[int, tuple | None] = {}
+        vehicles = self.vehicles
+        for c, kind, x in batch.events:
+            conn = owner[c]
+            if kind < 0:
+                if conn.tlog is not None:
+                    conn.tlog.write(x.get_msgbuf())
+                self._dispatch(x, conn)
+                continue
+            rows = batch.rows[kind]
+            if conn.tlog is not None:
+                conn.tlog.write(rows.frames[x])
+            if kind not in columns:
+                prepare = self._columns.get(kind)
+                columns[kind] = prepare(rows) if prepare is not None else None
+            fields = columns[kind]
+            if fields is None:  # a message read whole (HEARTBEAT, COMMAND_ACK, ...), or one nobody handles
+                if kind in self._handled_ids:
+                    self._dispatch(rows.message(x), conn)
+                continue
+            sysids, handler, arguments = fields
+            vehicle = vehicles.get(sysids[x])
+            if vehicle is not None:
+                handler(vehicle, *arguments[x])
+
+    def _local_position_columns(self, rows: mavwire.Rows) -> tuple:
+        f = rows.fields
+        ned = np.column_stack([f[k] for k in ("x", "y", "z", "vx", "vy", "vz")]).astype(float)
+        enu = ned[:, [1, 0, 2, 4, 3, 5]] * _ENU_SIGNS
+        return rows.system.tolist(), self._local_position, list(zip(
+            f["time_boot_ms"].tolist(), np.isfinite(ned).all(axis=1).tolist(), enu[:, :3], enu[:, 3:]))
+
+    def _debug_vect_columns(self, rows: mavwire.Rows) -> tuple:
+        f = rows.fields
+        name = np.ascontiguousarray(f["name"]).view(np.uint8).reshape(len(rows), -1)
+        dist = (name[:, :5] == _DIST).all(axis=1)  # the text up to its first NUL is "DIST", as pymavlink reads it
+        ned = np.column_stack([f["x"], f["y"], f["z"]]).astype(float)
+        return rows.system.tolist(), self._debug_vect, list(zip(
+            dist.tolist(), f["time_usec"].tolist(), np.isfinite(ned).all(axis=1).tolist(), ned[:, [1, 0, 2]] * _ENU_SIGNS[:3]))
 
     def _on_heartbeat(self, v: VehicleStatus, msg, conn: Connection) -> None:
         if msg.get_srcComponent() != AUTOPILOT_COMPONENT_ID or msg.type == mavlink.MAV_TYPE_GCS:
@@ -207,35 +288,52 @@ class Link:
             self.event(f"{v.name} (sysid {v.sysid}) is back: heartbeat received")
 
     def _on_local_position(self, v: VehicleStatus, msg, conn) -> None:
-        if not all(map(math.isfinite, (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))):
+        self._local_position(v, msg.time_boot_ms, all(map(math.isfinite, (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))),
+                             frames.enu_of_ned(msg.x, msg.y, msg.z), frames.enu_of_ned(msg.vx, msg.vy, msg.vz))
+
+    def _local_position(self, v: VehicleStatus, time_boot_ms: int, finite: bool, position: np.ndarray,
+                        velocity: np.ndarray) -> None:
+        """LOCAL_POSITION_NED, its position and velocity in ENU."""
+        if not finite:
             self.rejected["non_finite"] += 1
             return
         newest = v.state_boot_ms
-        if newest is not None and not v.resync and newest - REBOOT_BACKWARDS_MS < msg.time_boot_ms <= newest:
+        if newest is not None and not v.resync and newest - REBOOT_BACKWARDS_MS < time_boot_ms <= newest:
             v.ignored_states += 1  # the freshest state stands
             return
         v.resync = False
-        v.position = frames.enu_of_ned(msg.x, msg.y, msg.z)
-        v.velocity = frames.enu_of_ned(msg.vx, msg.vy, msg.vz)
-        v.state_boot_ms, v.state_at = msg.time_boot_ms, self.clock()
+        v.position, v.velocity = position, velocity
+        v.state_boot_ms, v.state_at = time_boot_ms, self.clock()
         if v.sample_complete():
             v.sample_at = v.state_at
         if v.disturbance_us is None:  # a vehicle without the DIST stream: the sample is complete
             v.add_lag(v.state_at - v.sample_us() * 1e-6)
 
     def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
-        if _text(msg.name) == "DIST":
-            if not all(map(math.isfinite, (msg.x, msg.y, msg.z))):
-                self.rejected["non_finite"] += 1
-                return
-            v.disturbance = frames.enu_of_ned(msg.x, msg.y, msg.z)
-            v.disturbance_us = msg.time_usec
-            v.truth[msg.time_usec // 1000] = (msg.time_usec, v.disturbance)
-            if len(v.truth) > TRUTH_WINDOW:
-                del v.truth[min(v.truth)]
-            if v.state_at is not None and v.state_boot_ms == msg.time_usec // 1000:
-                v.add_lag(v.state_at - v.sample_us() * 1e-6)
-                v.sample_at = self.clock()
+        self._debug_vect(v, _text(msg.name) == "DIST", msg.time_usec, all(map(math.isfinite, (msg.x, msg.y, msg.z))),
+                         frames.enu_of_ned(msg.x, msg.y, msg.z))
+
+    def _debug_vect(self, v: VehicleStatus, dist: bool, time_usec: int, finite: bool, disturbance: np.ndarray) -> None:
+        """DEBUG_VECT: the true disturbance where it is named DIST, in ENU."""
+        if not dist:
+            return
+        if not finite:
+            self.rejected["non_finite"] += 1
+            return
+        v.disturbance = disturbance
+        v.disturbance_us = time_usec
+        ms = time_usec // 1000
+        truth = v.truth
+        if ms not in truth:
+            if truth and ms < v.truth_newest:
+                v.truth_in_order = False
+            v.truth_newest = max(v.truth_newest, ms) if truth else ms
+        truth[ms] = (time_usec, disturbance)
+        if len(truth) > TRUTH_WINDOW:  # the oldest: while they came in order, the first key
+            del truth[next(iter(truth)) if v.truth_in_order else min(truth)]
+        if v.state_at is not None and v.state_boot_ms == ms:
+            v.add_lag(v.state_at - v.sample_us() * 1e-6)
+            v.sample_at = self.clock()
 
     def _on_ack(self, v: VehicleStatus, msg, conn) -> None:
         v.acks[msg.command] = msg.result
@@ -273,6 +371,40 @@ class Link:
         conn = self.vehicles[sysid].connection
         for c in ([conn] if conn is not None else self.connections):
             c.send(msg)
+
+    def send_rows(self, sysids: Sequence[int], packer: mavwire.RowPacker, columns: Sequence,
+                  message: Callable[[int], mavlink.MAVLink_message]) -> None:
+        """One message of a type to each vehicle ``sysids[i]``, as :meth:`send` of ``message(i)`` would send
+        them, packed for all at once from ``columns`` (:meth:`mavwire.RowPacker.pack`; ``columns`` as
+        :func:`mavwire.wire_values` gives them).
+
+        Every vehicle must have been heard, and its connection neither sign
+        nor be under injected faults; otherwise each goes by :meth:`send`.
+        Pipes that share a ``write_many`` take their packets in one call.
+        """
+        conns = [self.vehicles[s].connection for s in sysids]
+        if any(c is None or c.signing is not None or c.faulty or c.mav.protocol_marker != mavwire.MAGIC_V2
+               for c in conns):
+            for i, sysid in enumerate(sysids):
+                self.send(sysid, message(i))
+            return
+        seq = []
+        for conn in conns:  # in order: vehicles that share a connection take its numbers one after the other
+            mav = conn.mav
+            seq.append(mav.seq)
+            mav.seq = (mav.seq + 1) % 256
+        packets = packer.pack(seq, [c.mav.srcSystem for c in conns], [c.mav.srcComponent for c in conns], columns)
+        together: dict = {}
+        for conn, buf in zip(conns, packets):
+            conn.sent(buf)
+            if conn.tlog is not None:
+                conn.tlog.write(buf)
+            if conn.write_many is not None:
+                together.setdefault(conn.write_many, []).append((conn.key, buf))
+            else:
+                conn._write_packet(buf)
+        for write_many, items in together.items():
+            write_many(items)
 
     def send_command(self, sysid: int, command: int, params: Sequence[float], confirmation: int = 0) -> None:
         """COMMAND_LONG to one autopilot without waiting: its ACK lands in ``acks`` when it comes."""

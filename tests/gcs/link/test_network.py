@@ -91,9 +91,9 @@ class _Counting(UrlConnection):
         super().__init__(url)
         self.reads = 0
 
-    def _read(self):
+    def read_chunks(self):
         self.reads += 1
-        return super()._read()
+        return super().read_chunks()
 
 
 class _Due:
