@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 
 import numpy as np
 
@@ -138,16 +139,25 @@ def decode_set_point(q, body_pitch_rate: float, thrust: float, type_mask: int, s
                      airframe: Airframe) -> SetPoint | None:
     """Decode one SET_ATTITUDE_TARGET with the vehicle's current speed; None if it is not flyable.
 
-    :func:`decode_set_points` for one set-point.  ``speed`` may also be a
-    callable returning it, called only when it is needed (the pitch rate
-    is read).
+    A set-point whose attitude is ignored (bit 0x80: body rates only) or with
+    a non-finite field is not flyable.  Bit 0x02 (pitch rate ignored, as
+    MAVSDK's ``offboard.set_attitude`` sends) means ``n = cos(gamma) cos(mu)``.
+    ``speed`` may also be a callable returning it, called only when it is needed.
+    :func:`decode_set_points` does the same for many set-points at once.
     """
-    needs_speed = not type_mask & (ATTITUDE_IGNORE | BODY_PITCH_RATE_IGNORE)
-    v = float(speed() if callable(speed) else speed) if needs_speed else 0.0
+    if type_mask & ATTITUDE_IGNORE:
+        return None
+    fields = [float(c) for c in q] + [float(body_pitch_rate), float(thrust)]
+    if not all(math.isfinite(f) for f in fields) or not any(fields[:4]):
+        return None
+    course, flight_path, bank = flight_path_of(*fields[:4])
+    pitch_rate = 0.0 if type_mask & BODY_PITCH_RATE_IGNORE else fields[4]
     a = airframe
-    ok, *decoded = decode_set_points(np.array([q], dtype=float), [body_pitch_rate], [thrust], [type_mask], v,
-                                     a.mass_kg, a.gravity_mps2, a.v_floor_mps, a.thrust_scale_n, a.reverse_thrust)
-    return SetPoint(*(float(x[0]) for x in decoded)) if ok[0] else None
+    n = load_factor(pitch_rate, float(speed() if callable(speed) else speed), flight_path, bank, a.v_floor_mps,
+                    a.gravity_mps2)
+    return SetPoint(thrust_n=thrust_newtons(fields[5], a.thrust_scale_n, a.reverse_thrust),
+                    lift_n=n * a.mass_kg * a.gravity_mps2, bank_rad=bank, course_rad=course,
+                    flight_path_rad=flight_path)
 
 
 def decode_set_points(q, body_pitch_rate, thrust, type_mask, speed, mass, gravity, v_floor, thrust_scale,
@@ -160,8 +170,9 @@ def decode_set_points(q, body_pitch_rate, thrust, type_mask, speed, mass, gravit
     quaternion is not flyable (its other values are meaningless).  Bit 0x02
     (pitch rate ignored, as MAVSDK's ``offboard.set_attitude`` sends) means
     ``n = cos(gamma) cos(mu)``; the speed is then not used.  The operations
-    are those of :func:`flight_path_of`, :func:`load_factor` and
-    :func:`thrust_newtons`, in their order, on every row.
+    are those of :func:`decode_set_point` (:func:`flight_path_of`,
+    :func:`load_factor`, :func:`thrust_newtons`) in their order, so that the
+    two give the same bits (tests/plant_sim/test_attitude.py).
     """
     q = np.asarray(q, dtype=float)
     rate, thrust = np.asarray(body_pitch_rate, dtype=float), np.asarray(thrust, dtype=float)
@@ -173,14 +184,42 @@ def decode_set_points(q, body_pitch_rate, thrust, type_mask, speed, mass, gravit
         norm = np.sqrt(w * w + x * x + y * y + z * z)
         w, x, y, z = w / norm, x / norm, y / norm, z / norm
         roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        pitch = np.arcsin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0))
+        pitch = np.arcsin(_min(_max(2.0 * (w * y - z * x), -1.0), 1.0))
         yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         course, bank = (np.pi / 2 - yaw + np.pi) % (2.0 * np.pi) - np.pi, -roll
         pitch_rate = np.where(mask & BODY_PITCH_RATE_IGNORE, 0.0, rate)
-        n = pitch_rate * np.maximum(speed, v_floor) / gravity + np.cos(pitch) * np.cos(bank)
+        n = pitch_rate * _max(np.asarray(speed, dtype=float), v_floor) / gravity + np.cos(pitch) * np.cos(bank)
         low = np.where(reverse_thrust, -1.0, 0.0)
-        thrust_n = np.minimum(np.maximum(thrust, low), 1.0) * thrust_scale
+        thrust_n = _min(_max(thrust, low), 1.0) * thrust_scale
         return flyable, thrust_n, n * mass * gravity, bank, course, pitch
+
+
+def _max(a, b):
+    """Python's ``max(a, b)`` elementwise: ``a`` unless ``b > a`` (so ``max(-0.0, 0.0)`` is -0.0, as in
+    :func:`thrust_newtons`; ``np.maximum`` gives 0.0)."""
+    return np.where(b > a, b, a)
+
+
+def _min(a, b):
+    """Python's ``min(a, b)`` elementwise: ``a`` unless ``b < a``."""
+    return np.where(b < a, b, a)
+
+
+_SET_POINT_FIELDS = tuple(f.name for f in dataclass_fields(SetPoint))
+
+
+def set_points_of(rows, ok) -> list[SetPoint | bool]:
+    """``SetPoint(*row)`` of each row of floats where ``ok``, False elsewhere (:func:`decode_set_points`'s
+    output, for many vehicles; the fields are set directly, without the frozen dataclass's slower ``__init__``)."""
+    out = []
+    for row, good in zip(rows, ok.tolist()):
+        if good:
+            sp = object.__new__(SetPoint)
+            sp.__dict__.update(zip(_SET_POINT_FIELDS, row))
+            out.append(sp)
+        else:
+            out.append(False)
+    return out
 
 
 @dataclass(frozen=True)

@@ -149,13 +149,17 @@ class Emulator:
 
         Returns whether they held a packet that passed every check (with a key: a signed one).
         """
-        return self.receive_all([(index, data)])[0]
+        accepted = self.vehicles[index].receive(data, self.time_us, lambda: self._states([index])[0],
+                                                lambda: self._speeds([index])[0])
+        self._sync(index)
+        return accepted
 
     def receive_all(self, items: list[tuple[int, bytes]]) -> list[bool]:
         """:meth:`receive` of every (vehicle index, bytes) in order, parsed together (:func:`plant_sim.px4.receive_all`:
-        the set-points of the whole fleet decoded at once)."""
+        the set-points of the whole fleet decoded at once); what each returns."""
         accepted = px4.receive_all([(self.vehicles[i], data) for i, data in items], self.time_us,
-                                   lambda c: self._states([items[c][0]])[0], lambda c: self._speed(items[c][0]),
+                                   lambda c: self._states([items[c][0]])[0],
+                                   lambda cs: self._speeds([items[c][0] for c in cs]),
                                    lambda c: self._sync_modes(items[c][0]))
         self._sync_set_points(dict.fromkeys(i for i, _ in items))  # nothing reads them in between: the last ones
         return accepted
@@ -236,7 +240,9 @@ class Emulator:
                 values.append((sp.roll_rad, sp.pitch_rad, sp.throttle, np.nan, np.nan))
             else:
                 values.append((sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad))
-        if rows:
+        if len(rows) == 1:
+            self._set_point[rows[0]], self._set_point_us[rows[0]] = values[0], times[0]
+        elif rows:
             self._set_point[rows] = values
             self._set_point_us[rows] = times
         self._commands_changed = True
@@ -309,9 +315,9 @@ class Emulator:
             self._sent_at = (self.time_us, f.position + draw[0], f.velocity + draw[1])
         return self._sent_at[1], self._sent_at[2]
 
-    def _speed(self, index: int) -> float:
-        """True speed now of vehicle ``index``, without the rest of its state."""
-        return math.hypot(*self.fleet.velocity[index])
+    def _speeds(self, indices: list[int]) -> list[float]:
+        """True speed now of the vehicles ``indices``, without the rest of their state."""
+        return [math.hypot(*v) for v in self.fleet.velocity[indices].tolist()]
 
     def _states(self, indices=None) -> list[VehicleState]:
         """The telemetry state now of the vehicles ``indices`` (default: all).

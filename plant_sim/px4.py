@@ -37,6 +37,7 @@ from .attitude import (
     decode_px4_set_point,
     decode_set_point,
     decode_set_points,
+    set_points_of,
 )
 from .telemetry import DEFAULT_RATES_HZ, STREAM_IDS, Home, StreamSchedule, TelemetryEncoder, VehicleState
 
@@ -192,13 +193,23 @@ class Px4Vehicle:
         Returns whether it held a packet of a known message that passed every
         check (its sender may be answered; with a key, it had the signature).
         """
+        try:
+            messages = self._parser.parse(data)
+        except Exception:  # noqa: BLE001 - malformed input must never stop the vehicle
+            messages = []
+            self.rejected["malformed"] += 1
+        self._reset_parser()
         if speed is None:
             speed = lambda: state().speed  # noqa: E731
-        return receive_all([(self, data)], now_us, lambda c: state(), lambda c: speed())[0]
+        accepted = False
+        for msg in messages:
+            accepted |= self._take(msg, now_us, state, speed)
+        self._finish(now_us)
+        return accepted
 
     def _parse_rest(self, data: bytes) -> list | None:
-        """pymavlink's parse of what the fleet parse leaves of a datagram; None if it choked (counted malformed).
-        The parser is reset after: the next datagram starts afresh."""
+        """pymavlink's parse of what the fleet parse leaves of a datagram; None if it choked (counted malformed),
+        as :meth:`receive` drops such a datagram.  The parser is reset after: the next datagram starts afresh."""
         try:
             return self.mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - malformed input must never stop the vehicle
@@ -249,21 +260,26 @@ class Px4Vehicle:
         if target_system != self.sysid:
             return  # MAVSDK sends every packet to every vehicle on a connection
         px4 = self.airframe.px4_profile
-        if flyable is None:
-            flyable = bool(flyable_set_points(np.array([q], dtype=float), 0.0 if px4 else body_pitch_rate)[0])
         if px4:
             sp, why = decode_px4_set_point(q, thrust, type_mask)
-            if sp is None or not flyable:
+            if sp is None or not (self._flyable(q, 0.0) if flyable is None else flyable):
                 self.rejected[why or REFUSED_BAD] += 1  # not an offboard signal: the last valid set-point stays
                 return
             self.set_point, self.set_point_us = sp, now_us
             return
         sp = decoded if decoded is not None else decode_set_point(q, body_pitch_rate, thrust, type_mask, speed,
                                                                   self.airframe)
-        if not sp or not flyable:
+        if not sp or not (self._flyable(q, body_pitch_rate) if flyable is None else flyable):
             self.rejected["bad_setpoint"] += 1  # the last valid set-point stays in force
             return
         self.set_point, self.set_point_us = sp, now_us
+
+    @staticmethod
+    def _flyable(q, body_pitch_rate: float) -> bool:
+        """A unit quaternion and a pitch rate an aircraft could mean (the decoder checked finiteness);
+        :func:`flyable_set_points` for many."""
+        norm = math.sqrt(sum(c * c for c in q))
+        return abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE and abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS
 
     def _on_ping(self, msg, now_us, state, speed) -> None:
         if msg.target_system == 0 and msg.target_component == 0:  # a request; otherwise an answer to us
@@ -377,63 +393,72 @@ _NEEDS_SPEED = ATTITUDE_IGNORE | BODY_PITCH_RATE_IGNORE
 
 
 def flyable_set_points(q, body_pitch_rate) -> np.ndarray:
-    """Unit quaternions (N, 4) and pitch rates an aircraft could mean (the decoder checks finiteness), (N,)."""
+    """Unit quaternions (N, 4) and pitch rates an aircraft could mean (the decoder checks finiteness), (N,):
+    ``Px4Vehicle._flyable`` of each, the same operations."""
     w, x, y, z = np.asarray(q, dtype=float).T
     with np.errstate(invalid="ignore"):
         norm = np.sqrt(w * w + x * x + y * y + z * z)
         return (np.abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE) & (np.abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS)
 
 
-def _set_point_columns(rows: mavwire.Rows, vehicles: list[Px4Vehicle], speed: Callable[[int], float]) -> tuple:
-    """SET_ATTITUDE_TARGET rows as the arguments of ``Px4Vehicle._set_attitude_target``: the fields as plain
-    Python values, and what the set-point decoders make of them, all rows at once (row r is vehicle r's)."""
+def _set_point_rows(rows: mavwire.Rows, vehicles: list[Px4Vehicle], speeds: Callable[[list[int]], list[float]]) -> list:
+    """SET_ATTITUDE_TARGET rows as the arguments of ``Px4Vehicle._set_attitude_target`` (row r is vehicle r's): the
+    fields as plain Python values, and, from :data:`mavwire.NUMPY_ROWS` rows on, what the set-point decoders make
+    of them, decoded for all rows at once (fewer are decoded one by one: numpy's set-up costs more)."""
     f = rows.fields
-    q, rate, thrust, mask = (f[name].astype(float) if name != "type_mask" else f[name]
-                             for name in ("q", "body_pitch_rate", "thrust", "type_mask"))
+    if len(rows) < mavwire.NUMPY_ROWS:
+        return list(zip(f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(),
+                        f["thrust"].tolist(), f["type_mask"].tolist(), [None] * len(rows), [None] * len(rows)))
+    q, rate, thrust = (f[name].astype(float) for name in ("q", "body_pitch_rate", "thrust"))
+    mask = f["type_mask"]
     px4 = np.array([v.airframe.px4_profile for v in vehicles])
     flyable = flyable_set_points(q, np.where(px4, 0.0, rate))
-    needs = ((mask & _NEEDS_SPEED) == 0).tolist()
-    speeds = [speed(c) if need else 0.0 for c, need in zip(rows.chunks, needs)]
-    a = np.array([v.decoding for v in vehicles]).T
-    ok, *decoded = decode_set_points(q, rate, thrust, mask, speeds, *a)
-    set_points = [SetPoint(*row) if good and not profile else False
-                  for good, profile, row in zip(ok.tolist(), px4.tolist(), zip(*(x.tolist() for x in decoded)))]
-    return (f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(), f["thrust"].tolist(),
-            f["type_mask"].tolist(), set_points, flyable.tolist())
+    speed = np.zeros(len(rows))
+    needs = np.flatnonzero((mask & _NEEDS_SPEED) == 0)  # the speed is read only where the pitch rate is
+    if len(needs):
+        speed[needs] = speeds([rows.chunks[r] for r in needs.tolist()])
+    ok, *decoded = decode_set_points(q, rate, thrust, mask, speed, *np.array([v.decoding for v in vehicles]).T)
+    set_points = set_points_of(zip(*(x.tolist() for x in decoded)), ok & ~px4)
+    return list(zip(f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(), f["thrust"].tolist(),
+                    mask.tolist(), set_points, flyable.tolist()))
 
 
 def receive_all(items: Sequence[tuple[Px4Vehicle, bytes]], now_us: int, state: Callable[[int], VehicleState],
-                speed: Callable[[int], float], after: Callable[[int], None] | None = None) -> list[bool]:
-    """:meth:`Px4Vehicle.receive` of every (vehicle, datagram) in order, parsed together.
+                speeds: Callable[[list[int]], list[float]], after: Callable[[int], None] | None = None) -> list[bool]:
+    """:meth:`Px4Vehicle.receive` of every (vehicle, datagram) in order, parsed together: the same messages
+    handled in the same order by the same handlers (tests/plant_sim/test_emulator.py compares the two).
 
     The datagrams are parsed fleet-wide (:func:`mavwire.parse_fleet`): the
     set-points' fields come from one numpy decode of all of them; the rest
     (commands, pings, whatever pymavlink refuses or a signed link checks)
     from pymavlink's messages, as one vehicle's receive handles them.
-    ``state(c)`` and ``speed(c)`` are those of datagram c's vehicle, asked
-    only when needed; ``after(c)`` runs after each datagram is handled.
+    ``state(c)`` is the state of datagram c's vehicle, ``speeds(cs)`` the
+    speeds of the vehicles of datagrams ``cs``, asked only when needed;
+    ``after(c)`` runs after each datagram that held a message other than a
+    set-point (one that may change the vehicle's modes).
     Returns, per datagram, whether it held a packet that passed every check.
     """
     batch = mavwire.parse_fleet([(v._parser, data) for v, data in items], lambda c, data: items[c][0]._parse_rest(data))
     events, e, out = batch.events, 0, []
     set_points = None
     for c, (vehicle, _) in enumerate(items):
-        accepted = False
-        state_c, speed_c = (lambda c=c: state(c)), (lambda c=c: speed(c))
+        accepted = other = False
         while e < len(events) and events[e][0] == c:
             _, kind, x = events[e]
             e += 1
             if kind == _SET_ATTITUDE_TARGET:
                 if set_points is None:
                     rows = batch.rows[kind]
-                    set_points = _set_point_columns(rows, [items[c][0] for c in rows.chunks], speed)
-                target, q, rate, thrust, mask, decoded, flyable = (column[x] for column in set_points)
-                vehicle._set_attitude_target(target, q, rate, thrust, mask, now_us, speed_c, decoded, flyable)
+                    set_points = _set_point_rows(rows, [items[c][0] for c in rows.chunks], speeds)
+                row = set_points[x]
+                vehicle._set_attitude_target(*row[:5], now_us, lambda c=c: speeds([c])[0], *row[5:])
                 accepted = True
             else:
-                accepted |= vehicle._take(batch.rows[kind].message(x) if kind >= 0 else x, now_us, state_c, speed_c)
+                msg = batch.rows[kind].message(x) if kind >= 0 else x
+                accepted |= vehicle._take(msg, now_us, lambda c=c: state(c), lambda c=c: speeds([c])[0])
+                other = True
         vehicle._finish(now_us)
-        if after is not None:
+        if other and after is not None:
             after(c)
         out.append(accepted)
     return out

@@ -1,5 +1,8 @@
 """Tests of plant_sim.attitude: every sign of the set-point contract, with values worked out by hand."""
 
+import math
+import struct
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -8,6 +11,7 @@ from plant_sim.attitude import (
     Airframe,
     compose_quaternions,
     decode_set_point,
+    decode_set_points,
     euler_of,
     flight_path_of,
     load_factor,
@@ -160,3 +164,33 @@ def test_pitch_rate_ignored_means_straight_in_the_vertical_plane():
 ])
 def test_unflyable_set_points_are_ignored(q, rate, thrust, mask):
     assert decode_set_point(q, rate, thrust, mask, 10.0, airframe()) is None
+
+
+def test_the_fleet_decoder_gives_the_scalar_decoders_bits():
+    """decode_set_points (numpy, for the fleet) and decode_set_point (plain floats, one set-point): the same
+    operations in the same order, so the same bits, flyable or not, for any field values and type mask."""
+    rng = np.random.default_rng(7)
+    n = 4000
+    q = rng.normal(size=(n, 4)).astype(np.float32).astype(float)
+    q[::9] = [1.0, 0.0, 0.0, 0.0]
+    q[1::9, 2] = rng.uniform(-1e-7, 1e-7, len(q[1::9]))  # near the identity: the angles' small ends
+    q[2::50] = 0.0
+    specials = [math.nan, math.inf, -math.inf, 1e38, 1e-45, -0.0]
+    q[3::37, 1] = rng.choice(specials, len(q[3::37]))
+    rate = rng.uniform(-5, 5, n)
+    rate[4::41] = rng.choice(specials, len(rate[4::41]))
+    thrust = rng.uniform(-1.5, 1.5, n)
+    thrust[5::43] = rng.choice(specials, len(thrust[5::43]))
+    mask = rng.choice([0, 0x02, 0x05, 0x07, 0x80, 0x45, 0xFF], n)
+    speed = rng.uniform(0.0, 40.0, n)
+    mass, scale = rng.uniform(1, 10, n), rng.uniform(5, 50, n)
+    reverse = rng.random(n) < 0.5
+    ok, *decoded = decode_set_points(q, rate, thrust, mask, speed, mass, G, 5.0, scale, reverse)
+    bits = [[struct.pack("<d", x) for x in row] for row in zip(*(d.tolist() for d in decoded))]
+    for i in range(n):
+        sp = decode_set_point(q[i].tolist(), rate[i], thrust[i], int(mask[i]), float(speed[i]),
+                              Airframe(float(mass[i]), G, 5.0, float(scale[i]), bool(reverse[i])))
+        assert (sp is not None) == bool(ok[i]), i
+        if sp is not None:
+            want = [sp.thrust_n, sp.lift_n, sp.bank_rad, sp.course_rad, sp.flight_path_rad]
+            assert bits[i] == [struct.pack("<d", x) for x in want], i

@@ -13,6 +13,7 @@ import dataclasses
 import math
 import socket
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
+import mission as mission_package
+from mission import load_mission
 from mission.signing import SignedLink
 from plant_sim.emulator import Emulator
 from tests.fuzz_frames import FUZZ, examples, hostile_datagram, to_vehicle
@@ -125,3 +128,74 @@ def test_zz_print_fuzz_counts(capsys):
     """Prints the examples run per target by this test run (the counts docs/reliability.md quotes)."""
     with capsys.disabled():
         print("\nfuzz examples:", ", ".join(f"{k}: {n}" for k, n in EXAMPLES.items()))
+
+
+def _endpoint_state(emulator: Emulator) -> list:
+    """Everything the emulator's receive path may change, and what the vehicles sent since the last call (a
+    signed packet without its signature: each emulator's clock stamps its own)."""
+    out = [repr(emulator._set_point.tolist()), emulator._set_point_us.tolist(), emulator._armed.tolist(),
+           emulator._offboard.tolist(), emulator._hold.tolist(), emulator._loitering.tolist()]
+    for i, v in enumerate(emulator.vehicles):
+        out.append((v.armed, v.mode, repr(v.set_point), v.set_point_us, dict(v.rejected), dict(v.schedule.interval_us),
+                    [p[:-mavlink.MAVLINK_SIGNATURE_BLOCK_LEN] if p[2] & mavlink.MAVLINK_IFLAG_SIGNED else p
+                     for p in emulator.outgoing(i)]))
+    return out
+
+
+@FUZZ
+@given(items=st.lists(st.tuples(st.integers(0, 3), hostile_datagram(to_vehicle())), min_size=1, max_size=12),
+       steady=st.lists(st.tuples(st.integers(0, 3), st.floats(-0.5, 0.5), st.floats(0.0, 1.0)), min_size=0,
+                       max_size=40),
+       signed=st.booleans())
+def test_fuzz_receive_all_is_receive_of_each_datagram_in_turn(items, steady, signed):
+    """The fleet path (one parse and one set-point decode for all datagrams, numpy from 32 set-points on) and
+    datagram by datagram: the same set-points, modes, rejections, answers and arrays, whatever the input."""
+    EXAMPLES["Emulator.receive_all"] = EXAMPLES.get("Emulator.receive_all", 0) + 1
+    key = KEY if signed else None
+    (fleet, gs), (each, _) = flying(key), flying(key)
+    sender = mavlink.MAVLink(None, srcSystem=gs.mav.srcSystem, srcComponent=gs.mav.srcComponent)
+    if signed:  # a clock after both ground stations': its signatures are fresh at either emulator
+        SignedLink(sender, key)
+    datagrams = list(items)
+    for k, (i, roll, thrust) in enumerate(steady):  # valid set-points among the hostile datagrams
+        msg = sender.set_attitude_target_encode(0, i + 1, 1, 0x05, [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0],
+                                                0.0, 0.1, 0.0, thrust)
+        datagrams.insert(k % (len(datagrams) + 1), (i, msg.pack(sender)))
+        sender.seq = (sender.seq + 1) % 256
+    assert _endpoint_state(fleet) == _endpoint_state(each)
+    accepted = fleet.receive_all(datagrams)
+    assert accepted == [each.receive(i, data) for i, data in datagrams]
+    assert _endpoint_state(fleet) == _endpoint_state(each)
+    fleet.advance(0.05)
+    each.advance(0.05)
+    assert _endpoint_state(fleet) == _endpoint_state(each)
+    assert np.array_equal(fleet.fleet.position, each.fleet.position)
+
+
+def test_receive_all_of_a_fleets_worth_of_set_points_and_damage_is_receive_of_each():
+    """100 vehicles, a set-point each (some damaged, unflyable, without pitch rate, addressed elsewhere), among
+    commands: the numpy decode of the fleet path and the one-by-one path agree on every vehicle's set-point."""
+    mission = load_mission(Path(mission_package.__file__).parent / "swarm-100.yaml")
+    fleet, each = Emulator(mission), Emulator(mission)
+    sender = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    rng = np.random.default_rng(3)
+    datagrams = []
+    for i, sysid in enumerate(fleet.sysids):
+        roll = float(rng.uniform(-0.6, 0.6))
+        q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0] if i % 7 else [2.0, 0.0, 0.0, 0.0]  # unflyable
+        target = sysid if i % 11 else 0
+        mask = [0x05, 0x07, 0x80, 0x05, 0x00][i % 5]
+        packet = bytearray(sender.set_attitude_target_encode(i, target, 1, mask, q, 0.0, float(rng.normal()), 0.0,
+                                                             float(rng.uniform(-0.2, 1.2))).pack(sender))
+        sender.seq = (sender.seq + 1) % 256
+        if i % 13 == 5:
+            packet[-1] ^= 0x40  # a bad CRC
+        datagrams.append((i, bytes(packet)))
+        if i % 9 == 0:
+            datagrams.append((i, sender.command_long_encode(sysid, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0,
+                                                            0, 0, 0, 0).pack(sender)))
+    accepted = fleet.receive_all(datagrams)
+    assert accepted == [each.receive(i, data) for i, data in datagrams]
+    assert _endpoint_state(fleet) == _endpoint_state(each)
+    decoded = [v.set_point for v in fleet.vehicles]
+    assert sum(sp is not None for sp in decoded) > 50 and any(v.rejected for v in fleet.vehicles)
