@@ -74,7 +74,7 @@ def to_ground_station(draw, sysids=(1, 2, 3, 4)) -> bytes:
     if kind == "position":
         msg = mavlink.MAVLink_local_position_ned_message(draw(uint32), *f)
     elif kind == "dist":
-        msg = mavlink.MAVLink_debug_vect_message(draw(st.sampled_from([b"DIST", b"OTHER", b""])),
+        msg = mavlink.MAVLink_debug_vect_message(draw(st.sampled_from([b"DIST", b"OTHER", b"", b"DISTANCE", b"DIST\x00\x01"])),
                                                  draw(st.integers(0, 2 ** 64 - 1)), f[0], f[1], f[2])
     elif kind == "attitude":
         msg = mavlink.MAVLink_attitude_message(draw(uint32), *f)

@@ -16,8 +16,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs.link.network import PipeConnection, UrlConnection
+from gcs.link.network import PipeConnection, Tlog, UrlConnection
 from gcs.link.vehicles import Link
+from mission.signing import SignedLink
 from tests.fuzz_frames import FUZZ, examples, hostile_datagram, to_ground_station
 from tests.ports import free_port
 
@@ -137,3 +138,126 @@ def test_zz_print_fuzz_counts(capsys):
     """Prints the examples run per target by this test run (the counts docs/reliability.md quotes)."""
     with capsys.disabled():
         print("\nfuzz examples:", ", ".join(f"{k}: {n}" for k, n in EXAMPLES.items()))
+
+
+class _PerMessage(PipeConnection):
+    """A pipe that Link.poll reads message by message (Connection.receive), as it reads a connection under
+    injected faults: the path the fleet parse must equal."""
+
+    faulty = True
+
+
+def _ticking():
+    """A clock that moves on with every reading (so that the order of the readings shows)."""
+    t = [0.0]
+
+    def clock():
+        t[0] += 0.001
+        return t[0]
+    return clock
+
+
+def _link_state(link: Link) -> list:
+    out = [link.rejected_packets()]
+    for v in link.vehicles.values():
+        out.append(repr((v.position.tolist(), v.velocity.tolist(), v.state_boot_ms, v.state_at, v.sample_at,
+                         None if v.disturbance is None else v.disturbance.tolist(), v.disturbance_us,
+                         {k: (us, d.tolist()) for k, (us, d) in v.truth.items()}, v.mode, v.armed, v.acks,
+                         v.messages, list(v.lags), v.least_lag, v.ignored_states, v.heartbeat_at)))
+    return out
+
+
+@FUZZ
+@given(datagrams=st.lists(st.tuples(st.integers(0, 2), hostile_datagram(to_ground_station())), min_size=1,
+                          max_size=12), signed=st.booleans())
+def test_fuzz_the_fleet_parse_of_link_poll_is_the_per_message_path(datagrams, signed, tmp_path_factory):
+    """Three connections' hostile datagrams, polled together: the fleet parse and the per-message path leave
+    every vehicle, every rejection count and the tlog the same."""
+    EXAMPLES["Link.poll (fleet vs per message)"] = EXAMPLES.get("Link.poll (fleet vs per message)", 0) + 1
+    _assert_fleet_parse_is_per_message(datagrams, signed, tmp_path_factory.mktemp("tlog"))
+
+
+def test_the_fleet_parse_of_link_poll_is_the_per_message_path_for_every_kind_of_telemetry(tmp_path):
+    """DIST and names that are not quite it, non-finite values, stale, repeated and reordered samples, several
+    vehicles on one connection and several packets in one datagram."""
+    for signed in (False, True):
+        _assert_fleet_parse_is_per_message(_telemetry(signed), signed, tmp_path / str(signed))
+
+
+def _telemetry(signed: bool) -> list[tuple[int, bytes]]:
+    packers = {s: mavlink.MAVLink(None, s, 1) for s in (1, 2, 3, 9)}
+    if signed:  # signed with the links' key, but for vehicle 9's
+        for sysid, mav in packers.items():
+            SignedLink(mav, KEY if sysid != 9 else bytes(32 * [7]))
+
+    def pack(sysid, msg):
+        return msg.pack(packers[sysid])
+    lpn, dist = mavlink.MAVLink_local_position_ned_message, mavlink.MAVLink_debug_vect_message
+    nan = float("nan")
+    datagrams = [
+        (0, pack(1, lpn(40, 1.0, 2.0, -3.0, 0.5, 0.0, 0.0)) + pack(1, dist(b"DIST", 40_000, 0.1, 0.2, 0.3))),
+        (0, pack(1, dist(b"DIST\x00\x01", 60_000, 1, 2, 3)) + pack(1, dist(b"DISTANCE", 70_000, 9.0, 9.0, 9.0))),
+        (0, pack(1, lpn(60, 1.5, 2.0, -3.0, 0.5, 0.0, 0.0))),
+        (0, pack(1, lpn(50, 9.0, 9.0, -9.0, 0.5, 0.0, 0.0))),  # older than the newest: ignored
+        (0, pack(1, lpn(60, 9.0, 9.0, -9.0, 0.5, 0.0, 0.0))),  # the same time again: ignored
+        (1, pack(2, lpn(20, nan, 2.0, -3.0, 0.5, 0.0, 0.0)) + pack(2, lpn(20, 1.0, 2.0, -3.0, 0.5, 0.0, 0.0))),
+        (1, pack(2, dist(b"DIST", 20_000, nan, 0.0, 0.0)) + pack(2, dist(b"DIST", 20_000, 0.0, 0.0, 0.1))),
+        (1, pack(3, lpn(30, 4.0, 2.0, -3.0, 0.5, 0.0, 0.0)) + pack(9, lpn(30, 1.0, 2.0, -3.0, 0.5, 0.0, 0.0))),
+        (2, pack(3, dist(b"DIST", 30_000, 0.0, 0.0, 0.1)) + pack(3, dist(b"DIST", 10_000, 0.0, 0.0, 0.2))),
+        (2, pack(3, mavlink.MAVLink_heartbeat_message(1, 12, 129, 6 << 16, 4, 3))),
+        (2, pack(3, mavlink.MAVLink_attitude_message(30, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0))),
+    ]
+    datagrams += [(2, pack(3, dist(b"DIST", 1000 * t, 0.0, 0.0, 0.1))) for t in range(100, 400, 3)]  # past the window
+    datagrams += [(2, pack(3, dist(b"DIST", 1000 * t, 0.0, 0.0, 0.1))) for t in range(399, 300, -7)]  # out of order
+    datagrams += [(2, pack(3, dist(b"DIST", 1000 * t, 0.0, 0.0, 0.1))) for t in range(400, 420)]
+    return datagrams
+
+
+def _assert_fleet_parse_is_per_message(datagrams, signed: bool, folder) -> None:
+    folder.mkdir(exist_ok=True)
+    links, inboxes, tlogs = [], [], []
+    for kind in (PipeConnection, _PerMessage):
+        boxes = [[known_position(1), known_position(2)], [], []]
+        tlog = Tlog(folder / f"{kind.__name__}.tlog")
+        conns = [kind(f"pipe:{k}", lambda data: None, lambda box=box: [box.pop(0) for _ in range(len(box))], tlog)
+                 for k, box in enumerate(boxes)]
+        if signed:
+            for conn in conns:
+                conn.sign(KEY)
+        links.append(Link(conns, VEHICLES, clock=_ticking(), sleep=lambda s: None))
+        inboxes.append(boxes)
+        tlogs.append(tlog)
+    for link, boxes in zip(links, inboxes):
+        link.poll()
+        for k, data in datagrams:
+            boxes[k].append(data)
+        link.poll()
+    for tlog in tlogs:
+        tlog.close()
+    assert _link_state(links[0]) == _link_state(links[1])
+    logged = [tlog.path.read_bytes() for tlog in tlogs]
+    assert [x[8:] for x in _tlog_packets(logged[0])] == [x[8:] for x in _tlog_packets(logged[1])]  # but the times
+
+
+def _tlog_packets(data: bytes) -> list[bytes]:
+    """A tlog's records (8-byte time and the packet) split by the packets' own lengths."""
+    out, k = [], 0
+    while k < len(data):
+        n = 8 + data[k + 9] + 12 + (13 if data[k + 10] & 1 else 0) if data[k + 8] == 0xFD else 8 + data[k + 9] + 8
+        out.append(data[k:k + n])
+        k += n
+    return out
+
+
+def test_the_dist_window_keeps_the_latest_samples_whatever_their_order():
+    """TRUTH_WINDOW samples are kept per vehicle: the latest in time, also after late and repeated ones."""
+    from gcs.link.vehicles import TRUTH_WINDOW
+    rng = np.random.default_rng(1)
+    times = list(range(0, 150)) + rng.integers(0, 300, 200).tolist() + list(range(300, 310)) + [5, 305, 2]
+    inbox = []
+    link = piped(inbox)
+    mav = mavlink.MAVLink(None, 1, 1)
+    for t in times:
+        inbox.append(mavlink.MAVLink_debug_vect_message(b"DIST", 1000 * t + 7, 0.0, 0.0, 0.1).pack(mav))
+    link.poll()
+    assert sorted(link.vehicles[1].truth) == sorted(set(times))[-TRUTH_WINDOW:]
