@@ -441,13 +441,24 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
         if len(mav.buf) == mav.buf_index and mav.signing.secret_key is None and mav.callback is None:  # idle
             if type(data) is not bytes:
                 data = bytes(data)
-            n, found = len(data), None
+            n = len(data)
             if n >= MIN_FRAME and data[0] == MAGIC_V2 and data[2] == 0 and data[1] + MIN_FRAME == n:
                 decoder = _DECODERS.get(data[7] | data[8] << 8 | data[9] << 16)  # one whole frame: the usual chunk
                 if decoder is not None and data[-2] | data[-1] << 8 == mcrf4xx(decoder.extra, mcrf4xx(data[1:-2])):
-                    found = [(0, n, decoder, 0)]  # what whole_frames finds in it, without its loop
-            if found is None:
-                found = whole_frames(data, memoryview(data))[0]
+                    msgid = decoder.cls.id  # what the loop below does with whole_frames' one frame, written out
+                    group = groups.get(msgid)
+                    if group is None:
+                        group = groups[msgid] = []
+                        owners[msgid] = []
+                        decoders[msgid] = decoder
+                    events.append((c, msgid, len(group)))
+                    group.append(data)
+                    owners[msgid].append(c)
+                    mav.total_bytes_received += n
+                    mav.total_packets_received += 1
+                    mav.have_prefix_error = False
+                    continue
+            found = whole_frames(data, memoryview(data))[0]
             for start, end, decoder, _ in found:
                 msgid = decoder.cls.id
                 group = groups.get(msgid)
@@ -456,7 +467,7 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
                     owners[msgid] = []
                     decoders[msgid] = decoder
                 events.append((c, msgid, len(group)))
-                group.append(data if end - start == n else data[start:end])
+                group.append(data[start:end])
                 owners[msgid].append(c)
                 k = end
             parser.count(k, len(found))
