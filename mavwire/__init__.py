@@ -17,7 +17,10 @@ itself uses.
   while pymavlink's parser holds bytes) to pymavlink, from that byte on.
   So its messages, errors and buffered state are pymavlink's.
 - :class:`RowPacker` packs one message type for many vehicles at once from
-  arrays, for an emulator's fleet-wide telemetry.
+  arrays: an emulator's fleet-wide telemetry, a ground station's set-points.
+- :func:`parse_fleet` is ``Parser.parse`` of many connections' chunks at
+  once: the frames it decodes come back grouped by message type, each type's
+  fields as numpy columns (:class:`Rows`), and every message in arrival order.
 
 It imports nothing of the ground station, the emulator or the mission: both
 ends use it (ARCHITECTURE.md).

@@ -118,3 +118,37 @@ def test_quaternions_are_scipys_zyx():
     np.testing.assert_allclose(back[0], mu, atol=1e-9)
     np.testing.assert_allclose(frames.wrap_pi(back[1] - chi), 0.0, atol=1e-9)
     np.testing.assert_allclose(back[2], gamma, atol=1e-9)
+
+
+@pytest.mark.parametrize("n", [5, 40])
+def test_the_fleets_set_points_packed_at_once_are_the_packets_sent_one_by_one(n):
+    """Link.send_rows (RowPacker over setpoint.columns) against Link.send of setpoint.message for each vehicle:
+    the same bytes, sequence numbers (across their wrap) and counters; n = 40 packs in numpy, n = 5 row by row."""
+    from gcs.link.network import PipeConnection
+    from gcs.link.vehicles import Link
+    rng = np.random.default_rng(n)
+    sp = setpoint.Setpoints(quaternion=rng.normal(size=(n, 4)).astype(np.float32),
+                            body_pitch_rate=rng.normal(size=n).astype(np.float32),
+                            thrust=rng.uniform(0, 1, n).astype(np.float32))
+    sp.thrust[::3] = 0.0
+    sp.body_pitch_rate[::4] = 0.0
+    sysids = [i + 1 for i in range(n)]
+    sent = []
+    for fleet in (True, False):
+        out = []
+        conns = [PipeConnection(f"pipe:{s}", out.append, lambda: [], write_many=lambda items, out=out: out.extend(
+            b for _, b in items), key=s) for s in sysids]
+        conns[1].mav.seq = 250  # near the wrap
+        link = Link(conns, [(s, f"UAV{s}") for s in sysids])
+        for conn, s in zip(conns, sysids):
+            link.vehicles[s].connection = conn
+        for ms in (7, 2 ** 32 + 9):
+            if fleet:
+                link.send_rows(sysids, setpoint.PACKER, setpoint.columns(sp, sysids, ms),
+                               lambda i, ms=ms: setpoint.message(sp, i, sysids[i], ms))
+            else:
+                for i, s in enumerate(sysids):
+                    link.send(s, setpoint.message(sp, i, s, ms))
+        sent.append((out, [(c.mav.seq, c.mav.total_packets_sent, c.mav.total_bytes_sent) for c in conns]))
+    assert sent[0] == sent[1]
+    assert len(sent[0][0]) == 2 * n
