@@ -150,7 +150,7 @@ class Emulator:
         Returns whether they held a packet that passed every check (with a key: a signed one).
         """
         accepted = self.vehicles[index].receive(data, self.time_us, lambda: self._states([index])[0],
-                                                lambda: self._speeds([index])[0])
+                                                lambda: math.hypot(*self.fleet.velocity[index]))
         self._sync(index)
         return accepted
 
@@ -316,7 +316,8 @@ class Emulator:
         return self._sent_at[1], self._sent_at[2]
 
     def _speeds(self, indices: list[int]) -> list[float]:
-        """True speed now of the vehicles ``indices``, without the rest of their state."""
+        """True speed now of the vehicles ``indices``, without the rest of their state (as :meth:`receive`
+        takes one vehicle's)."""
         return [math.hypot(*v) for v in self.fleet.velocity[indices].tolist()]
 
     def _states(self, indices=None) -> list[VehicleState]:
