@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 
 import numpy as np
 
@@ -142,6 +143,7 @@ def decode_set_point(q, body_pitch_rate: float, thrust: float, type_mask: int, s
     a non-finite field is not flyable.  Bit 0x02 (pitch rate ignored, as
     MAVSDK's ``offboard.set_attitude`` sends) means ``n = cos(gamma) cos(mu)``.
     ``speed`` may also be a callable returning it, called only when it is needed.
+    :func:`decode_set_points` does the same for many set-points at once.
     """
     if type_mask & ATTITUDE_IGNORE:
         return None
@@ -156,6 +158,68 @@ def decode_set_point(q, body_pitch_rate: float, thrust: float, type_mask: int, s
     return SetPoint(thrust_n=thrust_newtons(fields[5], a.thrust_scale_n, a.reverse_thrust),
                     lift_n=n * a.mass_kg * a.gravity_mps2, bank_rad=bank, course_rad=course,
                     flight_path_rad=flight_path)
+
+
+def decode_set_points(q, body_pitch_rate, thrust, type_mask, speed, mass, gravity, v_floor, thrust_scale,
+                      reverse_thrust) -> tuple[np.ndarray, ...]:
+    """Decode N SET_ATTITUDE_TARGETs at once, each with its vehicle's speed and airframe (arrays or scalars).
+
+    ``q`` is (N, 4) [w, x, y, z].  Returns (flyable, thrust N, lift N, bank,
+    course, flight path), (N,) each.  A set-point whose attitude is ignored
+    (bit 0x80: body rates only) or with a non-finite field or a zero
+    quaternion is not flyable (its other values are meaningless).  Bit 0x02
+    (pitch rate ignored, as MAVSDK's ``offboard.set_attitude`` sends) means
+    ``n = cos(gamma) cos(mu)``; the speed is then not used.  The operations
+    are those of :func:`decode_set_point` (:func:`flight_path_of`,
+    :func:`load_factor`, :func:`thrust_newtons`) in their order, so that the
+    two give the same bits (tests/plant_sim/test_attitude.py).
+    """
+    q = np.asarray(q, dtype=float)
+    rate, thrust = np.asarray(body_pitch_rate, dtype=float), np.asarray(thrust, dtype=float)
+    mask = np.asarray(type_mask)
+    finite = np.isfinite(q).all(axis=1) & np.isfinite(rate) & np.isfinite(thrust) & (q != 0).any(axis=1)
+    flyable = finite & (mask & ATTITUDE_IGNORE == 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w, x, y, z = q.T
+        norm = np.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+        pitch = np.arcsin(_min(_max(2.0 * (w * y - z * x), -1.0), 1.0))
+        yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        course, bank = (np.pi / 2 - yaw + np.pi) % (2.0 * np.pi) - np.pi, -roll
+        pitch_rate = np.where(mask & BODY_PITCH_RATE_IGNORE, 0.0, rate)
+        n = pitch_rate * _max(np.asarray(speed, dtype=float), v_floor) / gravity + np.cos(pitch) * np.cos(bank)
+        low = np.where(reverse_thrust, -1.0, 0.0)
+        thrust_n = _min(_max(thrust, low), 1.0) * thrust_scale
+        return flyable, thrust_n, n * mass * gravity, bank, course, pitch
+
+
+def _max(a, b):
+    """Python's ``max(a, b)`` elementwise: ``a`` unless ``b > a`` (so ``max(-0.0, 0.0)`` is -0.0, as in
+    :func:`thrust_newtons`; ``np.maximum`` gives 0.0)."""
+    return np.where(b > a, b, a)
+
+
+def _min(a, b):
+    """Python's ``min(a, b)`` elementwise: ``a`` unless ``b < a``."""
+    return np.where(b < a, b, a)
+
+
+_SET_POINT_FIELDS = tuple(f.name for f in dataclass_fields(SetPoint))
+
+
+def set_points_of(rows, ok) -> list[SetPoint | bool]:
+    """``SetPoint(*row)`` of each row of floats where ``ok``, False elsewhere (:func:`decode_set_points`'s
+    output, for many vehicles; the fields are set directly, without the frozen dataclass's slower ``__init__``)."""
+    out = []
+    for row, good in zip(rows, ok.tolist()):
+        if good:
+            sp = object.__new__(SetPoint)
+            sp.__dict__.update(zip(_SET_POINT_FIELDS, row))
+            out.append(sp)
+        else:
+            out.append(False)
+    return out
 
 
 @dataclass(frozen=True)

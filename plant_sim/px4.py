@@ -19,14 +19,26 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 import mavwire
 from mission.signing import SignedLink, count_refused
 
-from .attitude import REFUSED_BAD, Airframe, AttitudeSetPoint, SetPoint, decode_px4_set_point, decode_set_point
+from .attitude import (
+    ATTITUDE_IGNORE,
+    BODY_PITCH_RATE_IGNORE,
+    REFUSED_BAD,
+    Airframe,
+    AttitudeSetPoint,
+    SetPoint,
+    decode_px4_set_point,
+    decode_set_point,
+    decode_set_points,
+    set_points_of,
+)
 from .telemetry import DEFAULT_RATES_HZ, STREAM_IDS, Home, StreamSchedule, TelemetryEncoder, VehicleState
 
 COMPONENT_ID = 1
@@ -111,6 +123,9 @@ class Px4Vehicle:
                  schedule: StreamSchedule, signing_key: bytes | None = None):
         self.sysid = sysid
         self.airframe = airframe
+        a = airframe
+        self.decoding = (a.mass_kg, a.gravity_mps2, a.v_floor_mps, a.thrust_scale_n, a.reverse_thrust)
+        """The airframe's arguments of :func:`plant_sim.attitude.decode_set_points`."""
         self.home = home
         self.mav = mavlink.MAVLink(file=None, srcSystem=sysid, srcComponent=COMPONENT_ID)
         self.mav.robust_parsing = True  # bad CRCs become BAD_DATA messages, not exceptions
@@ -184,19 +199,38 @@ class Px4Vehicle:
             messages = []
             self.rejected["malformed"] += 1
         self._reset_parser()
-        accepted = False
         if speed is None:
             speed = lambda: state().speed  # noqa: E731
+        accepted = False
         for msg in messages:
-            if count_refused(msg, self.rejected, self.signing) is not None:
-                continue  # bad, or an unknown id whose CRC and signature were not checked: never act on it
-            handler = self._handlers.get(msg.get_type())
-            if handler is not None:
-                handler(msg, now_us, state, speed)
-            accepted = True
-        if self.rejected != self._reported:
-            self._report_rejections(now_us)
+            accepted |= self._take(msg, now_us, state, speed)
+        self._finish(now_us)
         return accepted
+
+    def _parse_rest(self, data: bytes) -> list | None:
+        """pymavlink's parse of what the fleet parse leaves of a datagram; None if it choked (counted malformed),
+        as :meth:`receive` drops such a datagram.  The parser is reset after: the next datagram starts afresh."""
+        try:
+            return self.mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - malformed input must never stop the vehicle
+            self.rejected["malformed"] += 1
+            return None
+        finally:
+            self._reset_parser()
+
+    def _take(self, msg, now_us: int, state, speed) -> bool:
+        """Handle one parsed message; whether it passed every check."""
+        if count_refused(msg, self.rejected, self.signing) is not None:
+            return False  # bad, or an unknown id whose CRC and signature were not checked: never act on it
+        handler = self._handlers.get(msg.get_type())
+        if handler is not None:
+            handler(msg, now_us, state, speed)
+        return True
+
+    def _finish(self, now_us: int) -> None:
+        """After each datagram: report what was rejected (at most once per REJECTION_REPORT_INTERVAL_US)."""
+        if (self.rejected or self._reported) and self.rejected != self._reported:
+            self._report_rejections(now_us)
 
     def _report_rejections(self, now_us: int) -> None:
         """A STATUSTEXT with what was rejected since the last one, at most once per REJECTION_REPORT_INTERVAL_US."""
@@ -214,24 +248,36 @@ class Px4Vehicle:
         self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
 
     def _on_set_attitude_target(self, msg, now_us, state, speed) -> None:
-        if msg.target_system != self.sysid:
+        self._set_attitude_target(msg.target_system, msg.q, msg.body_pitch_rate, msg.thrust, msg.type_mask, now_us,
+                                  speed)
+
+    def _set_attitude_target(self, target_system: int, q, body_pitch_rate: float, thrust: float, type_mask: int,
+                             now_us: int, speed, decoded=None, flyable: bool | None = None) -> None:
+        """SET_ATTITUDE_TARGET's fields (a message's, or a row of the fleet parse's columns).
+
+        ``decoded`` and ``flyable``, where given, are what :func:`decode_set_point` and :func:`flyable` make of
+        them, computed for the fleet at once (:func:`receive_all`)."""
+        if target_system != self.sysid:
             return  # MAVSDK sends every packet to every vehicle on a connection
-        if self.airframe.px4_profile:
-            sp, why = decode_px4_set_point(msg.q, msg.thrust, msg.type_mask)
-            if sp is None or not self._flyable(msg.q, 0.0):
+        px4 = self.airframe.px4_profile
+        if px4:
+            sp, why = decode_px4_set_point(q, thrust, type_mask)
+            if sp is None or not (self._flyable(q, 0.0) if flyable is None else flyable):
                 self.rejected[why or REFUSED_BAD] += 1  # not an offboard signal: the last valid set-point stays
                 return
             self.set_point, self.set_point_us = sp, now_us
             return
-        sp = decode_set_point(msg.q, msg.body_pitch_rate, msg.thrust, msg.type_mask, speed, self.airframe)
-        if sp is None or not self._flyable(msg.q, msg.body_pitch_rate):
+        sp = decoded if decoded is not None else decode_set_point(q, body_pitch_rate, thrust, type_mask, speed,
+                                                                  self.airframe)
+        if not sp or not (self._flyable(q, body_pitch_rate) if flyable is None else flyable):
             self.rejected["bad_setpoint"] += 1  # the last valid set-point stays in force
             return
         self.set_point, self.set_point_us = sp, now_us
 
     @staticmethod
     def _flyable(q, body_pitch_rate: float) -> bool:
-        """A unit quaternion and a pitch rate an aircraft could mean (the decoder checked finiteness)."""
+        """A unit quaternion and a pitch rate an aircraft could mean (the decoder checked finiteness);
+        :func:`flyable_set_points` for many."""
         norm = math.sqrt(sum(c * c for c in q))
         return abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE and abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS
 
@@ -340,3 +386,79 @@ class Px4Vehicle:
         capabilities = mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
         return self.mav.autopilot_version_encode(capabilities, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                                  0, 0, self.sysid)
+
+
+_SET_ATTITUDE_TARGET = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET
+_NEEDS_SPEED = ATTITUDE_IGNORE | BODY_PITCH_RATE_IGNORE
+
+
+def flyable_set_points(q, body_pitch_rate) -> np.ndarray:
+    """Unit quaternions (N, 4) and pitch rates an aircraft could mean (the decoder checks finiteness), (N,):
+    ``Px4Vehicle._flyable`` of each, the same operations."""
+    w, x, y, z = np.asarray(q, dtype=float).T
+    with np.errstate(invalid="ignore"):
+        norm = np.sqrt(w * w + x * x + y * y + z * z)
+        return (np.abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE) & (np.abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS)
+
+
+def _set_point_rows(rows: mavwire.Rows, vehicles: list[Px4Vehicle], speeds: Callable[[list[int]], list[float]]) -> list:
+    """SET_ATTITUDE_TARGET rows as the arguments of ``Px4Vehicle._set_attitude_target`` (row r is vehicle r's): the
+    fields as plain Python values, and, from :data:`mavwire.NUMPY_ROWS` rows on, what the set-point decoders make
+    of them, decoded for all rows at once (fewer are decoded one by one: numpy's set-up costs more)."""
+    f = rows.fields
+    if len(rows) < mavwire.NUMPY_ROWS:
+        return list(zip(f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(),
+                        f["thrust"].tolist(), f["type_mask"].tolist(), [None] * len(rows), [None] * len(rows)))
+    q, rate, thrust = (f[name].astype(float) for name in ("q", "body_pitch_rate", "thrust"))
+    mask = f["type_mask"]
+    px4 = np.array([v.airframe.px4_profile for v in vehicles])
+    flyable = flyable_set_points(q, np.where(px4, 0.0, rate))
+    speed = np.zeros(len(rows))
+    needs = np.flatnonzero((mask & _NEEDS_SPEED) == 0)  # the speed is read only where the pitch rate is
+    if len(needs):
+        speed[needs] = speeds([rows.chunks[r] for r in needs.tolist()])
+    ok, *decoded = decode_set_points(q, rate, thrust, mask, speed, *np.array([v.decoding for v in vehicles]).T)
+    set_points = set_points_of(zip(*(x.tolist() for x in decoded)), ok & ~px4)
+    return list(zip(f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(), f["thrust"].tolist(),
+                    mask.tolist(), set_points, flyable.tolist()))
+
+
+def receive_all(items: Sequence[tuple[Px4Vehicle, bytes]], now_us: int, state: Callable[[int], VehicleState],
+                speeds: Callable[[list[int]], list[float]], after: Callable[[int], None] | None = None) -> list[bool]:
+    """:meth:`Px4Vehicle.receive` of every (vehicle, datagram) in order, parsed together: the same messages
+    handled in the same order by the same handlers (tests/plant_sim/test_emulator.py compares the two).
+
+    The datagrams are parsed fleet-wide (:func:`mavwire.parse_fleet`): the
+    set-points' fields come from one numpy decode of all of them; the rest
+    (commands, pings, whatever pymavlink refuses or a signed link checks)
+    from pymavlink's messages, as one vehicle's receive handles them.
+    ``state(c)`` is the state of datagram c's vehicle, ``speeds(cs)`` the
+    speeds of the vehicles of datagrams ``cs``, asked only when needed;
+    ``after(c)`` runs after each datagram that held a message other than a
+    set-point (one that may change the vehicle's modes).
+    Returns, per datagram, whether it held a packet that passed every check.
+    """
+    batch = mavwire.parse_fleet([(v._parser, data) for v, data in items], lambda c, data: items[c][0]._parse_rest(data))
+    events, e, out = batch.events, 0, []
+    set_points = None
+    for c, (vehicle, _) in enumerate(items):
+        accepted = other = False
+        while e < len(events) and events[e][0] == c:
+            _, kind, x = events[e]
+            e += 1
+            if kind == _SET_ATTITUDE_TARGET:
+                if set_points is None:
+                    rows = batch.rows[kind]
+                    set_points = _set_point_rows(rows, [items[c][0] for c in rows.chunks], speeds)
+                row = set_points[x]
+                vehicle._set_attitude_target(*row[:5], now_us, lambda c=c: speeds([c])[0], *row[5:])
+                accepted = True
+            else:
+                msg = batch.rows[kind].message(x) if kind >= 0 else x
+                accepted |= vehicle._take(msg, now_us, lambda c=c: state(c), lambda c=c: speeds([c])[0])
+                other = True
+        vehicle._finish(now_us)
+        if other and after is not None:
+            after(c)
+        out.append(accepted)
+    return out
