@@ -34,7 +34,7 @@ from . import __version__
 from .bench import command as bench
 from .campaign import command as sweep
 from .control.controller import OBSERVERS
-from .flight import assemble
+from .flight import assemble, embedded
 from .link import faults
 from .link.errors import LinkError
 from .link.urls import check_url
@@ -146,6 +146,8 @@ def _fly(args, configs, out: Console, err: Console) -> int:
     _check_out(dest)
     for url in getattr(args, "connect", None) or ():
         check_url(url)  # before anything is printed or created
+    if not getattr(args, "connect", None):
+        embedded.check_plant(mission, args.mission, args.plant)
     key = load_signing_key(args.signing_key_file) if args.signing_key_file is not None else None
     start = time.perf_counter()
     scratch = inflight_directory(dest)  # the live logs; kept if gcs dies before the results are written
@@ -160,7 +162,8 @@ def _fly(args, configs, out: Console, err: Console) -> int:
                 records = fly_connected(mission, configs[0], args.connect, args.connect_timeout, progress, scratch,
                                         on_event=lambda text: _say(f"gcs: {text}"), signing_key=key, watch=watch)
             else:
-                records = fly_all(mission, configs, progress, tlog_dir=scratch, signing_key=key, watch=watch)
+                records = fly_all(mission, configs, progress, tlog_dir=scratch, signing_key=key, watch=watch,
+                                  plant=args.plant)
         complete = all(r.complete for r in records.values())
         if not complete:
             _say(f"gcs: interrupted; writing what was flown to {dest} (\"complete\": false)")
@@ -222,6 +225,11 @@ def parser() -> argparse.ArgumentParser:
         r.add_argument("--signing-key-file", metavar="PATH",
                        help="MAVLink 2 signing: a 32-byte key (raw, or 64 hex characters); sign everything sent and "
                             "accept only packets signed with it")
+        r.add_argument("--plant", choices=embedded.PLANTS, default=embedded.DEFAULT_PLANT,
+                       help="the embedded emulator's dynamics: point-mass (default; the mission's point mass, or its "
+                            "aircraft block under PX4's attitude lag for the px4 profile) or jsbsim (6-DOF JSBSim "
+                            "Aerosondes under PX4's attitude loop; px4-profile missions whose aircraft describes the "
+                            "Aerosonde, docs/jsbsim.md)")
         if name == "run":
             r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="robust",
                            help="robust: the paper's chain and the robust barrier filter on the input (default); "
@@ -247,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.command == "run":
         ui.check_run_arguments(p, args)
+        if args.connect and args.plant != embedded.DEFAULT_PLANT:
+            p.error("--plant is for the embedded emulator; with --connect the vehicles are what answers (for JSBSim "
+                    "vehicles over UDP: plant-sim MISSION --plant jsbsim)")
     out, err = Console(), Console(stderr=True)
     try:
         return args.func(args, out, err)

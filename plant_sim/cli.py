@@ -2,12 +2,15 @@
 
 ::
 
-    plant-sim MISSION [--base-port 14540] [--gcs-url udpout:HOST:PORT] [--rate NAME=HZ ...] [--duration S]
-              [--signing-key-file PATH] [-v]
+    plant-sim MISSION [--plant point-mass|jsbsim] [--base-port 14540] [--gcs-url udpout:HOST:PORT]
+              [--rate NAME=HZ ...] [--duration S] [--signing-key-file PATH] [-v]
 
 Vehicle i (MAVLink system id = its mission id) sends to UDP
 127.0.0.1:(base_port + i) like PX4 SITL instance i, and answers whoever
-talks to it.  At start-up the vehicles are described on stderr.  SIGINT and
+talks to it.  ``--plant jsbsim`` flies them as JSBSim Aerosondes (6-DOF, PX4's
+attitude loop; :mod:`plant_sim.jsbsim.plant`) instead of the point mass; a
+mission that cannot fly on it prints why, naming the file and key (exit 1).
+At start-up the vehicles are described on stderr.  SIGINT and
 SIGTERM stop it cleanly (exit 0).  A broken mission prints its problems one
 per line (exit 1), and so does an unusable signing key file (one line naming
 the file, never the key); a bad port, URL or rate prints one line (exit 2).
@@ -31,6 +34,7 @@ from mission import Mission, MissionError, Problem, load_mission, locate
 from mission.signing import SigningKeyError, load_signing_key
 
 from .emulator import Emulator
+from .scenario import PLANTS
 from .telemetry import DEFAULT_RATES_HZ
 from .udp import UdpVehicles, resolve_udpout
 
@@ -41,10 +45,11 @@ class UsageError(Exception):
     """A bad command-line value; exit status 2."""
 
 
-def describe(path: str, m: Mission, base_port: int) -> str:
+def describe(path: str, m: Mission, base_port: int, plant: str = "point-mass") -> str:
     """The vehicles a mission defines: system ids, UDP ports, masses, limits and initial states."""
     lines = [f"{path}: {len(m.vehicles)} vehicles, {len(m.obstacles)} obstacles, home "
-             f"{m.home.latitude_deg:.6f}, {m.home.longitude_deg:.6f}, {m.home.altitude_m:g} m"]
+             f"{m.home.latitude_deg:.6f}, {m.home.longitude_deg:.6f}, {m.home.altitude_m:g} m"
+             + (", plant jsbsim (JSBSim Aerosondes, PX4's attitude loop)" if plant == "jsbsim" else "")]
     for i, v in enumerate(m.vehicles):
         speed = math.hypot(*v.velocity_mps)
         lines.append(f"  sysid {v.id:3d}  {v.label:<8} udp 127.0.0.1:{base_port + i}  mass {m.mass(v):g} kg  "
@@ -95,6 +100,10 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="plant-sim", description="PX4-flavoured fixed-wing emulator: serve a "
                                 "mission's vehicles over MAVLink/UDP in real time, like PX4 SITL.")
     p.add_argument("mission", metavar="MISSION", help="mission YAML file: its vehicles are served")
+    p.add_argument("--plant", choices=PLANTS, default="point-mass",
+                   help="the dynamics: point-mass (default; the mission's point mass, or its aircraft block under "
+                        "PX4's attitude lag for the px4 profile) or jsbsim (6-DOF JSBSim Aerosondes under PX4's "
+                        "attitude loop; px4-profile missions whose aircraft describes the Aerosonde)")
     p.add_argument("--base-port", type=int, default=14540,
                    help="vehicle i sends to UDP 127.0.0.1:(base + i) until someone talks to it (default 14540)")
     p.add_argument("--gcs-url", metavar="udpout:HOST:PORT",
@@ -151,7 +160,7 @@ def _on_signals(callback) -> dict:
 def serve(path: str, mission: Mission, args, rates: dict[str, float], signing_key: bytes | None = None) -> int:
     """Run the vehicles until a signal or the duration; the exit status."""
     try:
-        emulator = Emulator(mission, rates, signing_key)
+        emulator = Emulator(mission, rates, signing_key, plant=getattr(args, "plant", "point-mass"))
     except ValueError as exc:
         print(f"{path}: {exc}", file=sys.stderr)
         return 1
@@ -160,7 +169,7 @@ def serve(path: str, mission: Mission, args, rates: dict[str, float], signing_ke
     threadpoolctl.threadpool_limits(1, user_api="blas")  # small arrays: spinning BLAS threads only steal the CPU
     try:
         with UdpVehicles(emulator, args.base_port, args.gcs_url) as server:
-            log.info(describe(path, mission, args.base_port))
+            log.info(describe(path, mission, args.base_port, getattr(args, "plant", "point-mass")))
             for i, sysid in enumerate(emulator.sysids):
                 log.debug("sysid %d sends from udp 127.0.0.1:%s", sysid, server.ports(i))
             ran = server.serve(stop, args.duration)
@@ -185,6 +194,11 @@ def main(argv: list[str] | None = None) -> int:
         rates = _check(args)
         mission = load_mission(args.mission)
         _check_system_ids(args.mission, mission)
+        if args.plant == "jsbsim":
+            from .jsbsim.plant import mission_problems  # JSBSim loads only when it flies
+            problems = mission_problems(mission, args.mission)
+            if problems:
+                raise MissionError(problems)
         key = load_signing_key(args.signing_key_file) if args.signing_key_file is not None else None
         return serve(args.mission, mission, args, rates, key)
     except SigningKeyError as exc:

@@ -51,6 +51,11 @@ _NOT_VECTOR = [k for k in range(len(STREAMS)) if k not in _VECTOR]
 _HEARTBEAT = STREAMS.index("HEARTBEAT")
 
 
+def _flies_attitude(fleet) -> bool:
+    """Whether the fleet flies attitude set-points (the px4 profile: Px4Fleet or the JSBSim plant)."""
+    return isinstance(fleet, Px4Fleet) or getattr(fleet, "flies_attitude", False)
+
+
 def airframe(mission: Mission, index: int) -> Airframe:
     """What vehicle ``index`` of the mission needs to decode its set-points."""
     v = mission.vehicles[index]
@@ -90,15 +95,18 @@ class Emulator:
         The MAVLink system id of each vehicle instead of its mission id: a
         fleet of more than 255 vehicles, each on a link of its own, must
         reuse ids (the emulator-step benchmark does).
+    plant : str
+        The dynamics (:data:`plant_sim.scenario.PLANTS`): ``"point-mass"`` (default) or ``"jsbsim"``,
+        the 6-DOF Aerosonde of :mod:`plant_sim.jsbsim.plant` (px4 profile only).
     """
 
     def __init__(self, mission: Mission, rates_hz: dict[str, float] | None = None,
-                 signing_key: bytes | None = None, sysids: list[int] | None = None):
+                 signing_key: bytes | None = None, sysids: list[int] | None = None, plant: str = "point-mass"):
         self.mission = mission
         self.sysids: list[int] = system_ids(mission) if sysids is None else _checked_ids(mission, sysids)
         self.time_us: int = 0
         """Emulator uptime, integer microseconds."""
-        self.fleet = fleet_from_mission(mission)
+        self.fleet = fleet_from_mission(mission, plant)
         """The dynamics; read-only for users."""
         self.substep_s = mission.run.plant_substep_s
         d = mission.vehicle_defaults
@@ -236,7 +244,7 @@ class Emulator:
         if not (self._commands_changed or loitering.any()):
             return
         commands = np.where(offboard[:, None], self._set_point, np.nan).T  # NaN rows keep their held command
-        if isinstance(self.fleet, Px4Fleet):
+        if _flies_attitude(self.fleet):
             self._apply_attitudes(commands[:3], loitering)
             return
         if loitering.any():
@@ -265,6 +273,9 @@ class Emulator:
             return  # nothing moves, and the disturbance clock stands still
         self._apply_commands(offboard, loitering)
         f, frozen = self.fleet, ~armed
+        if getattr(f, "keeps_frozen", False):  # a 6-DOF state cannot be put back: it keeps the disarmed ones still
+            f.advance(dt_s, self.substep_s, frozen=frozen)
+            return
         if not frozen.any():
             f.advance(dt_s, self.substep_s)
             return
@@ -298,14 +309,14 @@ class Emulator:
         rows = np.arange(f.size) if indices is None else np.asarray(indices, dtype=int)
         speed, course, flight_path = (x[rows].tolist() for x in f.flight_path())
         disturbance = f.disturbance()[rows].tolist()
-        throttle = (f.throttle if isinstance(f, Px4Fleet) else f.thrust / self.thrust_scale)[rows].tolist()
+        throttle = (f.throttle if _flies_attitude(f) else f.thrust / self.thrust_scale)[rows].tolist()
         bank = f.bank[rows].tolist()
         sent_position, sent_velocity = self.sent_state()
         position, velocity = sent_position[rows].tolist(), sent_velocity[rows].tolist()
         armed = [self.vehicles[i].armed for i in rows.tolist()]  # live: a command may have just changed it
         t = self.time_us
         rows_of = zip(position, velocity, speed, course, flight_path, bank, throttle, disturbance, armed)
-        if isinstance(f, Px4Fleet):  # the body's own attitude, at its angle of attack
+        if _flies_attitude(f):  # the body's own attitude, at its angle of attack
             rows_of = (row + (body,) for row, body in zip(rows_of, zip(*(x[rows].tolist() for x in f.body_euler()))))
         return [VehicleState(t, *row) for row in rows_of]  # the vectors as lists of 3 floats
 

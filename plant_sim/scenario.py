@@ -35,8 +35,21 @@ def aircraft_model(mission: Mission) -> AircraftModel | None:
     return AircraftModel.of([mission.aircraft(v).si() for v in mission.vehicles])
 
 
-def fleet_from_mission(mission: Mission) -> FixedWingFleet:
-    """The point mass of (5) for the ideal profile; for the px4 profile, :class:`Px4Fleet` flying its attitude."""
+PLANTS = ("point-mass", "jsbsim")
+"""The emulator's dynamics: point-mass (plant_sim.dynamics, plant_sim.aircraft) or jsbsim (plant_sim.jsbsim.plant)."""
+
+
+def fleet_from_mission(mission: Mission, plant: str = "point-mass"):
+    """The point mass of (5) for the ideal profile; for the px4 profile, :class:`Px4Fleet` flying its attitude.
+
+    ``plant="jsbsim"``: :class:`plant_sim.jsbsim.plant.JSBSimPlant`, the mission's vehicles as JSBSim
+    Aerosondes (px4 profile only; ValueError for a mission it cannot fly).
+    """
+    if plant == "jsbsim":
+        from .jsbsim.plant import JSBSimPlant  # JSBSim loads only when it flies
+        return JSBSimPlant(mission)
+    if plant != "point-mass":
+        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
     d = mission.disturbance
     model = aircraft_model(mission)
     return (FixedWingFleet if model is None else partial(Px4Fleet, model))(

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mission import Mission
+from mission import Mission, MissionError
 from plant_sim.emulator import Emulator
-from plant_sim.scenario import fleet_from_mission
+from plant_sim.scenario import PLANTS, fleet_from_mission
 
 from ..control.model import Allocation
 from ..link import setpoint
@@ -30,21 +30,35 @@ from ..link.transport import MavlinkTransport, SimClock
 from ..link.vehicles import Link
 from .transport import Telemetry
 
+DEFAULT_PLANT = "point-mass"
+"""The embedded emulator's dynamics unless ``--plant`` says otherwise; :data:`PLANTS` are the choices."""
+__all__ = ["DEFAULT_PLANT", "PLANTS", "check_plant", "lockstep_pair", "lockstep_transport"]
+
+
+def check_plant(mission: Mission, file: str, plant: str) -> None:
+    """MissionError naming the file and the keys for a mission that the plant cannot fly (the JSBSim Aerosonde)."""
+    if plant == "jsbsim":
+        from plant_sim.jsbsim.plant import mission_problems
+        problems = mission_problems(mission, file)
+        if problems:
+            raise MissionError(problems)
+
 
 def lockstep_transport(mission: Mission, tlog_path: Path | None = None,
-                       signing_key: bytes | None = None) -> MavlinkTransport:
+                       signing_key: bytes | None = None, plant: str = DEFAULT_PLANT) -> MavlinkTransport:
     """The embedded emulator behind byte pipes, one per vehicle; ``tlog_path`` logs every packet.
 
     The mission's ``link_faults`` act on every packet once the flight starts.  With ``signing_key``
-    (32 bytes) both ends sign every packet and refuse what is not signed with it.
+    (32 bytes) both ends sign every packet and refuse what is not signed with it.  ``plant`` is the
+    emulator's dynamics (:data:`PLANTS`).
     """
-    return lockstep_pair(mission, tlog_path, signing_key)[0]
+    return lockstep_pair(mission, tlog_path, signing_key, plant)[0]
 
 
-def lockstep_pair(mission: Mission, tlog_path: Path | None = None,
-                  signing_key: bytes | None = None) -> tuple[MavlinkTransport, Emulator]:
+def lockstep_pair(mission: Mission, tlog_path: Path | None = None, signing_key: bytes | None = None,
+                  plant: str = DEFAULT_PLANT) -> tuple[MavlinkTransport, Emulator]:
     """:func:`lockstep_transport` and the emulator behind it (for ``gcs bench`` to time its parts)."""
-    emulator = Emulator(mission, signing_key=signing_key)
+    emulator = Emulator(mission, signing_key=signing_key, plant=plant)
     clock = SimClock()
     start = time.time()
     tlog = Tlog(tlog_path, clock=lambda: start + clock()) if tlog_path is not None else None

@@ -30,7 +30,7 @@ from ..results.metrics import DEFINITIONS, run_metrics
 from ..results.output import WORKERS, can_fork, staged_directory, write_atomic, write_json
 from ..ui import report_html
 from . import assemble
-from .embedded import lockstep_transport
+from .embedded import DEFAULT_PLANT, lockstep_transport
 from .runner import Record, fly
 
 COMPARISON = (
@@ -86,7 +86,7 @@ WORKER_WAIT_S = 60.0
 
 def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | None = None,
             tlog_dir: Path | None = None, signing_key: bytes | None = None,
-            workers: int | None = None, watch=None) -> dict[str, Record]:
+            workers: int | None = None, watch=None, plant: str = DEFAULT_PLANT) -> dict[str, Record]:
     """Fly each configuration in lockstep against the embedded emulator, over MAVLink.
 
     With ``tlog_dir``, each run's packets go to ``tlog_dir/<run>.tlog`` (``Record.tlog``), and its
@@ -95,23 +95,24 @@ def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | 
     records are those of flying them one after another.
     An interrupted run ends the series: the records so far are returned, the last incomplete.
     ``watch(run, transport)``, if given, returns a second sink for each flight (the page, :mod:`gcs.ui`);
-    the flights then fly in this process, one after another.
+    the flights then fly in this process, one after another.  ``plant`` is the emulator's dynamics
+    (:data:`gcs.flight.embedded.PLANTS`).
     """
     workers = 1 if watch is not None else FLIGHT_WORKERS if workers is None else workers
     configs = list(configs)
     if workers > 1 and len(configs) > 1 and can_fork():
-        return _fly_forked(mission, configs, progress, tlog_dir, signing_key, workers)
+        return _fly_forked(mission, configs, progress, tlog_dir, signing_key, workers, plant)
     records = {}
     for cfg in configs:
         tlog = _tlog(tlog_dir, cfg)
-        records[cfg.name] = rec = _fly_one(mission, cfg, lockstep_transport(mission, tlog, signing_key=signing_key),
-                                                 tlog, progress, watch)
+        transport = lockstep_transport(mission, tlog, signing_key=signing_key, plant=plant)
+        records[cfg.name] = rec = _fly_one(mission, cfg, transport, tlog, progress, watch)
         if not rec.complete:
             break
     return records
 
 
-def _flight_process(mission: Mission, cfg, tlog: Path | None, signing_key, queue) -> None:
+def _flight_process(mission: Mission, cfg, tlog: Path | None, signing_key, queue, plant: str = DEFAULT_PLANT) -> None:
     """In a forked child: fly one configuration and send back its progress and its record (or what stopped it).
 
     The first Ctrl-C ends the flight (the record comes back incomplete); later ones, from the terminal
@@ -122,7 +123,7 @@ def _flight_process(mission: Mission, cfg, tlog: Path | None, signing_key, queue
         raise KeyboardInterrupt
     signal.signal(signal.SIGINT, interrupt_once)
     try:
-        rec = _fly_one(mission, cfg, lockstep_transport(mission, tlog, signing_key=signing_key), tlog,
+        rec = _fly_one(mission, cfg, lockstep_transport(mission, tlog, signing_key=signing_key, plant=plant), tlog,
                        lambda name, f: queue.put(("progress", name, f)))
         queue.put(("record", cfg.name, rec))
     except KeyboardInterrupt:
@@ -131,7 +132,8 @@ def _flight_process(mission: Mission, cfg, tlog: Path | None, signing_key, queue
         queue.put(("error", cfg.name, exc))
 
 
-def _fly_forked(mission: Mission, configs, progress, tlog_dir, signing_key, workers: int) -> dict[str, Record]:
+def _fly_forked(mission: Mission, configs, progress, tlog_dir, signing_key, workers: int,
+                plant: str = DEFAULT_PLANT) -> dict[str, Record]:
     """:func:`fly_all` with the flights in forked processes, ``workers`` at a time, in order.
 
     Ctrl-C reaches the parent; it passes it on to the flights running, starts no more, and waits
@@ -144,7 +146,7 @@ def _fly_forked(mission: Mission, configs, progress, tlog_dir, signing_key, work
 
     def start_next():
         cfg = pending.pop(0)
-        proc = ctx.Process(target=_flight_process, args=(mission, cfg, _tlog(tlog_dir, cfg), signing_key, queue),
+        proc = ctx.Process(target=_flight_process, args=(mission, cfg, _tlog(tlog_dir, cfg), signing_key, queue, plant),
                            daemon=True)
         proc.start()
         running[cfg.name] = proc

@@ -58,11 +58,14 @@ class JSBSimFleet:
         The autopilot's; identified from the airframe when omitted.
     jsbsim_rate, loop_rate : float
         JSBSim's and the autopilot's rates, Hz (``jsbsim_rate`` a multiple of ``loop_rate``).
+    motor_command : callable, optional
+        ``motor_command(throttle, airspeed)``: the JSBSim throttle that the lagged throttle set-point
+        stands for at a true airspeed (m/s); omitted, the throttle is JSBSim's own.
     """
 
     def __init__(self, positions, velocities, home=(47.397742, 8.545594, 488.0), *,
                  parameters: Px4Parameters | None = None, jsbsim_rate: float = 240.0, loop_rate: float = 120.0,
-                 motor_time_constant: float = MOTOR_TIME_CONSTANT):
+                 motor_time_constant: float = MOTOR_TIME_CONSTANT, motor_command=None):
         positions = np.atleast_2d(np.asarray(positions, dtype=float))
         velocities = np.atleast_2d(np.asarray(velocities, dtype=float))
         if positions.shape != velocities.shape or positions.shape[1:] != (3,):
@@ -76,6 +79,7 @@ class JSBSimFleet:
         self.loop_dt = 1.0 / loop_rate
         self._decimation = round(decimation)
         self._motor_factor = 1.0 - math.exp(-self.loop_dt / motor_time_constant)
+        self._motor_command = motor_command
         airframe = Airframe(altitude=self.frame.altitude + float(np.mean(positions[:, 2])))
         self.parameters = parameters or identify_gains(airframe)
         self.trims: list[LevelTrim] = []
@@ -141,15 +145,27 @@ class JSBSimFleet:
         """Fly ``duration`` seconds (rounded to whole JSBSim steps)."""
         steps = round(duration / self.jsbsim_dt)
         for _ in range(steps):
-            if self._steps % self._decimation == 0:
-                self._control()
-            for fdm in self._fdms:
-                fdm.run()
-            self._steps += 1
+            self.step()
 
-    def _control(self) -> None:
-        dt, factor = self.loop_dt, self._motor_factor
-        for i in range(self.count):
+    def step(self, active: list[int] | None = None) -> None:
+        """One JSBSim step of the aircraft ``active`` (indices; default all), the autopilot first when it is due.
+
+        The others stand still: neither JSBSim nor their autopilot runs.
+        """
+        if self._steps % self._decimation == 0:
+            self._control(range(self.count) if active is None else active)
+        for fdm in self._fdms if active is None else [self._fdms[i] for i in active]:
+            fdm.run()
+        self._steps += 1
+
+    @property
+    def loop_due(self) -> bool:
+        """Whether the next :meth:`step` starts with an autopilot update."""
+        return self._steps % self._decimation == 0
+
+    def _control(self, rows) -> None:
+        dt, factor, motor = self.loop_dt, self._motor_factor, self._motor_command
+        for i in rows:
             phi, theta, _, p, q, r, vt = (node.get_double_value() for node in self._read[i])
             roll_sp, pitch_sp, throttle_sp = self._setpoints[i]
             commands = self._controllers[i].update(dt, roll_sp, pitch_sp, phi, theta, (p, q, r), vt * FT)
@@ -158,7 +174,7 @@ class JSBSimFleet:
             write[0].set_double_value(commands[0])
             write[1].set_double_value(commands[1])
             write[2].set_double_value(commands[2])
-            write[3].set_double_value(throttle)
+            write[3].set_double_value(throttle if motor is None else motor(throttle, vt * FT))
 
     # -- state ---------------------------------------------------------------------------------------
     def _table(self) -> np.ndarray:

@@ -64,9 +64,9 @@ def test_rate_option_reaches_the_emulator(capsys, monkeypatch):
     seen = {}
     real = cli.Emulator
 
-    def spy(mission, rates, signing_key=None):
+    def spy(mission, rates, signing_key=None, **kwargs):
         seen.update(rates)
-        return real(mission, rates, signing_key)
+        return real(mission, rates, signing_key, **kwargs)
 
     monkeypatch.setattr(cli, "Emulator", spy)
     code, _, err = run(capsys, MISSIONS / "paper.yaml", "--rate", "VFR_HUD=2", "--duration", 0)
