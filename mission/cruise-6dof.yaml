@@ -1,13 +1,15 @@
 # cruise.yaml's formation and obstacle field for the Aerosonde (13.5 kg, 2.9 m span) at 25 m/s, the
-# airframe of the JSBSim plant (docs/jsbsim.md): every length x25/18 (the speed's ratio), so that the
-# field comes at the same times.  Fly it on JSBSim with `gcs run mission/cruise-6dof.yaml --plant jsbsim`;
-# without --plant it flies on the point-mass px4 profile of the same aircraft block.
+# airframe of the JSBSim plant (docs/jsbsim.md).  The field's distances are x(25/18)^2, as the turn
+# radius grows with the square of the speed, so the avoidance asks as much of the turn as cruise.yaml's
+# does; the radii are x25/18 and the formation's offsets x1.25; times are x25/18.  Fly it on JSBSim with
+# `gcs run mission/cruise-6dof.yaml --plant jsbsim`; without --plant it flies on the point-mass px4
+# profile of the same aircraft block.
 name: cruise-6dof
 description: cruise.yaml's formation and obstacles for four Aerosondes at 25 m/s, with gusts; flies on JSBSim (--plant jsbsim) or the point mass.
 gravity_mps2: 9.81
 
 run:
-  duration_s: 45.0          # 11 s after obstacle 5, to show the re-convergence
+  duration_s: 55.0          # 15 s after obstacle 5, to show the re-convergence
   control_rate_hz: 50
   plant_substep_s: 0.01
   seed: 0
@@ -15,7 +17,7 @@ run:
 leader:
   reference:
     kind: straight
-    start_m: [-55.6, -55.6, -5.6]
+    start_m: [-77.2, -77.2, -7.7]
     velocity_mps: [17.633, 17.633, 1.764]    # 25 m/s along (4, 4, 0.4)
 
 vehicle_defaults:
@@ -33,13 +35,16 @@ vehicle_defaults:
   setpoint_profile: px4
   aircraft:
     # The Aerosonde of plant_sim/jsbsim/aircraft/aerosonde/aerosonde.xml; --plant jsbsim checks the mass,
-    # S, C_L0, C_L_alpha and rho against JSBSim's.
+    # S and rho against JSBSim's.  The lift curve and the polar are the trimmed aircraft's, fitted to
+    # JSBSim's level trims at 18-30 m/s (the elevator's lift, C_L_delta_e = -0.36, and the thrust's
+    # included): C_L = 0.2955 + 3.814 alpha within 0.0016, C_D = 0.0435 + 0.021 C_L^2 within 0.0002.
+    # The file's own C_L0 = 0.28, C_L_alpha = 3.45 leave 0.7 m/s^2 of lift unexplained in cruise.
     wing_area_m2: 0.55
-    lift_coefficient_zero: 0.28
-    lift_curve_slope_per_rad: 3.45
-    lift_coefficient_max: 1.6     # JSBSim's 1.632 at 23.6 deg
-    drag_coefficient_zero: 0.0437 # C_D_p
-    induced_drag_factor: 0.0232   # 1 / (pi e AR), e = 0.9, AR = b^2 / S = 15.2
+    lift_coefficient_zero: 0.2955
+    lift_curve_slope_per_rad: 3.814
+    lift_coefficient_max: 1.6     # JSBSim's wing: 1.632 at 23.6 deg
+    drag_coefficient_zero: 0.0435
+    induced_drag_factor: 0.021
     # T_max(V) = 180 (1 - V / 34): 48 N at 25 m/s, below the propeller's full-throttle thrust
     # (63 N at 25 m/s, 0 at 34 m/s); the vehicle's motor controller realises it on JSBSim.
     static_thrust_n: 180.0
@@ -56,17 +61,17 @@ vehicle_defaults:
     pitch_rate_max_down_degps: 60
 
 vehicles:
-  - {id: 1, name: UAV1, offset_m: [0, 15, 7.5], position_m: [-58.3, -37.5, 4.2], velocity_mps: [17.633, 17.633, 1.764]}
-  - {id: 2, name: UAV2, offset_m: [0, -15, 7.5], position_m: [-54.2, -74.3, 1.4], velocity_mps: [17.633, 17.633, 1.764]}
-  - {id: 3, name: UAV3, offset_m: [0, 15, -7.5], position_m: [-56.9, -40.3, -11.8], velocity_mps: [17.633, 17.633, 1.764]}
-  - {id: 4, name: UAV4, offset_m: [0, -15, -7.5], position_m: [-53.5, -70.8, -15.3], velocity_mps: [17.633, 17.633, 1.764]}
+  - {id: 1, name: UAV1, offset_m: [0, 15, 7.5], position_m: [-79.9, -59.1, 2.1], velocity_mps: [17.633, 17.633, 1.764]}
+  - {id: 2, name: UAV2, offset_m: [0, -15, 7.5], position_m: [-75.8, -95.9, -0.7], velocity_mps: [17.633, 17.633, 1.764]}
+  - {id: 3, name: UAV3, offset_m: [0, 15, -7.5], position_m: [-78.5, -61.9, -13.9], velocity_mps: [17.633, 17.633, 1.764]}
+  - {id: 4, name: UAV4, offset_m: [0, -15, -7.5], position_m: [-75.1, -92.4, -17.4], velocity_mps: [17.633, 17.633, 1.764]}
 
 formation:
   edges: [[2, 1], [3, 1], [1, 2], [4, 2], [1, 3], [4, 3], [2, 4], [3, 4]]
   pinned: [1]
-  position_gain: [1.5, 1.5, 3]
-  velocity_gain: [3, 3, 4]
-  command_filter_s: 0.05
+  position_gain: [0.5, 0.5, 1]    # a third of cruise.yaml's: the Aerosonde turns and climbs less readily
+  velocity_gain: [1, 1, 1.5]
+  command_filter_s: 0.2
 
 disturbance:                    # cruise.yaml's gusts: up to about 0.1 g
   A: [[0, 1, 0], [-1, 0, 0], [0, -1, 0]]
@@ -81,7 +86,9 @@ disturbance:                    # cruise.yaml's gusts: up to about 0.1 g
 
 observer:
   ido:
-    Q: [[10, 3, 0], [1, 10, 0], [0, 1, 15]]
+    # A - Q C = diag(-3, -4, -5) (H, Metzler).  Slower than cruise.yaml's -8, -12, -15: on JSBSim that
+    # faster IDO, its estimate fed back through (43), drives a 2.5 Hz lateral oscillation of about 1 m/s^2.
+    Q: [[3, 1, 0], [-1, 4, 0], [0, -1, 5]]
     model_error_mps2: [0.05, 0.05, 0.05]
   eso:
     bandwidth_radps: 10
@@ -91,21 +98,16 @@ safety:
   min_separation_m: 5.0
   cbf:
     class_k_gain_per_s: 1.0
-    activation_range_m: 55.0
+    activation_range_m: 75.0
   apf:
     obstacle_gain: 1070.0
     vehicle_gain: 107.0
     influence_m: 28.0
     max_push_mps: 40.0
 
-obstacles:                      # cruise.yaml's, x25/18
-  - {name: Obstacle1, center_m: [166.7, 277.8, 22.8], radius_m: 19.4}
-  - {name: Obstacle2, center_m: [250.0, 166.7, 19.4], radius_m: 25.0}
-  - {name: Obstacle3, center_m: [277.8, 333.3, 25.0], radius_m: 22.2}
-  - {name: Obstacle4, center_m: [388.9, 305.6, 41.7], radius_m: 33.3}
-  - {name: Obstacle5, center_m: [444.4, 461.1, 47.2], radius_m: 13.9}
-
-metrics:
-  convergence_tolerance_m: 1.0
-  convergence_hold_s: 1.0
-  avoidance_range_m: 14.0
+obstacles:                      # cruise.yaml's: centres x(25/18)^2, radii x25/18
+  - {name: Obstacle1, center_m: [231.5, 385.8, 31.6], radius_m: 19.4}
+  - {name: Obstacle2, center_m: [347.2, 231.5, 27.0], radius_m: 25.0}
+  - {name: Obstacle3, center_m: [385.8, 463.0, 34.7], radius_m: 22.2}
+  - {name: Obstacle4, center_m: [540.1, 424.4, 57.9], radius_m: 33.3}
+  - {name: Obstacle5, center_m: [610.2, 647.5, 65.6], radius_m: 13.9}   # 10 m further left of the path than scaled

@@ -124,6 +124,8 @@ def measure(args, say: Callable[[str], None]) -> dict:
         doc["robust_targets"] = robust_step.targets(doc["robust_filter"])
     if "lockstep" in args.only:
         doc["lockstep"] = lockstep.measure(1 if quick else 5, 1, say)
+        say(f"lockstep on JSBSim: {lockstep.SIX_DOF.name}, {lockstep.JSBSIM_SECONDS:g} s")
+        doc["lockstep_jsbsim"] = lockstep.jsbsim_factor(1 if quick else 3, 5.0 if quick else lockstep.JSBSIM_SECONDS)
     if "wire" in args.only:
         say("wire throughput")
         doc["wire"] = {"paper": wire.measure(load_mission(PAPER), 5 if quick else 15),
@@ -217,6 +219,19 @@ def _lockstep_tables(doc: dict) -> list[Table]:
     return [speed, share]
 
 
+def _jsbsim_table(d: dict) -> Table:
+    p = d["profile"]
+    return _table("Lockstep on the JSBSim plant", ["mission", "N", "flown s", "wire s", "factor", "runs s",
+                                                   "tick ms", "plant ms", "control ms", "load"],
+                  [[d["mission"], str(d["vehicles"]), f"{d['flown_s']:g}", f"{d['median_s']:.2f}",
+                    f"{d['realtime_factor']:.1f}x", ", ".join(f"{w:.2f}" for w in d["wall_s"]),
+                    f"{p['tick_ms']:.2f}", f"{p['plant_dynamics_ms_per_tick']:.2f}",
+                    f"{p['control_and_runner_ms_per_tick']:.2f}", f"{d['load_average_1min']:.2f}"]],
+                  f"{d['configuration']} over the in-memory MAVLink path; wire s: median wall time; plant: JSBSim "
+                  "and its autopilot; control: the controller and the runner; load: 1-min load average after",
+                  compact=True)
+
+
 def _wire_table(doc: dict) -> Table:
     rows = []
     for d in doc.values():
@@ -262,6 +277,8 @@ def tables(doc: dict) -> list[Table]:
         out.append(_robust_table(doc["robust_filter"], doc["robust_targets"]))
     if "lockstep" in doc:
         out += _lockstep_tables(doc["lockstep"])
+    if "lockstep_jsbsim" in doc:
+        out.append(_jsbsim_table(doc["lockstep_jsbsim"]))
     if "wire" in doc:
         out.append(_wire_table(doc["wire"]))
     if "realtime" in doc:

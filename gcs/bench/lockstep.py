@@ -31,6 +31,10 @@ from .fleet import PAPER
 
 SWARM = PAPER.parent / "swarm-100.yaml"
 """The 100-vehicle mission (shipped with the package, like paper.yaml)."""
+SIX_DOF = PAPER.parent / "cruise-6dof.yaml"
+"""Four Aerosondes, the mission flown on the JSBSim plant."""
+JSBSIM_SECONDS = 15.0
+"""How much of cruise-6dof.yaml the JSBSim speed flies: the formation closing up, before the obstacle field."""
 CONFIG = assemble.Configuration("cbf", "ido")
 
 
@@ -74,16 +78,16 @@ class _Timers:
         setattr(owner, method, timed)  # on the instance: the class and other instances are untouched
 
 
-def profile(mission: Mission) -> dict:
+def profile(mission: Mission, config: assemble.Configuration = CONFIG, plant: str = "point-mass") -> dict:
     """Per-tick time of the sections of one MAVLink lockstep flight, ms, and the share spent on MAVLink I/O."""
-    transport, emulator = lockstep_pair(mission)
+    transport, emulator = lockstep_pair(mission, plant=plant)
     timers = _Timers()
     for method in ("read_states", "send_commands", "advance"):
         timers.wrap(transport, method, "transport")
     timers.wrap(emulator, "advance", "emulator")  # the plant and the telemetry it emits
     timers.wrap(emulator, "receive", "emulator")  # set-points parsed and decoded
     timers.wrap(emulator.fleet, "advance", "plant")
-    total = _flight_seconds(mission, transport)
+    total = _flight_seconds(mission, transport, config)
     s = timers.seconds
     ticks = round(mission.run.duration_s * mission.run.control_rate_hz) + 1
     parts = {"ground_station_link": s["transport"] - s["emulator"], "emulator_mavlink": s["emulator"] - s["plant"],
@@ -92,6 +96,21 @@ def profile(mission: Mission) -> dict:
     out["tick_ms"] = total / ticks * 1e3
     out["mavlink_io_share"] = (parts["ground_station_link"] + parts["emulator_mavlink"]) / total
     return out
+
+
+def jsbsim_factor(repeats: int, seconds: float = JSBSIM_SECONDS) -> dict:
+    """The first ``seconds`` of cruise-6dof.yaml on the JSBSim plant over MAVLink, robust filter and IDO (the
+    mission's default flight): wall times, their median, the real-time factor and one profiled flight."""
+    import os
+    mission = load_mission(SIX_DOF)
+    mission = mission.model_copy(update={"run": mission.run.model_copy(update={"duration_s": seconds})})
+    config = assemble.Configuration()
+    walls = [_flight_seconds(mission, lockstep_transport(mission, plant="jsbsim"), config) for _ in range(repeats)]
+    med = statistics.median(walls)
+    return {"mission": SIX_DOF.name, "plant": "jsbsim", "configuration": config.name,
+            "vehicles": len(mission.vehicles), "flown_s": seconds, "repeats": repeats, "wall_s": walls,
+            "median_s": med, "realtime_factor": seconds / med, "load_average_1min": os.getloadavg()[0],
+            "profile": profile(mission, config, plant="jsbsim")}
 
 
 def measure(repeats: int, swarm_repeats: int, progress: Callable[[str], None] | None = None) -> dict:

@@ -11,12 +11,13 @@ point-mass px4 fleet (``position``, ``velocity``, ``delta``, ``size``,
 
 - **The airframe is JSBSim's Aerosonde** (:mod:`plant_sim.jsbsim.airframe`),
   so the mission must fly the px4 profile and its aircraft must describe the
-  Aerosonde: :func:`mission_problems` checks the mass, the wing area, the
-  lift curve's C_L0 and C_L_alpha and the air density against JSBSim's own.
-  The rest of the mission's aircraft block (C_L_max, the drag polar, the
-  thrust law) is what the ground station believes; where it differs from
-  JSBSim the difference is model error, which the mission states
-  (``observer.ido.model_error_mps2``).
+  Aerosonde: :func:`mission_problems` checks the mass, the wing area and
+  the air density against JSBSim's own.  The aerodynamic coefficients of the
+  mission's aircraft block (the lift curve, C_L_max, the drag polar, the
+  thrust law) are what the ground station believes (``cruise-6dof.yaml``
+  states the Aerosonde's trimmed lift curve and polar, fitted to JSBSim's
+  level trims); where they differ from JSBSim the difference is model error,
+  which the mission states (``observer.ido.model_error_mps2``).
 - **The autopilot** is PX4's (:mod:`plant_sim.jsbsim.autopilot`) with the
   mission's FW_R_TC, FW_P_TC, attitude limits and rate limits; its rate
   gains are identified from the airframe.
@@ -83,7 +84,6 @@ def mission_problems(mission: Mission, file: str) -> list[Problem]:
                                    "an aircraft block that describes the Aerosonde (docs/jsbsim.md)", locate(file, key))]
     airframe = Airframe(altitude=mission.home.altitude_m + float(np.mean([v.position_m[2] for v in mission.vehicles])))
     rho = airframe.air_density()
-    cl0, cla = (airframe.fdm[f"aero/coef/{name}"] for name in ("C_L_0", "C_L_alpha"))
     problems: list[Problem] = []
 
     def off(value: float, truth: float) -> bool:
@@ -99,9 +99,6 @@ def mission_problems(mission: Mission, file: str) -> list[Problem]:
         a = mission.aircraft(v)
         checks = [(_mass_key(mission, k), mission.mass(v), airframe.mass, "kg", "mass"),
                   (_aircraft_key(mission, k, "wing_area_m2"), a.wing_area_m2, airframe.wing_area, "m^2", "wing area"),
-                  (_aircraft_key(mission, k, "lift_coefficient_zero"), a.lift_coefficient_zero, cl0, "", "C_L0"),
-                  (_aircraft_key(mission, k, "lift_curve_slope_per_rad"), a.lift_curve_slope_per_rad, cla, "1/rad",
-                   "C_L_alpha"),
                   (_aircraft_key(mission, k, "air_density_kgpm3"), a.air_density_kgpm3, rho, "kg/m^3",
                    f"air density at the start altitude ({airframe.altitude:.0f} m)")]
         for key, value, truth, unit, what in checks:
@@ -116,7 +113,7 @@ def mission_problems(mission: Mission, file: str) -> list[Problem]:
         except TrimError as exc:
             key = f"vehicles[{k}].velocity_mps"
             problems.append(Problem(file, key, f"{speed:.2f} m/s: the JSBSim Aerosonde starts in level trim at its "
-                                               f"speed, and {exc}", locate(file, key)))
+                                               f"speed, and {' '.join(str(exc).split())}", locate(file, key)))
     return problems
 
 
