@@ -89,7 +89,12 @@ observer:
     # A - Q C = diag(-3, -4, -5) (H, Metzler).  Slower than cruise.yaml's -8, -12, -15: on JSBSim that
     # faster IDO, its estimate fed back through (43), drives a 2.5 Hz lateral oscillation of about 1 m/s^2.
     Q: [[3, 1, 0], [-1, 4, 0], [0, -1, 5]]
-    model_error_mps2: [0.05, 0.05, 0.05]
+    # The plant's departure from F + G u along the ramp (benchmarks/model_error.py, per control period).
+    # On JSBSim in formation cruise and around obstacles 1-4: at most 0.09, 0.09, 0.34 m/s^2 (the stated
+    # bound covers it).  Not covered: the first second (up to 1.3, 1.3, 2.1) and the avoidance of
+    # obstacle 5 (up to 2.3, 1.8, 4.1); stating those ([2.5, 2, 4.5]) makes the robust filter lose the
+    # formation on both plants.  On the point mass: at most 0.02 m/s^2.
+    model_error_mps2: [0.1, 0.1, 0.35]
   eso:
     bandwidth_radps: 10
 

@@ -11,7 +11,7 @@ import yaml
 
 MISSION_DIR = Path(__file__).resolve().parents[2] / "mission"
 PAPER = MISSION_DIR / "paper.yaml"
-SHIPPED = ("paper.yaml", "cruise.yaml", "apf-trap.yaml", "slot-in-obstacle.yaml")
+SHIPPED = ("paper.yaml", "cruise.yaml", "cruise-6dof.yaml", "apf-trap.yaml", "slot-in-obstacle.yaml")
 
 DELETE = object()
 """Value for :func:`mutate` that removes the key instead of setting it."""

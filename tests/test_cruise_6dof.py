@@ -1,0 +1,55 @@
+"""mission/cruise-6dof.yaml, flown by `gcs run` (robust filter, IDO) in lockstep on both plants.
+
+The verdict asked of each: no collision, the smallest barrier value >= 0, the minimum separation held,
+the formation converged and re-converged after the field, IDO coverage 100 % with the mission's stated
+model-error bound, and no sample below the stall speed.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from gcs import cli
+from mission import load_mission
+from tests.px4_support import MISSIONS
+
+SIX_DOF = MISSIONS / "cruise-6dof.yaml"
+
+
+def fly(tmp_path, plant: str) -> dict:
+    out = tmp_path / plant
+    assert cli.main(["run", str(SIX_DOF), "--plant", plant, "--out", str(out)]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["complete"] is True
+    return doc["runs"]["robust_ido"]["summary"]
+
+
+def verdict(s: dict) -> dict:
+    """Which of the criteria the flight failed, with its numbers (empty: it passed all)."""
+    m = load_mission(SIX_DOF)
+    checks = {
+        "collisions": s["collisions"] == 0,
+        "min_barrier_m": s["min_barrier_m"] is not None and s["min_barrier_m"] >= 0.0,
+        "min_separation_m": s["min_separation_m"] >= m.safety.min_separation_m,
+        "formation_converged_s": s["formation_converged_s"] is not None,
+        "formation_reconverged_s": s["formation_reconverged_s"] is not None,
+        "ido_coverage_min": s["ido_coverage_min"] == 1.0,
+        "samples_below_stall": s["samples_below_stall"] == 0,
+    }
+    return {key: s[key] for key, ok in checks.items() if not ok}
+
+
+@pytest.mark.slow
+def test_on_the_point_mass_the_robust_filter_holds(tmp_path):
+    assert verdict(fly(tmp_path, "point-mass")) == {}
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="on JSBSim the plant departs from the IDO's model by up to 1.3, 1.3, 2.1 "
+                                       "m/s^2 in the first second and 2.3, 1.8, 4.1 m/s^2 around obstacle 5, beyond "
+                                       "the stated 0.1, 0.1, 0.35: the IDO's coverage is below 100 % "
+                                       "(docs/jsbsim.md)")
+def test_on_jsbsim_the_robust_filter_holds(tmp_path):
+    assert verdict(fly(tmp_path, "jsbsim")) == {}
