@@ -191,6 +191,25 @@ def test_lockstep_speed_and_where_its_tick_goes(tmp_path):
     assert p["mavlink_io_share"] == pytest.approx((parts[0] + parts[1]) / p["tick_ms"], rel=1e-9)
 
 
+def test_lockstep_speed_on_jsbsim():
+    """The JSBSim part: cruise-6dof on the JSBSim plant, the factor is flown time over the median wall time,
+    the profile's plant is JSBSim's (a JSBSimPlant's advance), and the table shows it."""
+    from rich.console import Console
+
+    from gcs.bench import lockstep
+    from gcs.bench.command import _jsbsim_table
+
+    r = lockstep.jsbsim_factor(2, seconds=1.0)
+    assert (r["plant"], r["vehicles"], r["repeats"], r["flown_s"], r["configuration"]) == ("jsbsim", 4, 2, 1.0,
+                                                                                          "robust_ido")
+    _positive(*r["wall_s"], r["profile"]["plant_dynamics_ms_per_tick"])
+    assert r["realtime_factor"] == pytest.approx(1.0 / r["median_s"])
+    assert r["median_s"] == pytest.approx(sorted(r["wall_s"])[0] / 2 + sorted(r["wall_s"])[1] / 2)
+    console = Console(width=200, record=True)
+    console.print(_jsbsim_table(r))
+    assert f"{r['realtime_factor']:.1f}x" in console.export_text()
+
+
 def test_robust_filter_reuses_its_osqp_problem_over_a_steady_flight():
     """The fixed sparsity pattern: after the first set-up, a steady flight updates OSQP instead of setting up."""
     flight = robust_step.PairedFlight(10, 5)
