@@ -152,7 +152,7 @@ def test_plant_sim_serves_jsbsim_vehicles_to_a_real_time_flight(tmp_path):
     assert "plant jsbsim" in log.read_text()
     doc = json.loads((out / "metrics.json").read_text())
     run = doc["runs"]["robust_ido"]
-    assert doc["complete"] is True and run["summary"]["collisions"] == 0
+    assert doc["complete"] is True and run["summary"]["collisions"] == 0, (doc["complete"], run["summary"])
     assert run["link"]["mode"] == "real time" and run["link"]["vehicles_lost"] == []
     counts: dict[str, int] = {}
     for m in tlog_messages(out / "robust_ido.tlog"):
