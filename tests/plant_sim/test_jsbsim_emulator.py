@@ -75,6 +75,8 @@ def test_disarmed_vehicles_stand_still(mission):
         emulator.advance(0.02)
     assert np.linalg.norm(f.position[0] - start[0]) > 10.0
     np.testing.assert_array_equal(f.position[1:], start[1:])
+    np.testing.assert_array_equal(f.jsbsim.position[1:], start[1:])  # JSBSim itself, not a copy put back
+    np.testing.assert_array_equal(f.jsbsim.velocity[1:], f.velocity[1:])
     np.testing.assert_array_equal(f.delta[1:], delta[1:])
     assert not np.array_equal(f.delta[0], delta[0])
 
