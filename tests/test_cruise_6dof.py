@@ -18,12 +18,16 @@ from tests.px4_support import MISSIONS
 SIX_DOF = MISSIONS / "cruise-6dof.yaml"
 
 
-def fly(tmp_path, plant: str) -> dict:
-    out = tmp_path / plant
+def fly(out, plant: str) -> dict:
     assert cli.main(["run", str(SIX_DOF), "--plant", plant, "--out", str(out)]) == 0
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["complete"] is True
     return doc["runs"]["robust_ido"]["summary"]
+
+
+@pytest.fixture(scope="module")
+def on_jsbsim(tmp_path_factory) -> dict:
+    return fly(tmp_path_factory.mktemp("six-dof") / "jsbsim", "jsbsim")
 
 
 def verdict(s: dict) -> dict:
@@ -43,7 +47,7 @@ def verdict(s: dict) -> dict:
 
 @pytest.mark.slow
 def test_on_the_point_mass_the_robust_filter_holds(tmp_path):
-    assert verdict(fly(tmp_path, "point-mass")) == {}
+    assert verdict(fly(tmp_path / "point-mass", "point-mass")) == {}
 
 
 @pytest.mark.slow
@@ -51,5 +55,11 @@ def test_on_the_point_mass_the_robust_filter_holds(tmp_path):
                                        "m/s^2 in the first second and 2.3, 1.8, 4.1 m/s^2 around obstacle 5, beyond "
                                        "the stated 0.1, 0.1, 0.35: the IDO's coverage is below 100 % "
                                        "(docs/jsbsim.md)")
-def test_on_jsbsim_the_robust_filter_holds(tmp_path):
-    assert verdict(fly(tmp_path, "jsbsim")) == {}
+def test_on_jsbsim_the_robust_filter_holds(on_jsbsim):
+    assert verdict(on_jsbsim) == {}
+
+
+@pytest.mark.slow
+def test_on_jsbsim_all_but_the_ido_coverage_holds(on_jsbsim):
+    """The same flight: collisions, barrier, separation, convergence, re-convergence and stall all pass."""
+    assert set(verdict(on_jsbsim)) <= {"ido_coverage_min"}, verdict(on_jsbsim)
