@@ -166,7 +166,48 @@ def attitude_for(model: AircraftModel, mass, g: float, thrust, lift, bank, cours
     return roll, pitch, yaw, throttle
 
 
-class Px4Fleet(FixedWingFleet):
+class AttitudeSetPoints:
+    """The input side of a plant that flies PX4 attitude set-points: the held (roll, pitch, throttle), clipped to
+    the aircraft model's limits, and the vehicle's own encoding of (T, L, mu) for its HOLD guidance.
+
+    The plant provides ``model`` (:class:`AircraftModel`), ``size``, ``mass``, ``g``, ``drag``, ``flight_path()``
+    and the held ``roll_set``, ``pitch_set`` and ``throttle_set``; :meth:`_hold` takes a new set-point on.
+    """
+
+    def set_attitude_setpoint(self, roll, pitch, throttle) -> np.ndarray:
+        """Hold this attitude set-point from now on; NaN rows keep theirs.  Returns whether each was clipped."""
+        roll, pitch, throttle = (np.broadcast_to(np.asarray(x, dtype=float), (self.size,)) for x in
+                                 (roll, pitch, throttle))
+        ok = np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(throttle)
+        m = self.model
+        r = np.clip(np.where(ok, roll, 0.0), -m.roll_limit_rad, m.roll_limit_rad)
+        p = np.clip(np.where(ok, pitch, 0.0), m.pitch_limit_min_rad, m.pitch_limit_max_rad)
+        t = np.clip(np.where(ok, throttle, 0.0), 0.0, 1.0)
+        clipped = ok & ((np.abs(r - roll) > 1e-6) | (np.abs(p - pitch) > 1e-6) | (np.abs(t - throttle) > 1e-6))
+        self.roll_set = np.where(ok, r, self.roll_set)
+        self.pitch_set = np.where(ok, p, self.pitch_set)
+        self.throttle_set = np.where(ok, t, self.throttle_set)
+        self._hold()
+        self.saturated = clipped
+        return clipped
+
+    def _hold(self) -> None:
+        """Take the held set-point on (the point mass reads it at each step)."""
+
+    def attitude_of(self, thrust, lift, bank):
+        """(roll, pitch, throttle) that fly (T, L, mu) at the current velocity by the aircraft model: the
+        vehicle's own encoding."""
+        speed, course, flight_path = self.flight_path()
+        roll, pitch, _, throttle = attitude_for(self.model, self.mass, self.g, thrust, lift, bank, course,
+                                                flight_path, speed, self.drag)
+        return roll, pitch, throttle
+
+    def set_command(self, thrust, lift, bank, chi=None, gamma=None) -> np.ndarray:
+        """(T, L, mu) through the vehicle's own encoding at its current velocity (as its HOLD guidance does)."""
+        return self.set_attitude_setpoint(*self.attitude_of(thrust, lift, bank))
+
+
+class Px4Fleet(AttitudeSetPoints, FixedWingFleet):
     """N point-mass aircraft flown by PX4's fixed-wing attitude loop (module docstring).
 
     The held command is an attitude set-point: roll, pitch (FRD/NED, rad) and
@@ -206,32 +247,6 @@ class Px4Fleet(FixedWingFleet):
         direction = np.column_stack([np.cos(gamma) * np.cos(course), np.cos(gamma) * np.sin(course), np.sin(gamma)])
         yaw, _, _ = coordinated_attitude(np.where(moving[:, None], self.velocity, direction), self.roll, self.pitch)
         return self.roll, self.pitch, (yaw + np.pi) % (2 * np.pi) - np.pi
-
-    def set_attitude_setpoint(self, roll, pitch, throttle) -> np.ndarray:
-        """Hold this attitude set-point from now on; NaN rows keep theirs.  Returns whether each was clipped."""
-        roll, pitch, throttle = (np.asarray(x, dtype=float) for x in (roll, pitch, throttle))
-        ok = np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(throttle)
-        m = self.model
-        r = np.clip(np.where(ok, roll, 0.0), -m.roll_limit_rad, m.roll_limit_rad)
-        p = np.clip(np.where(ok, pitch, 0.0), m.pitch_limit_min_rad, m.pitch_limit_max_rad)
-        t = np.clip(np.where(ok, throttle, 0.0), 0.0, 1.0)
-        clipped = ok & ((np.abs(r - roll) > 1e-6) | (np.abs(p - pitch) > 1e-6) | (np.abs(t - throttle) > 1e-6))
-        self.roll_set = np.where(ok, r, self.roll_set)
-        self.pitch_set = np.where(ok, p, self.pitch_set)
-        self.throttle_set = np.where(ok, t, self.throttle_set)
-        self.saturated = clipped
-        return clipped
-
-    def attitude_of(self, thrust, lift, bank):
-        """(roll, pitch, throttle) that fly (T, L, mu) at the current velocity: the vehicle's own encoding."""
-        speed, course, flight_path = self.flight_path()
-        roll, pitch, _, throttle = attitude_for(self.model, self.mass, self.g, thrust, lift, bank, course,
-                                                flight_path, speed, self.drag)
-        return roll, pitch, throttle
-
-    def set_command(self, thrust, lift, bank, chi=None, gamma=None) -> np.ndarray:
-        """(T, L, mu) through the vehicle's own encoding at its current velocity (as its HOLD guidance does)."""
-        return self.set_attitude_setpoint(*self.attitude_of(thrust, lift, bank))
 
     def _forces(self, velocity, roll, pitch, throttle) -> np.ndarray:
         """Acceleration (N, 3) of thrust, lift and drag (no gravity, no disturbance); sets thrust and bank."""

@@ -52,7 +52,7 @@ import numpy as np
 
 from mission import Mission, Problem, locate
 
-from ..aircraft import AircraftModel, attitude_for, wind_bank
+from ..aircraft import AircraftModel, AttitudeSetPoints, wind_bank
 from ..dynamics import VehicleLimits
 from .airframe import Airframe, TrimError
 from .autopilot import identify_gains
@@ -117,7 +117,7 @@ def mission_problems(mission: Mission, file: str) -> list[Problem]:
     return problems
 
 
-class JSBSimPlant:
+class JSBSimPlant(AttitudeSetPoints):
     """A mission's vehicles as JSBSim Aerosondes under PX4's attitude loop (module docstring).
 
     Raises ValueError for a mission that :func:`mission_problems` rejects.
@@ -237,33 +237,9 @@ class JSBSimPlant:
         return self._euler[:, 0], self._euler[:, 1], self._euler[:, 2]
 
     # -- inputs -----------------------------------------------------------------------------------
-    def set_attitude_setpoint(self, roll, pitch, throttle) -> np.ndarray:
-        """Hold this attitude set-point from now on; NaN rows keep theirs.  Returns whether each was clipped."""
-        roll, pitch, throttle = (np.broadcast_to(np.asarray(x, dtype=float), (self.size,)) for x in
-                                 (roll, pitch, throttle))
-        ok = np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(throttle)
-        m = self.model
-        r = np.clip(np.where(ok, roll, 0.0), -m.roll_limit_rad, m.roll_limit_rad)
-        p = np.clip(np.where(ok, pitch, 0.0), m.pitch_limit_min_rad, m.pitch_limit_max_rad)
-        t = np.clip(np.where(ok, throttle, 0.0), 0.0, 1.0)
-        clipped = ok & ((np.abs(r - roll) > 1e-6) | (np.abs(p - pitch) > 1e-6) | (np.abs(t - throttle) > 1e-6))
-        self.roll_set = np.where(ok, r, self.roll_set)
-        self.pitch_set = np.where(ok, p, self.pitch_set)
-        self.throttle_set = np.where(ok, t, self.throttle_set)
+    def _hold(self) -> None:
+        """The held set-point goes to each aircraft's PX4 attitude loop."""
         self.jsbsim.set_attitude_setpoint(self.roll_set, self.pitch_set, self.throttle_set)
-        self.saturated = clipped
-        return clipped
-
-    def attitude_of(self, thrust, lift, bank):
-        """(roll, pitch, throttle) that fly (T, L, mu) at the current velocity by the mission's aircraft model."""
-        speed, course, flight_path = self.flight_path()
-        roll, pitch, _, throttle = attitude_for(self.model, self.mass, self.g, thrust, lift, bank, course,
-                                                flight_path, speed, self.drag)
-        return roll, pitch, throttle
-
-    def set_command(self, thrust, lift, bank, chi=None, gamma=None) -> np.ndarray:
-        """(T, L, mu) through the vehicle's own encoding at its current velocity (its HOLD guidance)."""
-        return self.set_attitude_setpoint(*self.attitude_of(thrust, lift, bank))
 
     # -- time -------------------------------------------------------------------------------------
     def _force_of(self, delta: np.ndarray, rows=None) -> None:
