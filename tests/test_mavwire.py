@@ -102,13 +102,18 @@ def test_without_robust_parsing_garbage_raises_as_in_pymavlink():
         mavwire.Parser(mavlink.MAVLink(None)).parse(good + b"\x00garbage")
 
 
-def test_signed_links_go_through_pymavlink_and_verify():
+def signed_pair():
+    """A sender and a receiver signing with one key, and a LOCAL_POSITION_NED packet the sender signed."""
     key = bytes(range(1, 33))
     sender, receiver = mavlink.MAVLink(None, srcSystem=2, srcComponent=1), mavlink.MAVLink(None)
     receiver.robust_parsing = True
     SignedLink(sender, key)
     SignedLink(receiver, key)
-    packet = mavwire.pack(sender, sender.local_position_ned_encode(5, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0))
+    return sender, receiver, mavwire.pack(sender, sender.local_position_ned_encode(5, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0))
+
+
+def test_signed_links_go_through_pymavlink_and_verify():
+    sender, receiver, packet = signed_pair()
     assert packet[2] & mavlink.MAVLINK_IFLAG_SIGNED  # pymavlink signed it
     (msg,) = mavwire.Parser(receiver).parse(packet)
     assert msg.get_type() == "LOCAL_POSITION_NED" and msg.get_signed()
@@ -247,12 +252,7 @@ def test_fleet_parse_rejects_corrupted_frames_as_pymavlink_does():
 
 
 def test_fleet_parse_leaves_signed_links_to_pymavlink():
-    key = bytes(range(1, 33))
-    sender, receiver = mavlink.MAVLink(None, srcSystem=2, srcComponent=1), mavlink.MAVLink(None)
-    receiver.robust_parsing = True
-    SignedLink(sender, key)
-    SignedLink(receiver, key)
-    packet = mavwire.pack(sender, sender.local_position_ned_encode(5, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0))
+    sender, receiver, packet = signed_pair()
     batch = mavwire.parse_fleet([(mavwire.Parser(receiver), packet)])
     assert not batch.rows and [kind for _, kind, _ in batch.events] == [-1]
     (msg,) = batch.messages()
