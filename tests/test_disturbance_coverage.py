@@ -1,8 +1,10 @@
 """The IDO interval holds in closed loop at the mission's real control rate, not only at 1 kHz.
 
 The true w(t) here is random, uniform within the bound w* and redrawn every
-plant substep: the hardest signal the guarantee allows.  The cruise mission
-adds input saturation: the observer must see the input the vehicle applies.
+plant substep, so the disturbance's rate changes within every control period
+(the signals chosen to reach the interval's ends are in
+``tests/test_ido_sampling.py``).  The cruise mission adds input saturation:
+the observer must see the input the vehicle applies.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from gcs.flight import assemble
 from gcs.flight.flights import fly_all
 from mission import load_mission
 from tests.conftest import mission_variant
+from tests.test_ido_sampling import continuous_time_width
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
@@ -25,8 +28,11 @@ def test_coverage_under_random_bounded_input(tmp_path, seed):
     rec = fly_all(mission, [assemble.Configuration("cbf", "ido")])["cbf_ido"]
     inside = (rec.ido_lower <= rec.disturbance) & (rec.disturbance <= rec.ido_upper)
     assert inside.all(), f"{np.count_nonzero(~inside)} samples outside"
+    # informative: the median width over the second half is within 1.15x of the continuous-time width
+    # (measured 1.04, 1.04, 1.08 per axis); no sound interval is narrower
     width = rec.ido_upper - rec.ido_lower
-    assert np.median(width[len(width) // 2:]) < 10.0, "the interval should stay informative"
+    ratio = np.median(width[len(width) // 2:], axis=(0, 1)) / continuous_time_width(mission)
+    assert np.all(ratio >= 1.0 - 1e-6) and np.all(ratio < 1.15), ratio
 
 
 def test_coverage_with_saturated_inputs(mission_dir):

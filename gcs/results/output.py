@@ -32,7 +32,7 @@ def can_fork() -> bool:
     return "fork" in multiprocessing.get_all_start_methods()
 
 FLUSH_INTERVAL_S = 0.5
-"""Live logs leave the process's buffers at least this often, s of wall time (the issue asks for 1 s)."""
+"""Live logs leave the process's buffers at least this often, s of wall time."""
 INFLIGHT_SUFFIX = ".inflight"
 """``runs/paper`` flies with its live logs in ``runs/paper.inflight`` (``-2``, ``-3``... if that is taken)."""
 MAX_INFLIGHT_FOLDERS = 1000

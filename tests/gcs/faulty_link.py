@@ -1,7 +1,7 @@
 """A small fake transport for the control side under link faults: the plant math behind a scripted bad link.
 
 No MAVLink: the runner's Transport interface over ``plant_sim.dynamics`` (tests
-may use the plant), with what the lead's fault model promises the control
+may use the plant), with what the link's fault model promises the control
 side (gcs/flight/transport.py):
 
 - telemetry sampled every control period, delivered ``latency_s`` plus a
