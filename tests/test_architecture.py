@@ -134,6 +134,7 @@ PLANTS = [
     ("mission/signing.py", "from plant_sim import dynamics", "mission-imports-neither", "mission.signing -> plant_sim.dynamics"),
     ("mavwire/__init__.py", "import mission", "mavwire-is-a-library", "mavwire -> mission"),
     ("gcs/results/report.py", "from plant_sim import loiter", "gcs-imports-plant-only-in-embedded", "gcs.results.report -> plant_sim.loiter"),
+    ("gcs/results/metrics.py", "from ..link import vehicles", "gcs-layers", "gcs.results.metrics -> gcs.link.vehicles"),
 ]
 
 
