@@ -713,8 +713,12 @@ class RobustBarrierFilter:
         return qp["matrix"]
 
     def _settings(self) -> dict:
+        # OSQP tests its termination every check_termination iterations (25 by default).  Warm-started from
+        # the last step, the fleet's QP meets the tolerance within 10 iterations on most steps, so it is
+        # tested every 10: the same stopping rule, about half the iterations of the default.
         tol = self.config.tolerance
-        return dict(verbose=False, eps_abs=tol, eps_rel=tol, polishing=False, warm_starting=True, max_iter=20000)
+        return dict(verbose=False, eps_abs=tol, eps_rel=tol, polishing=False, warm_starting=True, max_iter=20000,
+                    check_termination=10)
 
     def _solve(self, qp, nominal) -> tuple[np.ndarray | None, float]:
         q = -nominal.ravel()
