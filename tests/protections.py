@@ -5,9 +5,17 @@ test-only monkeypatch (no user-facing flag can do this).  A scene that still
 passes with its protection removed does not exercise it; the flight tests in
 ``tests/test_protections_flights.py`` fly each scene both ways.  Each target
 is one dotted name: if the safety filter's internals move, re-point it here.
+
+The configuration ``robust`` (the default of ``gcs run``) flies the velocity
+CBF-QP and then the robust barrier filter on the input; the ``without_robust_*``
+fixtures remove the robust filter's rows only and leave the CBF's in place, so
+a scene that fails under them is one where the robust filter's rows, not the
+CBF's, keep the claim.
 """
 
 from __future__ import annotations
+
+from pkgutil import resolve_name
 
 import numpy as np
 import pytest
@@ -18,6 +26,19 @@ OBSTACLE_ROWS = "gcs.control.cbf.CBFSafetyFilter._obstacle_rows"
 """``_obstacle_rows(position) -> (vehicles, obstacles)``: the (vehicle, obstacle) rows."""
 UNTRUSTED = "gcs.control.controller.untrusted"
 """``untrusted(age, lost, policy) -> (N,) bool``: the vehicles the filter treats as moving obstacles."""
+ROBUST_CANDIDATES = "gcs.control.robust.RobustBarrierFilter._candidates"
+"""``_candidates(position, velocity, a_bound, horizon) -> (vehicles, obstacles, pairs)``: the robust filter's
+(vehicle, obstacle) rows and its vehicle pairs (i < j), the only source of either."""
+
+_NONE = np.zeros(0, int)
+
+
+def _robust_candidates(monkeypatch, keep):
+    original = resolve_name(ROBUST_CANDIDATES)
+
+    def patched(self, *args):
+        return keep(*original(self, *args))
+    monkeypatch.setattr(ROBUST_CANDIDATES, patched)
 
 
 @pytest.fixture
@@ -39,3 +60,15 @@ def without_untrusted_rows(monkeypatch):
     obstacle.  (Patching ``gcs.control.controller.moving_obstacles`` to return ``MovingObstacles.none()``
     instead flies the cut-vehicle scene to the same 1.28 m.)"""
     monkeypatch.setattr(UNTRUSTED, lambda age, lost, policy: np.zeros(len(age), bool))
+
+
+@pytest.fixture
+def without_robust_pair_rows(monkeypatch):
+    """The robust filter's vehicle-pair barriers off (its obstacle rows and the CBF's pair rows stay)."""
+    _robust_candidates(monkeypatch, lambda vehicles, obstacles, pairs: (vehicles, obstacles, np.zeros((0, 2), int)))
+
+
+@pytest.fixture
+def without_robust_obstacle_rows(monkeypatch):
+    """The robust filter's obstacle barriers off (its pair rows and the CBF's obstacle rows stay)."""
+    _robust_candidates(monkeypatch, lambda vehicles, obstacles, pairs: (_NONE, _NONE, pairs))

@@ -7,15 +7,26 @@ scene is flown twice: with the protection, the safety claim holds; with it
 switched off by a fixture of ``tests/protections.py``, the same flight
 breaks the claim, which shows that the scene exercises that protection.
 docs/protections.md lists them.
+
+The first scenes fly the configuration ``cbf`` (the paper's chain alone).
+The robust barrier filter on the input (configuration ``robust``, the default
+of ``gcs run``) has scenes of its own, where the CBF's rows alone do not keep
+the claim: with the robust filter's rows removed, and the CBF's left, the
+same flight collides.
 """
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
+from gcs.results.metrics import run_metrics
 from tests.protections import (
     without_obstacle_rows,
     without_pair_rows,
+    without_robust_obstacle_rows,
+    without_robust_pair_rows,
     without_untrusted_rows,
 )
 from tests.scenes import fly_scene, scene
@@ -136,3 +147,80 @@ def test_the_others_keep_clear_of_a_cut_vehicle_loitering_across_their_path():
 def test_trusting_the_cut_vehicle_the_same_flight_collides():
     flown = _cut_flight()
     assert flown.separation().min() < flown.mission.safety.min_separation_m
+
+
+# -- the robust barrier filter on the input ------------------------------------------------------------------
+def weak_leader_convoy():
+    """Two vehicles in line 6 m apart, at rest; their slots accelerate at 4 m/s^2, which the first, with 2 N
+    of thrust for its 1 kg, cannot follow.  The CBF's pair row asks each vehicle for half of the avoidance
+    and the first cannot fly its half; the robust filter knows the thrust limit."""
+    return scene("convoy behind a weak leader", 4.0, [
+        {"id": 1, "offset_m": [0, 0, 0], "position_m": [0, 0, 0], "limits": {"thrust_max_n": 2.0}},
+        {"id": 2, "offset_m": [-6, 0, 0], "position_m": [-6, 0, 0]},
+    ], {"kind": "polynomial", "coefficients": [[0, 0, 2], [0, 0, 0], [0, 0, 0]]}, **GAINS)
+
+
+def head_on_paper_gains():
+    """The head-on pair with the paper's formation gains (3/s across the track): the safe velocity the CBF asks
+    for needs more than the robust filter's 10 g input bound of an idealised vehicle to fly."""
+    return scene("head-on pair, the paper's gains", 4.0, [
+        {"id": 1, "offset_m": [6, 0, 0], "position_m": [-6, 0.3, 0]},
+        {"id": 2, "offset_m": [-6, 0, 0], "position_m": [6, -0.3, 0]},
+    ], STILL)
+
+
+def obstacle_ahead_without_brakes():
+    """One vehicle at 8 m/s, 2 N of thrust and none reverse for its 1 kg, whose slot flies through a 3 m obstacle
+    0.5 m off its centre, with the paper's gains: the CBF asks it to slow down, which it cannot; the robust
+    filter turns it with the lift."""
+    return scene("obstacle ahead, no brakes", 4.0, [
+        {"id": 1, "offset_m": [0, 0, 0], "position_m": [0, 0, 0], "velocity_mps": [SPEED_MPS, 0, 0],
+         "limits": {"thrust_max_n": 2.0}},
+    ], CRUISE, obstacles=[{"name": "block", "center_m": [15, 0.5, 0], "radius_m": 3.0}])
+
+
+ROBUST_PAIR_SCENES = [weak_leader_convoy, head_on_paper_gains]
+GAVE_WAY = re.compile(r"robust filter (?:relaxed|fallback): infeasible, gave way on (.*)$")
+
+
+def robust_flight(make):
+    return fly_scene(make(), "robust")
+
+
+def assert_kept_or_reported(flown, kind: str):
+    """Where the QP was never relaxed, no barrier value below zero on the true positions; every relaxed step
+    is counted in the report and named as an event that gave way on a row of this kind only."""
+    summary = run_metrics(flown.record)["summary"]
+    gave = [GAVE_WAY.search(e).group(1) for e in flown.record.events if GAVE_WAY.search(e)]
+    assert len(gave) == summary["relaxed_steps"]
+    if summary["relaxed_steps"] == 0:
+        assert summary["min_barrier_m"] >= 0.0
+    else:
+        assert set(summary["relaxed_by_cause"]) == {kind}
+        assert all(w.startswith(f"{kind} ") for w in gave), gave
+
+
+@pytest.mark.parametrize("make", ROBUST_PAIR_SCENES, ids=lambda f: f.__name__)
+def test_robust_pair_barriers_keep_every_pair_apart(make):
+    flown = robust_flight(make)
+    assert flown.separation().min() >= flown.mission.safety.min_separation_m
+    assert_kept_or_reported(flown, "pair")
+
+
+@pytest.mark.parametrize("make", ROBUST_PAIR_SCENES, ids=lambda f: f.__name__)
+@pytest.mark.usefixtures(without_robust_pair_rows.__name__)
+def test_without_robust_pair_barriers_the_same_flight_collides(make):
+    flown = robust_flight(make)
+    assert flown.separation().min() < flown.mission.safety.min_separation_m
+
+
+def test_robust_obstacle_rows_keep_a_vehicle_without_brakes_out_of_the_obstacle():
+    flown = robust_flight(obstacle_ahead_without_brakes)
+    assert flown.clearance().min() >= 0.0
+    assert flown.position[-1, 0, 0] > 15.0  # it went round
+    assert_kept_or_reported(flown, "obstacle")
+
+
+@pytest.mark.usefixtures(without_robust_obstacle_rows.__name__)
+def test_without_robust_obstacle_rows_the_vehicle_without_brakes_enters_the_obstacle():
+    assert robust_flight(obstacle_ahead_without_brakes).clearance().min() < 0.0
