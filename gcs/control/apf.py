@@ -66,7 +66,8 @@ class PotentialFieldFilter:
         rho (the distance to the safety surface, floored at ``RHO_MIN_M``) below
         ``rho0 = influence_m``; per vehicle pair the same about the separation
         distance, equal and opposite on the two.  The paper gives the APF baseline
-        no equation.  The sum on one vehicle is capped at ``max_push_mps``.
+        no equation: this is docs/scheme.md (S10).  The sum on one vehicle is capped
+        at ``max_push_mps``.
 
         Parameters
         ----------

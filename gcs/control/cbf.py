@@ -78,6 +78,9 @@ backend (CUDA, MKL) on construction, and a failed import is not cached (0.39 ms 
 def new_solver() -> osqp.OSQP:
     """An OSQP object on the backend OSQP itself would pick, without looking it up again.
 
+    It solves the QP of corrected (41) with the pair rows, docs/scheme.md (S7), and its
+    relaxed form (S9).
+
     Returns
     -------
     osqp.OSQP
@@ -126,7 +129,7 @@ class MovingObstacles:
 
     @classmethod
     def none(cls) -> MovingObstacles:
-        """No moving obstacles.
+        """No moving obstacles, so no rows of docs/link-faults.md (F3).
 
         Returns
         -------
@@ -156,8 +159,9 @@ class NeighbourList:
         """Whether the list still holds every row within its range at ``position``.
 
         It holds while no vehicle has moved more than ``skin`` since the list was
-        built (for pairs, ``skin / 2`` relative to the fleet's mean motion).  False
-        for a different number of vehicles or a non-finite position.
+        built (for pairs, ``skin / 2`` relative to the fleet's mean motion),
+        docs/scheme.md (S8).  False for a different number of vehicles or a
+        non-finite position.
 
         Parameters
         ----------
@@ -222,6 +226,9 @@ class Rows:
     def count(self) -> int:
         """Number of rows.
 
+        Obstacle rows of corrected (41) and pair rows, docs/scheme.md (S7), and moving-obstacle
+        rows, docs/link-faults.md (F3).
+
         Returns
         -------
         int
@@ -230,7 +237,7 @@ class Rows:
 
     @property
     def is_obstacle(self) -> np.ndarray:
-        """Rows of a fixed obstacle (not a vehicle pair, not a moving obstacle).
+        """Rows of a fixed obstacle (not a vehicle pair, not a moving obstacle): the obstacle rows of corrected (41).
 
         Returns
         -------
@@ -240,7 +247,7 @@ class Rows:
 
     @property
     def slack_weight(self) -> np.ndarray:
-        """Penalty on each row's slack in the relaxed problem: fixed obstacles give last.
+        """Penalty w_r on each row's slack in the relaxed problem, docs/scheme.md (S9): fixed obstacles give last.
 
         Returns
         -------
@@ -250,7 +257,7 @@ class Rows:
         return np.where(self.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
 
     def matrix(self) -> sp.csc_matrix:
-        """The constraint matrix A of ``A s >= l``.
+        """The constraint matrix A of ``A s >= l``: the rows of docs/scheme.md (S7), corrected (41) with pairs.
 
         Returns
         -------
@@ -261,6 +268,9 @@ class Rows:
 
     def values(self, velocity: np.ndarray) -> np.ndarray:
         """``A s`` without forming A: ``2 (l_i - c)^T s_i`` per single-vehicle row, ``2 (l_i - l_j)^T (s_i - s_j)`` per pair.
+
+        The left-hand sides of docs/scheme.md (S7), corrected (41) with pairs; a moving obstacle's row
+        is ``2 (l_i - p_j)^T s_i``, docs/link-faults.md (F3).
 
         Parameters
         ----------

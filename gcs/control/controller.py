@@ -637,8 +637,10 @@ class FormationController:
         """Record the input the vehicle will actually apply (after the wire's quantisation).
 
         The observers must see this, not the request: otherwise a clipped or
-        rounded command looks like a disturbance (NOTES.md).  Without a call the
-        observers take the command of the last :meth:`step` as applied.
+        rounded command looks like a disturbance (NOTES.md).  It is the u of the
+        known acceleration ``F + G u`` in the IDO's Theta (12), (14) and in the ESO's
+        docs/scheme.md (S3).  Without a call the observers take the command of the
+        last :meth:`step` as applied.
 
         Parameters
         ----------

@@ -35,7 +35,7 @@ class ExtendedStateObserver:
         self.velocity = self.disturbance = None
 
     def reset(self, velocity: np.ndarray) -> None:
-        """Start at the measured velocity with a zero disturbance estimate.
+        """Start at the measured velocity with a zero disturbance estimate, docs/scheme.md (S5).
 
         Parameters
         ----------
@@ -64,8 +64,9 @@ class ExtendedStateObserver:
                control_accel: tuple[np.ndarray, np.ndarray]) -> None:
         """Advance every vehicle one period, with the same arguments as the IDO's update.
 
-        The observer (module docstring) is discretised exactly with its inputs
-        (v, a) held at the mean of their values at the two ends of the period.
+        The observer docs/scheme.md (S3) is discretised exactly with its inputs
+        (v, a) held at the mean of their values at the two ends of the period,
+        docs/scheme.md (S4).
 
         Parameters
         ----------
@@ -81,7 +82,7 @@ class ExtendedStateObserver:
 
     def update_vehicles(self, index: np.ndarray, dt: np.ndarray, velocity: tuple[np.ndarray, np.ndarray],
                         control_accel: tuple[np.ndarray, np.ndarray]) -> None:
-        """Advance some vehicles, each over its own period.
+        """Advance some vehicles, each over its own period, by docs/scheme.md (S4).
 
         Parameters
         ----------
@@ -103,6 +104,8 @@ class ExtendedStateObserver:
     def restart_vehicles(self, index, velocity: np.ndarray) -> None:
         """After a gap: the velocity estimate jumps to the measured one; the disturbance estimate is kept.
 
+        docs/scheme.md (S5).
+
         Parameters
         ----------
         index : array_like of int, shape (M,)
@@ -113,7 +116,7 @@ class ExtendedStateObserver:
         self.velocity[index] = velocity
 
     def estimate(self, velocity: np.ndarray | None = None) -> np.ndarray:
-        """Disturbance estimate d_hat.
+        """Disturbance estimate d_hat of docs/scheme.md (S3), the d_hat that (43) subtracts.
 
         Parameters
         ----------

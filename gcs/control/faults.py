@@ -51,7 +51,7 @@ class FaultPolicy:
 
 
 def untrusted(age: np.ndarray, lost: np.ndarray, policy: FaultPolicy) -> np.ndarray:
-    """Which vehicles the safety filter does not trust: states too old, or vehicles lost.
+    """Which vehicles the safety filter does not trust: states too old, or vehicles lost, docs/link-faults.md (F1).
 
     Parameters
     ----------
@@ -76,8 +76,8 @@ def moving_obstacles(index: np.ndarray, position: np.ndarray, velocity: np.ndarr
 
     Centre ``p_j = l_j + v_j age_j``, velocity v_j, radius growth
     ``g_j = min(age_j (V_j + |v_j|), grow_max_m)`` and its rate ``V_j + |v_j|``
-    (0 once capped), with V_j the speed bound of the module docstring.  Negative
-    ages count as zero.
+    (0 once capped), with V_j the speed bound of the module docstring: docs/link-faults.md
+    (F2), for the rows (F3).  Negative ages count as zero.
 
     Parameters
     ----------

@@ -47,6 +47,8 @@ class FormationLaw:
     def slot_error(self, position: np.ndarray, leader_position: np.ndarray) -> np.ndarray:
         """Each follower's distance from its slot, ``l_i - kappa_i - l_d``.
 
+        The pinning term's bracket in (28); stacked, ``z_l = L_l (l - kappa - l_d)`` of (30).
+
         Parameters
         ----------
         position : ndarray, shape (N, 3)

@@ -36,7 +36,7 @@ class FormationGraph:
 
     @property
     def size(self) -> int:
-        """Number of followers N.
+        """Number of followers N: ``L_r + S`` of (28) is N x N.
 
         Returns
         -------
@@ -78,7 +78,7 @@ class FormationGraph:
         """Followers with no directed path from the leader (Assumption 2).
 
         A breadth-first search from the pinned followers (``s_i > 0``) along the
-        edges j -> i.
+        edges j -> i: the reachable set of docs/scheme.md (S6).
 
         Returns
         -------
@@ -100,6 +100,8 @@ class FormationGraph:
 
     def check_spanning_tree(self, names: list[str] | None = None) -> None:
         """Raise :class:`GraphError` naming the followers the leader cannot reach (Assumption 2).
+
+        Assumption 2 holds when the reachable set of docs/scheme.md (S6) holds every follower.
 
         Parameters
         ----------
@@ -151,7 +153,7 @@ class PinnedSolver:
         return self.matrix @ x
 
     def solve(self, x: np.ndarray) -> np.ndarray:
-        """``L_l^-1 x``, through the LU of ``L_r + S`` on each axis.
+        """``L_l^-1 x`` of (33), through the LU of ``L_r + S`` on each axis.
 
         Parameters
         ----------
@@ -179,7 +181,8 @@ def without(graph: FormationGraph, lost: np.ndarray, repin: bool = True, pin_wei
     graph is the one without it.  The spanning-tree check (Assumption 2) then
     runs again: every remaining follower that no longer has a path from the
     leader is pinned with ``pin_weight``, or, without ``repin``,
-    :class:`TopologyError` names them.
+    :class:`TopologyError` names them.  docs/link-faults.md (F4), with the
+    reachable set docs/scheme.md (S6).
 
     Parameters
     ----------

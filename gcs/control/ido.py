@@ -168,6 +168,9 @@ def positive_part(x: np.ndarray) -> np.ndarray:
 def negative_part(x: np.ndarray) -> np.ndarray:
     """``X- = X+ - X`` elementwise, so ``X = X+ - X-`` with both parts non-negative.
 
+    The negative part of corrected (19)-(20) (``W-``, and ``C-`` where C has negative
+    entries), and of ``W^-1`` in the start of the interval, docs/ido.md (I8).
+
     Parameters
     ----------
     x : ndarray
@@ -181,6 +184,8 @@ def negative_part(x: np.ndarray) -> np.ndarray:
 
 def is_metzler(h: np.ndarray, tol: float = 1e-9) -> bool:
     """Whether ``h`` is Metzler (Theorem 1): every off-diagonal entry is >= -tol, relative to its scale.
+
+    Theorem 1 asks it of ``H = W^-1 (A - Q C) W``, the matrix of (14)-(16).
 
     Parameters
     ----------
@@ -199,6 +204,8 @@ def is_metzler(h: np.ndarray, tol: float = 1e-9) -> bool:
 def is_hurwitz(h: np.ndarray) -> bool:
     """Whether ``h`` is Hurwitz (Theorem 1): every eigenvalue has a negative real part.
 
+    Theorem 1 asks it of ``H = W^-1 (A - Q C) W``, the matrix of (14)-(16).
+
     Parameters
     ----------
     h : ndarray, shape (p, p)
@@ -212,6 +219,8 @@ def is_hurwitz(h: np.ndarray) -> bool:
 
 def observability_matrix(a: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The observability matrix ``[q; q a; ...; q a^(p-1)]`` of Lemma 2 (O_1s, O_2s).
+
+    Lemma 2 gives the W of (9)-(10) as ``W^-1 = O_2s^-1 O_1s``.
 
     Parameters
     ----------
@@ -387,7 +396,8 @@ def _validated_h(h: np.ndarray, closed_loop: np.ndarray) -> np.ndarray:
 def integral_expm(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``E = expm(H dt)``, ``Phi = int_0^dt expm(H r) dr`` and ``Psi = int_0^dt expm(H r) (dt - r) dr``.
 
-    One augmented expm; all three are non-negative when H is Metzler.
+    The matrices of docs/ido.md (I3).  One augmented expm; all three are non-negative
+    when H is Metzler.
 
     Parameters
     ----------
@@ -475,7 +485,7 @@ def propagate_state_bound(design: IDODesign, lower: np.ndarray, upper: np.ndarra
 
 
 def step_matrices(h: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``E``, ``Phi``, ``Psi`` of :func:`integral_expm` and the chord-deviation weight ``Gamma``.
+    """``E``, ``Phi``, ``Psi`` of :func:`integral_expm` and the chord-deviation weight ``Gamma``, docs/ido.md (I3).
 
     ``Gamma = int_0^dt expm(H s) s (dt - s) / 2 ds``: the weight of a bound ``kappa r (dt - r) / 2`` on
     Theta's deviation from its chord, integrated through ``expm(H (dt - r))``.  From one augmented expm
@@ -601,6 +611,8 @@ class IntervalObserver:
     # -- the measured velocity ---------------------------------------------------
     def velocity_error(self, velocity: np.ndarray) -> np.ndarray:
         """Bound on ``|v_measured - v_true|`` per axis at a measured velocity: ``e + velocity_rounding |v|``.
+
+        docs/ido.md (I6).
 
         Parameters
         ----------
@@ -801,6 +813,9 @@ class IntervalObserver:
             Gamma (|theta_v| kappa_v + |theta_a| 1 kappa_a)     where smooth (second order in dt)
             Phi rough                                          elsewhere
 
+        The term ``Gamma kappa`` of docs/ido.md (I2), with kappa of (I4); elsewhere the
+        range bound (I5).
+
         Parameters
         ----------
         dt : float
@@ -826,7 +841,8 @@ class IntervalObserver:
         (:meth:`_frame_error`), so the chord by ``(Phi - Psi / dt) b_0 + (Psi / dt) b_1``;
         each late switch's ``J = -W^-1 Q (a_before - a_after)`` by ``|theta_a| 1 rel_0 |a_before - a_after|``
         for as long as it may hold, ``M(s_hi)`` (:meth:`_late_input`); and the wind axes turn that difference by
-        ``ChordBound.turning`` of its size meanwhile.
+        ``ChordBound.turning`` of its size meanwhile.  The ``noise`` of docs/ido.md (I2), (I7), with ``e_j``
+        from (I6).
 
         Parameters
         ----------
@@ -890,6 +906,9 @@ class IntervalObserver:
 
     def reset_vehicles(self, index, velocity: np.ndarray, delta_lower: np.ndarray, delta_upper: np.ndarray) -> None:
         """Re-start the intervals of some vehicles from bounds on their delta now, as :meth:`reset` does.
+
+        ``psi = W^-1 (delta - Q v)`` of (10) bounded with the parts of ``W^-1``, widened by the
+        velocity's noise: docs/ido.md (I8).
 
         Parameters
         ----------
@@ -1190,7 +1209,7 @@ class ExosystemBound:
         self._step: tuple[float, np.ndarray] | None = None  # (dt, expm(A dt)) of the last step
 
     def advance(self, dt: float) -> None:
-        """Move the bound on by dt.
+        """Move the bound on by dt: ``expm(A t)`` and the integral J of docs/ido.md (I9).
 
         Parameters
         ----------

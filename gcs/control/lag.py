@@ -52,6 +52,8 @@ class LagModel:
     def of(cls, aircraft: dict) -> LagModel:
         """The lag constants of N vehicles from ``mission.schema.Aircraft.si()`` keys.
 
+        tau, ``r_up``, ``r_down`` and the set-point limits of docs/setpoint-contract.md (P1), (P3).
+
         Parameters
         ----------
         aircraft : dict of str to ndarray, each shape (N,)
@@ -95,7 +97,7 @@ class AttitudeLag:
         """Predicted (roll, pitch, throttle) now, (N, 3); None until :meth:`reset`."""
 
     def reset(self, state: np.ndarray) -> None:
-        """Start from a known (or trimmed) attitude.
+        """Start from a known (or trimmed) attitude: x0 of docs/setpoint-contract.md (P2).
 
         Parameters
         ----------
@@ -109,7 +111,7 @@ class AttitudeLag:
 
         ``s = x0 + (x_w - x0) / (1 - exp(-T / tau))``, clipped to
         ``[x0 - r_down tau, x0 + r_up tau]`` (so that the rate limit never acts) and
-        then to the set-point limits (module docstring).
+        then to the set-point limits (module docstring): docs/setpoint-contract.md (P3).
 
         Parameters
         ----------
@@ -129,7 +131,8 @@ class AttitudeLag:
     def mean(self, set_point: np.ndarray) -> np.ndarray:
         """Mean of the response over the coming period under ``set_point`` (within the rate limits).
 
-        ``s + (x0 - s) tau (1 - exp(-T / tau)) / T``; the state is not changed.
+        ``s + (x0 - s) tau (1 - exp(-T / tau)) / T``, docs/setpoint-contract.md (P4); the
+        state is not changed.
 
         Parameters
         ----------
@@ -147,7 +150,7 @@ class AttitudeLag:
     def residual_bound(self, set_point: np.ndarray) -> np.ndarray:
         """Bound on how far the response strays from its mean over the period.
 
-        The whole change over the period, ``|x0 - s| (1 - exp(-T / tau))``.
+        The whole change over the period, ``|x0 - s| (1 - exp(-T / tau))``, docs/setpoint-contract.md (P5).
 
         Parameters
         ----------
@@ -164,7 +167,8 @@ class AttitudeLag:
     def advance(self, set_point: np.ndarray) -> np.ndarray:
         """The state at the end of the period under ``set_point``: ``s + (x0 - s) exp(-T / tau)``.
 
-        Exact while the rate limit does not act, as for a set-point from :meth:`lead`.
+        docs/setpoint-contract.md (P2) at r = T: exact while the rate limit does not act, as
+        for a set-point from :meth:`lead`.
         The predicted state moves on to it.
 
         Parameters

@@ -266,7 +266,7 @@ class InputLimits:
     def unlimited(self) -> bool:
         """Whether thrust, bank and load factor are all unlimited (the paper's idealised point mass).
 
-        The stall speed does not count.
+        Then the flyable set docs/scheme.md (S1) is every u.  The stall speed does not count.
 
         Returns
         -------
@@ -361,7 +361,7 @@ class Saturation:
 
     @property
     def any(self) -> np.ndarray:
-        """Whether any limit clipped each vehicle's command.
+        """Whether any limit clipped each vehicle's command: the projection docs/scheme.md (S2) moved it.
 
         Returns
         -------
@@ -382,7 +382,7 @@ class FleetLimits:
 
     @classmethod
     def of(cls, limits: list[InputLimits]) -> FleetLimits:
-        """The limits of N vehicles as arrays.
+        """The limits of N vehicles as arrays: the bounds of the flyable set docs/scheme.md (S1).
 
         Parameters
         ----------
@@ -427,7 +427,8 @@ def project_input(u: np.ndarray, mass: np.ndarray, limits: list[InputLimits] | F
     (negative lift down to n_min, ``|mu| <= mu_max``).  Unlike clipping the
     bank with the lift held, this never turns a push-over into a pull-up
     (NOTES.md): with negative lift disallowed and no lift floor (``n_min = 0``),
-    ``u = (., 0, -0.5)`` becomes ``(., 0, 0)``.  The paper sets no input limits.
+    ``u = (., 0, -0.5)`` becomes ``(., 0, 0)``.  The paper sets no input limits:
+    the set is docs/scheme.md (S1) and the projection (S2).
 
     Parameters
     ----------
@@ -476,7 +477,8 @@ def saturate(
     the vehicle can fly, not a clip of the bank with the lift held (which can
     flip the sign of a vertical command).  Thrust is in ``[0, T_max]``, or
     ``[-T_max, T_max]`` with reverse thrust.  A command that is already
-    flyable comes back unchanged.
+    flyable comes back unchanged.  The projection docs/scheme.md (S2) onto (S1),
+    through the allocation (47) and its inverse.
 
     Parameters
     ----------

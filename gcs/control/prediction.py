@@ -34,7 +34,7 @@ from . import model
 
 
 def effect_times(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """``c_m``: the middle of each set-point's arrival window, made non-decreasing.
+    """``c_m``: the middle of each set-point's arrival window, made non-decreasing, docs/link-faults.md (F8).
 
     Parameters
     ----------
@@ -53,7 +53,7 @@ def effect_times(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
 
 
 def input_at(effect: np.ndarray, time) -> np.ndarray:
-    """Index of the likeliest set-point in effect at each time.
+    """Index of the likeliest set-point in effect at each time: ``m(r)`` of docs/link-faults.md (F8).
 
     Parameters
     ----------

@@ -161,7 +161,7 @@ class RobustConfig:
 
     @property
     def c1(self) -> float:
-        """``c1 = a1 + a2``, the coefficient of h' in ``psi = h'' + c1 h' + c0 h``.
+        """``c1 = a1 + a2``, the coefficient of h' in ``psi = h'' + c1 h' + c0 h``, docs/robust-filter.md (R2).
 
         Returns
         -------
@@ -172,7 +172,7 @@ class RobustConfig:
 
     @property
     def c0(self) -> float:
-        """``c0 = a1 a2``, the coefficient of h in ``psi = h'' + c1 h' + c0 h``.
+        """``c0 = a1 a2``, the coefficient of h in ``psi = h'' + c1 h' + c0 h``, docs/robust-filter.md (R2).
 
         Returns
         -------
@@ -805,7 +805,9 @@ class RobustBarrierFilter:
     def verify(self, position, velocity, u, rot, drift, box, horizon) -> np.ndarray:
         """Whether every obstacle and pair barrier of the fleet holds over the coming window at input u, culled or not.
 
-        Uses the window bounds of the last :meth:`filter` call, so it must follow one (for tests).
+        Each barrier (docs/robust-filter.md (R1)) is kept if its two rows (R4), or in the window
+        mode its row (R5), hold at u, or if its culling certificate (R6) holds.  Uses the window
+        bounds of the last :meth:`filter` call, so it must follow one (for tests).
 
         Parameters
         ----------

@@ -35,7 +35,9 @@ class StepCache:
         """Per-vehicle step lengths grouped by length, with the matrices of each length.
 
         Lengths equal to the nanosecond form one group; the matrices are those of
-        the first ``dt`` of the group.
+        the first ``dt`` of the group: for the IDO those of docs/ido.md (I3) (and
+        of its comparison system for the reach of d), for the ESO docs/scheme.md
+        (S4), for the tracker docs/link-faults.md (F5).
 
         Parameters
         ----------

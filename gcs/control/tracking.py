@@ -56,7 +56,7 @@ class TrackingConfig:
 
 
 def transition(dt: float) -> np.ndarray:
-    """Transition matrix F(dt) of the constant-acceleration model.
+    """Transition matrix F(dt) of the constant-acceleration model, docs/link-faults.md (F5).
 
     Parameters
     ----------
@@ -106,6 +106,8 @@ class StateTracker:
     def forget(self, index) -> None:
         """Start the given vehicles afresh at their next sample (after a gap in their link).
 
+        There they restart from ``x = [z, 0]`` and the prior covariance, docs/link-faults.md (F6).
+
         Parameters
         ----------
         index : int, array_like of int or bool, or slice
@@ -131,7 +133,8 @@ class StateTracker:
         A vehicle not yet heard starts at its sample with zero acceleration and the
         prior covariance.  Samples no newer than the last (a state repeated while
         the link is quiet, a duplicate, a reordered old packet) are ignored.  The
-        others go through one Kalman predict and update (Joseph form).
+        others go through one Kalman predict and update (Joseph form), docs/link-faults.md
+        (F5)-(F6).
 
         Parameters
         ----------
@@ -166,7 +169,8 @@ class StateTracker:
     def predict(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Position and velocity of every vehicle predicted to time t.
 
-        ``p + v tau + a tau^2 / 2`` and ``v + a tau`` with ``tau = t - sample time``.
+        ``p + v tau + a tau^2 / 2`` and ``v + a tau`` with ``tau = t - sample time``,
+        docs/link-faults.md (F7).
 
         Parameters
         ----------
