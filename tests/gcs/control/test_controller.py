@@ -250,3 +250,33 @@ def test_set_points_that_arrive_late_keep_the_ido_interval_when_the_delay_is_kno
     """Delays beyond the next sample chain two switches in one observer step; told, the IDO holds."""
     assert _fly_with_late_set_points(mission, told=True) == 1.0
     assert _fly_with_late_set_points(mission, told=False) < 1.0
+
+
+def test_the_robust_window_runs_over_the_trusted_vehicles_states_only(mission):
+    """The robust filter keeps each vehicle safe from its sample to the next command: the window is the
+    period plus the oldest state's age among the vehicles a command may reach.  A vehicle the link reports
+    lost, sampled 2 s ago, is sent no command and is a moving obstacle whose growth covers its age; its age
+    does not stretch everyone's window (it made the others' QP infeasible on most steps of a cut-vehicle
+    flight).  A stale vehicle that is not lost (0.3 s, beyond stale_after_s) still counts."""
+    ctl = gcs.flight.assemble.controller(mission, gcs.flight.assemble.Configuration("robust", "ido"))
+    windows = []
+    inner = ctl.guard.filter
+
+    def recording(*args):
+        windows.append(args[7])
+        return inner(*args)
+    ctl.guard.filter = recording
+    offsets = np.array([v.offset_m for v in mission.vehicles], float)
+    n = len(offsets)
+    ctl.reset(0.0, np.zeros((n, 3)) + leader(0.0)[1], DELTA_BOUNDS)
+    times = DT * np.arange(1, 6)
+    for t in times:
+        pos, vel, _ = leader(t)
+        sample = np.full(n, t)
+        lost = np.zeros(n, bool)
+        if t > times[1]:
+            sample[0], lost[0] = t - 2.0, True  # vehicle 0 lost, its last state 2 s old
+            sample[1] = t - 0.3                 # vehicle 1 0.3 s behind: untrusted, but not lost
+        ctl.step(t, offsets + pos, np.tile(vel, (n, 1)), sample_time=sample, lost=lost)
+    assert len(windows) == len(times)
+    np.testing.assert_allclose(windows[2:], DT + 0.3, atol=1e-9)
