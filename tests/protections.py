@@ -29,6 +29,9 @@ UNTRUSTED = "gcs.control.controller.untrusted"
 ROBUST_CANDIDATES = "gcs.control.robust.RobustBarrierFilter._candidates"
 """``_candidates(position, velocity, a_bound, horizon) -> (vehicles, obstacles, pairs)``: the robust filter's
 (vehicle, obstacle) rows and its vehicle pairs (i < j), the only source of either."""
+ROBUST_MOVING = "gcs.control.robust.RobustBarrierFilter._moving_candidates"
+"""``_moving_candidates(position, moving, trusted) -> (vehicles, obstacles)``: the robust filter's (trusted
+vehicle, untrusted vehicle) rows, the only source of them."""
 
 _NONE = np.zeros(0, int)
 
@@ -72,3 +75,10 @@ def without_robust_pair_rows(monkeypatch):
 def without_robust_obstacle_rows(monkeypatch):
     """The robust filter's obstacle barriers off (its pair rows and the CBF's obstacle rows stay)."""
     _robust_candidates(monkeypatch, lambda vehicles, obstacles, pairs: (_NONE, _NONE, pairs))
+
+
+@pytest.fixture
+def without_robust_untrusted_rows(monkeypatch):
+    """The robust filter's rows for untrusted vehicles off: no (trusted vehicle, moving obstacle) row (the
+    CBF's rows for untrusted vehicles, and the robust filter's other rows, stay)."""
+    monkeypatch.setattr(ROBUST_MOVING, lambda self, position, moving, trusted: (_NONE, _NONE))

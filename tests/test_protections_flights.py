@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 from gcs.results.metrics import run_metrics
@@ -27,6 +28,7 @@ from tests.protections import (
     without_pair_rows,
     without_robust_obstacle_rows,
     without_robust_pair_rows,
+    without_robust_untrusted_rows,
     without_untrusted_rows,
 )
 from tests.scenes import fly_scene, scene
@@ -74,6 +76,8 @@ def obstacle_ahead():
     ], CRUISE, obstacles=[{"name": "block", "center_m": [15, 0.5, 0], "radius_m": 3.0}], **GAINS)
 
 
+PAPER_GAIN_X = 3.0
+"""lambda_l along x in paper.yaml, 1/s."""
 CUT_VEHICLE, NEIGHBOUR_GAP_M, LOITER_RADIUS_M, CUT_START_S = 1, 6.0, 10.0, 1.0
 
 
@@ -224,3 +228,52 @@ def test_robust_obstacle_rows_keep_a_vehicle_without_brakes_out_of_the_obstacle(
 @pytest.mark.usefixtures(without_robust_obstacle_rows.__name__)
 def test_without_robust_obstacle_rows_the_vehicle_without_brakes_enters_the_obstacle():
     assert robust_flight(obstacle_ahead_without_brakes).clearance().min() < 0.0
+
+
+BACK_SPEED_MPS, BACK_START_M = 5.0, 50.0
+
+
+def cut_vehicle_flies_back_at_a_stiff_neighbour():
+    """A neighbour at 8 m/s in its slot, with 2 N of thrust and none reverse for its 1 kg and a load factor
+    between -1 and 3, and a vehicle 50 m ahead flying back at it at 5 m/s, 0.3 m off its line, whose uplink
+    is cut from the start; the paper's gains.  One second later the cut vehicle is in HOLD, on a 200 m loiter
+    at 5 m/s, nearly straight on; its telemetry still arrives, so the ground station sees it fresh and, once
+    its heartbeat says HOLD (at 2 s), untrusted, a moving obstacle.  The CBF asks the neighbour to slow down,
+    which it cannot; the robust filter turns it within its load factor.  The cut vehicle's slot is where its
+    first command asks for no change of velocity (lambda_l (slot - p) = v - v_ref), so the set-point it holds
+    until HOLD flies it straight."""
+    slot = BACK_START_M - (SPEED_MPS + BACK_SPEED_MPS) / PAPER_GAIN_X
+    return scene("cut vehicle flying back at a stiff neighbour", 5.0, [
+        {"id": CUT_VEHICLE, "offset_m": [slot, 0.3, 0], "position_m": [BACK_START_M, 0.3, 0],
+         "velocity_mps": [-BACK_SPEED_MPS, 0, 0]},
+        {"id": 2, "offset_m": [0, 0, 0], "position_m": [0, 0, 0], "velocity_mps": [SPEED_MPS, 0, 0],
+         "limits": {"thrust_max_n": 2.0, "load_factor_min": -1.0, "load_factor_max": 3.0}},
+    ], CRUISE, vehicle_defaults={"cruise_speed_mps": BACK_SPEED_MPS, "loiter_radius_m": 200.0},
+        link_faults={"outages": [{"vehicle": CUT_VEHICLE, "start_s": 0.0, "duration_s": 10.0,
+                                  "direction": "uplink"}]})
+
+
+def _flown_back():
+    flown = robust_flight(cut_vehicle_flies_back_at_a_stiff_neighbour)
+    i = flown.mission.index_of(CUT_VEHICLE)
+    hold = [t for t, modes in zip(flown.time, flown.modes) if modes[i] == "HOLD"]
+    assert hold and hold[0] <= 1.5, "the cut vehicle never went to HOLD"
+    untrusted = [e for e in flown.record.events if re.search(r"UAV1 untrusted by the safety filter", e)]
+    assert untrusted, "the cut vehicle was never untrusted"
+    became = float(re.match(r"t=([0-9.]+)s", untrusted[0]).group(1))
+    d = np.linalg.norm(flown.position[:, i] - flown.position[:, 1 - i], axis=1)
+    assert flown.time[np.argmin(d)] > became + 0.5  # the encounter is the untrusted rows', not the pair rows'
+    return flown, float(d.min())
+
+
+def test_robust_untrusted_rows_keep_a_stiff_neighbour_clear_of_a_cut_vehicle():
+    flown, closest = _flown_back()
+    assert closest >= flown.mission.safety.min_separation_m
+    assert_kept_or_reported(flown, "untrusted")
+    assert run_metrics(flown.record)["summary"]["relaxed_steps"] < len(flown.record.time) / 4
+
+
+@pytest.mark.usefixtures(without_robust_untrusted_rows.__name__)
+def test_without_robust_untrusted_rows_the_stiff_neighbour_hits_the_cut_vehicle():
+    flown, closest = _flown_back()
+    assert closest < flown.mission.safety.min_separation_m
