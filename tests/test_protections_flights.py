@@ -233,12 +233,15 @@ def test_without_robust_obstacle_rows_the_vehicle_without_brakes_enters_the_obst
 BACK_SPEED_MPS, BACK_START_M = 5.0, 50.0
 
 
-def cut_vehicle_flies_back_at_a_stiff_neighbour():
+def cut_vehicle_flies_back_at_a_stiff_neighbour(direction: str = "uplink"):
     """A neighbour at 8 m/s in its slot, with 2 N of thrust and none reverse for its 1 kg and a load factor
-    between -1 and 3, and a vehicle 50 m ahead flying back at it at 5 m/s, 0.3 m off its line, whose uplink
-    is cut from the start; the paper's gains.  One second later the cut vehicle is in HOLD, on a 200 m loiter
-    at 5 m/s, nearly straight on; its telemetry still arrives, so the ground station sees it fresh and, once
-    its heartbeat says HOLD (at 2 s), untrusted, a moving obstacle.  The CBF asks the neighbour to slow down,
+    between -1 and 3, and a vehicle 50 m ahead flying back at it at 5 m/s, 0.3 m off its line, whose link
+    is cut from the start (``direction``); the paper's gains.  One second later the cut vehicle is in HOLD,
+    on a 200 m loiter at 5 m/s, nearly straight on.  With the uplink cut its telemetry still arrives, so the
+    ground station sees it fresh and, once its heartbeat says HOLD (at 2 s), untrusted, a moving obstacle.
+    Cut both ways, it is untrusted from 0.22 s (its state too old) and lost at 3.02 s (no heartbeat for
+    3 s): a moving obstacle from a state up to 3 s old, its ball growing with that age, while the
+    neighbour's own window stays its own.  The CBF asks the neighbour to slow down,
     which it cannot; the robust filter turns it within its load factor.  The cut vehicle's slot is where its
     first command asks for no change of velocity (lambda_l (slot - p) = v - v_ref), so the set-point it holds
     until HOLD flies it straight."""
@@ -250,11 +253,14 @@ def cut_vehicle_flies_back_at_a_stiff_neighbour():
          "limits": {"thrust_max_n": 2.0, "load_factor_min": -1.0, "load_factor_max": 3.0}},
     ], CRUISE, vehicle_defaults={"cruise_speed_mps": BACK_SPEED_MPS, "loiter_radius_m": 200.0},
         link_faults={"outages": [{"vehicle": CUT_VEHICLE, "start_s": 0.0, "duration_s": 10.0,
-                                  "direction": "uplink"}]})
+                                  "direction": direction}]})
 
 
-def _flown_back():
-    flown = robust_flight(cut_vehicle_flies_back_at_a_stiff_neighbour)
+CUTS = ["uplink", "both"]
+
+
+def _flown_back(direction):
+    flown = fly_scene(cut_vehicle_flies_back_at_a_stiff_neighbour(direction), "robust")
     i = flown.mission.index_of(CUT_VEHICLE)
     hold = [t for t, modes in zip(flown.time, flown.modes) if modes[i] == "HOLD"]
     assert hold and hold[0] <= 1.5, "the cut vehicle never went to HOLD"
@@ -266,14 +272,16 @@ def _flown_back():
     return flown, float(d.min())
 
 
-def test_robust_untrusted_rows_keep_a_stiff_neighbour_clear_of_a_cut_vehicle():
-    flown, closest = _flown_back()
+@pytest.mark.parametrize("direction", CUTS)
+def test_robust_untrusted_rows_keep_a_stiff_neighbour_clear_of_a_cut_vehicle(direction):
+    flown, closest = _flown_back(direction)
     assert closest >= flown.mission.safety.min_separation_m
     assert_kept_or_reported(flown, "untrusted")
     assert run_metrics(flown.record)["summary"]["relaxed_steps"] < len(flown.record.time) / 4
 
 
 @pytest.mark.usefixtures(without_robust_untrusted_rows.__name__)
-def test_without_robust_untrusted_rows_the_stiff_neighbour_hits_the_cut_vehicle():
-    flown, closest = _flown_back()
+@pytest.mark.parametrize("direction", CUTS)
+def test_without_robust_untrusted_rows_the_stiff_neighbour_hits_the_cut_vehicle(direction):
+    flown, closest = _flown_back(direction)
     assert closest < flown.mission.safety.min_separation_m

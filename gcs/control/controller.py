@@ -616,10 +616,10 @@ class FormationController:
             common = float(sample[0]) if np.all(sample == sample[0]) else None
             box, rate = self._disturbance_box(measured_velocity, ido_bounds, common)
             period = self._period or self.period_s
-            # the window each state must be safe over: from its sample to the next command's arrival, for
-            # every vehicle a command may still reach.  A vehicle the link reports lost is sent none; to the
-            # others it is a moving obstacle whose growth covers its age.
-            horizon = period + self._last_delay[1] + max(float(np.max(age[~lost], initial=0.0)), 0.0)
+            # each vehicle's window: from its own sample to the next command's arrival.  A vehicle the link
+            # reports lost is sent no command (its window is the period's); to the others an untrusted one is a
+            # moving obstacle whose growth covers its age, so a stale state stretches no one else's window.
+            horizon = period + self._last_delay[1] + np.where(lost, 0.0, np.maximum(age, 0.0))
             guard = self.guard.filter(position, velocity, u, model.wind_axes(chi, gamma), drift, box, rate,
                                       horizon, moving)
             u = guard.input

@@ -27,7 +27,8 @@ replaced by its minimum over the box ``[d_lo, d_hi]`` that holds at the sample
 vehicles' boxes.
 
 Sampled data.  The input is held for a horizon ``H`` after the sample (the
-control period, plus the link's delay and the state's age on a real link).
+control period, plus the link's delay and the state's age on a real link),
+one per vehicle; a pair's rows take the longer of its two.
 Over ``s in [0, H]`` write ``psi(s) = psi(0) + int_0^s (phi(sigma) + 2 r . a') dsigma``
 with ``phi = 6 w.a + 2 c1 r.a + 2 c1 |w|^2 + 2 c0 r.w`` (c1 = a1 + a2, c0 = a1 a2),
 the part of psi' that is affine in u at s = 0.  With bounds over the window
@@ -339,13 +340,16 @@ class RobustBarrierFilter:
 
     # -- rows ------------------------------------------------------------------
     def _candidates(self, position, velocity, a_bound, horizon):
-        """(vehicle, obstacle) and (i, j) pairs whose rows the QP needs (module docstring, Culling)."""
+        """(vehicle, obstacle) and (i, j) pairs whose rows the QP needs (module docstring, Culling).
+
+        ``horizon`` is each vehicle's window (N,); a pair's is the longer of its two."""
         n, m = len(position), len(self.centers)
+        longest = float(horizon.max(initial=0.0))
         speed = np.linalg.norm(velocity, axis=1)
         v_top, a_top = speed.max(initial=0.0), a_bound.max(initial=0.0)
         veh = obs = np.zeros(0, int)
         if m:
-            reach = self._reach(a_top, v_top, self.radii.max(), horizon)
+            reach = self._reach(a_top, v_top, self.radii.max(), longest)
             if n * m <= 4096:
                 d = np.linalg.norm(position[:, None] - self.centers[None], axis=2)
                 veh, obs = np.nonzero(d <= reach)
@@ -354,12 +358,12 @@ class RobustBarrierFilter:
                 veh = np.repeat(np.arange(n), [len(h) for h in hits])
                 obs = np.fromiter((o for h in hits for o in sorted(h)), int, len(veh))
             keep = ~self._certified(position[veh] - self.centers[obs], velocity[veh], self.radii[obs],
-                                    a_bound[veh], horizon)
+                                    a_bound[veh], horizon[veh])
             veh, obs = veh[keep], obs[keep]
         pairs = np.zeros((0, 2), int)
         if n > 1:
             spread = np.linalg.norm(velocity - velocity.mean(axis=0), axis=1).max()
-            reach = self._reach(2 * a_top, 2 * spread, self.pair_distance, horizon)
+            reach = self._reach(2 * a_top, 2 * spread, self.pair_distance, longest)
             if n * n <= 4096:
                 i, j = np.triu_indices(n, 1)
                 close = np.linalg.norm(position[i] - position[j], axis=1) <= reach
@@ -369,7 +373,8 @@ class RobustBarrierFilter:
                 pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
             i, j = pairs[:, 0], pairs[:, 1]
             keep = ~self._certified(position[i] - position[j], velocity[i] - velocity[j],
-                                    np.full(len(i), self.pair_distance), a_bound[i] + a_bound[j], horizon)
+                                    np.full(len(i), self.pair_distance), a_bound[i] + a_bound[j],
+                                    np.maximum(horizon[i], horizon[j]))
             pairs = pairs[keep]
         return veh, obs, pairs
 
@@ -455,16 +460,17 @@ class RobustBarrierFilter:
         # terms of a growing radius D(t): h' gains -2 D D', h'' gains -2 D'^2
         dh = 2 * rw - 2 * radius * grow_rate
         ddh_free = 2 * ww - 2 * grow_rate**2
+        hc = h[:, None] if np.ndim(h) else h  # each row's window, against the (rows, 3) vectors
         if self._window:
             eps = self._window_eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h)
             a2 = cfg.position_gain
-            row = (2 * h * r, dh + a2 * barrier + h * (ddh_free + a2 * dh))  # psi1(0) + H psi1'(0) >= eps
+            row = (2 * hc * r, dh + a2 * barrier + h * (ddh_free + a2 * dh))  # psi1(0) + H psi1'(0) >= eps
             pairs = (row, row)
         else:
             eps = self._eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h)
             pairs = (
                 (2 * r, ddh_free + c1 * dh + c0 * barrier),  # psi(0) >= eps
-                (2 * (1 + c1 * h) * r + 6 * h * w,  # psi(0) + H phi(0) >= eps
+                (2 * (1 + c1 * hc) * r + 6 * hc * w,  # psi(0) + H phi(0) >= eps
                  ddh_free * (1 + c1 * h) + c1 * dh + c0 * barrier + h * c0 * dh),
             )
         g = self.g
@@ -541,8 +547,9 @@ class RobustBarrierFilter:
             The disturbance's (lower, upper) at the sample, m/s^2.
         rate_bound : ndarray, shape (N,)
             Bound on |d'|, m/s^3.
-        horizon : float
-            How long the input is held after the sample, s.
+        horizon : float or ndarray, shape (N,)
+            How long each vehicle's input is held after its state was sampled, s: its window.  A pair's
+            rows take the longer of its two windows.
         moving : MovingObstacles, optional
             The untrusted vehicles, as moving obstacles; no pair row joins a trusted and an untrusted vehicle.
 
@@ -553,6 +560,7 @@ class RobustBarrierFilter:
             'fallback'), the row count, the causes of a relaxed step, and diagnostics.
         """
         n = len(position)
+        horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(1) & np.isfinite(velocity).all(1) & np.isfinite(nominal).all(1))
         if bad.any():  # the last resort: flyable, no barrier claim
@@ -631,7 +639,7 @@ class RobustBarrierFilter:
             r = position[veh] - self.centers[obs]
             made, eps = self._barrier_rows(0, veh, obs, r, velocity[veh], self.radii[obs], np.zeros(len(veh)),
                                            rot[veh], None, drift[veh], (box[0][veh], box[1][veh]), None,
-                                           a_bound[veh], jerk[veh], jump[veh], horizon)
+                                           a_bound[veh], jerk[veh], jump[veh], horizon[veh])
             add(0, veh, obs, made, eps)
         if moving is not None and len(moving.index):
             mv, mo = self._moving_candidates(position, moving, trusted)
@@ -641,14 +649,15 @@ class RobustBarrierFilter:
                 made, eps = self._barrier_rows(
                     2, mv, mo, r, velocity[mv] - moving.velocity[mo], self.pair_distance + moving.grow[mo],
                     moving.grow_rate[mo], rot[mv], None, drift[mv],
-                    (box[0][mv], box[1][mv]), None, a_bound[mv], jerk[mv], jump[mv], horizon)
+                    (box[0][mv], box[1][mv]), None, a_bound[mv], jerk[mv], jump[mv], horizon[mv])
                 add(2, mv, j, made, eps)
         if len(pairs):
             i, j = pairs[:, 0], pairs[:, 1]
             made, eps = self._barrier_rows(1, i, j, position[i] - position[j], velocity[i] - velocity[j],
                                            np.full(len(i), self.pair_distance), np.zeros(len(i)), rot[i], rot[j],
                                            drift[i] - drift[j], (box[0][i], box[1][i]), (box[0][j], box[1][j]),
-                                           a_bound[i] + a_bound[j], jerk[i] + jerk[j], jump[i] + jump[j], horizon)
+                                           a_bound[i] + a_bound[j], jerk[i] + jerk[j], jump[i] + jump[j],
+                                           np.maximum(horizon[i], horizon[j]))
             add(1, i, j, made, eps)
         speed_coef, speed_lower = self._speed_rows(velocity, drift, box, a_bound, d_abs, rate_bound, jump,
                                                      horizon)
@@ -827,8 +836,8 @@ class RobustBarrierFilter:
             F at the velocity, m/s^2.
         box : tuple of ndarray, each shape (N, 3)
             The disturbance's (lower, upper), m/s^2.
-        horizon : float
-            The window, s.
+        horizon : float or ndarray, shape (N,)
+            Each vehicle's window, s (a pair's: the longer of its two).
 
         Returns
         -------
@@ -839,15 +848,16 @@ class RobustBarrierFilter:
             culling certificate's ``psi1 - drop`` (m^2/s).
         """
         n, m = len(position), len(self.centers)
+        horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
         a_bound, jerk, jump = self._bounds
         out = []
 
-        def margin(made, r, w, radius, ab, coef_of):
+        def margin(made, r, w, radius, ab, hz, coef_of):
             rows = [(coef_of(ci, cj) - lower) / np.maximum(np.sqrt((ci * ci).sum(1) + (cj * cj).sum(1)), 1e-12)
                     for ci, cj, lower in made]
             dist = np.linalg.norm(r, axis=1)
             psi1 = 2 * np.einsum("ij,ij->i", r, w) + self.config.position_gain * (dist**2 - radius**2)
-            cert = psi1 - self._psi1_drop(dist, np.linalg.norm(w, axis=1), ab, horizon)
+            cert = psi1 - self._psi1_drop(dist, np.linalg.norm(w, axis=1), ab, hz)
             return np.maximum(np.minimum(*rows), cert)
 
         if m:
@@ -855,8 +865,8 @@ class RobustBarrierFilter:
             r, w = position[veh] - self.centers[obs], velocity[veh]
             made, _ = self._barrier_rows(0, veh, obs, r, w, self.radii[obs], np.zeros(len(veh)), rot[veh], None,
                                          drift[veh], (box[0][veh], box[1][veh]), None, a_bound[veh], jerk[veh],
-                                         jump[veh], horizon)
-            out.append(margin(made, r, w, self.radii[obs], a_bound[veh],
+                                         jump[veh], horizon[veh])
+            out.append(margin(made, r, w, self.radii[obs], a_bound[veh], horizon[veh],
                               lambda ci, cj: np.einsum("ij,ij->i", ci, u[veh])))
         if n > 1:
             i, j = np.triu_indices(n, 1)
@@ -864,7 +874,7 @@ class RobustBarrierFilter:
             radius = np.full(len(i), self.pair_distance)
             made, _ = self._barrier_rows(1, i, j, r, w, radius, np.zeros(len(i)), rot[i], rot[j], drift[i] - drift[j],
                                          (box[0][i], box[1][i]), (box[0][j], box[1][j]), a_bound[i] + a_bound[j],
-                                         jerk[i] + jerk[j], jump[i] + jump[j], horizon)
-            out.append(margin(made, r, w, radius, a_bound[i] + a_bound[j],
+                                         jerk[i] + jerk[j], jump[i] + jump[j], np.maximum(horizon[i], horizon[j]))
+            out.append(margin(made, r, w, radius, a_bound[i] + a_bound[j], np.maximum(horizon[i], horizon[j]),
                               lambda ci, cj: np.einsum("ij,ij->i", ci, u[i]) + np.einsum("ij,ij->i", cj, u[j])))
         return np.concatenate(out) if out else np.zeros(0)

@@ -252,18 +252,19 @@ def test_set_points_that_arrive_late_keep_the_ido_interval_when_the_delay_is_kno
     assert _fly_with_late_set_points(mission, told=False) < 1.0
 
 
-def test_the_robust_window_runs_over_the_trusted_vehicles_states_only(mission):
-    """The robust filter keeps each vehicle safe from its sample to the next command: the window is the
-    period plus the oldest state's age among the vehicles a command may reach.  A vehicle the link reports
-    lost, sampled 2 s ago, is sent no command and is a moving obstacle whose growth covers its age; its age
-    does not stretch everyone's window (it made the others' QP infeasible on most steps of a cut-vehicle
-    flight).  A stale vehicle that is not lost (0.3 s, beyond stale_after_s) still counts."""
+def test_each_vehicle_has_its_own_robust_window(mission):
+    """The robust filter keeps each vehicle safe from its own sample to the next command: its window is the
+    period plus its state's age.  A stale vehicle (0.3 s, beyond stale_after_s, not lost) has the longer
+    window; a vehicle the link reports lost, sampled 2 s ago, is sent no command and gets the period alone;
+    to the others both are moving obstacles whose growth covers their age, so neither stretches anyone
+    else's window (one fleet-wide window made the others' QP infeasible on most steps of a cut-vehicle
+    flight)."""
     ctl = gcs.flight.assemble.controller(mission, gcs.flight.assemble.Configuration("robust", "ido"))
     windows = []
     inner = ctl.guard.filter
 
     def recording(*args):
-        windows.append(args[7])
+        windows.append(np.broadcast_to(args[7], (len(args[0]),)).copy())
         return inner(*args)
     ctl.guard.filter = recording
     offsets = np.array([v.offset_m for v in mission.vehicles], float)
@@ -276,7 +277,10 @@ def test_the_robust_window_runs_over_the_trusted_vehicles_states_only(mission):
         lost = np.zeros(n, bool)
         if t > times[1]:
             sample[0], lost[0] = t - 2.0, True  # vehicle 0 lost, its last state 2 s old
-            sample[1] = t - 0.3                 # vehicle 1 0.3 s behind: untrusted, but not lost
+            sample[1] = t - 0.3                 # vehicle 1 0.3 s behind: untrusted, not lost
         ctl.step(t, offsets + pos, np.tile(vel, (n, 1)), sample_time=sample, lost=lost)
     assert len(windows) == len(times)
-    np.testing.assert_allclose(windows[2:], DT + 0.3, atol=1e-9)
+    expected = np.full(n, DT)
+    expected[1] += 0.3
+    for window in windows[2:]:
+        np.testing.assert_allclose(window, expected, atol=1e-9)
