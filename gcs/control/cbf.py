@@ -567,8 +567,14 @@ class CBFSafetyFilter:
         if bad.any():
             position, nominal = self._quarantine(position, nominal, bad)
         moving = self._usable(moving, bad)
-        nominal = nominal.ravel()
-        rows = self.constraints(position, moving)
+        return self.solve_rows(self.constraints(position, moving), nominal.ravel(), bad)
+
+    def solve_rows(self, rows: Rows, nominal: np.ndarray, bad: np.ndarray) -> SafetyResult:
+        """The QP of :meth:`filter` on rows already built: s_c nearest to ``nominal`` (3 N,), with its status.
+
+        ``bad`` (N,) marks the quarantined vehicles (the step then counts as a fallback).
+        """
+        n = rows.n
         active = np.zeros(n, int)
         if rows.count == 0:
             self._last = nominal.copy()

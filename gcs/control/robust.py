@@ -513,7 +513,7 @@ class RobustBarrierFilter:
 
     # -- the step --------------------------------------------------------------
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
-               moving: MovingObstacles | None = None) -> RobustResult:
+               moving: MovingObstacles | None = None, skip: int = 0) -> RobustResult:
         """The input nearest to ``nominal`` that keeps every barrier over the coming ``horizon``.
 
         The barriers are the h of (38) for obstacles and ``|p_i - p_j|^2 - D^2`` for
@@ -545,6 +545,9 @@ class RobustBarrierFilter:
             How long the input is held after the sample, s.
         moving : MovingObstacles, optional
             The untrusted vehicles, as moving obstacles; no pair row joins a trusted and an untrusted vehicle.
+        skip : int
+            Tries already made and failed, with this filter's solver, on these arguments (the batched filter,
+            :mod:`gcs.control.batch`, makes the first for many flights at once): the sequence goes on from there.
 
         Returns
         -------
@@ -580,6 +583,8 @@ class RobustBarrierFilter:
         for window in (False, True):
             self._window = window
             for k, (middle, du) in enumerate(tries):
+                if not window and k < skip:
+                    continue
                 qp = self._build(position, velocity, nominal, middle, rot, drift, box, d_abs, rate_bound, horizon,
                                  du, moving)
                 x, t = self._solve(qp, nominal)
@@ -608,6 +613,11 @@ class RobustBarrierFilter:
         return RobustResult(u, "fallback", last["barrier_count"], ["solver failed"], 0.0, run_time, last["eps"])
 
     def _build(self, position, velocity, nominal, centre, rot, drift, box, d_abs, rate_bound, horizon, du, moving):
+        return self._assemble(self._rows(position, velocity, nominal, centre, rot, drift, box, d_abs, rate_bound,
+                                         horizon, du, moving))
+
+    def _rows(self, position, velocity, nominal, centre, rot, drift, box, d_abs, rate_bound, horizon, du, moving):
+        """The QP's rows in row-major form, before :meth:`_assemble` orders them for OSQP."""
         n = len(position)
         coef, lo, hi, down, vertices = self._input_rows(nominal, centre, du)
         a_bound, jerk, jump = self._accel_bounds(velocity, rot, drift, vertices, centre, du, d_abs, rate_bound,
@@ -618,14 +628,14 @@ class RobustBarrierFilter:
         self._bounds = (a_bound, jerk, jump)
         veh, obs, pairs = self._candidates(position, velocity, a_bound, horizon)
         pairs = pairs[trusted[pairs[:, 0]] == trusted[pairs[:, 1]]] if len(pairs) else pairs
-        kinds, rows_i, rows_j, lowers, epss, firsts, seconds = [], [], [], [], [], [], []
+        kinds, rows_i, rows_j, lowers, epss, firsts, seconds, eps_firsts = [], [], [], [], [], [], [], []
 
         def add(kind, first, second, made, eps):
             for coef_i, coef_j, lower in made:
                 kinds.append(np.full(len(first), kind))
                 firsts.append(first), seconds.append(second)
                 rows_i.append(coef_i), rows_j.append(coef_j), lowers.append(lower)
-            epss.append(eps)
+            epss.append(eps), eps_firsts.append(first)
 
         if len(veh):
             r = position[veh] - self.centers[obs]
@@ -663,6 +673,17 @@ class RobustBarrierFilter:
         speed_scale = np.where(np.abs(speed_coef) > 1e-12, np.abs(speed_coef), 1.0)
         speed_coef, speed_lower = speed_coef / speed_scale, np.where(speed_lower > -BIG / 2,
                                                                      speed_lower / speed_scale, -BIG)
+        return dict(n=n, coef=coef, lo=lo, hi=hi, down=down, kind=kind, first=first, second=second, c_i=c_i,
+                    c_j=c_j, lower=lower, speed_coef=speed_coef, speed_lower=speed_lower, eps=cat(epss, 0),
+                    eps_first=cat(eps_firsts, 0).astype(int))
+
+    def _assemble(self, rows: dict) -> dict:
+        """The QP of :meth:`_rows` as OSQP takes it: vehicle rows (input and speed), then single-vehicle barrier
+        rows, then pair rows, in CSC order (the structure cached while its pattern stands)."""
+        n, coef, lo, hi, down = rows["n"], rows["coef"], rows["lo"], rows["hi"], rows["down"]
+        kind, first, second = rows["kind"], rows["first"], rows["second"]
+        c_i, c_j, lower = rows["c_i"], rows["c_j"], rows["lower"]
+        speed_coef, speed_lower = rows["speed_coef"], rows["speed_lower"]
         single = kind != 1
         # order: vehicle rows (input and speed), then single-vehicle barrier rows, then pair rows
         vcoef = coef.copy()
@@ -685,7 +706,7 @@ class RobustBarrierFilter:
         order_kind = np.concatenate([np.full(n * INPUT_ROWS, -1), kind[s_idx], kind[p_idx]])
         is_speed = np.zeros(n * INPUT_ROWS, bool).reshape(n, INPUT_ROWS)
         is_speed[:, SPEED_ROWS:] = (speed_lower > -BIG / 2)
-        eps = cat(epss, 0)
+        eps = rows["eps"]
         return dict(n=n, data=data[perm], indices=indices, indptr=indptr, lower=low, upper=up, key=key,
                     kind=order_kind, speed=np.concatenate([is_speed.ravel(), np.zeros(len(kind), bool)]),
                     first=np.concatenate([vehicle_rows, first[s_idx], first[p_idx]]),

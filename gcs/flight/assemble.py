@@ -100,11 +100,12 @@ def fault_policy(mission: Mission) -> FaultPolicy:
                        predict_commands=mission.observer.tracking.predict_commands)
 
 
-def tracker(mission: Mission) -> StateTracker | None:
+def tracker(mission: Mission, n: int | None = None) -> StateTracker | None:
+    """The state tracker of ``observer.tracking`` for the mission's vehicles (or ``n`` of them), or None."""
     spec = mission.observer.tracking
     if not spec.enabled:
         return None
-    return StateTracker(len(mission.vehicles), TrackingConfig(
+    return StateTracker(len(mission.vehicles) if n is None else n, TrackingConfig(
         jerk_noise_density=spec.jerk_noise_density_m2ps5, position_noise_m=spec.position_noise_m,
         velocity_noise_mps=spec.velocity_noise_mps, initial_acceleration_std_mps2=spec.initial_acceleration_std_mps2))
 
@@ -139,6 +140,31 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
     (43).
     """
     law = FormationLaw(graph(mission), np.array([v.offset_m for v in mission.vehicles]), mission.formation.position_gain)
+    safety = safety_filter(mission, config)
+    guard = robust_filter(mission) if config.avoidance == "robust" else None
+    return controller_of(mission, config, law, safety, reference(mission), guard, len(mission.vehicles),
+                         [mission.mass(v) for v in mission.vehicles], input_limits(mission),
+                         [v.label for v in mission.vehicles])
+
+
+def controller_of(mission: Mission, config: Configuration, law, safety, ref, guard, n: int, mass, limits,
+                  names) -> FormationController:
+    """The controller (43) of a mission's settings around a law, filters, reference and vehicles (given apart,
+    so that a batch of flights, :mod:`gcs.flight.batch`, can give its own)."""
+    r = mission.safety.robust
+    return FormationController(
+        law, mission.formation.velocity_gain, safety, ref, mass, limits, observer=config.observer,
+        guard=guard, period_s=1.0 / mission.run.control_rate_hz, disturbance_bound=r.disturbance_bound_mps2,
+        disturbance_rate_bound=r.disturbance_rate_bound_mps3,
+        ido=interval_observer(mission), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
+        command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
+        g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
+        tracker=tracker(mission, n), faults=fault_policy(mission), names=names,
+    )
+
+
+def safety_filter(mission: Mission, config: Configuration):
+    """The velocity-level filter of a configuration: the CBF-QP (41) (cbf, robust) or the APF (apf)."""
     centers = np.array([o.center_m for o in mission.obstacles], dtype=float).reshape(-1, 3)
     radii = np.array([o.radius_m for o in mission.obstacles], dtype=float)
     s = mission.safety
@@ -152,18 +178,7 @@ def controller(mission: Mission, config: Configuration) -> FormationController:
             margin_m=s.margin_m, min_separation_m=s.min_separation_m, max_push_mps=s.apf.max_push_mps))
     else:
         raise ValueError(f"avoidance must be one of {AVOIDANCE}, got {config.avoidance!r}")
-    r = s.robust
-    guard = robust_filter(mission) if config.avoidance == "robust" else None
-    return FormationController(
-        law, mission.formation.velocity_gain, safety, reference(mission),
-        [mission.mass(v) for v in mission.vehicles], input_limits(mission), observer=config.observer,
-        guard=guard, period_s=1.0 / mission.run.control_rate_hz, disturbance_bound=r.disturbance_bound_mps2,
-        disturbance_rate_bound=r.disturbance_rate_bound_mps3,
-        ido=interval_observer(mission), eso=ExtendedStateObserver(mission.observer.eso.bandwidth_radps),
-        command_filter_s=mission.formation.command_filter_s, v_floor=mission.vehicle_defaults.v_floor_mps,
-        g=mission.gravity_mps2, drag_per_m=mission.vehicle_defaults.drag_per_m,
-        tracker=tracker(mission), faults=fault_policy(mission), names=[v.label for v in mission.vehicles],
-    )
+    return safety
 
 
 def robust_filter(mission: Mission) -> RobustBarrierFilter:

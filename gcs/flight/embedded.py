@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from mission import Mission, MissionError
+from plant_sim.dynamics import FixedWingFleet, SineInput
 from plant_sim.emulator import Emulator
 from plant_sim.scenario import PLANTS, fleet_from_mission
 
@@ -32,7 +33,7 @@ from .transport import Telemetry
 
 DEFAULT_PLANT = "point-mass"
 """The embedded emulator's dynamics unless ``--plant`` says otherwise; :data:`PLANTS` are the choices."""
-__all__ = ["DEFAULT_PLANT", "PLANTS", "check_plant", "lockstep_pair", "lockstep_transport"]
+__all__ = ["DEFAULT_PLANT", "PLANTS", "BatchDirectTransport", "check_plant", "lockstep_pair", "lockstep_transport"]
 
 
 def check_plant(mission: Mission, file: str, plant: str) -> None:
@@ -142,3 +143,53 @@ class DirectTransport:
 
     def close(self) -> None:
         pass
+
+
+class _GroupInput:
+    """The true disturbance inputs w(t) of a batch of flights, one row per vehicle: (N, q)."""
+
+    def __init__(self, inputs: list, counts: list[int]):
+        self.inputs, self.counts = inputs, counts
+        self.index = np.repeat(np.arange(len(inputs)), counts)
+        self.sine = all(isinstance(w, SineInput) for w in inputs) and len({w.rate for w in inputs}) == 1 \
+            and len({len(w.amplitude) for w in inputs}) == 1
+        if self.sine:
+            self.rate = inputs[0].rate
+            self.amplitude = np.stack([w.amplitude for w in inputs])[self.index]
+            self.phase = np.array([w.phase for w in inputs])[self.index][:, None]
+
+    def __call__(self, t: float) -> np.ndarray:
+        if self.sine:  # as SineInput: amplitude sin(rate t + phase), each flight's own
+            return self.amplitude * np.sin(self.rate * t + self.phase)
+        return np.concatenate([np.broadcast_to(np.atleast_2d(w(t)), (c, np.size(np.atleast_2d(w(t))[0])))
+                               for w, c in zip(self.inputs, self.counts)])
+
+
+class BatchDirectTransport(DirectTransport):
+    """Several flights' emulated fleets as one, driven directly in lockstep (the plant of ``gcs sweep``'s batches).
+
+    One :class:`plant_sim.dynamics.FixedWingFleet` of every flight's vehicles, each with its own initial state,
+    exosystem state and disturbance input; nothing in the point mass couples two vehicles, so each flight flies
+    as its own fleet would.  Commands cross as float32, as over MAVLink (:class:`DirectTransport`).  Ideal
+    profile only: a px4-profile flight flies alone.
+    """
+
+    def __init__(self, missions: list[Mission]):
+        if any(m.px4_profile for m in missions):
+            raise ValueError("a batch flies the ideal profile only")
+        fleets = [fleet_from_mission(m) for m in missions]
+        counts = [f.size for f in fleets]
+        first = fleets[0]
+        fleet = FixedWingFleet(
+            mass=np.concatenate([f.mass for f in fleets]), limits=sum((f.limits for f in fleets), []),
+            position=np.concatenate([f.position for f in fleets]), velocity=np.concatenate([f.velocity for f in fleets]),
+            A=first.A, B=first.B, C=first.C, delta0=np.concatenate([f.delta for f in fleets]),
+            disturbance_input=_GroupInput([f.w for f in fleets], counts), g=first.g, v_floor=first.v_floor,
+            drag_per_m=np.concatenate([f.drag for f in fleets]))
+        fleet.command_chi = np.concatenate([f.command_chi for f in fleets])
+        fleet.command_gamma = np.concatenate([f.command_gamma for f in fleets])
+        fleet._hold()
+        self.fleet = fleet
+        self.substep = missions[0].run.plant_substep_s
+        self.substep_positions = _tracer(self.fleet)
+        self.px4 = None
