@@ -30,7 +30,7 @@ from .cbf import CBFSafetyFilter, MovingObstacles, Rows, SafetyResult, _csc_stru
 from .graph import FormationGraph
 from .model import project_input
 from .reference import ReferenceSample
-from .robust import RobustBarrierFilter, RobustResult
+from .robust import BIG, INPUT_ROWS, SPEED_ROWS, RobustBarrierFilter, RobustResult
 
 
 def block_graph(graphs: list[FormationGraph]) -> FormationGraph:
@@ -129,6 +129,7 @@ class GroupedCBF(CBFSafetyFilter):
         super().__init__(np.concatenate([m.centers for m in members]),
                          np.concatenate([m.barrier_radii - config.margin_m for m in members]), config)
         self._tree = None
+        self.group = groups_of(counts)
         self._cand_pairs = _intra_pairs(self.starts)
         self._cand_obstacles = _intra_obstacles(self.starts, self.obstacle_starts)
 
@@ -170,28 +171,41 @@ class GroupedCBF(CBFSafetyFilter):
         k_obs = len(rows.vehicles)
         v_cut = np.searchsorted(rows.vehicles, self.starts)
         p_cut = np.searchsorted(rows.pairs[:, 0], self.starts) if len(rows.pairs) else np.zeros_like(self.starts)
+        # each row in its flight's own indices, and the CSC data of every row, row by row
+        veh = rows.vehicles - self.starts[self.group[rows.vehicles]]
+        obs = rows.obstacles - self.obstacle_starts[self.group[rows.vehicles]]
+        pairs = rows.pairs - self.starts[self.group[rows.pairs[:, 0]]][:, None]
+        obs_data = 2 * rows.diff_obstacle
+        pair_data = np.hstack([2 * rows.diff_pair, -2 * rows.diff_pair])
+        lower_o, lower_p = rows.lower[:k_obs], rows.lower[k_obs:]
         velocity = np.empty((n, 3))
-        active = np.zeros(n, int)
         results = []
+        clean = np.zeros(0, bool)
         for b, member in enumerate(self.members):
             a, e = self.starts[b], self.starts[b + 1]
-            oa = self.obstacle_starts[b]
             v0, v1, p0, p1 = v_cut[b], v_cut[b + 1], p_cut[b], p_cut[b + 1]
-            veh, obs, pairs = rows.vehicles[v0:v1] - a, rows.obstacles[v0:v1] - oa, rows.pairs[p0:p1] - a
-            diff_o, diff_p = rows.diff_obstacle[v0:v1], rows.diff_pair[p0:p1]
-            lower = np.concatenate([rows.lower[v0:v1], rows.lower[k_obs + p0:k_obs + p1]])
             nb = e - a
-            key = (nb, veh.tobytes(), obs.tobytes(), pairs.tobytes())
+            veh_b, obs_b, pairs_b = veh[v0:v1], obs[v0:v1], pairs[p0:p1]
+            key = (nb, veh_b.tobytes(), obs_b.tobytes(), pairs_b.tobytes())
             if key != member._structure_key:
-                member._structure = _csc_structure(nb, veh, pairs)
+                member._structure = _csc_structure(nb, veh_b, pairs_b)
                 member._structure_key = key
             perm, indices, indptr = member._structure
-            data = np.concatenate([(2 * diff_o).ravel(), np.hstack([2 * diff_p, -2 * diff_p]).ravel()])[perm]
-            sub = Rows(n=nb, vehicles=veh, obstacles=obs, pairs=pairs, diff_obstacle=diff_o, diff_pair=diff_p,
-                       lower=lower, data=data, indices=indices, indptr=indptr, key=key)
-            res = member.solve_rows(sub, nominal[a:e].ravel(), np.zeros(nb, bool))
-            velocity[a:e], active[a:e] = res.velocity, res.active
-            results.append(res)
+            data = np.concatenate([obs_data[v0:v1].ravel(), pair_data[p0:p1].ravel()])[perm]
+            sub = Rows(n=nb, vehicles=veh_b, obstacles=obs_b, pairs=pairs_b, diff_obstacle=rows.diff_obstacle[v0:v1],
+                       diff_pair=rows.diff_pair[p0:p1], lower=np.concatenate([lower_o[v0:v1], lower_p[p0:p1]]),
+                       data=data, indices=indices, indptr=indptr, key=key)
+            x, status, slack, run_time = member.decide(sub, nominal[a:e].ravel(), clean)
+            velocity[a:e] = x.reshape(nb, 3)
+            results.append(SafetyResult(velocity[a:e], None, sub.count, status, slack, run_time))
+        active = np.zeros(n, int)
+        if rows.count:  # the rows each answer holds with equality, as CBFSafetyFilter.solve_rows counts them
+            tight = rows.values(velocity) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
+            np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
+            np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
+        for b, res in enumerate(results):
+            res.active = active[self.starts[b]:self.starts[b + 1]]
+            res.velocity = res.velocity.copy()
         return self._combined(velocity, active, results)
 
     def _each(self, position, nominal) -> GroupedSafetyResult:
@@ -238,6 +252,8 @@ class GroupedRobust(RobustBarrierFilter):
                          np.concatenate([m.drag for m in members]), sum((m.names for m in members), []),
                          sum((m.obstacle_names for m in members), []))
         self.v_min = np.concatenate([m.v_min for m in members])  # exactly the members' own
+        self.group = groups_of(counts)
+        self._vehicle_rows: dict[int, np.ndarray] = {}
         self._cand_pairs = _intra_pairs(self.starts)
         self._cand_obstacles = _intra_obstacles(self.starts, self.obstacle_starts)
 
@@ -277,69 +293,116 @@ class GroupedRobust(RobustBarrierFilter):
             pairs = np.stack([i[keep], j[keep]], axis=1)
         return veh, obs, pairs
 
-    def _group_rows(self, rows: dict, order: np.ndarray, cut: np.ndarray, eps_order, eps_cut, b: int) -> dict:
-        """The rows of group b, in the order its own filter builds them, with its own indices."""
-        a, e, oa = self.starts[b], self.starts[b + 1], self.obstacle_starts[b]
-        sel = order[cut[b]:cut[b + 1]]
-        kind = rows["kind"][sel]
-        second = rows["second"][sel]
-        second = np.where(kind == 0, second - oa, np.where(kind == 1, second - a, second))
-        return dict(n=e - a, coef=rows["coef"][a:e], lo=rows["lo"][a:e], hi=rows["hi"][a:e], down=rows["down"][a:e],
-                    kind=kind, first=rows["first"][sel] - a, second=second, c_i=rows["c_i"][sel],
-                    c_j=rows["c_j"][sel], lower=rows["lower"][sel], speed_coef=rows["speed_coef"][a:e],
-                    speed_lower=rows["speed_lower"][a:e], eps=rows["eps"][eps_order[eps_cut[b]:eps_cut[b + 1]]],
-                    eps_first=rows["eps_first"][eps_order[eps_cut[b]:eps_cut[b + 1]]] - a)
-
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
                moving: MovingObstacles | None = None, skip: int = 0) -> GroupedRobustResult:
-        """Each flight's filtered input, as its own filter would give it (:meth:`RobustBarrierFilter.filter`)."""
+        """Each flight's filtered input, as its own filter would give it (:meth:`RobustBarrierFilter.filter`).
+
+        The first try's rows are built for the batch at once; each group's QP is assembled as its filter's
+        :meth:`RobustBarrierFilter._assemble` would (the same rows in the same order) and solved by that
+        filter's solver; the answers are checked against their rows (:meth:`RobustBarrierFilter._feasible`)
+        and their margins taken for the whole batch at once.
+        """
         if moving is not None and len(moving.index):
             raise ValueError("a batched robust filter takes no moving obstacles (flights with link faults fly alone)")
-        n = len(position)
+        n, count = len(position), len(self.members)
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(1) & np.isfinite(velocity).all(1) & np.isfinite(nominal).all(1))
+        if bad.any():  # rare: each flight by itself
+            return self._combined([m.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
+                                            (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon, None)
+                                   for m, a, e in zip(self.members, self.starts[:-1], self.starts[1:])])
         lo, hi = box
-        if not bad.any():
-            ev = np.sqrt(3.0) * self.config.velocity_noise_mps
-            if ev:  # as RobustBarrierFilter.filter
-                speed = np.linalg.norm(velocity, axis=1)
-                turn = np.minimum(2.0, 2 * ev / np.maximum(speed - ev, self.v_floor))
-                extra = (self.g * self._u_max(nominal) * turn)[:, None]
-                lo, hi = lo - extra, hi + extra
-            d_abs = np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)
-            centre = project_input(nominal, self.mass, self.limits, self.g)
-            self._window = False
-            rows = self._rows(position, velocity, nominal, centre, rot, drift, (lo, hi), d_abs, rate_bound, horizon,
-                              self.config.nominal_box_g, None)
-            group = np.searchsorted(self.starts, rows["first"], side="right") - 1
-            order = np.argsort(group, kind="stable")
-            cut = np.searchsorted(group[order], np.arange(len(self.members) + 1))
-            eps_group = np.searchsorted(self.starts, rows["eps_first"], side="right") - 1
-            eps_order = np.argsort(eps_group, kind="stable")
-            eps_cut = np.searchsorted(eps_group[eps_order], np.arange(len(self.members) + 1))
-        u = np.empty((n, 3))
+        ev = np.sqrt(3.0) * self.config.velocity_noise_mps
+        if ev:  # as RobustBarrierFilter.filter
+            speed = np.linalg.norm(velocity, axis=1)
+            turn = np.minimum(2.0, 2 * ev / np.maximum(speed - ev, self.v_floor))
+            extra = (self.g * self._u_max(nominal) * turn)[:, None]
+            lo, hi = lo - extra, hi + extra
+        d_abs = np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)
+        centre = project_input(nominal, self.mass, self.limits, self.g)
+        self._window = False
+        rows = self._rows(position, velocity, nominal, centre, rot, drift, (lo, hi), d_abs, rate_bound, horizon,
+                          self.config.nominal_box_g, None)
+        # the vehicle rows (input and speed) of every vehicle, as _assemble makes them
+        vcoef = rows["coef"].copy()
+        vcoef[:, SPEED_ROWS:, :] = 0.0
+        vcoef[:, SPEED_ROWS:, 0] = rows["speed_coef"]
+        vlo, vhi = rows["lo"].copy(), rows["hi"].copy()
+        vlo[:, SPEED_ROWS:], vhi[:, SPEED_ROWS:] = rows["speed_lower"], BIG
+        speed_rows = np.bincount(self.group, (rows["speed_lower"] > -BIG / 2).sum(axis=1), count).astype(int)
+        # barrier rows by flight: single-vehicle rows, then pair rows, each in the order _rows made them
+        kind, first, second = rows["kind"], rows["first"], rows["second"]
+        c_i, c_j, lower = rows["c_i"], rows["c_j"], rows["lower"]
+        single = kind != 1
+        s_idx, p_idx = np.flatnonzero(single), np.flatnonzero(~single)
+        s_idx = s_idx[np.argsort(self.group[first[s_idx]], kind="stable")]
+        p_idx = p_idx[np.argsort(self.group[first[p_idx]], kind="stable")]
+        s_cut = np.searchsorted(self.group[first[s_idx]], np.arange(count + 1))
+        p_cut = np.searchsorted(self.group[first[p_idx]], np.arange(count + 1))
+        s_data, s_lower = c_i[s_idx], lower[s_idx]
+        s_local = first[s_idx] - self.starts[self.group[first[s_idx]]]
+        p_data, p_lower = np.hstack([c_i[p_idx], c_j[p_idx]]), lower[p_idx]
+        p_local = np.stack([first[p_idx], second[p_idx]], axis=1) - self.starts[self.group[first[p_idx]]][:, None]
+        e_group = self.group[rows["eps_first"]]
+        e_idx = np.argsort(e_group, kind="stable")
+        e_cut = np.searchsorted(e_group[e_idx], np.arange(count + 1))
+        big = np.full(len(kind), BIG)
+        u = np.zeros((n, 3))
+        answers, times = [], []
+        for b, member in enumerate(self.members):
+            a, e = self.starts[b], self.starts[b + 1]
+            nb = e - a
+            s0, s1, p0, p1 = s_cut[b], s_cut[b + 1], p_cut[b], p_cut[b + 1]
+            vehicle_rows = self._vehicle_rows.get(nb)
+            if vehicle_rows is None:
+                vehicle_rows = self._vehicle_rows[nb] = np.repeat(np.arange(nb), INPUT_ROWS)
+            veh_rows = np.concatenate([vehicle_rows, s_local[s0:s1]])
+            pair_rows = p_local[p0:p1]
+            key = (nb, veh_rows.tobytes(), pair_rows.tobytes())
+            if key != member._structure_key:
+                member._structure = _csc_structure(nb, veh_rows, pair_rows)
+                member._structure_key = key
+            perm, indices, indptr = member._structure
+            data = np.concatenate([vcoef[a:e].reshape(-1), s_data[s0:s1].ravel(), p_data[p0:p1].ravel()])[perm]
+            low = np.concatenate([vlo[a:e].ravel(), s_lower[s0:s1], p_lower[p0:p1]])
+            up = np.concatenate([vhi[a:e].ravel(), big[: s1 - s0 + p1 - p0]])
+            qp = dict(n=nb, data=data, indices=indices, indptr=indptr, lower=low, upper=up, key=key, rows=len(low))
+            x, t = member._solve(qp, nominal[a:e], check=False)
+            answers.append(x)
+            times.append(t)
+            if x is not None:
+                u[a:e] = x.reshape(nb, 3)
+        # every answer against its rows at once (RobustBarrierFilter._feasible), and its margins (_margins)
+        ax = np.einsum("nrk,nk->nr", vcoef, u)
+        tol = 1e-5 * np.maximum(1.0, np.abs(vlo).clip(max=1e6))
+        vehicle_ok = ((ax >= vlo - tol) & (ax <= vhi + tol)).all(axis=1)
+        other = np.where(kind == 1, second, first)
+        gap = np.einsum("ij,ij->i", c_i, u[first]) + np.where(kind == 1, np.einsum("ij,ij->i", c_j, u[other]), 0.0)
+        gap = gap - lower
+        barrier_ok = gap >= -1e-5 * np.maximum(1.0, np.abs(lower).clip(max=1e6))
+        failing = np.bincount(self.group, ~vehicle_ok, count) + np.bincount(self.group[first], ~barrier_ok, count)
+        margin = np.full(n, np.inf)
+        np.minimum.at(margin, first, gap)
+        np.minimum.at(margin, second[kind == 1], gap[kind == 1])
         results = []
         for b, member in enumerate(self.members):
             a, e = self.starts[b], self.starts[b + 1]
-            res = None
-            if not bad[a:e].any():
-                qp = member._assemble(self._group_rows(rows, order, cut, eps_order, eps_cut, b))
-                x, t = member._solve(qp, nominal[a:e])
-                if x is not None:
-                    ub = x.reshape(e - a, 3)
-                    member.previous = ub.copy()
-                    res = RobustResult(ub, "solved", qp["barrier_count"], solve_time_s=t, tightening=qp["eps"],
-                                       barrier_margin=member._margins(qp, x))
-                else:
-                    res = member.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
-                                        (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon, None, skip=1)
-                    res = RobustResult(res.input, res.status, res.rows, res.causes, res.max_slack,
-                                       res.solve_time_s + t, res.tightening, res.barrier_margin)
-            else:
+            if answers[b] is not None and failing[b] == 0:
+                member.previous = u[a:e].copy()
+                res = RobustResult(u[a:e].copy(), "solved", int(s_cut[b + 1] - s_cut[b] + p_cut[b + 1] - p_cut[b]
+                                                                 + speed_rows[b]),
+                                   solve_time_s=times[b], tightening=rows["eps"][e_idx[e_cut[b]:e_cut[b + 1]]],
+                                   barrier_margin=margin[a:e].copy())
+            else:  # its first try failed: it goes on alone from the second, as it would have
                 res = member.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
-                                    (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon, None)
-            u[a:e] = res.input
+                                    (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon, None, skip=1)
+                res = RobustResult(res.input, res.status, res.rows, res.causes, res.max_slack,
+                                   res.solve_time_s + times[b], res.tightening, res.barrier_margin)
             results.append(res)
+        return self._combined(results)
+
+    def _combined(self, results: list[RobustResult]) -> GroupedRobustResult:
+        u = np.concatenate([r.input for r in results])
         self._previous = u.copy()
         return GroupedRobustResult(u, _worst([r.status for r in results]), sum(r.rows for r in results),
                                    sorted({c for r in results for c in r.causes}),

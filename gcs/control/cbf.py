@@ -75,6 +75,33 @@ OSQP_ALGEBRA = osqp.default_algebra()
 backend (CUDA, MKL) on construction, and a failed import is not cached (0.39 ms of each 0.9 ms re-setup)."""
 
 
+OSQP_INFTY = 1e30
+"""OSQP's infinity: bounds beyond it are clipped to it, as ``osqp.OSQP.update`` does."""
+
+
+def update(solver: osqp.OSQP, q=None, lower=None, upper=None, ax=None) -> None:
+    """``solver.update(q=, l=, u=, Ax=)`` straight to the extension: the same data reaches OSQP, without the
+    Python interface's bookkeeping for derivatives (a quarter of a small QP's update and solve)."""
+    ext = solver._solver
+    if lower is not None:
+        lower = np.maximum(lower, -OSQP_INFTY)
+    if upper is not None:
+        upper = np.minimum(upper, OSQP_INFTY)
+    if q is not None or lower is not None or upper is not None:
+        ext.update_data_vec(q=q, l=lower, u=upper)
+    if ax is not None:
+        ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+
+
+def solve(solver: osqp.OSQP) -> tuple[int, np.ndarray, float]:
+    """``solver.solve()`` straight to the extension: (status value, solution x, OSQP's run time), without the
+    Python interface's namespace of every info field."""
+    ext = solver._solver
+    ext.solve()
+    info = ext.info
+    return info.status_val, ext.solution.x, info.run_time
+
+
 def new_solver() -> osqp.OSQP:
     """An OSQP object on the backend OSQP itself would pick, without looking it up again.
 
@@ -467,7 +494,7 @@ class CBFSafetyFilter:
         """The QP as posed: (solution or None, OSQP's run time)."""
         if self._solver is not None and rows.key == self._solver_key:
             # the solver warm-starts from its own last solution and duals
-            self._solver.update(q=-nominal, Ax=rows.data, l=rows.lower)
+            update(self._solver, q=-nominal, lower=rows.lower, ax=rows.data)
         else:
             self._solver = new_solver()
             self._solver.setup(sp.eye(3 * rows.n, format="csc"), -nominal, rows.matrix(), rows.lower,
@@ -475,9 +502,9 @@ class CBFSafetyFilter:
             self._solver_key = rows.key
             if self._last is not None:
                 self._solver.warm_start(x=self._last)
-        res = self._solver.solve(raise_error=False)
-        ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x))
-        return (res.x if ok else None), res.info.run_time
+        status, x, run_time = solve(self._solver)
+        ok = status in (1, 2) and np.all(np.isfinite(x))
+        return (x if ok else None), run_time
 
     def _solve_relaxed(self, rows: Rows, nominal: np.ndarray) -> tuple[np.ndarray | None, float, float]:
         """The QP with a penalised slack per row: (solution or None, largest slack, OSQP's run time)."""
@@ -575,10 +602,21 @@ class CBFSafetyFilter:
         ``bad`` (N,) marks the quarantined vehicles (the step then counts as a fallback).
         """
         n = rows.n
+        x, status, slack, run_time = self.decide(rows, nominal, bad)
         active = np.zeros(n, int)
         if rows.count == 0:
+            return SafetyResult(x.reshape(n, 3), active, 0, status, 0.0, 0.0)
+        tight = rows.values(x) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
+        k_obs = len(rows.vehicles)
+        np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
+        np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
+        return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, run_time)
+
+    def decide(self, rows: Rows, nominal: np.ndarray, bad: np.ndarray) -> tuple[np.ndarray, str, float, float]:
+        """The answer of :meth:`solve_rows`: (s_c (3 N,), status, largest slack, OSQP's run time)."""
+        if rows.count == 0:
             self._last = nominal.copy()
-            return SafetyResult(nominal.reshape(n, 3), active, 0, "fallback" if bad.any() else "inactive", 0.0, 0.0)
+            return self._last, "fallback" if bad.any() else "inactive", 0.0, 0.0
         x, run_time = self._guarded(self._solve_plain, rows, nominal)
         status, slack = "solved", 0.0
         if x is None:
@@ -591,8 +629,4 @@ class CBFSafetyFilter:
         elif bad.any():
             status = "fallback"
         self._last = x.copy()
-        tight = rows.values(x) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
-        k_obs = len(rows.vehicles)
-        np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
-        np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
-        return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, run_time)
+        return x, status, slack, run_time

@@ -112,7 +112,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .cbf import MovingObstacles, _csc_structure, new_solver
+from .cbf import MovingObstacles, _csc_structure, new_solver, solve, update
 from .model import FleetLimits, project_input
 
 OBSTACLE_SLACK_WEIGHT = 1e3
@@ -737,14 +737,15 @@ class RobustBarrierFilter:
         tol = self.config.tolerance
         return dict(verbose=False, eps_abs=tol, eps_rel=tol, polishing=False, warm_starting=True, max_iter=20000)
 
-    def _solve(self, qp, nominal) -> tuple[np.ndarray | None, float]:
+    def _solve(self, qp, nominal, check: bool = True) -> tuple[np.ndarray | None, float]:
+        """OSQP on the QP: (its answer, or None where it failed or, with ``check``, is not feasible; run time)."""
         q = -nominal.ravel()
         try:
             if self._solver is not None and qp["key"] == self._key:
                 if self._data is not None and np.array_equal(qp["data"], self._data):
-                    self._solver.update(q=q, l=qp["lower"], u=qp["upper"])
+                    update(self._solver, q=q, lower=qp["lower"], upper=qp["upper"])
                 else:
-                    self._solver.update(q=q, Ax=qp["data"], l=qp["lower"], u=qp["upper"])
+                    update(self._solver, q=q, lower=qp["lower"], upper=qp["upper"], ax=qp["data"])
                 self._data = qp["data"]
             else:
                 self._solver = new_solver()
@@ -753,14 +754,14 @@ class RobustBarrierFilter:
                 self._key, self._data = qp["key"], qp["data"]
                 if self.previous is not None and self.previous.size == q.size:
                     self._solver.warm_start(x=self.previous.ravel())
-            res = self._solver.solve(raise_error=False)
+            status, x, run_time = solve(self._solver)
         except Exception:  # noqa: BLE001 - a failing solver is a failed solve; the loop goes on
             self._solver, self._key = None, None
             return None, 0.0
-        ok = res.info.status_val in (1, 2) and np.all(np.isfinite(res.x))
-        if ok and not self._feasible(qp, res.x):
+        ok = status in (1, 2) and np.all(np.isfinite(x))
+        if ok and check and not self._feasible(qp, x):
             ok = False
-        return (res.x.copy() if ok else None), res.info.run_time
+        return (x.copy() if ok else None), run_time
 
     def _feasible(self, qp, x) -> bool:
         """OSQP's answer satisfies every row to its tolerance (an inaccurate solve is not a certificate)."""

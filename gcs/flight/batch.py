@@ -6,7 +6,7 @@ step of the batch instead of B small ones.  The flights stay apart by constructi
 (:mod:`gcs.control.batch`): every vehicle and obstacle has its flight's group, the formation graph is
 block-diagonal with one leader reference per flight, rows are built only within a group, and each
 flight's QP is its own, solved by its own filter.  The plant is the emulated point mass driven directly
-(:class:`gcs.flight.embedded.BatchDirectTransport`), whose commands cross as float32, as over MAVLink.
+(:class:`gcs.flight.embedded.BatchTransport`), whose commands cross as float32, as over MAVLink.
 
 A flight flown in a batch is the flight flown alone: its QPs are the same problems, with the same rows in
 the same order and the same solver state, so they agree to floating-point rounding; what differs from
@@ -30,7 +30,7 @@ from ..control.batch import GroupedCBF, GroupedRobust, GroupReference, block_gra
 from ..control.formation import FormationLaw
 from ..control.graph import TopologyError
 from . import assemble
-from .embedded import BatchDirectTransport
+from .embedded import BatchTransport, noisy
 from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder
 
 BATCH_SIZE = 64
@@ -62,7 +62,7 @@ def batch_key(mission: Mission, config: assemble.Configuration) -> str | None:
     fleet larger than MAX_FLEET.
     """
     n, m = len(mission.vehicles), len(mission.obstacles)
-    if (mission.px4_profile or mission.link_faults.active or config.avoidance not in ("robust", "cbf")
+    if (mission.px4_profile or mission.link_faults.active or noisy(mission) or config.avoidance not in ("robust", "cbf")
             or n > MAX_FLEET or n * m > MAX_FLEET * MAX_FLEET):
         return None
     d = mission.model_dump(mode="json")
@@ -175,7 +175,7 @@ def fly_batch(missions: list[Mission], config: assemble.Configuration) -> list[R
         raise ValueError("these missions cannot fly as one batch (gcs.flight.batch.batch_key)")
     first = missions[0]
     counts = [len(m.vehicles) for m in missions]
-    transport = BatchDirectTransport(missions)
+    transport = BatchTransport(missions)
     ctrl = controller(missions, config)
     dt = 1.0 / first.run.control_rate_hz
     steps = int(round(first.run.duration_s * first.run.control_rate_hz))
@@ -201,6 +201,7 @@ def fly_batch(missions: list[Mission], config: assemble.Configuration) -> list[R
     try:
         ctrl.reset(tel.time, tel.velocity, (np.asarray(bound.lower), np.asarray(bound.upper)), heading=heading)
         out = command(tel)
+        transport.engage()  # lockstep: no time passes
         transport.substep_positions()
         rec.substeps.append((np.array([tel.time]), tel.position[None].copy()))
         for k in range(steps + 1):

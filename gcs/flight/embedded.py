@@ -12,6 +12,7 @@ set-point parser on its own.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from functools import partial
@@ -20,8 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from mission import Mission, MissionError
+from plant_sim.attitude import decode_set_point
 from plant_sim.dynamics import FixedWingFleet, SineInput
-from plant_sim.emulator import Emulator
+from plant_sim.emulator import Emulator, airframe
+from plant_sim.px4 import Px4Vehicle
 from plant_sim.scenario import PLANTS, fleet_from_mission
 
 from ..control.model import Allocation
@@ -33,7 +36,7 @@ from .transport import Telemetry
 
 DEFAULT_PLANT = "point-mass"
 """The embedded emulator's dynamics unless ``--plant`` says otherwise; :data:`PLANTS` are the choices."""
-__all__ = ["DEFAULT_PLANT", "PLANTS", "BatchDirectTransport", "check_plant", "lockstep_pair", "lockstep_transport"]
+__all__ = ["DEFAULT_PLANT", "PLANTS", "BatchTransport", "check_plant", "lockstep_pair", "lockstep_transport"]
 
 
 def check_plant(mission: Mission, file: str, plant: str) -> None:
@@ -77,6 +80,12 @@ def lockstep_pair(mission: Mission, tlog_path: Path | None = None, signing_key: 
     transport = MavlinkTransport(mission, link, step_plant=lambda dt: emulator.advance(dt), sim_clock=clock, tlog=tlog)
     transport.substep_positions = _tracer(emulator.fleet)
     return transport, emulator
+
+
+def noisy(mission: Mission) -> bool:
+    """The emulator adds noise to the mission's telemetry (``run.telemetry_noise``)."""
+    noise = mission.run.telemetry_noise
+    return any(noise.position_m) or any(noise.velocity_mps)
 
 
 def _tracer(fleet) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
@@ -165,18 +174,26 @@ class _GroupInput:
                                for w, c in zip(self.inputs, self.counts)])
 
 
-class BatchDirectTransport(DirectTransport):
-    """Several flights' emulated fleets as one, driven directly in lockstep (the plant of ``gcs sweep``'s batches).
+class BatchTransport:
+    """Several flights' emulated fleets as one, in lockstep, with the wire's arithmetic and without its bytes.
 
     One :class:`plant_sim.dynamics.FixedWingFleet` of every flight's vehicles, each with its own initial state,
-    exosystem state and disturbance input; nothing in the point mass couples two vehicles, so each flight flies
-    as its own fleet would.  Commands cross as float32, as over MAVLink (:class:`DirectTransport`).  Ideal
-    profile only: a px4-profile flight flies alone.
+    exosystem state and disturbance input; nothing in the point mass couples two vehicles, so each flight
+    flies as its own fleet would.  What crosses between it and the ground station is what crosses the byte
+    pipes of :func:`lockstep_transport` on the ideal profile, computed the same way for the whole batch at
+    once: LOCAL_POSITION_NED and DIST as float32 (in NED, which is a swap and a sign), stamped with the
+    emulator's whole microseconds; SET_ATTITUDE_TARGET encoded by :func:`gcs.link.setpoint.encode` at the
+    telemetry's speed, decoded by :func:`plant_sim.attitude.decode_set_point` at the vehicle's true speed
+    (``math.hypot``, as the emulator takes it) and held from the next integration on.  So a flight in a batch
+    gets, step for step, the bits a lone flight gets over MAVLink (tests/test_campaign_batch.py).  Ideal
+    profile without telemetry noise or link faults only (:func:`gcs.flight.batch.batch_key`).
     """
 
+    last_delay = None
+
     def __init__(self, missions: list[Mission]):
-        if any(m.px4_profile for m in missions):
-            raise ValueError("a batch flies the ideal profile only")
+        if any(m.px4_profile or m.link_faults.active or noisy(m) for m in missions):
+            raise ValueError("a batch flies the ideal profile, without link faults or telemetry noise")
         fleets = [fleet_from_mission(m) for m in missions]
         counts = [f.size for f in fleets]
         first = fleets[0]
@@ -190,6 +207,62 @@ class BatchDirectTransport(DirectTransport):
         fleet.command_gamma = np.concatenate([f.command_gamma for f in fleets])
         fleet._hold()
         self.fleet = fleet
+        self.events: list = []
         self.substep = missions[0].run.plant_substep_s
-        self.substep_positions = _tracer(self.fleet)
-        self.px4 = None
+        self.substep_positions = _tracer(fleet)
+        self.period = 1.0 / missions[0].run.control_rate_hz
+        self.scales = setpoint.SetpointScales(
+            mass=np.concatenate([setpoint.SetpointScales.of(m).mass for m in missions]),
+            thrust_scale=np.concatenate([setpoint.SetpointScales.of(m).thrust_scale for m in missions]),
+            reverse_thrust=np.concatenate([setpoint.SetpointScales.of(m).reverse_thrust for m in missions]),
+            v_floor=missions[0].vehicle_defaults.v_floor_mps, g=missions[0].gravity_mps2)
+        airframes = [airframe(m, i) for m in missions for i in range(len(m.vehicles))]
+        self._airframes = airframes
+        self._ticks, self._time_us, self._armed = 0, 0, False
+        self._speed = None
+        self._set_point = np.full((fleet.size, 5), np.nan)  # thrust, lift, bank, course, flight path: held from now
+
+    def read_states(self) -> Telemetry:
+        f = self.fleet
+        f32 = np.float32
+        position, velocity = f.position.astype(f32).astype(float), f.velocity.astype(f32).astype(float)
+        self._speed = np.linalg.norm(velocity, axis=1)
+        t = self._ticks * self.period
+        sample = np.minimum(np.full(f.size, self._time_us * 1e-6), t)
+        return Telemetry(time=t, position=position, velocity=velocity,
+                         disturbance=f.disturbance().astype(f32).astype(float), sample_time=sample)
+
+    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray,
+                      disturbance: np.ndarray | None = None) -> Allocation:
+        sp = setpoint.encode(command, chi, gamma, self._speed, self.scales)
+        applied = setpoint.held(sp, self._speed, self.scales)
+        q, rate, thrust = (x.astype(float).tolist() for x in (sp.quaternion, sp.body_pitch_rate, sp.thrust))
+        velocity = self.fleet.velocity.tolist()
+        for i, frame in enumerate(self._airframes):  # as Px4Vehicle._set_attitude_target, vehicle by vehicle
+            decoded = decode_set_point(q[i], rate[i], thrust[i], sp.type_mask, lambda i=i: math.hypot(*velocity[i]),
+                                       frame)
+            if decoded and Px4Vehicle._flyable(q[i], rate[i]):
+                self._set_point[i] = (decoded.thrust_n, decoded.lift_n, decoded.bank_rad, decoded.course_rad,
+                                      decoded.flight_path_rad)
+        return applied
+
+    def engage(self) -> bool:
+        self._armed = True
+        return False
+
+    def advance(self, dt: float) -> None:
+        self._ticks += 1
+        dt_us = round(dt * 1e6)
+        if self._armed:
+            thrust, lift, bank, chi, gamma = self._set_point.T
+            self.fleet.set_command(thrust, lift, bank, chi=chi, gamma=gamma)
+            self.fleet.advance(dt_us * 1e-6, self.substep)
+        self._time_us += dt_us
+
+    def summary(self) -> None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+
