@@ -1,9 +1,17 @@
 """Fly a campaign on Dask: an embedded ``distributed.LocalCluster``, or an existing cluster by address.
 
 The campaign code decides which flights to fly and writes what comes back;
-the flight itself (:func:`gcs.campaign.flight.fly_flight`) knows nothing of
-Dask.  One flight is one task.  A task whose worker dies is run again by
+the flights themselves (:mod:`gcs.campaign.flight`) know nothing of Dask.
+Flights that can share a batch (the same :func:`gcs.flight.batch.batch_key`:
+vehicle count, rates, duration, gains, safety and observer settings) fly as
+one task of up to ``batch`` flights (:func:`gcs.campaign.flight.fly_flights`),
+as one vectorised fleet; the others fly one per task
+(:func:`gcs.campaign.flight.fly_flight`).  A batch is the unit in progress:
+its rows are written when it lands.  A task whose worker dies is run again by
 the scheduler elsewhere; a result is written once, under its flight index.
+Each flight's row is the one it has flown alone, whatever the batching, so
+the rows depend neither on the batches, nor on the workers, nor on the order
+tasks finish in.
 """
 
 from __future__ import annotations
@@ -24,11 +32,14 @@ import numpy as np
 
 from mission.campaign import LoadedCampaign, apply, validate_flight
 
-from .flight import FlightInterrupted, fly_flight
+from .flight import FlightInterrupted, fly_flight, fly_flights
 from .results import Store
 from .sampling import falsifier_for, flight_seed, points_for, values
 
 CONNECT_TIMEOUT_S = 30.0
+BATCHES_PER_WORKER = 4
+"""Flights are cut into at least this many batches per worker where they are few: every worker has work, and
+rows land as the sweep goes."""
 
 
 class EngineError(RuntimeError):
@@ -100,6 +111,11 @@ Flyer = Callable[[dict, str, str], dict]
 
 def sample(campaign: LoadedCampaign, index: int, point: np.ndarray) -> tuple[dict, dict]:
     """(row so far, mission data) of flight ``index`` at a unit-cube point; the row says if it is invalid."""
+    return _sample(campaign, index, point)[:2]
+
+
+def _sample(campaign: LoadedCampaign, index: int, point: np.ndarray):
+    """:func:`sample`, and the validated mission (None for an invalid sample)."""
     from gcs.flight import assemble
     from mission import MissionError
 
@@ -115,7 +131,8 @@ def sample(campaign: LoadedCampaign, index: int, point: np.ndarray) -> tuple[dic
             problems = [f"{p.key}: {p.message}" for p in exc.problems]
     if problems:
         row.update(status="invalid", problem="; ".join(problems))
-    return row, data
+        mission = None
+    return row, data, mission
 
 
 class Sweep:
@@ -126,10 +143,15 @@ class Sweep:
     """
 
     def __init__(self, campaign: LoadedCampaign, store: Store, flights: int, client,
-                 on_row: Callable[[dict, bool], None] | None = None, fly: Flyer = fly_flight):
+                 on_row: Callable[[dict, bool], None] | None = None, fly: Flyer = fly_flight,
+                 batch: int | None = None):
+        from gcs.flight.batch import BATCH_SIZE
         self.campaign, self.store, self.flights, self.client = campaign, store, flights, client
         self.on_row = on_row or (lambda row, new: None)
         self.fly = fly
+        self.batch = BATCH_SIZE if batch is None else max(1, int(batch))
+        """Most flights per task; 1: one flight per task.  Only with the default ``fly``: another flies alone."""
+        self.batches_per_worker = BATCHES_PER_WORKER
         self.token = uuid.uuid4().hex[:8]
         self.data: dict[int, dict] = {}
         """Mission data of the flights planned so far, by index (for the worst flights' files)."""
@@ -164,44 +186,82 @@ class Sweep:
                 break  # the next generation would be fitted without them
 
     def _fly_batch(self, out: Outcome, points: dict[int, np.ndarray]) -> None:
-        """Fly the flights of ``points`` that have no row yet, writing each row as it arrives."""
+        """Fly the flights of ``points`` that have no row yet, writing each row as its task lands."""
         from distributed import as_completed
 
-        futures = {}
+        spec = self.campaign.spec
+        todo: list[tuple[dict, dict, object]] = []
         for index, point in points.items():
-            row, data = sample(self.campaign, index, point)
+            row, data, mission = _sample(self.campaign, index, point)
             self.data[index] = data
             if index in out.rows:
                 continue
             if row.get("status") == "invalid":
                 self._land(out, row, new=True)
                 continue
-            spec = self.campaign.spec
-            fut = self.client.submit(self.fly, data, spec.avoidance, spec.observer,
-                                     key=f"flight-{index:06d}-{self.token}", pure=False)
-            futures[fut] = row
+            todo.append((row, data, mission))
+        futures = {}
+        for group in self._tasks(todo):
+            rows = [row for row, _, _ in group]
+            first, last = rows[0]["flight"], rows[-1]["flight"]
+            if len(group) == 1:
+                fut = self.client.submit(self.fly, group[0][1], spec.avoidance, spec.observer,
+                                         key=f"flight-{first:06d}-{self.token}", pure=False)
+            else:
+                fut = self.client.submit(fly_flights, [data for _, data, _ in group], spec.avoidance, spec.observer,
+                                         key=f"flights-{first:06d}-{last:06d}-{self.token}", pure=False)
+            futures[fut] = rows
         pending = as_completed(list(futures))
         try:
             for fut in pending:
-                row = dict(futures[fut])
+                rows = [dict(r) for r in futures[fut]]
                 try:
                     result = fut.result()
                 except FlightInterrupted:
                     raise KeyboardInterrupt from None
                 except Exception as exc:  # noqa: BLE001  # a flight's error is a result, recorded with the flight
                     if type(exc).__name__ == "KilledWorker":
-                        out.lost_tasks.append(row["flight"])
+                        out.lost_tasks += [r["flight"] for r in rows]
                         continue
-                    row.update(status="error", problem=f"{type(exc).__name__}: {exc}")
+                    results = [{"status": "error", "problem": f"{type(exc).__name__}: {exc}"}] * len(rows)
                 else:
-                    row.update(result, status="flown")
-                    out.flown_now += 1
-                    out.flight_s_now += result["duration_s"] if math.isfinite(result["duration_s"]) else 0.0
-                self._land(out, row, new=True)
+                    results = result if len(rows) > 1 else [result]
+                for row, res in zip(rows, results):
+                    if res.get("status") == "error":
+                        row.update(res)
+                    else:
+                        row.update(res, status="flown")
+                        out.flown_now += 1
+                        out.flight_s_now += res["duration_s"] if math.isfinite(res["duration_s"]) else 0.0
+                    self._land(out, row, new=True)
         finally:
             for fut in futures:
                 if not fut.done():
                     fut.cancel()
+
+    def _tasks(self, todo: list[tuple[dict, dict, object]]) -> list[list[tuple[dict, dict, object]]]:
+        """The flights to fly, cut into tasks: flights of one batch key together, in flight order, at most
+        ``batch`` per task and at least BATCHES_PER_WORKER tasks per worker where they are few; the rest alone."""
+        from gcs.flight import assemble
+        from gcs.flight.batch import batch_key
+
+        if self.fly is not fly_flight or self.batch == 1:
+            return [[item] for item in todo]
+        config = assemble.Configuration(self.campaign.spec.avoidance, self.campaign.spec.observer)
+        groups: dict[str | None, list] = {}
+        alone = []
+        for item in todo:
+            key = batch_key(item[2], config)
+            (alone.append([item]) if key is None else groups.setdefault(key, []).append(item))
+        try:
+            workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        except Exception:  # noqa: BLE001  # an unusual client: size as for one worker
+            workers = 1
+        tasks = []
+        for items in groups.values():
+            size = max(1, min(self.batch, math.ceil(len(items) / (self.batches_per_worker * workers))))
+            tasks += [items[k:k + size] for k in range(0, len(items), size)]
+        return sorted(tasks + alone, key=lambda t: t[0][0]["flight"])
 
     def _land(self, out: Outcome, row: dict, new: bool) -> None:
         self.store.write(row)

@@ -1,10 +1,13 @@
-"""One campaign flight, in a Dask worker: the mission flown exactly as ``gcs run`` flies it, reduced to a row.
+"""Campaign flights, in a Dask worker: each mission flown as ``gcs run`` flies it, reduced to a row.
 
-The flight goes through :func:`gcs.flight.runner.fly` over MAVLink bytes against
-the embedded emulator in lockstep (:func:`gcs.flight.embedded.lockstep_transport`),
-the path of ``gcs run`` without a live log.  Its row holds the headline
-metrics of :func:`gcs.results.metrics.run_metrics`, which :func:`headline` picks
-out, and whether the flight failed (:func:`failed`).
+A flight alone (:func:`fly_flight`) goes through :func:`gcs.flight.runner.fly` over MAVLink bytes
+against the embedded emulator in lockstep (:func:`gcs.flight.embedded.lockstep_transport`), the
+path of ``gcs run`` without a live log.  Flights of one :func:`gcs.flight.batch.batch_key` fly
+together (:func:`fly_flights`) as one vectorised fleet, each its own group, against a plant that
+computes what the byte pipes carry (:class:`gcs.flight.embedded.BatchTransport`): each gets the
+record, bit for bit, that it gets alone (tests/test_campaign_batch.py).  A row holds the headline
+metrics of :func:`gcs.results.metrics.run_metrics`, which :func:`headline` picks out, and whether
+the flight failed (:func:`failed`).
 """
 
 from __future__ import annotations
@@ -118,6 +121,38 @@ def fly_flight(data: dict, avoidance: str, observer: str) -> dict:
     if not record.complete and any("interrupted" in e for e in record.events):
         raise FlightInterrupted("interrupted")
     return row_of(run_metrics(record), mission)
+
+
+def fly_flights(datas: list[dict], avoidance: str, observer: str) -> list[dict]:
+    """Fly sampled missions of one batch key as one fleet (:func:`gcs.flight.batch.fly_batch`); a row each.
+
+    Runs in a Dask worker.  Should the batch raise, each flight is flown again alone, so that an error
+    is the row of the flight that raised it, ``{"status": "error", "problem": ...}``, as from
+    :func:`fly_flight`.  Ctrl-C in the worker raises FlightInterrupted: no flight of the batch has a row.
+    """
+    from gcs.flight import assemble
+    from gcs.flight.batch import fly_batch
+    from gcs.results.metrics import run_metrics
+
+    missions = [Mission.model_validate(d) for d in datas]
+    try:
+        records = fly_batch(missions, assemble.Configuration(avoidance, observer))
+    except KeyboardInterrupt:
+        raise FlightInterrupted("interrupted") from None
+    except Exception:  # noqa: BLE001  # each alone: an error belongs to the flight that raised it
+        return [_alone(d, avoidance, observer) for d in datas]
+    if any(not r.complete and any("interrupted" in e for e in r.events) for r in records):
+        raise FlightInterrupted("interrupted")
+    return [row_of(run_metrics(r), m) for r, m in zip(records, missions)]
+
+
+def _alone(data: dict, avoidance: str, observer: str) -> dict:
+    try:
+        return fly_flight(data, avoidance, observer)
+    except FlightInterrupted:
+        raise
+    except Exception as exc:  # noqa: BLE001
+        return {"status": "error", "problem": f"{type(exc).__name__}: {exc}"}
 
 
 def row_of(run_metrics: dict, mission: Mission) -> dict:
