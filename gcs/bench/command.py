@@ -1,4 +1,4 @@
-"""``gcs bench``: the control step (the velocity filter and the robust filter on u), lockstep speed, wire throughput and real time over UDP, measured.
+"""``gcs bench``: the control step (the velocity filter and the robust filter on u), lockstep speed, wire throughput, real time over UDP and campaign throughput, measured.
 
 Each figure is a median over repeats, and each comparison a ratio of
 medians against a baseline measured in the same process, interleaved with
@@ -25,10 +25,10 @@ from rich.table import Table
 
 from mission import load_mission
 
-from . import control_step, lockstep, realtime, robust_step, wire
+from . import campaign, control_step, lockstep, realtime, robust_step, wire
 from .fleet import PAPER, fleet_mission
 
-PARTS = ("control", "lockstep", "wire", "realtime")
+PARTS = ("control", "lockstep", "wire", "realtime", "campaign")
 DEFAULT_VEHICLES = (4, 10, 100, 1000)
 DEFAULT_OBSTACLES = (5, 20, 100)
 UDP_VEHICLES = 50
@@ -68,7 +68,8 @@ def _seconds(text: str) -> float:
 
 def add_parser(sub) -> argparse.ArgumentParser:
     """The ``bench`` subcommand of ``gcs``."""
-    b = sub.add_parser("bench", help="measure the control step, lockstep speed, wire throughput and real time",
+    b = sub.add_parser("bench", help="measure the control step, lockstep speed, wire throughput, real time and "
+                                     "campaign throughput",
                        description=__doc__.splitlines()[0])
     b.add_argument("--vehicles", type=_count(1, "vehicles"), nargs="+", default=list(DEFAULT_VEHICLES), metavar="N",
                    help="control step: fleet sizes (default 4 10 100 1000)")
@@ -84,6 +85,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="real time: seconds to fly (default 60; 10 with --quick)")
     b.add_argument("--udp-vehicles", type=_count(1, "vehicles", MAX_SYSID), default=UDP_VEHICLES, metavar="N",
                    help=f"real time: vehicles plant-sim serves (default {UDP_VEHICLES})")
+    b.add_argument("--batch", type=_count(1, "flights"), default=None, metavar="B",
+                   help="campaign: flights in the batch (default 64; 8 with --quick)")
     b.add_argument("--json", action="store_true", help="print JSON instead of the table")
     b.set_defaults(func=run)
     return b
@@ -135,6 +138,9 @@ def measure(args, say: Callable[[str], None]) -> dict:
         duration = args.duration or (10.0 if quick else 60.0)
         say(f"real time over UDP: {args.udp_vehicles} vehicles for {duration:g} s")
         doc["realtime"] = realtime.measure(duration, args.udp_vehicles)
+    if "campaign" in args.only:
+        doc["campaign"] = campaign.measure(args.batch or (8 if quick else 64), 1 if quick else 2, 1 if quick else 3,
+                                           say)
     return doc
 
 
@@ -266,6 +272,21 @@ def _realtime_table(d: dict) -> Table:
                   "in a third process during the flight; on time: woken less than a period late")
 
 
+def _campaign_table(d: dict) -> Table:
+    lo, hi = d["batch_spread"]
+    a_lo, a_hi = d["alone_spread"]
+    rows = [[f"{d['batch_flights']} flights in one batch", f"{d['batch_flight_s_per_wall_s']:.1f}", f"{lo:.1f}..{hi:.1f}"],
+            [f"{d['alone_flights']} flights one at a time, gcs run's path", f"{d['alone_flight_s_per_wall_s']:.1f}",
+             f"{a_lo:.1f}..{a_hi:.1f}"],
+            ["batch / alone", f"{d['batch_over_alone']:.1f}x", ""],
+            ["two cores, at most (2 x batch)", f"{d['two_cores_flight_s_per_wall_s_at_most']:.0f}",
+             f"target {d['target_flight_s_per_wall_s_two_cores']:g}"]]
+    return _table(f"Campaign throughput: {d['campaign']}, {d['flight_s']:g} s flights, {d['avoidance']} / "
+                  f"{d['observer']}", ["", "flight-s per wall-s", "min..max"], rows,
+                  f"one core, medians of {d['repeats']} interleaved repeats; a sweep runs one worker per core "
+                  "(benchmarks/campaign.py times whole sweeps)")
+
+
 def tables(doc: dict) -> list[Table]:
     """The rich tables of a ``gcs bench`` document."""
     m = doc["machine"]
@@ -283,4 +304,6 @@ def tables(doc: dict) -> list[Table]:
         out.append(_wire_table(doc["wire"]))
     if "realtime" in doc:
         out.append(_realtime_table(doc["realtime"]))
+    if "campaign" in doc:
+        out.append(_campaign_table(doc["campaign"]))
     return out

@@ -91,7 +91,7 @@ def test_bench_prints_the_tables(capsys):
     (["--vehicles", "0"], "the number of vehicles must be at least 1"),
     (["--vehicles", "x"], "'x' is not a whole number of vehicles"),
     (["--obstacles", "-1"], "the number of obstacles must be at least 0"),
-    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime"),
+    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime, campaign"),
     (["--duration", "0"], "the duration must be more than 0"),
     (["--udp-vehicles", "300"], "the number of vehicles must be from 1 to 255"),
     (["--repeats", "1"], "the number of repeats must be at least 3"),
