@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import threadpoolctl
 
 from mission import Mission
 
@@ -169,7 +170,16 @@ def fly_batch(missions: list[Mission], config: assemble.Configuration) -> list[R
     gives it for the mission alone (module docstring).
 
     A KeyboardInterrupt ends every flight of the batch, each record marked incomplete with the event.
+    BLAS runs on one thread meanwhile: a batch's arrays are large enough for OpenBLAS to start its threads,
+    which gain nothing on them and spin (a batch of 16 paper flights took 2.4 times the CPU and twice the
+    wall time with them).
     """
+    import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit reaches it too)
+    with threadpoolctl.threadpool_limits(1, user_api="blas"):
+        return _fly_batch(missions, config)
+
+
+def _fly_batch(missions: list[Mission], config: assemble.Configuration) -> list[Record]:
     keys = {batch_key(m, config) for m in missions}
     if len(keys) != 1 or None in keys:
         raise ValueError("these missions cannot fly as one batch (gcs.flight.batch.batch_key)")

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from mission import Mission, MissionError
-from plant_sim.attitude import decode_set_point
+from plant_sim.attitude import decode_set_points
 from plant_sim.dynamics import FixedWingFleet, SineInput
 from plant_sim.emulator import Emulator, airframe
-from plant_sim.px4 import Px4Vehicle
+from plant_sim.px4 import flyable_set_points
 from plant_sim.scenario import PLANTS, fleet_from_mission
 
 from ..control.model import Allocation
@@ -183,7 +183,7 @@ class BatchTransport:
     pipes of :func:`lockstep_transport` on the ideal profile, computed the same way for the whole batch at
     once: LOCAL_POSITION_NED and DIST as float32 (in NED, which is a swap and a sign), stamped with the
     emulator's whole microseconds; SET_ATTITUDE_TARGET encoded by :func:`gcs.link.setpoint.encode` at the
-    telemetry's speed, decoded by :func:`plant_sim.attitude.decode_set_point` at the vehicle's true speed
+    telemetry's speed, decoded by :func:`plant_sim.attitude.decode_set_points` at the vehicle's true speed
     (``math.hypot``, as the emulator takes it) and held from the next integration on.  So a flight in a batch
     gets, step for step, the bits a lone flight gets over MAVLink (tests/test_campaign_batch.py).  Ideal
     profile without telemetry noise or link faults only (:func:`gcs.flight.batch.batch_key`).
@@ -216,8 +216,9 @@ class BatchTransport:
             thrust_scale=np.concatenate([setpoint.SetpointScales.of(m).thrust_scale for m in missions]),
             reverse_thrust=np.concatenate([setpoint.SetpointScales.of(m).reverse_thrust for m in missions]),
             v_floor=missions[0].vehicle_defaults.v_floor_mps, g=missions[0].gravity_mps2)
-        airframes = [airframe(m, i) for m in missions for i in range(len(m.vehicles))]
-        self._airframes = airframes
+        frames = [airframe(m, i) for m in missions for i in range(len(m.vehicles))]
+        self._decoding = tuple(np.array(x) for x in zip(*[(a.mass_kg, a.gravity_mps2, a.v_floor_mps, a.thrust_scale_n,
+                                                            a.reverse_thrust) for a in frames]))
         self._ticks, self._time_us, self._armed = 0, 0, False
         self._speed = None
         self._set_point = np.full((fleet.size, 5), np.nan)  # thrust, lift, bank, course, flight path: held from now
@@ -236,14 +237,13 @@ class BatchTransport:
                       disturbance: np.ndarray | None = None) -> Allocation:
         sp = setpoint.encode(command, chi, gamma, self._speed, self.scales)
         applied = setpoint.held(sp, self._speed, self.scales)
-        q, rate, thrust = (x.astype(float).tolist() for x in (sp.quaternion, sp.body_pitch_rate, sp.thrust))
-        velocity = self.fleet.velocity.tolist()
-        for i, frame in enumerate(self._airframes):  # as Px4Vehicle._set_attitude_target, vehicle by vehicle
-            decoded = decode_set_point(q[i], rate[i], thrust[i], sp.type_mask, lambda i=i: math.hypot(*velocity[i]),
-                                       frame)
-            if decoded and Px4Vehicle._flyable(q[i], rate[i]):
-                self._set_point[i] = (decoded.thrust_n, decoded.lift_n, decoded.bank_rad, decoded.course_rad,
-                                      decoded.flight_path_rad)
+        q, rate, thrust = (x.astype(float) for x in (sp.quaternion, sp.body_pitch_rate, sp.thrust))
+        # as Px4Vehicle._set_attitude_target, for every vehicle at once: decode_set_points and flyable_set_points
+        # are decode_set_point and Px4Vehicle._flyable in the same operations (tests/plant_sim/test_attitude.py)
+        speed = np.array([math.hypot(*v) for v in self.fleet.velocity.tolist()])  # the emulator's _speeds
+        ok, *decoded = decode_set_points(q, rate, thrust, sp.type_mask, speed, *self._decoding)
+        ok &= flyable_set_points(q, rate)
+        self._set_point[ok] = np.stack(decoded, axis=1)[ok]
         return applied
 
     def engage(self) -> bool:
