@@ -25,6 +25,7 @@ from rich.table import Table
 
 from mission import load_mission
 
+from ..flight.batch import BATCH_SIZE
 from . import campaign, control_step, lockstep, realtime, robust_step, wire
 from .fleet import PAPER, fleet_mission
 
@@ -86,7 +87,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     b.add_argument("--udp-vehicles", type=_count(1, "vehicles", MAX_SYSID), default=UDP_VEHICLES, metavar="N",
                    help=f"real time: vehicles plant-sim serves (default {UDP_VEHICLES})")
     b.add_argument("--batch", type=_count(1, "flights"), default=None, metavar="B",
-                   help="campaign: flights in the batch (default 64; 8 with --quick)")
+                   help=f"campaign: flights in the batch (default {BATCH_SIZE}; 8 with --quick)")
     b.add_argument("--json", action="store_true", help="print JSON instead of the table")
     b.set_defaults(func=run)
     return b
@@ -139,7 +140,7 @@ def measure(args, say: Callable[[str], None]) -> dict:
         say(f"real time over UDP: {args.udp_vehicles} vehicles for {duration:g} s")
         doc["realtime"] = realtime.measure(duration, args.udp_vehicles)
     if "campaign" in args.only:
-        doc["campaign"] = campaign.measure(args.batch or (8 if quick else 64), 1 if quick else 2, 1 if quick else 3,
+        doc["campaign"] = campaign.measure(args.batch or (8 if quick else BATCH_SIZE), 1 if quick else 2, 1 if quick else 3,
                                            say)
     return doc
 

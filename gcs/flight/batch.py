@@ -34,9 +34,11 @@ from . import assemble
 from .embedded import BatchTransport, noisy
 from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder
 
-BATCH_SIZE = 64
-"""Flights per batch (at most): 256 vehicles of a 4-vehicle mission, where a control step of the batch costs
-about what B steps of the batch's QPs cost, and the vectorised rest is shared."""
+BATCH_SIZE = 128
+"""Flights per batch (at most).  Each flight's QPs are solved one by one, and the rest of a control step is
+shared by the batch: a batch of the paper mission flew 40, 49, 62 and 71 flight-s per wall-s at 16, 64, 128
+and 256 flights, in one process; 128 (512 vehicles of a 4-vehicle mission) keeps a batch's record to a few
+hundred MB."""
 MAX_FLEET = 64
 """A mission of more vehicles than this (or more vehicle-obstacle pairs than this squared) flies alone: its own
 fleet is large enough to be vectorised, and the batch's candidate lists grow with its square."""
