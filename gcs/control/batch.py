@@ -13,10 +13,10 @@ once, vectorised, for the batch.  Nothing couples two flights:
 - the formation graph is block-diagonal (:func:`block_graph`) and each flight has its own leader reference
   (:class:`GroupReference`).
 
-Each group's QP is the one its flight would pose alone: the same rows in the same order, the same solver
-state, so its answer is the one the flight would get alone, up to floating-point rounding (tested in
-tests/test_campaign_batch.py).  Culling uses bounds taken over the whole batch; the rows it keeps are those
-no bound certifies, which is the same set.
+Each group's QP is the one its flight would pose alone: the same rows in the same order, solved by the same
+solver with the same history, so its answer is the one the flight would get alone (tested, bit for bit, in
+tests/test_campaign_batch.py).  The robust filter's culling takes its reach over the whole batch; the rows it
+keeps are those no certificate covers, checked row by row, which is the same set as alone.
 """
 
 from __future__ import annotations

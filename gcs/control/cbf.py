@@ -503,7 +503,7 @@ class CBFSafetyFilter:
             if self._last is not None:
                 self._solver.warm_start(x=self._last)
         status, x, run_time = solve(self._solver)
-        ok = status in (1, 2) and np.all(np.isfinite(x))
+        ok = status in (1, 2) and bool(np.isfinite(x).all())
         return (x if ok else None), run_time
 
     def _solve_relaxed(self, rows: Rows, nominal: np.ndarray) -> tuple[np.ndarray | None, float, float]:

@@ -742,7 +742,8 @@ class RobustBarrierFilter:
         q = -nominal.ravel()
         try:
             if self._solver is not None and qp["key"] == self._key:
-                if self._data is not None and np.array_equal(qp["data"], self._data):
+                data = qp["data"]
+                if self._data is not None and self._data.shape == data.shape and (data == self._data).all():
                     update(self._solver, q=q, lower=qp["lower"], upper=qp["upper"])
                 else:
                     update(self._solver, q=q, lower=qp["lower"], upper=qp["upper"], ax=qp["data"])
@@ -758,7 +759,7 @@ class RobustBarrierFilter:
         except Exception:  # noqa: BLE001 - a failing solver is a failed solve; the loop goes on
             self._solver, self._key = None, None
             return None, 0.0
-        ok = status in (1, 2) and np.all(np.isfinite(x))
+        ok = status in (1, 2) and bool(np.isfinite(x).all())
         if ok and check and not self._feasible(qp, x):
             ok = False
         return (x.copy() if ok else None), run_time

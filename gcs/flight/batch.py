@@ -5,14 +5,17 @@ batch are one fleet of all their vehicles under one controller, so each control 
 step of the batch instead of B small ones.  The flights stay apart by construction, not by distance
 (:mod:`gcs.control.batch`): every vehicle and obstacle has its flight's group, the formation graph is
 block-diagonal with one leader reference per flight, rows are built only within a group, and each
-flight's QP is its own, solved by its own filter.  The plant is the emulated point mass driven directly
-(:class:`gcs.flight.embedded.BatchTransport`), whose commands cross as float32, as over MAVLink.
+flight's QPs are its own, solved by its own filter.  The plant is the emulated point mass of every
+flight at once, behind :class:`gcs.flight.embedded.BatchTransport`, which computes what the lockstep byte
+pipes carry (float32 telemetry, the set-point encoding and its decoding by the emulated vehicle).
 
-A flight flown in a batch is the flight flown alone: its QPs are the same problems, with the same rows in
-the same order and the same solver state, so they agree to floating-point rounding; what differs from
-``gcs run``'s path is only the wire (MAVLink bytes against the direct plant, whose agreement the wire
-equivalence test bounds to float32 rounding).  tests/test_campaign_batch.py holds the headline metrics of
-batched flights to those of the same missions flown alone through ``gcs run``'s path within BOUND_M.
+The same flight.  A flight in a batch poses, step by step, the QPs it poses alone over MAVLink: the
+same rows in the same order from the same float32 states, solved by an OSQP object with the same
+history.  So OSQP's tolerance (1e-7) does not come between the two: they are the same computation, and
+the bound on their difference is zero.  tests/test_campaign_batch.py holds every recorded array of
+batched flights equal to the lone MAVLink flight's, and their rows equal, value for value.  (Solving
+the flights' QPs as one block-diagonal problem would not be: OSQP's stopping rule and step size are
+taken over the whole problem, so each flight's answer would move within the tolerance.)
 
 Which flights can share a batch: :func:`batch_key`.
 """
@@ -42,12 +45,6 @@ hundred MB."""
 MAX_FLEET = 64
 """A mission of more vehicles than this (or more vehicle-obstacle pairs than this squared) flies alone: its own
 fleet is large enough to be vectorised, and the batch's candidate lists grow with its square."""
-BOUND_M = 1e-6
-"""How far a batched flight's headline distances (m) and times (s) may differ from the same flight flown alone
-through ``gcs run``'s path: commands cross the wire as float32 either way, the direct plant and MAVLink agree
-to float32 rounding of the state (~1e-7 relative on the wire, mm-scale positions to ~1e-5 m at 100 m), and
-each QP is solved to OSQP's tolerance (1e-7 absolute and relative) on the same problem.  Tested with margin
-below that: the agreement measured is far tighter (see the test)."""
 
 VARYING = ("vehicles[*].position_m", "vehicles[*].velocity_mps", "vehicles[*].disturbance_initial_state",
            "obstacles", "disturbance.input", "disturbance.initial_state", "leader", "run.seed", "name",
@@ -133,13 +130,14 @@ class _BatchRecorder(_Recorder):
             super().add(tel, out, leader)  # the per-vehicle series; the per-flight ones below
         finally:
             out.guard, out.safety = guard, safety
-        a["qp_status"][k] = QP_STATUS["inactive"]
-        for b, s in enumerate(safety.groups):
-            a["qp_rows"][k, b], a["qp_status"][k, b], a["qp_time"][k, b] = s.rows, QP_STATUS[s.status], s.solve_time_s
+        groups = safety.groups
+        a["qp_rows"][k] = [s.rows for s in groups]
+        a["qp_status"][k] = [QP_STATUS[s.status] for s in groups]
+        a["qp_time"][k] = [s.solve_time_s for s in groups]
         a["qp_active"][k] = safety.active
         if guard is not None:
+            a["guard_status"][k] = [GUARD_STATUS[g.status] for g in guard.groups]
             for b, g in enumerate(guard.groups):
-                a["guard_status"][k, b] = GUARD_STATUS[g.status]
                 if g.status in ("relaxed", "fallback"):
                     self.guard_causes[b].append((k, list(g.causes)))
 
