@@ -38,10 +38,9 @@ from .embedded import BatchTransport, noisy
 from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder
 
 BATCH_SIZE = 128
-"""Flights per batch (at most).  Each flight's QPs are solved one by one, and the rest of a control step is
-shared by the batch: a batch of the paper mission flew 40, 49, 62 and 71 flight-s per wall-s at 16, 64, 128
-and 256 flights, in one process; 128 (512 vehicles of a 4-vehicle mission) keeps a batch's record to a few
-hundred MB."""
+"""Flights per batch (at most).  Each flight's QPs are solved one by one and the rest of a control step is
+shared by the batch, so a larger batch flies faster (docs/campaigns.md, Throughput); 128 (512 vehicles of a
+4-vehicle mission) keeps a batch's record to a few hundred MB."""
 MAX_FLEET = 64
 """A mission of more vehicles than this (or more vehicle-obstacle pairs than this squared) flies alone: its own
 fleet is large enough to be vectorised, and the batch's candidate lists grow with its square."""
@@ -171,8 +170,7 @@ def fly_batch(missions: list[Mission], config: assemble.Configuration) -> list[R
 
     A KeyboardInterrupt ends every flight of the batch, each record marked incomplete with the event.
     BLAS runs on one thread meanwhile: a batch's arrays are large enough for OpenBLAS to start its threads,
-    which gain nothing on them and spin (a batch of 16 paper flights took 2.4 times the CPU and twice the
-    wall time with them).
+    which gain nothing on them and spin, taking the CPU the flights need.
     """
     import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit reaches it too)
     with threadpoolctl.threadpool_limits(1, user_api="blas"):
