@@ -328,3 +328,14 @@ def test_robust_filter_speed_ups_keep_its_answers():
             statuses.add(mine.status)
     assert sum(r > 0 for r in rows) >= len(rows) // 2, rows  # most scenes have barrier rows in their QP
     assert {"solved", "widened", "relaxed"} <= statuses  # and the three ways of solving are compared
+
+
+def test_campaign_throughput_compares_a_batch_with_the_same_flights_alone(tmp_path):
+    from gcs.bench import campaign
+    from tests.campaign.support import write_campaign
+    doc = campaign.measure(3, 1, 1, path=write_campaign(tmp_path, flights=8))
+    assert doc["batch_flights"] == 3 and doc["alone_flights"] == 1 and doc["flight_s"] == 2.0
+    assert doc["batch_flight_s_per_wall_s"] > 0 and doc["alone_flight_s_per_wall_s"] > 0
+    assert doc["batch_over_alone"] == doc["batch_flight_s_per_wall_s"] / doc["alone_flight_s_per_wall_s"]
+    from gcs.bench.command import _campaign_table
+    assert "Campaign throughput" in str(_campaign_table(doc).title)
