@@ -70,17 +70,41 @@ def surface_distances(points: np.ndarray, centers: np.ndarray, radii: np.ndarray
     return nearest, closest
 
 
+DENSE_NEIGHBOURS = 16
+"""Up to this many vehicles, :func:`nearest_neighbour_distance` takes every pair of every sample at once (the same
+numbers as a k-d tree per sample, whose set-up dominates at a few vehicles)."""
+
+
 def nearest_neighbour_distance(points: np.ndarray) -> np.ndarray:
     """Distance from each point to the nearest other point of its sample, (K, N) from (K, N, 3); inf alone.
 
-    One k-d tree per sample (O(N log N) each, not N^2); a sample with a
-    non-finite position, which a tree cannot hold, is computed densely.
+    One k-d tree per sample (O(N log N) each, not N^2); up to DENSE_NEIGHBOURS
+    vehicles, every pair of every sample at once, in the same arithmetic; a sample
+    with a non-finite position, which a tree cannot hold, is computed densely.
     """
     k, n = points.shape[:2]
     out = np.full((k, n), np.inf)
     if n < 2:
         return out
+    if n <= DENSE_NEIGHBOURS:  # a few vehicles: every pair at once, in the tree's arithmetic
+        finite = np.isfinite(points).all(axis=(1, 2))
+        rows = np.flatnonzero(finite)
+        step = max(1, CHUNK_DISTANCES // (n * n))
+        diagonal = np.arange(n)
+        for a in range(0, len(rows), step):
+            p = points[rows[a:a + step]]
+            d = p[:, :, None, :] - p[:, None, :, :]
+            square = np.square(d[..., 0])  # (dx^2 + dy^2) + dz^2, then the root: what cKDTree computes
+            square += np.square(d[..., 1])
+            square += np.square(d[..., 2])
+            dist = np.sqrt(square)
+            dist[:, diagonal, diagonal] = np.inf
+            out[rows[a:a + step]] = dist.min(axis=2)
+        if finite.all():
+            return out
     for s, p in enumerate(points):
+        if n <= DENSE_NEIGHBOURS and np.isfinite(p).all():
+            continue
         if np.isfinite(p).all():
             out[s] = cKDTree(p).query(p, k=2)[0][:, 1]  # the nearest is the point itself
         else:

@@ -57,3 +57,14 @@ def test_nearest_neighbour_distance_alone_is_infinite_and_nan_propagates_as_befo
     want = dense_separation(points)
     np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
     np.testing.assert_allclose(got[np.isfinite(want)], want[np.isfinite(want)], rtol=1e-12)
+
+
+@pytest.mark.parametrize("n", [2, 4, 16])
+def test_nearest_neighbour_distance_of_a_few_vehicles_is_the_k_d_trees_to_the_bit(n):
+    from scipy.spatial import cKDTree
+    rng = np.random.default_rng(n)
+    for scale in (0.1, 10.0, 1000.0):
+        points = rng.normal(0, scale, (500, n, 3)) + rng.normal(0, 100, 3)
+        points[7, 1] = points[7, 0]  # two vehicles at one point
+        tree = np.array([cKDTree(p).query(p, k=2)[0][:, 1] for p in points])
+        np.testing.assert_array_equal(nearest_neighbour_distance(points), tree)
