@@ -12,6 +12,7 @@ set-point parser on its own.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from functools import partial
@@ -20,7 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from mission import Mission, MissionError
-from plant_sim.emulator import Emulator
+from plant_sim.attitude import decode_set_points
+from plant_sim.dynamics import FixedWingFleet, SineInput
+from plant_sim.emulator import Emulator, airframe
+from plant_sim.px4 import flyable_set_points
 from plant_sim.scenario import PLANTS, fleet_from_mission
 
 from ..control.model import Allocation
@@ -32,7 +36,7 @@ from .transport import Telemetry
 
 DEFAULT_PLANT = "point-mass"
 """The embedded emulator's dynamics unless ``--plant`` says otherwise; :data:`PLANTS` are the choices."""
-__all__ = ["DEFAULT_PLANT", "PLANTS", "check_plant", "lockstep_pair", "lockstep_transport"]
+__all__ = ["DEFAULT_PLANT", "PLANTS", "BatchTransport", "check_plant", "lockstep_pair", "lockstep_transport"]
 
 
 def check_plant(mission: Mission, file: str, plant: str) -> None:
@@ -76,6 +80,12 @@ def lockstep_pair(mission: Mission, tlog_path: Path | None = None, signing_key: 
     transport = MavlinkTransport(mission, link, step_plant=lambda dt: emulator.advance(dt), sim_clock=clock, tlog=tlog)
     transport.substep_positions = _tracer(emulator.fleet)
     return transport, emulator
+
+
+def noisy(mission: Mission) -> bool:
+    """The emulator adds noise to the mission's telemetry (``run.telemetry_noise``)."""
+    noise = mission.run.telemetry_noise
+    return any(noise.position_m) or any(noise.velocity_mps)
 
 
 def _tracer(fleet) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
@@ -142,3 +152,117 @@ class DirectTransport:
 
     def close(self) -> None:
         pass
+
+
+class _GroupInput:
+    """The true disturbance inputs w(t) of a batch of flights, one row per vehicle: (N, q)."""
+
+    def __init__(self, inputs: list, counts: list[int]):
+        self.inputs, self.counts = inputs, counts
+        self.index = np.repeat(np.arange(len(inputs)), counts)
+        self.sine = all(isinstance(w, SineInput) for w in inputs) and len({w.rate for w in inputs}) == 1 \
+            and len({len(w.amplitude) for w in inputs}) == 1
+        if self.sine:
+            self.rate = inputs[0].rate
+            self.amplitude = np.stack([w.amplitude for w in inputs])[self.index]
+            self.phase = np.array([w.phase for w in inputs])[self.index][:, None]
+
+    def __call__(self, t: float) -> np.ndarray:
+        if self.sine:  # as SineInput: amplitude sin(rate t + phase), each flight's own
+            return self.amplitude * np.sin(self.rate * t + self.phase)
+        return np.concatenate([np.broadcast_to(np.atleast_2d(w(t)), (c, np.size(np.atleast_2d(w(t))[0])))
+                               for w, c in zip(self.inputs, self.counts)])
+
+
+class BatchTransport:
+    """Several flights' emulated fleets as one, in lockstep, with the wire's arithmetic and without its bytes.
+
+    One :class:`plant_sim.dynamics.FixedWingFleet` of every flight's vehicles, each with its own initial state,
+    exosystem state and disturbance input; nothing in the point mass couples two vehicles, so each flight
+    flies as its own fleet would.  What crosses between it and the ground station is what crosses the byte
+    pipes of :func:`lockstep_transport` on the ideal profile, computed the same way for the whole batch at
+    once: LOCAL_POSITION_NED and DIST as float32 (in NED, which is a swap and a sign), stamped with the
+    emulator's whole microseconds; SET_ATTITUDE_TARGET encoded by :func:`gcs.link.setpoint.encode` at the
+    telemetry's speed, decoded by :func:`plant_sim.attitude.decode_set_points` at the vehicle's true speed
+    (``math.hypot``, as the emulator takes it) and held from the next integration on.  So a flight in a batch
+    gets, step for step, the bits a lone flight gets over MAVLink (tests/test_campaign_batch.py).  Ideal
+    profile without telemetry noise or link faults only (:func:`gcs.flight.batch.batch_key`).
+    """
+
+    last_delay = None
+
+    def __init__(self, missions: list[Mission]):
+        if any(m.px4_profile or m.link_faults.active or noisy(m) for m in missions):
+            raise ValueError("a batch flies the ideal profile, without link faults or telemetry noise")
+        fleets = [fleet_from_mission(m) for m in missions]
+        counts = [f.size for f in fleets]
+        first = fleets[0]
+        fleet = FixedWingFleet(
+            mass=np.concatenate([f.mass for f in fleets]), limits=sum((f.limits for f in fleets), []),
+            position=np.concatenate([f.position for f in fleets]), velocity=np.concatenate([f.velocity for f in fleets]),
+            A=first.A, B=first.B, C=first.C, delta0=np.concatenate([f.delta for f in fleets]),
+            disturbance_input=_GroupInput([f.w for f in fleets], counts), g=first.g, v_floor=first.v_floor,
+            drag_per_m=np.concatenate([f.drag for f in fleets]))
+        fleet.command_chi = np.concatenate([f.command_chi for f in fleets])
+        fleet.command_gamma = np.concatenate([f.command_gamma for f in fleets])
+        fleet._hold()
+        self.fleet = fleet
+        self.events: list = []
+        self.substep = missions[0].run.plant_substep_s
+        self.substep_positions = _tracer(fleet)
+        self.period = 1.0 / missions[0].run.control_rate_hz
+        self.scales = setpoint.SetpointScales(
+            mass=np.concatenate([setpoint.SetpointScales.of(m).mass for m in missions]),
+            thrust_scale=np.concatenate([setpoint.SetpointScales.of(m).thrust_scale for m in missions]),
+            reverse_thrust=np.concatenate([setpoint.SetpointScales.of(m).reverse_thrust for m in missions]),
+            v_floor=missions[0].vehicle_defaults.v_floor_mps, g=missions[0].gravity_mps2)
+        frames = [airframe(m, i) for m in missions for i in range(len(m.vehicles))]
+        self._decoding = tuple(np.array(x) for x in zip(*[(a.mass_kg, a.gravity_mps2, a.v_floor_mps, a.thrust_scale_n,
+                                                            a.reverse_thrust) for a in frames]))
+        self._ticks, self._time_us, self._armed = 0, 0, False
+        self._speed = None
+        self._set_point = np.full((fleet.size, 5), np.nan)  # thrust, lift, bank, course, flight path: held from now
+
+    def read_states(self) -> Telemetry:
+        f = self.fleet
+        f32 = np.float32
+        position, velocity = f.position.astype(f32).astype(float), f.velocity.astype(f32).astype(float)
+        self._speed = np.linalg.norm(velocity, axis=1)
+        t = self._ticks * self.period
+        sample = np.minimum(np.full(f.size, self._time_us * 1e-6), t)
+        return Telemetry(time=t, position=position, velocity=velocity,
+                         disturbance=f.disturbance().astype(f32).astype(float), sample_time=sample)
+
+    def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray,
+                      disturbance: np.ndarray | None = None) -> Allocation:
+        sp = setpoint.encode(command, chi, gamma, self._speed, self.scales)
+        applied = setpoint.held(sp, self._speed, self.scales)
+        q, rate, thrust = (x.astype(float) for x in (sp.quaternion, sp.body_pitch_rate, sp.thrust))
+        # as Px4Vehicle._set_attitude_target, for every vehicle at once: decode_set_points and flyable_set_points
+        # are decode_set_point and Px4Vehicle._flyable in the same operations (tests/plant_sim/test_attitude.py)
+        speed = np.array([math.hypot(*v) for v in self.fleet.velocity.tolist()])  # the emulator's _speeds
+        ok, *decoded = decode_set_points(q, rate, thrust, sp.type_mask, speed, *self._decoding)
+        ok &= flyable_set_points(q, rate)
+        self._set_point[ok] = np.stack(decoded, axis=1)[ok]
+        return applied
+
+    def engage(self) -> bool:
+        self._armed = True
+        return False
+
+    def advance(self, dt: float) -> None:
+        self._ticks += 1
+        dt_us = round(dt * 1e6)
+        if self._armed:
+            thrust, lift, bank, chi, gamma = self._set_point.T
+            self.fleet.set_command(thrust, lift, bank, chi=chi, gamma=gamma)
+            self.fleet.advance(dt_us * 1e-6, self.substep)
+        self._time_us += dt_us
+
+    def summary(self) -> None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+

@@ -91,7 +91,7 @@ def test_bench_prints_the_tables(capsys):
     (["--vehicles", "0"], "the number of vehicles must be at least 1"),
     (["--vehicles", "x"], "'x' is not a whole number of vehicles"),
     (["--obstacles", "-1"], "the number of obstacles must be at least 0"),
-    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime"),
+    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime, campaign"),
     (["--duration", "0"], "the duration must be more than 0"),
     (["--udp-vehicles", "300"], "the number of vehicles must be from 1 to 255"),
     (["--repeats", "1"], "the number of repeats must be at least 3"),
@@ -328,3 +328,14 @@ def test_robust_filter_speed_ups_keep_its_answers():
             statuses.add(mine.status)
     assert sum(r > 0 for r in rows) >= len(rows) // 2, rows  # most scenes have barrier rows in their QP
     assert {"solved", "widened", "relaxed"} <= statuses  # and the three ways of solving are compared
+
+
+def test_campaign_throughput_compares_a_batch_with_the_same_flights_alone(tmp_path):
+    from gcs.bench import campaign
+    from tests.campaign.support import write_campaign
+    doc = campaign.measure(3, 1, 1, path=write_campaign(tmp_path, flights=8))
+    assert doc["batch_flights"] == 3 and doc["alone_flights"] == 1 and doc["flight_s"] == 2.0
+    assert doc["batch_flight_s_per_wall_s"] > 0 and doc["alone_flight_s_per_wall_s"] > 0
+    assert doc["batch_over_alone"] == doc["batch_flight_s_per_wall_s"] / doc["alone_flight_s_per_wall_s"]
+    from gcs.bench.command import _campaign_table
+    assert "Campaign throughput" in str(_campaign_table(doc).title)
