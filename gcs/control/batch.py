@@ -284,26 +284,29 @@ class GroupedRobust(RobustBarrierFilter):
 
     def _candidates(self, position, velocity, a_bound, horizon):
         n = len(position)
+        horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
+        longest = float(horizon.max(initial=0.0))  # each vehicle's window (N,); a pair's the longer of its two
         speed = np.linalg.norm(velocity, axis=1)
         v_top, a_top = speed.max(initial=0.0), a_bound.max(initial=0.0)
         veh = obs = np.zeros(0, int)
         if len(self.centers):
-            reach = self._reach(a_top, v_top, self.radii.max(), horizon)
+            reach = self._reach(a_top, v_top, self.radii.max(), longest)
             cv, co = self._cand_obstacles
             close = np.linalg.norm(position[cv] - self.centers[co], axis=1) <= reach
             veh, obs = cv[close], co[close]
             keep = ~self._certified(position[veh] - self.centers[obs], velocity[veh], self.radii[obs],
-                                    a_bound[veh], horizon)
+                                    a_bound[veh], horizon[veh])
             veh, obs = veh[keep], obs[keep]
         pairs = np.zeros((0, 2), int)
         i, j = self._cand_pairs
         if n > 1 and len(i):
             spread = np.linalg.norm(velocity - velocity.mean(axis=0), axis=1).max()
-            reach = self._reach(2 * a_top, 2 * spread, self.pair_distance, horizon)
+            reach = self._reach(2 * a_top, 2 * spread, self.pair_distance, longest)
             close = np.linalg.norm(position[i] - position[j], axis=1) <= reach
             i, j = i[close], j[close]
             keep = ~self._certified(position[i] - position[j], velocity[i] - velocity[j],
-                                    np.full(len(i), self.pair_distance), a_bound[i] + a_bound[j], horizon)
+                                    np.full(len(i), self.pair_distance), a_bound[i] + a_bound[j],
+                                    np.maximum(horizon[i], horizon[j]))
             pairs = np.stack([i[keep], j[keep]], axis=1)
         return veh, obs, pairs
 
@@ -319,11 +322,12 @@ class GroupedRobust(RobustBarrierFilter):
         if moving is not None and len(moving.index):
             raise ValueError("a batched robust filter takes no moving obstacles (flights with link faults fly alone)")
         n, count = len(position), len(self.members)
+        horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(1) & np.isfinite(velocity).all(1) & np.isfinite(nominal).all(1))
         if bad.any():  # rare: each flight by itself
             return self._combined([m.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
-                                            (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon, None)
+                                            (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon[a:e], None)
                                    for m, a, e in zip(self.members, self.starts[:-1], self.starts[1:])])
         lo, hi = box
         ev = np.sqrt(3.0) * self.config.velocity_noise_mps
@@ -409,7 +413,7 @@ class GroupedRobust(RobustBarrierFilter):
                                    barrier_margin=margin[a:e].copy())
             else:  # its first try failed: it goes on alone from the second, as it would have
                 res = member.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
-                                    (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon, None, skip=1)
+                                    (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon[a:e], None, skip=1)
                 res = RobustResult(res.input, res.status, res.rows, res.causes, res.max_slack,
                                    res.solve_time_s + times[b], res.tightening, res.barrier_margin)
             results.append(res)

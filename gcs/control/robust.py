@@ -344,6 +344,7 @@ class RobustBarrierFilter:
 
         ``horizon`` is each vehicle's window (N,); a pair's is the longer of its two."""
         n, m = len(position), len(self.centers)
+        horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
         longest = float(horizon.max(initial=0.0))
         speed = np.linalg.norm(velocity, axis=1)
         v_top, a_top = speed.max(initial=0.0), a_bound.max(initial=0.0)
