@@ -34,18 +34,58 @@ from .robust import BIG, INPUT_ROWS, SPEED_ROWS, RobustBarrierFilter, RobustResu
 
 
 def block_graph(graphs: list[FormationGraph]) -> FormationGraph:
-    """The block-diagonal graph of several flights' graphs: no edge between two flights, each pinned as alone."""
+    """The block-diagonal graph of several flights' graphs: no edge between two flights, each pinned as alone.
+
+    ``A_r`` and ``S`` of the batch are the flights' own on the diagonal, docs/campaigns.md (B2), so
+    ``L_r + S`` of (28) is block-diagonal too and each flight's formation law reads only its own vehicles.
+
+    Parameters
+    ----------
+    graphs : list of FormationGraph
+        Each flight's graph, in flight order.
+
+    Returns
+    -------
+    FormationGraph
+        Adjacency ``diag(A_r^0, ..., A_r^(B-1))`` (CSR) and the flights' pinning weights one after another.
+    """
     return FormationGraph(adjacency=sp.block_diag([g.adjacency for g in graphs], format="csr"),
                           pinning=np.concatenate([g.pinning for g in graphs]))
 
 
 def group_starts(counts) -> np.ndarray:
-    """Index of each group's first member, and the total at the end: (B + 1,)."""
+    """Index of each group's first member, and the total at the end: (B + 1,).
+
+    ``start_b`` of docs/campaigns.md (B1): ``start_0 = 0``, ``start_(b+1) = start_b + n_b``.
+
+    Parameters
+    ----------
+    counts : array_like of int, shape (B,)
+        Members per group ``n_b`` (vehicles or obstacles per flight), in order.
+
+    Returns
+    -------
+    ndarray of int, shape (B + 1,)
+        Group b's members are ``start_b`` to ``start_(b+1) - 1``; the last entry is the total.
+    """
     return np.concatenate([[0], np.cumsum(np.asarray(counts, dtype=int))]).astype(int)
 
 
 def groups_of(counts) -> np.ndarray:
-    """The group of each member, from the groups' sizes."""
+    """The group of each member, from the groups' sizes.
+
+    ``group(i)`` of docs/campaigns.md (B1): ``b`` for ``start_b <= i < start_(b+1)``.
+
+    Parameters
+    ----------
+    counts : array_like of int, shape (B,)
+        Members per group ``n_b``, in order.
+
+    Returns
+    -------
+    ndarray of int, shape (sum of counts,)
+        The group ``b`` of each member, non-decreasing.
+    """
     return np.repeat(np.arange(len(counts)), np.asarray(counts, dtype=int))
 
 
@@ -157,7 +197,31 @@ class GroupedCBF(CBFSafetyFilter):
                moving: MovingObstacles | None = None) -> GroupedSafetyResult:
         """Each flight's safe velocity s_c, as its own filter would give it (:meth:`CBFSafetyFilter.filter`).
 
+        The CBF-QP of corrected (41) with the pair rows, docs/scheme.md (S7), its rows built for the batch at
+        once and only within a flight, docs/campaigns.md (B3).  Each flight's rows, renumbered to its own
+        vehicles and obstacles and in the order its own :meth:`CBFSafetyFilter.constraints` makes them, are
+        one QP solved by that flight's :meth:`CBFSafetyFilter.decide` (its OSQP object, warm start and the
+        relaxed form, docs/scheme.md (S9)).  A row counts as active where ``A_r s - l_r <= 1e-5 max(1, |l_r|)``,
+        as :meth:`CBFSafetyFilter.solve_rows` counts it.  Where any vehicle's position or nominal velocity is
+        not finite, each flight is filtered alone by its own :meth:`CBFSafetyFilter.filter`.
+
         Moving obstacles (untrusted vehicles) are not batched: a batch has none.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            The batch's vehicle positions, flight after flight, m.
+        nominal_velocity : ndarray, shape (N, 3)
+            The formation law's virtual velocity s'_d of (33), m/s.
+        moving : MovingObstacles, optional
+            Must be None or empty: a ``ValueError`` otherwise (flights with link faults fly alone).
+
+        Returns
+        -------
+        GroupedSafetyResult
+            The batch's s_c (N, 3) in m/s and active rows per vehicle; the row count, solve time summed over
+            the flights, the worst status and the largest slack; and each flight's own
+            :class:`SafetyResult` in ``groups``.
         """
         if moving is not None and len(moving.index):
             raise ValueError("a batched CBF-QP takes no moving obstacles (flights with link faults fly alone)")
@@ -273,6 +337,16 @@ class GroupedRobust(RobustBarrierFilter):
 
     @property
     def previous(self):
+        """The batch's last filtered input, the centre of the widened boxes of docs/robust-filter.md (R4).
+
+        Set by every step (each flight's own filter keeps its own part); setting it to None clears every
+        flight's filter's too, so that no flight widens around, or warm-starts from, an input of before.
+
+        Returns
+        -------
+        ndarray, shape (N, 3) or None
+            u in g, flight after flight; None before the first step.
+        """
         return self._previous
 
     @previous.setter
@@ -318,6 +392,45 @@ class GroupedRobust(RobustBarrierFilter):
         :meth:`RobustBarrierFilter._assemble` would (the same rows in the same order) and solved by that
         filter's solver; the answers are checked against their rows (:meth:`RobustBarrierFilter._feasible`)
         and their margins taken for the whole batch at once.
+
+        The first try is the high-order barrier rows docs/robust-filter.md (R4), the input and speed rows and
+        the box of ``nominal_box_g`` around the flyable input nearest the nominal, with the rows no certificate
+        (R6) covers, all within a flight, docs/campaigns.md (B3).  A flight whose first try fails goes on
+        alone from its second try (:meth:`RobustBarrierFilter.filter` with ``skip=1``), its first try's solve
+        time added to its result's.  Where any vehicle's position, velocity or nominal is not finite, each
+        flight is filtered alone from its first try.
+
+        Parameters
+        ----------
+        position : ndarray, shape (N, 3)
+            The batch's vehicle positions, flight after flight, m.
+        velocity : ndarray, shape (N, 3)
+            Vehicle velocities, m/s.
+        nominal : array_like, shape (N, 3)
+            The nominal equivalent input u of (43), in g.
+        rot : ndarray, shape (N, 3, 3)
+            Wind axes the input is applied in (``G = g rot``, the corrected (7)).
+        drift : ndarray, shape (N, 3)
+            F at the velocity, m/s^2.
+        box : tuple of ndarray, each shape (N, 3)
+            The disturbance's (lower, upper) at the sample, m/s^2.
+        rate_bound : ndarray, shape (N,)
+            Bound on |d'|, m/s^3.
+        horizon : float or ndarray, shape (N,)
+            Each vehicle's window, s, as :meth:`RobustBarrierFilter.filter` takes it; each flight's own
+            filter gets its slice.
+        moving : MovingObstacles, optional
+            Must be None or empty: a ``ValueError`` otherwise (flights with link faults fly alone).
+        skip : int
+            Not used: the batch always makes the first try itself (the argument keeps the signature of
+            :meth:`RobustBarrierFilter.filter`).
+
+        Returns
+        -------
+        GroupedRobustResult
+            The batch's u (N, 3) in g; the worst status, the row count and solve time summed over the
+            flights, the causes of all of them, the largest slack; and each flight's own
+            :class:`RobustResult` in ``groups``.
         """
         if moving is not None and len(moving.index):
             raise ValueError("a batched robust filter takes no moving obstacles (flights with link faults fly alone)")

@@ -81,7 +81,24 @@ OSQP_INFTY = 1e30
 
 def update(solver: osqp.OSQP, q=None, lower=None, upper=None, ax=None) -> None:
     """``solver.update(q=, l=, u=, Ax=)`` straight to the extension: the same data reaches OSQP, without the
-    Python interface's bookkeeping for derivatives (a quarter of a small QP's update and solve)."""
+    Python interface's bookkeeping for derivatives (a quarter of a small QP's update and solve).
+
+    It updates the numbers of a QP already set up with the same sparsity: the CBF-QP of corrected (41)
+    with the pair rows, docs/scheme.md (S7) (``q = -s'_d``, ``l = l_r``, the data of ``A``), and the robust
+    filter's QP, docs/robust-filter.md (R4).  Bounds are clipped to ``+-OSQP_INFTY`` first, as
+    ``osqp.OSQP.update`` clips them.  Whatever is None is left as it was.
+
+    Parameters
+    ----------
+    solver : osqp.OSQP
+        Set up already.
+    q : ndarray, shape (n,), optional
+        The linear cost.
+    lower, upper : ndarray, shape (m,), optional
+        The row bounds ``l <= A x <= u``.
+    ax : ndarray, optional
+        The nonzeros of ``A`` in the CSC order of the matrix it was set up with.
+    """
     ext = solver._solver
     if lower is not None:
         lower = np.maximum(lower, -OSQP_INFTY)
@@ -95,7 +112,25 @@ def update(solver: osqp.OSQP, q=None, lower=None, upper=None, ax=None) -> None:
 
 def solve(solver: osqp.OSQP) -> tuple[int, np.ndarray, float]:
     """``solver.solve()`` straight to the extension: (status value, solution x, OSQP's run time), without the
-    Python interface's namespace of every info field."""
+    Python interface's namespace of every info field.
+
+    It solves the QP the solver holds: the CBF-QP of corrected (41) with the pair rows, docs/scheme.md
+    (S7), or the robust filter's QP, docs/robust-filter.md (R4).
+
+    Parameters
+    ----------
+    solver : osqp.OSQP
+        Set up already.
+
+    Returns
+    -------
+    status : int
+        OSQP's status value (1 solved, 2 solved inaccurately; the callers take no other).
+    x : ndarray, shape (n,)
+        The solution, a new array on every call.
+    run_time : float
+        OSQP's own run time of the set-up or update and the solve, s.
+    """
     ext = solver._solver
     ext.solve()
     info = ext.info
@@ -610,6 +645,25 @@ class CBFSafetyFilter:
         """The QP of :meth:`filter` on rows already built: s_c nearest to ``nominal`` (3 N,), with its status.
 
         ``bad`` (N,) marks the quarantined vehicles (the step then counts as a fallback).
+
+        The CBF-QP of corrected (41) on the rows ``A_r s >= l_r`` of docs/scheme.md (S7), by :meth:`decide`
+        (relaxed to (S9) where that fails).  A row is active where the answer holds it with equality
+        to ``A_r s - l_r <= 1e-5 max(1, |l_r|)``; an obstacle row counts for its vehicle, a pair row for both.
+
+        Parameters
+        ----------
+        rows : Rows
+            The rows, as :meth:`constraints` makes them.
+        nominal : ndarray, shape (3 N,)
+            The nominal velocity s'_d of (33), stacked, m/s.
+        bad : ndarray of bool, shape (N,)
+            The quarantined vehicles.
+
+        Returns
+        -------
+        SafetyResult
+            s_c (N, 3) in m/s, the active rows per vehicle, the row count, the status, the largest slack and
+            OSQP's run time, as :meth:`filter` returns them.
         """
         n = rows.n
         x, status, slack, run_time = self.decide(rows, nominal, bad)
@@ -623,7 +677,35 @@ class CBFSafetyFilter:
         return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, run_time)
 
     def decide(self, rows: Rows, nominal: np.ndarray, bad: np.ndarray) -> tuple[np.ndarray, str, float, float]:
-        """The answer of :meth:`solve_rows`: (s_c (3 N,), status, largest slack, OSQP's run time)."""
+        """The answer of :meth:`solve_rows`: (s_c (3 N,), status, largest slack, OSQP's run time).
+
+        The CBF-QP of corrected (41), ``min |s - s'_d|^2`` over the rows of docs/scheme.md (S7), on this
+        filter's OSQP object (warm-started; only the numbers updated while the rows' pattern is the same).
+        Where it fails it is solved again with a slack per row, (S9); where that fails too the last answer
+        is kept if it is finite and of the same size, the nominal otherwise.  With no rows the answer is
+        the nominal.  The answer becomes the last answer.
+
+        Parameters
+        ----------
+        rows : Rows
+            The rows, as :meth:`constraints` makes them.
+        nominal : ndarray, shape (3 N,)
+            The nominal velocity s'_d of (33), stacked, m/s.
+        bad : ndarray of bool, shape (N,)
+            The quarantined vehicles: any of them makes the status 'fallback'.
+
+        Returns
+        -------
+        velocity : ndarray, shape (3 N,)
+            s_c, stacked, m/s.
+        status : str
+            'inactive' (no rows), 'solved', 'relaxed' (solved with slack) or 'fallback' (neither solved, or a
+            quarantined vehicle).
+        max_slack : float
+            The largest slack of (S9), 0 unless relaxed.
+        run_time : float
+            OSQP's own run time of this call's solves, s.
+        """
         if rows.count == 0:
             self._last = nominal.copy()
             return self._last, "fallback" if bad.any() else "inactive", 0.0, 0.0
