@@ -140,6 +140,20 @@ def _realtime_targets(doc: dict) -> list[str]:
     return [r for r in rows if r]
 
 
+def _campaign_target(doc: dict) -> list[str]:
+    c = doc.get("campaign")
+    if not c:
+        return []
+    lo, hi = c["batch_spread"]
+    target = c["target_flight_s_per_wall_s_two_cores"]
+    return [f"| campaign: >= {target:g} flight-s per wall-s ({c['campaign']}, two cores) | `gcs bench --only campaign` "
+            f"(one core) | a batch of {c['batch_flights']} flights on one core: {c['batch_flight_s_per_wall_s']:.1f} "
+            f"({lo:.1f}..{hi:.1f}, {c['repeats']} repeats); two cores at most "
+            f"{c['two_cores_flight_s_per_wall_s_at_most']:.0f} | {c['alone_flights']} flights alone through `gcs run`'s "
+            f"path: {c['alone_flight_s_per_wall_s']:.2f}: {c['batch_over_alone']:.1f}x | the two-core sweep: "
+            f"[Campaigns](campaigns.md) |"]
+
+
 def _machine(doc: dict) -> str:
     m = doc["machine"]
     load = m.get("load_average_1min")
@@ -227,6 +241,7 @@ def tables(doc: dict) -> str:
     lines += _robust_targets(doc)
     lines += _lockstep_target(doc)
     lines += _realtime_targets(doc)
+    lines += _campaign_target(doc)
     if doc.get("control_step"):
         lines += ["", "### The control step, every N and M", ""] + _control_grid(doc["control_step"])
     if doc.get("robust_filter"):
