@@ -20,9 +20,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..campaign.engine import sample
-from ..campaign.flight import fly_flight, fly_flights
-
 CAMPAIGN = Path(__file__).resolve().parents[2] / "campaign" / "paper-mc.yaml"
 TARGET = 100.0
 """Flight-seconds per wall-second a campaign of the paper mission should reach on two cores."""
@@ -32,6 +29,7 @@ def flights_of(count: int, path: Path = CAMPAIGN) -> tuple[list[dict], str, str]
     """The first ``count`` valid sampled missions of a campaign, with its avoidance and observer."""
     from mission.campaign import load_campaign
 
+    from ..campaign.engine import sample  # the campaign code (scipy.stats) only when this part runs
     from ..campaign.sampling import points_for
     campaign = load_campaign(path)
     points = points_for(campaign)
@@ -47,6 +45,8 @@ def flights_of(count: int, path: Path = CAMPAIGN) -> tuple[list[dict], str, str]
 def measure(flights: int, alone: int, repeats: int, say: Callable[[str], None] = lambda text: None,
             path: Path = CAMPAIGN) -> dict:
     """Flight-s per wall-s of ``flights`` flights in one batch and of ``alone`` of them one at a time; medians."""
+    from ..campaign.flight import fly_flight, fly_flights
+
     datas, avoidance, observer = flights_of(flights, path)
     batch_rates, alone_rates = [], []
     for r in range(repeats):
