@@ -180,18 +180,10 @@ class GroupedCBF(CBFSafetyFilter):
         return veh[close], obs[close]
 
     def _pair_rows(self, position: np.ndarray) -> np.ndarray:
-        n = len(position)
         i, j = self._cand_pairs
         if not len(i):
             return np.zeros((0, 2), int)
-        reach = self.pair_distance + self.config.pair_activation_range_m
-        wide = reach + self.config.activation_hysteresis_m
-        d = position[i] - position[j]
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        within = dist <= wide
-        i, j, dist = i[within], j[within], dist[within]
-        keep = self._hysteresis("pair", i * n + j, dist, reach)
-        return np.stack([i[keep], j[keep]], axis=1)
+        return self._active_pairs(position, i, j)
 
     def filter(self, position: np.ndarray, nominal_velocity: np.ndarray,
                moving: MovingObstacles | None = None) -> GroupedSafetyResult:

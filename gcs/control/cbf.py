@@ -449,6 +449,13 @@ class CBFSafetyFilter:
                 pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
                 near = self._lists["pair"] = NeighbourList(position.copy(), PAIR_SKIN_M, True, pairs[:, 0], pairs[:, 1])
             i, j = near.first, near.second
+        return self._active_pairs(position, i, j)
+
+    def _active_pairs(self, position: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """Of the candidate pairs (i, j), those within activation range (with the hysteresis), shape (K, 2)."""
+        n = len(position)
+        reach = self.pair_distance + self.config.pair_activation_range_m
+        wide = reach + self.config.activation_hysteresis_m
         d = position[i] - position[j]
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
         within = dist <= wide
