@@ -23,6 +23,9 @@ from rich.progress import (
 )
 
 EXIT_INTERRUPTED = 130
+BATCH_SIZE = 128
+"""Default of ``--batch``: :data:`gcs.flight.batch.BATCH_SIZE` (kept here so that ``gcs --help`` does not import
+the flight code; a test holds the two equal)."""
 
 
 def _count(text: str) -> int:
@@ -49,6 +52,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     s.add_argument("--flights", type=_count, metavar="N", help="number of flights (overrides the file's)")
     s.add_argument("--resume", action="store_true", help="continue the campaign in DIR: fly only the flights "
                    "without results")
+    s.add_argument("--batch", type=_count, metavar="N", help="most flights flown together as one vectorised "
+                   f"fleet in a task (default {BATCH_SIZE}; 1: each flight alone, as gcs run flies it). A batch's "
+                   "results are the same as alone; a killed worker loses the batch it was flying")
     s.set_defaults(func=run)
     return s
 
@@ -141,7 +147,7 @@ def run(args, out: Console, err: Console) -> int:
     try:
         with _Bar(err, flights) as bar:
             with dask_client(args.scheduler, args.workers) as client:
-                sweep = Sweep(campaign, store, flights, client, on_row=bar.row)
+                sweep = Sweep(campaign, store, flights, client, on_row=bar.row, batch=args.batch)
                 try:
                     outcome = sweep.run()
                 except KeyboardInterrupt:

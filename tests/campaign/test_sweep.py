@@ -64,3 +64,36 @@ def test_the_worst_flight_file_reproduces_the_campaign_row_with_gcs_run(two_work
     assert row["barrier_m"] == min(r["barrier_m"] for r in by_index.values() if r["status"] == "flown")
     for key, value in again.items():
         assert _same(value, row[key]), (key, value, row[key])
+
+
+def test_the_batch_flag_sets_the_flights_per_task_and_the_rows_stay_the_same(sweep_folder, two_workers,
+                                                                               monkeypatch):
+    from gcs.campaign import engine
+
+    seen = []
+    tasks = engine.Sweep._tasks
+
+    def spy(self, todo):
+        out = tasks(self, todo)
+        seen.append((self.batch, [len(t) for t in out]))
+        return out
+
+    monkeypatch.setattr(engine.Sweep, "_tasks", spy)
+    campaign = sweep_folder / "campaign.yaml"
+    assert main(["sweep", str(campaign), "--out", str(sweep_folder / "alone"), "--workers", "1",
+                 "--batch", "1"]) == 0
+    assert seen and all(batch == 1 and set(sizes) <= {1} for batch, sizes in seen)
+    assert same_rows(rows(sweep_folder / "alone"), rows(two_workers))
+
+
+def test_the_batch_flag_refuses_zero(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", "campaign.yaml", "--out", "out", "--batch", "0"])
+    assert exc.value.code == 2 and "'0' must be at least 1" in capsys.readouterr().err
+
+
+def test_the_batch_flags_default_is_the_flight_codes():
+    from gcs.campaign.command import BATCH_SIZE
+    from gcs.flight.batch import BATCH_SIZE as FLIGHT_BATCH_SIZE
+
+    assert BATCH_SIZE == FLIGHT_BATCH_SIZE
