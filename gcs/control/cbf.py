@@ -52,6 +52,7 @@ quarantined (no rows, last safe velocity) and the step counts as a fallback.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 import osqp
@@ -427,9 +428,9 @@ class CBFSafetyFilter:
             d = position[:, None, :] - self.centers[None, :, :]
             return np.nonzero(np.sqrt(np.einsum("ijk,ijk->ij", d, d)) - self.barrier_radii <= gap)
         reach = gap + (self.barrier_radii.max() if m else 0.0)
-        hits = self._tree.query_ball_point(position, reach)
-        veh = np.repeat(np.arange(len(position)), [len(h) for h in hits])
-        return veh, np.fromiter((o for h in hits for o in sorted(h)), dtype=int, count=len(veh))
+        hits = self._tree.query_ball_point(position, reach, return_sorted=True)
+        veh = np.repeat(np.arange(len(position)), np.fromiter(map(len, hits), int, len(hits)))
+        return veh, np.fromiter(chain.from_iterable(hits), dtype=int, count=len(veh))
 
     def _pair_rows(self, position: np.ndarray) -> np.ndarray:
         """Vehicle pairs (i < j) within activation range, shape (K, 2), sorted."""

@@ -108,6 +108,7 @@ every row of every pair, culled or not, for tests.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import chain
 
 import numpy as np
 import scipy.sparse as sp
@@ -355,9 +356,10 @@ class RobustBarrierFilter:
                 d = np.linalg.norm(position[:, None] - self.centers[None], axis=2)
                 veh, obs = np.nonzero(d <= reach)
             else:
-                hits = cKDTree(self.centers).query_ball_point(position, reach)
-                veh = np.repeat(np.arange(n), [len(h) for h in hits])
-                obs = np.fromiter((o for h in hits for o in sorted(h)), int, len(veh))
+                hits = cKDTree(self.centers).query_ball_point(position, reach, return_sorted=True)
+                counts = np.fromiter(map(len, hits), int, n)
+                veh = np.repeat(np.arange(n), counts)
+                obs = np.fromiter(chain.from_iterable(hits), int, len(veh))
             keep = ~self._certified(position[veh] - self.centers[obs], velocity[veh], self.radii[obs],
                                     a_bound[veh], horizon[veh])
             veh, obs = veh[keep], obs[keep]
