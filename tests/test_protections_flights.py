@@ -165,11 +165,12 @@ def weak_leader_convoy():
 
 
 def head_on_paper_gains():
-    """The head-on pair with the paper's formation gains (3/s across the track): the safe velocity the CBF asks
-    for needs more than the robust filter's 10 g input bound of an idealised vehicle to fly."""
+    """The head-on pair, each 24 m from its slot, with the paper's formation gains (3/s across the track): the
+    safe velocity the CBF asks for needs more than the robust filter's 10 g input bound of an idealised vehicle
+    to fly."""
     return scene("head-on pair, the paper's gains", 4.0, [
-        {"id": 1, "offset_m": [6, 0, 0], "position_m": [-6, 0.3, 0]},
-        {"id": 2, "offset_m": [-6, 0, 0], "position_m": [6, -0.3, 0]},
+        {"id": 1, "offset_m": [12, 0, 0], "position_m": [-12, 0.3, 0]},
+        {"id": 2, "offset_m": [-12, 0, 0], "position_m": [12, -0.3, 0]},
     ], STILL)
 
 
@@ -230,14 +231,14 @@ def test_without_robust_obstacle_rows_the_vehicle_without_brakes_enters_the_obst
     assert robust_flight(obstacle_ahead_without_brakes).clearance().min() < 0.0
 
 
-BACK_SPEED_MPS, BACK_START_M = 5.0, 50.0
+BACK_SPEED_MPS, BACK_START_M = 4.0, 50.0
 
 
 def cut_vehicle_flies_back_at_a_stiff_neighbour(direction: str = "uplink"):
     """A neighbour at 8 m/s in its slot, with 2 N of thrust and none reverse for its 1 kg and a load factor
-    between -1 and 3, and a vehicle 50 m ahead flying back at it at 5 m/s, 0.3 m off its line, whose link
+    between -1 and 3, and a vehicle 50 m ahead flying back at it at 4 m/s, 0.3 m off its line, whose link
     is cut from the start (``direction``); the paper's gains.  One second later the cut vehicle is in HOLD,
-    on a 200 m loiter at 5 m/s, nearly straight on.  With the uplink cut its telemetry still arrives, so the
+    on a 200 m loiter at 4 m/s, nearly straight on.  With the uplink cut its telemetry still arrives, so the
     ground station sees it fresh and, once its heartbeat says HOLD (at 2 s), untrusted, a moving obstacle.
     Cut both ways, it is untrusted from 0.22 s (its state too old) and lost at 3.02 s (no heartbeat for
     3 s): a moving obstacle from a state up to 3 s old, its ball growing with that age, while the

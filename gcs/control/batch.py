@@ -28,7 +28,6 @@ import scipy.sparse as sp
 
 from .cbf import CBFSafetyFilter, MovingObstacles, Rows, SafetyResult, _csc_structure
 from .graph import FormationGraph
-from .model import project_input
 from .reference import ReferenceSample
 from .robust import BIG, INPUT_ROWS, SPEED_ROWS, RobustBarrierFilter, RobustResult
 
@@ -442,7 +441,7 @@ class GroupedRobust(RobustBarrierFilter):
             extra = (self.g * self._u_max(nominal) * turn)[:, None]
             lo, hi = lo - extra, hi + extra
         d_abs = np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)
-        centre = project_input(nominal, self.mass, self.limits, self.g)
+        centre = self._flyable(nominal)
         self._window = False
         rows = self._rows(position, velocity, nominal, centre, rot, drift, (lo, hi), d_abs, rate_bound, horizon,
                           self.config.nominal_box_g, None)

@@ -47,8 +47,9 @@ then ``psi(0) + s phi(0) >= eps`` on all of [0, H] (it is affine in s), and so
 ``psi(s) >= 0`` at every instant the input is held, not only at the samples.
 The bounds Ab and Jb must hold for the input the QP returns, so the QP also
 bounds that input: by the vehicle's limits, and, on a first try, by a box
-``|u - u_c| <= du`` around the flyable input u_c nearest the nominal (so the bounds follow the input asked
-for, not the worst the vehicle could do); where that is infeasible the box is
+``|u - u_c| <= du`` around the flyable input u_c nearest the nominal (within ``ideal_input_bound_g`` for
+an idealised vehicle, so that the box meets the input set; the bounds then follow the input asked for, not
+the worst the vehicle could do); where that is infeasible the box is
 opened to the limits and the bounds widen with it.  ``Ab = max over the input set of |F + G u| + |d|max + H dmax'``,
 ``Jb = |G u|max Wb + 2 k Vb Ab + dmax'`` with the wind axes' rate ``Wb = Ab /
 max(V - H Ab, v_floor)``, and a window that may cross v_floor (where the plant
@@ -583,7 +584,7 @@ class RobustBarrierFilter:
             box = (lo, hi)
         d_abs = np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)
         run_time = 0.0
-        centre = project_input(nominal, self.mass, self.limits, self.g)  # a box around it meets the input set
+        centre = self._flyable(nominal)  # a box around it meets the input set
         du = self.config.nominal_box_g
         tries = [(centre, du)]
         if self.previous is not None and self.previous.shape == nominal.shape:
@@ -724,6 +725,15 @@ class RobustBarrierFilter:
                     first=np.concatenate([vehicle_rows, first[s_idx], first[p_idx]]),
                     second=np.concatenate([np.full(n * INPUT_ROWS, -1), second[s_idx], second[p_idx]]),
                     barrier_count=int(len(kind) + is_speed.sum()), eps=eps, down=down, rows=len(low))
+
+    def _flyable(self, nominal: np.ndarray) -> np.ndarray:
+        """The input nearest ``nominal`` in each vehicle's input set (N, 3), g: :func:`project_input`, and for
+        vehicles without limits the box ``|u_k| <= ideal_input_bound_g`` of their rows."""
+        u = project_input(nominal, self.mass, self.limits, self.g)
+        if self._ideal.any():
+            bound = self.config.ideal_input_bound_g
+            u[self._ideal] = np.clip(u[self._ideal], -bound, bound)
+        return u
 
     def _u_max(self, nominal) -> np.ndarray:
         """Largest |u| of each vehicle's input set, (N,)."""
