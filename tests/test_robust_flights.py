@@ -103,6 +103,18 @@ def test_shipped_missions_at_10_hz_with_telemetry_noise(tmp_path, name):
     assert saturation_only_where_infeasible(rec)
 
 
+@pytest.mark.slow
+def test_at_10_hz_the_relaxed_steps_keep_the_paper_formation_together(tmp_path):
+    """The paper mission at 10 Hz: from rest the sampled-data bound leaves the QP infeasible on most steps (each
+    reported).  The least violation is sought near the flyable nominal, so the barriers still hold on the true
+    positions and the followers end near their slots, instead of an input that walks from step to step to the
+    edge of its box and flings the vehicles away."""
+    rec, metrics = flown(variant(tmp_path, "paper.yaml", lambda data: data["run"].update(control_rate_hz=10)))
+    s = metrics["summary"]
+    assert reported(rec, metrics) and s["relaxed_steps"] > len(rec.time) / 2
+    assert s["min_barrier_m"] >= 0.0 and s["final_slot_error_max_m"] < 5.0
+
+
 def test_slot_inside_an_obstacle_is_held_outside():
     """A final slot 2 m behind an obstacle's centre: the vehicle is held outside the barrier at every substep,
     and each step the QP could not solve exactly is in the events."""

@@ -89,8 +89,9 @@ alternate; it only lacks their look-ahead (its steps count as 'widened').
 Infeasible steps.  The QP with the input box around the nominal is
 tried first, then boxes of 1, 3 and 9 times that size around the last input
 (where a barrier binds the input it needs changes little from step to step)
-and the limits, then, in the box of three times the size around the last
-input, with a slack on every barrier row, penalised so that vehicle pairs
+and the limits, then, in the box of three times the size around the flyable input nearest the nominal (not
+the last input: on a run of infeasible steps an answer boxed around the last one walks to the edge of the input
+set and flings the vehicle away), with a slack on every barrier row, penalised so that vehicle pairs
 give first, then the speed rows, and obstacles last; the input rows never get slack.  A step that needed slack
 is reported with its cause (the rows that gave, by kind and name).  If even
 that fails, the nearest flyable input to the nominal is returned
@@ -608,8 +609,8 @@ class RobustBarrierFilter:
                     return RobustResult(u, "solved" if k == 0 and not window else "widened", qp["barrier_count"],
                                         solve_time_s=run_time, tightening=qp["eps"],
                                         barrier_margin=self._margins(qp, x))
-        # the least violation: window rows, in a box around the last input (or the nominal's projection)
-        middle, du = tries[min(2, len(tries) - 1)]
+        # the least violation: window rows, in a box around the nominal's flyable projection
+        middle, du = centre, 3 * self.config.nominal_box_g
         last = self._build(position, velocity, nominal, middle, rot, drift, box, d_abs, rate_bound, horizon, du,
                            moving)
         self._window = False
