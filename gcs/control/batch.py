@@ -347,33 +347,17 @@ class GroupedRobust(RobustBarrierFilter):
             for m in getattr(self, "members", []):
                 m.previous = None
 
-    def _candidates(self, position, velocity, a_bound, horizon):
-        n = len(position)
-        horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
-        longest = float(horizon.max(initial=0.0))  # each vehicle's window (N,); a pair's the longer of its two
-        speed = np.linalg.norm(velocity, axis=1)
-        v_top, a_top = speed.max(initial=0.0), a_bound.max(initial=0.0)
-        veh = obs = np.zeros(0, int)
-        if len(self.centers):
-            reach = self._reach(a_top, v_top, self.radii.max(), longest)
-            cv, co = self._cand_obstacles
-            close = np.linalg.norm(position[cv] - self.centers[co], axis=1) <= reach
-            veh, obs = cv[close], co[close]
-            keep = ~self._certified(position[veh] - self.centers[obs], velocity[veh], self.radii[obs],
-                                    a_bound[veh], horizon[veh])
-            veh, obs = veh[keep], obs[keep]
-        pairs = np.zeros((0, 2), int)
+    def _near_obstacles(self, position, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle, obstacle) of one flight within ``reach`` of the obstacle's centre."""
+        cv, co = self._cand_obstacles
+        close = np.linalg.norm(position[cv] - self.centers[co], axis=1) <= reach
+        return cv[close], co[close]
+
+    def _near_pairs(self, position, reach: float) -> np.ndarray:
+        """Vehicle pairs (i < j) of one flight within ``reach`` of each other, (K, 2)."""
         i, j = self._cand_pairs
-        if n > 1 and len(i):
-            spread = np.linalg.norm(velocity - velocity.mean(axis=0), axis=1).max()
-            reach = self._reach(2 * a_top, 2 * spread, self.pair_distance, longest)
-            close = np.linalg.norm(position[i] - position[j], axis=1) <= reach
-            i, j = i[close], j[close]
-            keep = ~self._certified(position[i] - position[j], velocity[i] - velocity[j],
-                                    np.full(len(i), self.pair_distance), a_bound[i] + a_bound[j],
-                                    np.maximum(horizon[i], horizon[j]))
-            pairs = np.stack([i[keep], j[keep]], axis=1)
-        return veh, obs, pairs
+        close = np.linalg.norm(position[i] - position[j], axis=1) <= reach
+        return np.stack([i[close], j[close]], axis=1)
 
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
                moving: MovingObstacles | None = None, skip: int = 0) -> GroupedRobustResult:

@@ -80,6 +80,28 @@ OSQP_INFTY = 1e30
 """OSQP's infinity: bounds beyond it are clipped to it, as ``osqp.OSQP.update`` does."""
 
 
+def _ball_neighbours(tree: cKDTree, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every (point, member of ``tree``) within ``reach`` of each other, sorted by point, then member.
+
+    Parameters
+    ----------
+    tree : scipy.spatial.cKDTree
+        The members (obstacle centres).
+    points : ndarray, shape (N, 3)
+        The points (vehicle positions), m.
+    reach : float
+        The distance, m.
+
+    Returns
+    -------
+    point, member : ndarray of int, shape (K,) each
+        Indices into ``points`` and into the tree's data.
+    """
+    hits = tree.query_ball_point(points, reach, return_sorted=True)
+    point = np.repeat(np.arange(len(points)), np.fromiter(map(len, hits), int, len(hits)))
+    return point, np.fromiter(chain.from_iterable(hits), dtype=int, count=len(point))
+
+
 def update(solver: osqp.OSQP, q=None, lower=None, upper=None, ax=None) -> None:
     """``solver.update(q=, l=, u=, Ax=)`` straight to the extension: the same data reaches OSQP, without the
     Python interface's bookkeeping for derivatives (a quarter of a small QP's update and solve).
@@ -428,9 +450,7 @@ class CBFSafetyFilter:
             d = position[:, None, :] - self.centers[None, :, :]
             return np.nonzero(np.sqrt(np.einsum("ijk,ijk->ij", d, d)) - self.barrier_radii <= gap)
         reach = gap + (self.barrier_radii.max() if m else 0.0)
-        hits = self._tree.query_ball_point(position, reach, return_sorted=True)
-        veh = np.repeat(np.arange(len(position)), np.fromiter(map(len, hits), int, len(hits)))
-        return veh, np.fromiter(chain.from_iterable(hits), dtype=int, count=len(veh))
+        return _ball_neighbours(self._tree, position, reach)
 
     def _pair_rows(self, position: np.ndarray) -> np.ndarray:
         """Vehicle pairs (i < j) within activation range, shape (K, 2), sorted."""

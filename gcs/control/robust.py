@@ -110,13 +110,12 @@ every row of every pair, culled or not, for tests.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from itertools import chain
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .cbf import MovingObstacles, _csc_structure, new_solver, solve, update
+from .cbf import MovingObstacles, _ball_neighbours, _csc_structure, new_solver, solve, update
 from .model import FleetLimits, project_input
 
 OBSTACLE_SLACK_WEIGHT = 1e3
@@ -353,35 +352,37 @@ class RobustBarrierFilter:
         v_top, a_top = speed.max(initial=0.0), a_bound.max(initial=0.0)
         veh = obs = np.zeros(0, int)
         if m:
-            reach = self._reach(a_top, v_top, self.radii.max(), longest)
-            if n * m <= 4096:
-                d = np.linalg.norm(position[:, None] - self.centers[None], axis=2)
-                veh, obs = np.nonzero(d <= reach)
-            else:
-                hits = cKDTree(self.centers).query_ball_point(position, reach, return_sorted=True)
-                counts = np.fromiter(map(len, hits), int, n)
-                veh = np.repeat(np.arange(n), counts)
-                obs = np.fromiter(chain.from_iterable(hits), int, len(veh))
+            veh, obs = self._near_obstacles(position, self._reach(a_top, v_top, self.radii.max(), longest))
             keep = ~self._certified(position[veh] - self.centers[obs], velocity[veh], self.radii[obs],
                                     a_bound[veh], horizon[veh])
             veh, obs = veh[keep], obs[keep]
         pairs = np.zeros((0, 2), int)
         if n > 1:
             spread = np.linalg.norm(velocity - velocity.mean(axis=0), axis=1).max()
-            reach = self._reach(2 * a_top, 2 * spread, self.pair_distance, longest)
-            if n * n <= 4096:
-                i, j = np.triu_indices(n, 1)
-                close = np.linalg.norm(position[i] - position[j], axis=1) <= reach
-                pairs = np.stack([i[close], j[close]], axis=1)
-            else:
-                pairs = cKDTree(position).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
-                pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+            pairs = self._near_pairs(position, self._reach(2 * a_top, 2 * spread, self.pair_distance, longest))
             i, j = pairs[:, 0], pairs[:, 1]
             keep = ~self._certified(position[i] - position[j], velocity[i] - velocity[j],
                                     np.full(len(i), self.pair_distance), a_bound[i] + a_bound[j],
                                     np.maximum(horizon[i], horizon[j]))
             pairs = pairs[keep]
         return veh, obs, pairs
+
+    def _near_obstacles(self, position, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """(vehicle, obstacle) within ``reach`` of the obstacle's centre, sorted: every pair, or a k-d tree."""
+        if len(position) * len(self.centers) <= 4096:
+            d = np.linalg.norm(position[:, None] - self.centers[None], axis=2)
+            return np.nonzero(d <= reach)
+        return _ball_neighbours(cKDTree(self.centers), position, reach)
+
+    def _near_pairs(self, position, reach: float) -> np.ndarray:
+        """Vehicle pairs (i < j) within ``reach`` of each other, (K, 2), sorted: every pair, or a k-d tree."""
+        n = len(position)
+        if n * n <= 4096:
+            i, j = np.triu_indices(n, 1)
+            close = np.linalg.norm(position[i] - position[j], axis=1) <= reach
+            return np.stack([i[close], j[close]], axis=1)
+        pairs = cKDTree(position).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
     def _psi1_drop(self, r, w, a_bound, horizon):
         """How far psi1 = h' + a2 h can fall over the window, whatever the input:
