@@ -222,7 +222,7 @@ class GroupedCBF(CBFSafetyFilter):
         bad = ~(np.isfinite(position).all(axis=1) & np.isfinite(nominal).all(axis=1))
         if bad.any():  # rare: each flight by itself
             return self._each(position, nominal)
-        rows = self._rows_of(position)
+        rows = self.constraints(position, structure=False)  # each flight's QP gets its own structure
         k_obs = len(rows.vehicles)
         v_cut = np.searchsorted(rows.vehicles, self.starts)
         p_cut = np.searchsorted(rows.pairs[:, 0], self.starts) if len(rows.pairs) else np.zeros_like(self.starts)
@@ -262,20 +262,6 @@ class GroupedCBF(CBFSafetyFilter):
             res.active = active[self.starts[b]:self.starts[b + 1]]
             res.velocity = res.velocity.copy()
         return self._combined(velocity, active, results)
-
-    def _rows_of(self, position: np.ndarray) -> Rows:
-        """The batch's rows as :meth:`CBFSafetyFilter.constraints` makes them (no moving obstacles), without
-        the batch's own CSC structure: each flight's QP gets its own (:meth:`filter`)."""
-        veh, obs = self._obstacle_rows(position)
-        pairs = self._pair_rows(position)
-        diff_o = position[veh] - self.centers[obs]
-        h_o = np.einsum("ij,ij->i", diff_o, diff_o) - self.barrier_radii[obs] ** 2
-        diff_p = position[pairs[:, 0]] - position[pairs[:, 1]]
-        h = np.concatenate([h_o, np.einsum("ij,ij->i", diff_p, diff_p) - self.pair_distance**2])
-        lower = -self.config.class_k_gain * h
-        lower[:len(veh)] += 0.0  # as constraints() adds the moving rows' terms (none): -0.0 becomes 0.0 there too
-        return Rows(n=len(position), vehicles=veh, obstacles=obs, pairs=pairs, diff_obstacle=diff_o, diff_pair=diff_p,
-                    lower=lower, data=None, indices=None, indptr=None, key=())
 
     def _each(self, position, nominal) -> GroupedSafetyResult:
         results = [m.filter(position[a:e], nominal[a:e]) for m, a, e in

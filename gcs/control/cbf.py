@@ -500,7 +500,8 @@ class CBFSafetyFilter:
         veh = candidates[np.fromiter((i for h in hits for i in sorted(h)), dtype=int, count=len(obs))]
         return veh, obs
 
-    def constraints(self, position: np.ndarray, moving: MovingObstacles | None = None) -> Rows:
+    def constraints(self, position: np.ndarray, moving: MovingObstacles | None = None,
+                    structure: bool = True) -> Rows:
         """The QP's rows ``A s >= l`` at these positions, with the untrusted vehicles as moving obstacles.
 
         Obstacle rows are (38)-(40) with the condition of corrected (41),
@@ -517,6 +518,8 @@ class CBFSafetyFilter:
             Vehicle positions, m.
         moving : MovingObstacles, optional
             The untrusted vehicles; no pair row joins a trusted and an untrusted vehicle.
+        structure : bool
+            Whether to order A's nonzeros for OSQP (a batch orders each flight's own instead).
 
         Returns
         -------
@@ -546,16 +549,23 @@ class CBFSafetyFilter:
             k_moving = len(mv)
         diff_p = position[pairs[:, 0]] - position[pairs[:, 1]]
         h = np.concatenate([h_o, np.einsum("ij,ij->i", diff_p, diff_p) - self.pair_distance**2])
-        key = (n, veh.tobytes(), obs.tobytes(), pairs.tobytes())
-        if key != self._structure_key:
-            self._structure = _csc_structure(n, veh, pairs)
-            self._structure_key = key
-        perm, indices, indptr = self._structure
-        data = np.concatenate([(2 * diff_o).ravel(), np.hstack([2 * diff_p, -2 * diff_p]).ravel()])[perm]
         lower = -self.config.class_k_gain * h
         lower[:len(extra)] += extra
-        return Rows(n=n, vehicles=veh, obstacles=obs, pairs=pairs, diff_obstacle=diff_o, diff_pair=diff_p,
-                    lower=lower, data=data, indices=indices, indptr=indptr, key=key, moving=k_moving)
+        rows = Rows(n=n, vehicles=veh, obstacles=obs, pairs=pairs, diff_obstacle=diff_o, diff_pair=diff_p,
+                    lower=lower, data=None, indices=None, indptr=None, key=(), moving=k_moving)
+        return self._with_structure(rows) if structure else rows
+
+    def _with_structure(self, rows: Rows) -> Rows:
+        """``rows`` with A's nonzeros in CSC order (the structure cached while the rows' pattern stands)."""
+        key = (rows.n, rows.vehicles.tobytes(), rows.obstacles.tobytes(), rows.pairs.tobytes())
+        if key != self._structure_key:
+            self._structure = _csc_structure(rows.n, rows.vehicles, rows.pairs)
+            self._structure_key = key
+        perm, rows.indices, rows.indptr = self._structure
+        rows.data = np.concatenate([(2 * rows.diff_obstacle).ravel(),
+                                    np.hstack([2 * rows.diff_pair, -2 * rows.diff_pair]).ravel()])[perm]
+        rows.key = key
+        return rows
 
     # -- solving -----------------------------------------------------------
     def _settings(self) -> dict:
