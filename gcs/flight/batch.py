@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import threadpoolctl
 
 from mission import Mission
 
@@ -35,7 +34,7 @@ from ..control.formation import FormationLaw
 from ..control.graph import TopologyError
 from . import assemble
 from .embedded import BatchTransport, noisy
-from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder
+from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder, one_blas_thread
 
 BATCH_SIZE = 128
 """Flights per batch (at most).  Each flight's QPs are solved one by one and the rest of a control step is
@@ -172,8 +171,7 @@ def fly_batch(missions: list[Mission], config: assemble.Configuration) -> list[R
     BLAS runs on one thread meanwhile: a batch's arrays are large enough for OpenBLAS to start its threads,
     which gain nothing on them and spin, taking the CPU the flights need.
     """
-    import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit reaches it too)
-    with threadpoolctl.threadpool_limits(1, user_api="blas"):
+    with one_blas_thread():
         return _fly_batch(missions, config)
 
 

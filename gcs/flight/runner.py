@@ -18,6 +18,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import threadpoolctl
 from scipy.spatial import cKDTree
 
 from mission import Mission
@@ -281,11 +282,23 @@ class _Recorder:
                       substep_time=sub_t, substep_position=sub_p, **arrays)
 
 
+def one_blas_thread() -> threadpoolctl.threadpool_limits:
+    """A context in which numpy's and scipy's BLAS run on one thread.
+
+    The control step's matrices are small; OpenBLAS's worker threads gain nothing on them, and where
+    another process shares the cores (a second flight, a test worker, the emulator) they wait for CPU
+    inside every call: a 3 x 3 ``expm`` then takes 3 to 8 ms instead of 0.02 ms.
+    """
+    import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that the limit reaches it too)
+    return threadpoolctl.threadpool_limits(1, user_api="blas")
+
+
 def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
         progress: Callable[[float], None] | None = None,
         sink: Callable[[int, Callable[[int], Record]], None] | None = None,
         on_start: Callable[[object], None] | None = None) -> Record:
-    """Fly a mission through a transport and return what happened.
+    """Fly a mission through a transport and return what happened; BLAS runs on one thread meanwhile
+    (:func:`one_blas_thread`).
 
     Parameters
     ----------
@@ -298,6 +311,11 @@ def fly(mission: Mission, config: assemble.Configuration, transport: Transport,
     on_start : callable, optional
         Called once with the flight's controller before it flies (the page, gcs.ui, reads its events).
     """
+    with one_blas_thread():
+        return _fly(mission, config, transport, progress, sink, on_start)
+
+
+def _fly(mission, config, transport, progress, sink, on_start) -> Record:
     ctrl = assemble.controller(mission, config)
     if on_start is not None:
         on_start(ctrl)

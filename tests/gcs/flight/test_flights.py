@@ -71,3 +71,23 @@ def test_ctrl_c_stops_the_forked_series_holds_and_writes_what_was_flown(tmp_path
     assert held_at_the_end(out / "robust_ido.tlog") == {1, 2, 3, 4}  # every vehicle sent to HOLD, and accepting
     assert not (tmp_path / "out.inflight").exists()
     assert "Traceback" not in err.read_text()
+
+
+def test_a_flight_runs_blas_on_one_thread_and_gives_the_threads_back(short):
+    import threadpoolctl
+
+    from gcs.flight.embedded import lockstep_transport
+    from gcs.flight.runner import fly
+
+    def blas_threads():
+        return {pool["num_threads"] for pool in threadpoolctl.threadpool_info() if pool["user_api"] == "blas"}
+
+    with threadpoolctl.threadpool_limits(2, user_api="blas"):  # as on a 2-core machine, whatever this one has
+        seen = []
+        transport = lockstep_transport(short)
+        try:
+            fly(short, assemble.Configuration("robust", "ido"), transport, on_start=lambda _: seen.append(blas_threads()))
+        finally:
+            transport.close()
+        assert seen == [{1}]  # under load, OpenBLAS's spinning threads made small calls 100x slower
+        assert blas_threads() == {2}
