@@ -11,7 +11,15 @@ with ``u = (T, L sin mu, L cos mu) / (m g)``, an optional quadratic drag
 ``k`` (0 in the paper's model) and the wind axes e_V, e_chi,
 e_gamma of the velocity direction (ENU, chi from +x towards +y, gamma up).
 Below ``v_floor`` the velocity direction is undefined, and the vehicle uses
-the direction it was commanded (the attitude of its set-point) instead.
+the direction it was commanded (the attitude of its set-point) instead.  Which
+of the two it uses is decided when a command arrives, and holds with it: a
+vehicle below ``v_floor`` then keeps the commanded axes until the next command
+even if it speeds up past ``v_floor``, and one at or above it follows its
+velocity until the speed falls to ``v_floor``, where the axes freeze in the
+velocity's direction of that instant (found within the integration substep).
+So the wind axes never jump while a command is held, only when one arrives.
+(No rule of the velocity alone can do that: a direction field continuous on a
+ball that equals the velocity's direction on its boundary does not exist.)
 
 Inputs (T, L, mu) are held between commands, as a zero-order hold, and are
 saturated to the vehicle's limits before use.  RK4 advances every vehicle at
@@ -132,11 +140,14 @@ class FixedWingFleet:
         self.bank = np.zeros(n)
         self.command_chi = np.full(n, float(heading[0]))
         self.command_gamma = np.full(n, float(heading[1]))
+        self.fixed = np.zeros(n, dtype=bool)
+        """Per vehicle: are its wind axes the commanded direction (held until the next command)?"""
         self.saturated = np.zeros(n, dtype=bool)
         """Whether the last command was clipped by a limit, per vehicle."""
         self.trace: list[tuple[float, np.ndarray]] | None = None
         """If a list: (time, positions (N, 3)) appended after every integration substep, for evaluation."""
         self._hold()
+        self._latch()
 
     @property
     def size(self) -> int:
@@ -167,6 +178,7 @@ class FixedWingFleet:
             self.command_gamma = np.where(good, gamma, self.command_gamma)
         self.saturated = clipped & ok
         self._hold()
+        self._latch()
         return self.saturated
 
     def disturbance(self) -> np.ndarray:
@@ -183,37 +195,51 @@ class FixedWingFleet:
 
     def _angles(self, velocity):
         speed = np.linalg.norm(velocity, axis=1)
-        slow = speed < self.v_floor
-        chi = np.where(slow, self.command_chi, np.arctan2(velocity[:, 1], velocity[:, 0]))
-        gamma = np.where(slow, self.command_gamma, np.arctan2(velocity[:, 2], np.hypot(velocity[:, 0], velocity[:, 1])))
+        chi = np.where(self.fixed, self.command_chi, np.arctan2(velocity[:, 1], velocity[:, 0]))
+        gamma = np.where(self.fixed, self.command_gamma,
+                         np.arctan2(velocity[:, 2], np.hypot(velocity[:, 0], velocity[:, 1])))
         return speed, chi, gamma
 
-    def _derivative(self, t, y):
-        """Rate of the stacked state ``y = [v | delta]``, shape (N, 3 + p).
+    def _latch(self) -> None:
+        """A command arrived: below v_floor the vehicle takes its commanded axes until the next one."""
+        self.fixed = np.linalg.norm(self.velocity, axis=1) < self.v_floor
+
+    def _freeze(self, rows: np.ndarray, v: np.ndarray) -> None:
+        """Vehicles ``rows`` reached v_floor from above at velocities v (K, 3): their axes stay v's direction."""
+        self.command_chi[rows] = np.arctan2(v[:, 1], v[:, 0])
+        self.command_gamma[rows] = np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1]))
+        self.fixed[rows] = True
+        self._hold()
+
+    def _derivative(self, t, y, rows=None):
+        """Rate of the stacked state ``y = [v | delta]``, shape (N, 3 + p), or of vehicles ``rows`` only.
 
         The wind axes come from direction cosines of v, not from angles.
         """
         vx, vy, vz = y[:, 0], y[:, 1], y[:, 2]
         vh = np.sqrt(vx * vx + vy * vy)
         speed = np.sqrt(vh * vh + vz * vz)
-        if speed.min() >= self.v_floor and vh.min() > 1e-12:
+        pick = (lambda x: x) if rows is None else (lambda x: x[rows])
+        fixed = pick(self.fixed)
+        if not fixed.any() and vh.min() > 1e-12:
             cc, sc, cg, sg = vx / vh, vy / vh, vh / speed, vz / speed
         else:
-            moving = speed >= self.v_floor
+            moving = ~fixed & (speed > 0.0)
             level = vh > 1e-12
             safe_vh, safe_v = np.where(level, vh, 1.0), np.where(moving, speed, 1.0)
-            cc = np.where(moving, np.where(level, vx / safe_vh, 1.0), self._cmd_cos_chi)
-            sc = np.where(moving, np.where(level, vy / safe_vh, 0.0), self._cmd_sin_chi)
-            cg = np.where(moving, vh / safe_v, self._cmd_cos_gamma)
-            sg = np.where(moving, vz / safe_v, self._cmd_sin_gamma)
-        gux, guy, guz = self._gu
+            cc = np.where(moving, np.where(level, vx / safe_vh, 1.0), pick(self._cmd_cos_chi))
+            sc = np.where(moving, np.where(level, vy / safe_vh, 0.0), pick(self._cmd_sin_chi))
+            cg = np.where(moving, vh / safe_v, pick(self._cmd_cos_gamma))
+            sg = np.where(moving, vz / safe_v, pick(self._cmd_sin_gamma))
+        gux, guy, guz = (pick(x) for x in self._gu)
         rate = y @ self._linear  # [C delta | A delta]
         rate[:, 0] += gux * cg * cc - guy * sc - guz * sg * cc
         rate[:, 1] += gux * cg * sc + guy * cc - guz * sg * sc
         rate[:, 2] += gux * sg + guz * cg - self.g
         if self._has_drag:
-            rate[:, :3] -= (self.drag * speed)[:, None] * y[:, :3]
-        rate[:, 3:] += self.w(t) @ self.B.T
+            rate[:, :3] -= (pick(self.drag) * speed)[:, None] * y[:, :3]
+        w = self.w(t)
+        rate[:, 3:] += (w if rows is None else np.broadcast_to(w, (self.size, w.shape[-1]))[rows]) @ self.B.T
         return rate
 
     def _hold(self) -> None:
@@ -231,19 +257,31 @@ class FixedWingFleet:
         for _ in range(steps):
             self._rk4(h)
 
+    def _step(self, t: float, p: np.ndarray, y: np.ndarray, h, rows=None) -> tuple[np.ndarray, np.ndarray]:
+        """One RK4 step of length h (float, or one per row) from (p, y) at t: the new (p, y)."""
+        k1 = self._derivative(t, y, rows)
+        y2 = y + 0.5 * h * k1
+        k2 = self._derivative(t + 0.5 * h, y2, rows)
+        y3 = y + 0.5 * h * k2
+        k3 = self._derivative(t + 0.5 * h, y3, rows)
+        y4 = y + h * k3
+        k4 = self._derivative(t + h, y4, rows)
+        return p + h / 6.0 * (y[:, :3] + 2 * y2[:, :3] + 2 * y3[:, :3] + y4[:, :3]), y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
     def _rk4(self, h: float) -> None:
         t, p = self.time, self.position
         y = np.hstack([self.velocity, self.delta])
-        k1 = self._derivative(t, y)
-        y2 = y + 0.5 * h * k1
-        k2 = self._derivative(t + 0.5 * h, y2)
-        y3 = y + 0.5 * h * k2
-        k3 = self._derivative(t + 0.5 * h, y3)
-        y4 = y + h * k3
-        k4 = self._derivative(t + h, y4)
-        self.position = p + h / 6.0 * (y[:, :3] + 2 * y2[:, :3] + 2 * y3[:, :3] + y4[:, :3])
-        y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.velocity, self.delta = y[:, :3], y[:, 3:]
+        p1, y1 = self._step(t, p, y, h)
+        down = ~self.fixed & (np.linalg.norm(y1[:, :3], axis=1) < self.v_floor)
+        for r in np.flatnonzero(down):  # it reached v_floor in the substep: again, split where it did
+            s0, s1 = np.linalg.norm(y[r, :3]), np.linalg.norm(y1[r, :3])
+            part = h * min(max((s0 - self.v_floor) / max(s0 - s1, 1e-300), 0.0), 1.0)
+            rows = np.array([r])
+            pa, ya = self._step(t, p[rows], y[rows], part, rows)
+            self._freeze(rows, ya[:, :3])
+            p1[r], y1[r] = (x[0] for x in self._step(t + part, pa, ya, h - part, rows))
+        self.position = p1
+        self.velocity, self.delta = y1[:, :3], y1[:, 3:]
         self.time = t + h
         if self.trace is not None:
             self.trace.append((self.time, self.position.copy()))

@@ -122,6 +122,10 @@ def test_slot_inside_an_obstacle_is_held_outside():
     s = metrics["summary"]
     assert s["min_barrier_m"] >= 0.0 and s["collisions"] == 0 and reported(rec, metrics)
     assert s["final_slot_error_max_m"] > 1.0  # the slot cannot be reached
+    # the vehicles held at the barrier creep about v_floor: the QP stays feasible there only because the wind
+    # axes cannot jump within a held command (245 relaxed steps where they switched at v_floor) and the IDO
+    # knows that a vehicle below v_floor when its command takes effect does not turn (107 without that)
+    assert s["relaxed_steps"] <= 10 and s["ido_coverage_min"] == 1.0
 
 
 def test_the_printed_eq43_drags_the_vehicle_through(tmp_path, monkeypatch):

@@ -310,12 +310,21 @@ class FormationController:
         at_t0 = [model.acceleration(u, *angles(frame), self.g, drift0) for u, frame in chain]
         u, frame = chain[-1]
         end = window[-1][4] if window else (u if self._held_end is None else self._held_end)  # a ramp's end
-        accel = (at_t0[-1], self._control_accel(end, *model.flight_path(velocity, *frame, self.v_floor)[1:], velocity))
+        angles = model.flight_path(velocity, *frame, self.v_floor)[1:]
         late = [LateInput(min(max(lo - t0, 0.0), dt), min(max(hi - t0, 0.0), dt), before - after)
                 for (_, _, lo, hi, _), before, after in zip(window, at_t0, at_t0[1:]) if hi > t0]
+        commanded = None
+        if self.ido is not None and not late and self._last_delay == (0.0, 0.0):
+            # the input took effect at t0: surely below v_floor then, the vehicle keeps the commanded axes
+            # all period (plant_sim.dynamics), whatever its speed at t1
+            speed0 = np.linalg.norm(self._velocity, axis=1) + np.linalg.norm(self.ido.velocity_error(self._velocity),
+                                                                             axis=1)
+            commanded = speed0 < self.v_floor
+            angles = tuple(np.where(commanded, f, a) for f, a in zip(frame, angles))
+        accel = (at_t0[-1], self._control_accel(end, *angles, velocity))
         speeds = (self._velocity, velocity)
         if self.ido is not None:
-            self.ido.update(dt, speeds, accel, late)
+            self.ido.update(dt, speeds, accel, late, commanded)
         if self.eso is not None:  # the baseline takes each input as held from its sample on
             self.eso.update(dt, speeds, accel)
         if self._held_end is not None:
@@ -619,9 +628,9 @@ class FormationController:
             # each vehicle's window: from its own sample to the next command's arrival.  A vehicle the link
             # reports lost is sent no command (its window is the period's); to the others an untrusted one is a
             # moving obstacle whose growth covers its age, so a stale state stretches no one else's window.
-            horizon = period + self._last_delay[1] + np.where(lost, 0.0, np.maximum(age, 0.0))
+            arrival = self._last_delay[1] + np.where(lost, 0.0, np.maximum(age, 0.0))
             guard = self.guard.filter(position, velocity, u, model.wind_axes(chi, gamma), drift, box, rate,
-                                      horizon, moving)
+                                      period + arrival, moving, arrival=arrival)
             u = guard.input
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)

@@ -37,8 +37,10 @@ and psi_lo with the signs turned, hold whenever ``|Theta(t0 + r) - chord(r)|
 
 The chord bound.  ``Theta = theta_v v - theta_a a`` with ``a = F + G u`` and
 ``theta_v = W^-1 (A - Q C) Q``, ``theta_a = W^-1 Q``.  Assumptions: the plant
-is the point mass (6) with known g, drag k and v_floor (below it the wind
-axes are the command's, above it the velocity's); the input is held over the
+is the point mass (6) with known g, drag k and v_floor (the wind axes are the
+command's if the speed is below v_floor when the input takes effect, until the
+next; else the velocity's, frozen where the speed falls to v_floor:
+plant_sim.dynamics); the input is held over the
 period, or switches as :class:`LateInput` says; |d| and |d'| are bounded by
 the interval itself and w* (an induction over the steps: the interval at t0
 holds, so the bounds over the step hold, so the interval at t1 holds).  Then
@@ -662,7 +664,7 @@ class IntervalObserver:
 
     def chord_bound(self, dt, velocity: tuple[np.ndarray, np.ndarray], drive: np.ndarray,
                     disturbance: tuple[np.ndarray, np.ndarray], switches=None, spread=None,
-                    control_accel=None) -> ChordBound:
+                    control_accel=None, commanded=None) -> ChordBound:
         """Bound Theta's deviation from its chord over a step from what is measured at its ends.
 
         With ``a(r) = f(v(r))``, ``f(v) = F(v) + g R(v / |v|) u`` for the input held, and c the chord of v::
@@ -698,6 +700,9 @@ class IntervalObserver:
         control_accel : tuple of ndarray, each shape (M, 3), optional
             Measured (a(t0), a(t1)) of the one input held, m/s^2: where the speed surely
             crosses v_floor, ``rough`` is refined by :meth:`_crossing_deviation`.
+        commanded : ndarray of bool, shape (M,), optional
+            Vehicles whose wind axes are surely the commanded direction all step (:meth:`update`): as
+            below v_floor all step, they do not turn.
 
         Returns
         -------
@@ -734,6 +739,8 @@ class IntervalObserver:
                           - np.maximum(_norm(err0[:, :2]), _norm(err1[:, :2])))
         moving = (speed_min >= self.v_floor) & (horizontal_min > 0.0)  # wind axes from v all step
         slow = speed_max < self.v_floor  # from the command all step: they do not turn
+        if commanded is not None:
+            slow = slow | commanded
         vs, vh = np.where(moving, speed_min, 1.0), np.where(moving, horizontal_min, 1.0)
         unit = np.where(moving, 1.0 / vh + 1.0 / vs, 0.0)
         hessian = np.where(moving, unit ** 2 + 1.0 / vh ** 2 + 1.0 / (vs * vh) + 1.0 / vs ** 2, 0.0)
@@ -944,7 +951,8 @@ class IntervalObserver:
         return velocity @ self._theta_v.T - control_accel @ self._theta_a.T
 
     def update(self, dt: float, velocity: tuple[np.ndarray, np.ndarray],
-               control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput] = ()) -> None:
+               control_accel: tuple[np.ndarray, np.ndarray], late: Sequence[LateInput] = (),
+               commanded: np.ndarray | None = None) -> None:
         """Advance the interval over one period ``[t0, t0 + dt]``: corrected (15)-(16), discretised.
 
         Corrected (15)-(16) carry ``|W^-1 B| w*`` (NOTES.md: the printed ones drop the
@@ -968,6 +976,10 @@ class IntervalObserver:
             Inputs that took effect only some time after t0 (a real link's
             latency), each switch from the input before it; ``control_accel``
             is that of the last.
+        commanded : ndarray of bool, shape (N,), optional
+            Vehicles whose wind axes are surely the commanded direction all period (the input took effect at
+            t0 with the speed surely below v_floor, plant_sim.dynamics): their axes do not turn, and
+            ``control_accel`` at both ends is in those axes.
         """
         late = [s for s in late if s.delay_hi_s > 0.0]  # a switch by t0 leaves the last input held
         e, phi, psi, _ = self._step(dt)
@@ -978,7 +990,8 @@ class IntervalObserver:
         widen = np.empty_like(centre)
         for start in range(0, len(centre), CHUNK_ROWS):  # the bound's temporaries stay small at any N
             rows = slice(start, start + CHUNK_ROWS)
-            widen[rows] = self._widening(dt, rows, velocity, control_accel, late, lower[rows], upper[rows])
+            widen[rows] = self._widening(dt, rows, velocity, control_accel, late, lower[rows], upper[rows],
+                                         None if commanded is None or late else commanded[rows])
         widen += self._input_widening() @ phi.T
         for switch in late:
             c, w = self._late_input(dt, switch)
@@ -986,7 +999,8 @@ class IntervalObserver:
         self.psi_hi = self.psi_hi @ e.T + centre + widen
         self.psi_lo = self.psi_lo @ e.T + centre - widen
 
-    def _widening(self, dt: float, rows: slice, velocity, control_accel, late, lower, upper) -> np.ndarray:
+    def _widening(self, dt: float, rows: slice, velocity, control_accel, late, lower, upper,
+                  commanded=None) -> np.ndarray:
         """The chord and noise widening of :meth:`update` for the vehicles ``rows``."""
         velocity = tuple(v[rows] for v in velocity)
         control_accel = tuple(a[rows] for a in control_accel)
@@ -996,8 +1010,10 @@ class IntervalObserver:
         jump = sum((_norm(s.accel_change) for s in late), np.zeros(len(drive)))
         jump_axes = sum((np.abs(s.accel_change) for s in late), np.zeros((len(drive), 3)))
         bound = self.chord_bound(dt, velocity, drive + jump, disturbance, switches=(jump, jump_axes, len(late)),
-                                 control_accel=control_accel)
+                                 control_accel=control_accel, commanded=commanded)
         frames = [self._frame_error(v, self.velocity_error(v)) for v in velocity]
+        if commanded is not None:  # the commanded axes are known exactly: no error from the measured velocity's
+            frames = [(np.where(commanded, 0.0, rel), drag) for rel, drag in frames]
         return self.chord_deviation(dt, bound) + self.noise_widening(dt, velocity, control_accel, late, bound, frames)
 
     def _input_widening(self) -> np.ndarray:

@@ -5,9 +5,10 @@ to HOLD with its STATUSTEXT), one stays disarmed and frozen, one stream runs
 at an interval that does not divide the step, and some steps are irregular.
 ``record`` returns every packet the emulator sent, in order, tagged with the
 vehicle index; ``tests/plant_sim/data/*.bin`` holds what the scalar,
-pymavlink-packed emulator sent for it (commit 6ea1640), ``write``/``read``
-are that file's format: per packet a vehicle byte, a little-endian u16
-length and the packet.
+pymavlink-packed emulator sent for it (commit 6ea1640; the paper file recorded
+again where the ideal plant's wind axes at v_floor changed, plant_sim.dynamics),
+``write``/``read`` are that file's format: per packet a vehicle byte, a
+little-endian u16 length and the packet.
 """
 
 from __future__ import annotations

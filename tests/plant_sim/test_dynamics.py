@@ -237,6 +237,38 @@ class TestLowSpeed:
         np.testing.assert_allclose(fleet.velocity, accel * t * e_v, atol=1e-9)
         np.testing.assert_allclose(fleet.position - start, 0.5 * accel * t * t * e_v, atol=1e-9)
 
+    def test_the_axes_freeze_where_the_speed_falls_to_v_floor(self, scenario):
+        """Reverse thrust held from 3 m/s along +x: the speed falls through v_floor = 1 m/s, the wind axes
+        freeze in the velocity's direction of that instant, and the vehicle goes on accelerating along -x
+        without a turn, whatever direction was commanded (the axes switching to it, or back to the velocity's
+        once above v_floor again, would turn the acceleration within the held command)."""
+        n = scenario["n"]
+        mass = scenario["mass"]
+        fleet = make_fleet(scenario, velocity=np.tile([3.0, 0.0, 0.0], (n, 1)), v_floor=1.0)
+        fleet.set_command(-2.0 * mass, mass * G, np.zeros(n), np.full(n, 1.0), np.zeros(n))
+        for _ in range(60):  # 3 s: through 1 m/s at 1 s, through rest at 1.5 s, back to 3 m/s along -x
+            fleet.advance(0.05, 0.01)
+            expected = np.tile([3.0 - 2.0 * fleet.time, 0.0, 0.0], (n, 1))
+            np.testing.assert_allclose(fleet.velocity, expected, atol=1e-9)
+        assert fleet.fixed.all()
+        np.testing.assert_allclose(fleet.flight_path()[1], 0.0, atol=1e-12)  # the frozen course, not the command's
+
+    def test_below_v_floor_the_commanded_axes_hold_until_the_next_command(self, scenario):
+        """From rest with thrust and a sideways lift in the commanded axes (course 0): the acceleration keeps
+        its direction past v_floor for as long as that command holds; the next command, above v_floor, puts
+        the vehicle on its velocity's axes."""
+        n = scenario["n"]
+        mass = scenario["mass"]
+        fleet = make_fleet(scenario, velocity=np.zeros((n, 3)), v_floor=1.0)
+        bank = np.full(n, np.arctan2(1.0, G))  # L sin(mu) = 1 m/s^2 sideways, L cos(mu) = g
+        fleet.set_command(np.full(n, 2.0 * mass), mass * np.hypot(G, 1.0) * np.ones(n), bank, np.zeros(n), np.zeros(n))
+        fleet.advance(1.0, 0.01)  # past 1 m/s at 0.45 s
+        np.testing.assert_allclose(fleet.velocity, np.tile([2.0, 1.0, 0.0], (n, 1)), atol=1e-9)
+        assert fleet.fixed.all()
+        fleet.set_command(np.full(n, 2.0 * mass), mass * G * np.ones(n), np.zeros(n), np.zeros(n), np.zeros(n))
+        assert not fleet.fixed.any()
+        np.testing.assert_allclose(fleet.flight_path()[1], np.arctan2(1.0, 2.0))
+
     def test_at_rest_uses_commanded_direction(self, scenario):
         """At exactly zero speed the reported course and flight-path angle are the commanded ones."""
         n = scenario["n"]

@@ -304,7 +304,7 @@ def test_one_vectorised_integration_steps_the_whole_fleet():
     e = gcs.emulator
     calls = []
     derivative = e.fleet._derivative
-    e.fleet._derivative = lambda t, y: calls.append(len(y)) or derivative(t, y)  # on this fleet only
+    e.fleet._derivative = lambda t, y, rows=None: calls.append(len(y)) or derivative(t, y, rows)  # this fleet only
     for _ in range(5):
         e.advance(0.02)
     steps = 5 * math.ceil(0.02 / mission.run.plant_substep_s - 1e-9)  # RK4 substeps

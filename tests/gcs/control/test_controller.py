@@ -263,9 +263,12 @@ def test_each_vehicle_has_its_own_robust_window(mission):
     windows = []
     inner = ctl.guard.filter
 
-    def recording(*args):
+    arrivals = []
+
+    def recording(*args, **kwargs):
         windows.append(np.broadcast_to(args[7], (len(args[0]),)).copy())
-        return inner(*args)
+        arrivals.append(np.broadcast_to(kwargs["arrival"], (len(args[0]),)).copy())
+        return inner(*args, **kwargs)
     ctl.guard.filter = recording
     offsets = np.array([v.offset_m for v in mission.vehicles], float)
     n = len(offsets)
@@ -282,5 +285,6 @@ def test_each_vehicle_has_its_own_robust_window(mission):
     assert len(windows) == len(times)
     expected = np.full(n, DT)
     expected[1] += 0.3
-    for window in windows[2:]:
+    for window, arrival in zip(windows[2:], arrivals[2:]):
         np.testing.assert_allclose(window, expected, atol=1e-9)
+        np.testing.assert_allclose(arrival, expected - DT, atol=1e-9)  # the command may arrive that late

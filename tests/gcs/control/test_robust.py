@@ -216,8 +216,9 @@ def test_far_from_everything_the_nominal_passes_unchanged():
 @pytest.mark.parametrize("apart_m", [100.0, 3.2])
 def test_a_nominal_beyond_the_ideal_bound_is_filtered_not_dropped(apart_m):
     """An idealised vehicle at rest whose nominal asks for more than ``ideal_input_bound_g`` (a start far from
-    its slot): the filter's boxes are centred on the nearest input within the bound, so the step is solved, or
-    relaxed where a pair is at its barrier, never a fallback with no barrier claim; the answer keeps the bound."""
+    its slot): the filter's boxes are centred on the nearest input within the bound, so the step is solved, on
+    the window rows where a pair is near its barrier, never a fallback with no barrier claim; the answer keeps
+    the bound."""
     filt = make(np.zeros((0, 3)), np.zeros(0), [model.InputLimits()] * 2)
     position = np.array([[0.0, 0.0, 0.0], [apart_m, 0.0, 0.0]])
     velocity = np.zeros((2, 3))
@@ -225,7 +226,7 @@ def test_a_nominal_beyond_the_ideal_bound_is_filtered_not_dropped(apart_m):
     nominal = np.array([[16.3, 0.0, 2.3], [-11.3, 0.0, 2.3]])  # towards each other
     res = filt.filter(position, velocity, nominal, rot, model.drift(velocity, G),
                       (np.full((2, 3), -1.0), np.full((2, 3), 1.0)), np.full(2, 5.2), 0.02)
-    assert res.status == ("solved" if apart_m > 50 else "relaxed"), (res.status, res.causes)
+    assert res.status == ("solved" if apart_m > 50 else "widened"), (res.status, res.causes)
     assert np.abs(res.input).max() <= RobustConfig().ideal_input_bound_g + 1e-6
 
 
