@@ -690,9 +690,11 @@ class Mission(Strict):
         return v.disturbance_initial_state or self.disturbance.initial_state
 
     def _start_collisions(self) -> list[tuple[str, str]]:
-        """Vehicles that start closer together than ``safety.min_separation_m``: collided before the first step."""
+        """Vehicles that start inside their pair barrier (closer than ``safety.min_separation_m`` plus
+        ``safety.margin_m``), as a start inside an obstacle's safety radius: no filter can keep a barrier
+        that is crossed before the first step; closer than the separation alone, they collided."""
         out = []
-        limit = self.safety.min_separation_m
+        limit, barrier = self.safety.min_separation_m, self.safety.min_separation_m + self.safety.margin_m
         for k, v in enumerate(self.vehicles):
             for j, other in enumerate(self.vehicles[:k]):
                 gap = math.dist(v.position_m, other.position_m)
@@ -700,6 +702,10 @@ class Mission(Strict):
                     out.append((f"vehicles[{k}].position_m",
                                 f"{v.label} starts {gap:.2f} m from {other.label} (vehicles[{j}]), closer than "
                                 f"safety.min_separation_m {limit:.2f} m: a collision at t = 0"))
+                elif gap < barrier:
+                    out.append((f"vehicles[{k}].position_m",
+                                f"{v.label} starts {gap:.2f} m from {other.label} (vehicles[{j}]), inside their "
+                                f"pair barrier {barrier:.2f} m (safety.min_separation_m + safety.margin_m)"))
         return out
 
     def _aircraft_problems(self) -> list[tuple[str, str]]:

@@ -206,7 +206,14 @@ def test_each_close_pair_is_reported_once_on_the_later_vehicle(write, gcs_check)
     ])
 
 
-def test_vehicles_just_outside_the_separation_are_accepted(write, gcs_check):
+def test_vehicles_starting_inside_their_pair_barrier_are_rejected(write, gcs_check):
+    """Outside the separation (2 m) but inside the pair barrier (2 + 1 m margin): crossed before the first step."""
     path = write(mutate(paper_data(), {"vehicles[2].position_m": [-2.0, 6.5, 4.0]}))  # 2.5 m from UAV1
+    assert_problems(gcs_check(path), path, [Expect(
+        "vehicles[2].position_m", ["UAV3 starts 2.50 m from UAV1 (vehicles[0])", "inside their pair barrier 3.00 m"])])
+
+
+def test_vehicles_just_outside_the_pair_barrier_are_accepted(write, gcs_check):
+    path = write(mutate(paper_data(), {"vehicles[2].position_m": [-2.0, 7.5, 4.0]}))  # 3.5 m from UAV1
     result = gcs_check(path)
     assert result.code == 0, result.err
