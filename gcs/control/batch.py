@@ -346,7 +346,7 @@ class GroupedRobust(RobustBarrierFilter):
         return np.stack([i[close], j[close]], axis=1)
 
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
-               moving: MovingObstacles | None = None, skip: int = 0, arrival=0.0) -> GroupedRobustResult:
+               moving: MovingObstacles | None = None, skip: int = 0, at_sample=False) -> GroupedRobustResult:
         """Each flight's filtered input, as its own filter would give it (:meth:`RobustBarrierFilter.filter`).
 
         The first try's rows are built for the batch at once; each group's QP is assembled as its filter's
@@ -385,8 +385,8 @@ class GroupedRobust(RobustBarrierFilter):
         skip : int
             Not used: the batch always makes the first try itself (the argument keeps the signature of
             :meth:`RobustBarrierFilter.filter`).
-        arrival : float or ndarray, shape (N,)
-            How long after its sample each vehicle's command may arrive, s, as :meth:`RobustBarrierFilter.filter`
+        at_sample : bool or ndarray of bool, shape (N,)
+            Whether each vehicle's command takes effect at the state given, as :meth:`RobustBarrierFilter.filter`
             takes it.
 
         Returns
@@ -400,13 +400,13 @@ class GroupedRobust(RobustBarrierFilter):
             raise ValueError("a batched robust filter takes no moving obstacles (flights with link faults fly alone)")
         n, count = len(position), len(self.members)
         horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
-        arrival = np.broadcast_to(np.asarray(arrival, dtype=float), (n,))
+        at_sample = np.broadcast_to(np.asarray(at_sample, dtype=bool), (n,))
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(1) & np.isfinite(velocity).all(1) & np.isfinite(nominal).all(1))
         if bad.any():  # rare: each flight by itself
             return self._combined([m.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
                                             (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon[a:e], None,
-                                            arrival=arrival[a:e])
+                                            at_sample=at_sample[a:e])
                                    for m, a, e in zip(self.members, self.starts[:-1], self.starts[1:])])
         lo, hi = box
         ev = np.sqrt(3.0) * self.config.velocity_noise_mps
@@ -417,7 +417,7 @@ class GroupedRobust(RobustBarrierFilter):
             lo, hi = lo - extra, hi + extra
         d_abs = np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)
         centre = self._flyable(nominal)
-        self._window, self._arrival = False, arrival
+        self._window, self._at_sample = False, at_sample
         rows = self._rows(position, velocity, nominal, centre, rot, drift, (lo, hi), d_abs, rate_bound, horizon,
                           self.config.nominal_box_g, None)
         # the vehicle rows (input and speed) of every vehicle, as _assemble makes them
@@ -493,7 +493,7 @@ class GroupedRobust(RobustBarrierFilter):
             else:  # its first try failed: it goes on alone from the second, as it would have
                 res = member.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
                                     (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon[a:e], None, skip=1,
-                                    arrival=arrival[a:e])
+                                    at_sample=at_sample[a:e])
                 res = RobustResult(res.input, res.status, res.rows, res.causes, res.max_slack,
                                    res.solve_time_s + times[b], res.tightening, res.barrier_margin)
             results.append(res)

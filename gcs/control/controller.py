@@ -628,9 +628,11 @@ class FormationController:
             # each vehicle's window: from its own sample to the next command's arrival.  A vehicle the link
             # reports lost is sent no command (its window is the period's); to the others an untrusted one is a
             # moving obstacle whose growth covers its age, so a stale state stretches no one else's window.
-            arrival = self._last_delay[1] + np.where(lost, 0.0, np.maximum(age, 0.0))
+            horizon = period + self._last_delay[1] + np.where(lost, 0.0, np.maximum(age, 0.0))
+            # lockstep, the state as sampled: the command takes effect at that state
+            at_sample = (self._last_delay == (0.0, 0.0)) & (age < 1e-6) & (velocity is measured_velocity)
             guard = self.guard.filter(position, velocity, u, model.wind_axes(chi, gamma), drift, box, rate,
-                                      period + arrival, moving, arrival=arrival)
+                                      horizon, moving, at_sample=at_sample)
             u = guard.input
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
                                       self.mass, self.limits, self.g)

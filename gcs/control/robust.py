@@ -55,8 +55,9 @@ opened to the limits and the bounds widen with it.  ``Ab = max over the input se
 max(V - H Ab, v_floor)``.  The plant takes its axes' rule when the command arrives (plant_sim.dynamics):
 surely below v_floor then, the commanded axes all window, which do not turn (Wb = 0); else the velocity's,
 frozen where the speed falls to v_floor, so the axes never jump within the window.  Only where the rule at
-arrival is unknown (the speed within the noise plus the arrival's delay times Ab of v_floor) may they differ
-from the axes u was computed in: a jump of ``2 g |u|max`` in ``|a(s) - a(0)|`` (``2 Rb`` times it in eps).
+arrival is unknown (the speed within the noise of v_floor, for a command that takes effect at the state
+sampled; anywhere in ``[V - H Ab, V + H Ab]`` else) may they differ from the axes u was computed in: a jump
+of ``2 g |u|max`` in ``|a(s) - a(0)|`` (``2 Rb`` times it in eps).
 Telemetry noise
 of at most e_v per axis on velocity and e_p on position adds its worst effect
 on psi(0) and phi(0) to eps.
@@ -246,7 +247,7 @@ class RobustBarrierFilter:
         self._data = None  # the constraint data OSQP holds: an unchanged matrix is not factorised again
         self._bounds = None
         self._window = False
-        self._arrival = np.zeros(0)
+        self._at_sample = np.zeros(0, bool)
         self._structure_key = None
         self._structure = None
         self.previous: np.ndarray | None = None
@@ -340,10 +341,12 @@ class RobustBarrierFilter:
         # the rule of the wind axes is taken at the command's arrival, from the speed then (plant_sim.dynamics):
         # surely below v_floor, the commanded axes for the whole window; else the velocity's, frozen if the
         # speed falls to v_floor.  Within the window the axes never jump; they may differ from the ones the
-        # input was computed in only where the rule at arrival is not known.
-        off = self._arrival * a_bound + np.sqrt(3.0) * self.config.velocity_noise_mps
-        follows = speed + off >= self.v_floor
-        unknown = follows & (speed - off < self.v_floor)
+        # input was computed in only where the rule at arrival is not known: within the noise of v_floor for a
+        # command that takes effect at the state given, anywhere the window's speeds may reach v_floor else.
+        ev = np.sqrt(3.0) * self.config.velocity_noise_mps
+        at = self._at_sample  # the command takes effect at the state given: the rule is known up to the noise
+        follows = np.where(at, speed + ev >= self.v_floor, v_high >= self.v_floor)
+        unknown = follows & np.where(at, speed - ev < self.v_floor, v_low < self.v_floor)
         turn_rate = np.where(follows, a_bound / np.maximum(v_low, self.v_floor), 0.0)
         jerk = g * u_abs * turn_rate + 2 * self.drag * v_high * a_bound + rate_bound
         jump = np.where(unknown, 2 * g * u_abs, 0.0)
@@ -534,7 +537,7 @@ class RobustBarrierFilter:
 
     # -- the step --------------------------------------------------------------
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
-               moving: MovingObstacles | None = None, skip: int = 0, arrival=0.0) -> RobustResult:
+               moving: MovingObstacles | None = None, skip: int = 0, at_sample=False) -> RobustResult:
         """The input nearest to ``nominal`` that keeps every barrier over the coming ``horizon``.
 
         The barriers are the h of (38) for obstacles and ``|p_i - p_j|^2 - D^2`` for
@@ -570,9 +573,10 @@ class RobustBarrierFilter:
         skip : int
             Tries already made and failed, with this filter's solver, on these arguments (the batched filter,
             :mod:`gcs.control.batch`, makes the first for many flights at once): the sequence goes on from there.
-        arrival : float or ndarray, shape (N,)
-            How long after its sample each vehicle's command may arrive, s (0 in lockstep): the vehicle takes
-            its wind axes' rule (commanded or the velocity's) then, from its speed of that instant.
+        at_sample : bool or ndarray of bool, shape (N,)
+            Whether each vehicle's command takes effect at the state given (lockstep, the state as sampled):
+            the vehicle takes its wind axes' rule (commanded or the velocity's) from its speed then, which is
+            then known up to the telemetry noise.  False: from a speed anywhere in the window's range.
 
         Returns
         -------
@@ -582,7 +586,7 @@ class RobustBarrierFilter:
         """
         n = len(position)
         horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
-        self._arrival = np.broadcast_to(np.asarray(arrival, dtype=float), (n,))
+        self._at_sample = np.broadcast_to(np.asarray(at_sample, dtype=bool), (n,))
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(1) & np.isfinite(velocity).all(1) & np.isfinite(nominal).all(1))
         if bad.any():  # the last resort: flyable, no barrier claim

@@ -263,11 +263,11 @@ def test_each_vehicle_has_its_own_robust_window(mission):
     windows = []
     inner = ctl.guard.filter
 
-    arrivals = []
+    at_sample = []
 
     def recording(*args, **kwargs):
         windows.append(np.broadcast_to(args[7], (len(args[0]),)).copy())
-        arrivals.append(np.broadcast_to(kwargs["arrival"], (len(args[0]),)).copy())
+        at_sample.append(np.broadcast_to(kwargs["at_sample"], (len(args[0]),)).copy())
         return inner(*args, **kwargs)
     ctl.guard.filter = recording
     offsets = np.array([v.offset_m for v in mission.vehicles], float)
@@ -285,6 +285,7 @@ def test_each_vehicle_has_its_own_robust_window(mission):
     assert len(windows) == len(times)
     expected = np.full(n, DT)
     expected[1] += 0.3
-    for window, arrival in zip(windows[2:], arrivals[2:]):
+    for window, exact in zip(windows[2:], at_sample[2:]):
         np.testing.assert_allclose(window, expected, atol=1e-9)
-        np.testing.assert_allclose(arrival, expected - DT, atol=1e-9)  # the command may arrive that late
+        np.testing.assert_array_equal(exact, [False, False] + [True] * (n - 2))  # stale states are not
+    assert at_sample[0].all()

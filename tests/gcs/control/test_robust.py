@@ -213,20 +213,23 @@ def test_far_from_everything_the_nominal_passes_unchanged():
     np.testing.assert_allclose(res.input, nominal, atol=1e-5)
 
 
-@pytest.mark.parametrize("apart_m", [100.0, 3.2])
-def test_a_nominal_beyond_the_ideal_bound_is_filtered_not_dropped(apart_m):
+@pytest.mark.parametrize("apart_m, at_sample, status", [(100.0, True, "solved"), (3.2, True, "widened"),
+                                                        (3.2, False, "relaxed")])
+def test_a_nominal_beyond_the_ideal_bound_is_filtered_not_dropped(apart_m, at_sample, status):
     """An idealised vehicle at rest whose nominal asks for more than ``ideal_input_bound_g`` (a start far from
-    its slot): the filter's boxes are centred on the nearest input within the bound, so the step is solved, on
-    the window rows where a pair is near its barrier, never a fallback with no barrier claim; the answer keeps
-    the bound."""
+    its slot): the filter's boxes are centred on the nearest input within the bound, so the step is solved, or
+    kept on the window rows where a pair is near its barrier, never a fallback with no barrier claim; the
+    answer keeps the bound.  Where the command may take effect later than the state given, the vehicle may be
+    past v_floor by then and its axes those of its velocity: the bound on that jump leaves the pair no input,
+    and the step is relaxed and says so."""
     filt = make(np.zeros((0, 3)), np.zeros(0), [model.InputLimits()] * 2)
     position = np.array([[0.0, 0.0, 0.0], [apart_m, 0.0, 0.0]])
     velocity = np.zeros((2, 3))
     chi, gamma, rot = frame(velocity)
     nominal = np.array([[16.3, 0.0, 2.3], [-11.3, 0.0, 2.3]])  # towards each other
     res = filt.filter(position, velocity, nominal, rot, model.drift(velocity, G),
-                      (np.full((2, 3), -1.0), np.full((2, 3), 1.0)), np.full(2, 5.2), 0.02)
-    assert res.status == ("solved" if apart_m > 50 else "widened"), (res.status, res.causes)
+                      (np.full((2, 3), -1.0), np.full((2, 3), 1.0)), np.full(2, 5.2), 0.02, at_sample=at_sample)
+    assert res.status == status, (res.status, res.causes)
     assert np.abs(res.input).max() <= RobustConfig().ideal_input_bound_g + 1e-6
 
 
