@@ -80,9 +80,16 @@ def test_no_row_joins_two_flights(tmp_path):
     assert np.linalg.norm(position[0] - position[counts[0]]) == 0.0
 
 
-@pytest.mark.parametrize("avoidance", ["robust", "cbf"])
-def test_a_batched_flight_is_its_lone_mavlink_flight_bit_for_bit(avoidance):
-    _, missions = _paper_mc(3, 3.0)
+@pytest.mark.parametrize("avoidance, noise", [("robust", False), ("cbf", False), ("robust", True)],
+                         ids=["robust", "cbf", "robust-noisy"])
+def test_a_batched_flight_is_its_lone_mavlink_flight_bit_for_bit(avoidance, noise):
+    datas, missions = _paper_mc(3, 3.0)
+    if noise:  # each flight's telemetry noise is its own emulator's draw, from its seed
+        for d in datas:
+            d["run"]["telemetry_noise"] = {"position_m": [0.02] * 3, "velocity_mps": [0.02] * 3}
+            d["observer"]["ido"]["velocity_noise_mps"] = [0.02] * 3
+        missions = [Mission.model_validate(d) for d in datas]
+        assert len({m.run.seed for m in missions}) == 3
     config = assemble.Configuration(avoidance, "ido")
     batched = fly_batch(missions, config)
     for mission, rec in zip(missions, batched):

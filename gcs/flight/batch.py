@@ -33,7 +33,7 @@ from ..control.batch import GroupedCBF, GroupedRobust, GroupReference, block_gra
 from ..control.formation import FormationLaw
 from ..control.graph import TopologyError
 from . import assemble
-from .embedded import BatchTransport, noisy
+from .embedded import BatchTransport
 from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder, one_blas_thread
 
 BATCH_SIZE = 128
@@ -57,10 +57,11 @@ def batch_key(mission: Mission, config: assemble.Configuration) -> str | None:
 
     A flight flies alone on the px4 profile (its plant is the aircraft model behind PX4's attitude loop), under
     link faults (the observers then act on each vehicle's own late samples), with the APF baseline, or with a
-    fleet larger than MAX_FLEET.
+    fleet larger than MAX_FLEET.  Flights of a batch share the telemetry noise's bounds (``run``), each with its
+    own draw.
     """
     n, m = len(mission.vehicles), len(mission.obstacles)
-    if (mission.px4_profile or mission.link_faults.active or noisy(mission) or config.avoidance not in ("robust", "cbf")
+    if (mission.px4_profile or mission.link_faults.active or config.avoidance not in ("robust", "cbf")
             or n > MAX_FLEET or n * m > MAX_FLEET * MAX_FLEET):
         return None
     d = mission.model_dump(mode="json")

@@ -184,16 +184,17 @@ class BatchTransport:
     once: LOCAL_POSITION_NED and DIST as float32 (in NED, which is a swap and a sign), stamped with the
     emulator's whole microseconds; SET_ATTITUDE_TARGET encoded by :func:`gcs.link.setpoint.encode` at the
     telemetry's speed, decoded by :func:`plant_sim.attitude.decode_set_points` at the vehicle's true speed
-    (``math.hypot``, as the emulator takes it) and held from the next integration on.  So a flight in a batch
-    gets, step for step, the bits a lone flight gets over MAVLink (tests/test_campaign_batch.py).  Ideal
-    profile without telemetry noise or link faults only (:func:`gcs.flight.batch.batch_key`).
+    (``math.hypot``, as the emulator takes it) and held from the next integration on.  Telemetry noise is each
+    flight's own: the emulator's draw for that flight's seed and the instant (:meth:`plant_sim.emulator.Emulator.
+    sent_state`).  So a flight in a batch gets, step for step, the bits a lone flight gets over MAVLink
+    (tests/test_campaign_batch.py).  Ideal profile without link faults only (:func:`gcs.flight.batch.batch_key`).
     """
 
     last_delay = None
 
     def __init__(self, missions: list[Mission]):
-        if any(m.px4_profile or m.link_faults.active or noisy(m) for m in missions):
-            raise ValueError("a batch flies the ideal profile, without link faults or telemetry noise")
+        if any(m.px4_profile or m.link_faults.active for m in missions):
+            raise ValueError("a batch flies the ideal profile, without link faults")
         fleets = [fleet_from_mission(m) for m in missions]
         counts = [f.size for f in fleets]
         first = fleets[0]
@@ -220,13 +221,21 @@ class BatchTransport:
         self._decoding = tuple(np.array(x) for x in zip(*[(a.mass_kg, a.gravity_mps2, a.v_floor_mps, a.thrust_scale_n,
                                                             a.reverse_thrust) for a in frames]))
         self._ticks, self._time_us, self._armed = 0, 0, False
+        self._noise = [(m.run.seed, len(m.vehicles), np.array([m.run.telemetry_noise.position_m,
+                                                               m.run.telemetry_noise.velocity_mps], dtype=float))
+                       for m in missions] if any(noisy(m) for m in missions) else None
         self._speed = None
         self._set_point = np.full((fleet.size, 5), np.nan)  # thrust, lift, bank, course, flight path: held from now
 
     def read_states(self) -> Telemetry:
         f = self.fleet
         f32 = np.float32
-        position, velocity = f.position.astype(f32).astype(float), f.velocity.astype(f32).astype(float)
+        position, velocity = f.position, f.velocity
+        if self._noise is not None:  # each flight's draw, as its emulator makes it (Emulator.sent_state)
+            draw = np.concatenate([np.random.default_rng([seed, 0x7E1E, self._time_us]).uniform(-1.0, 1.0, (2, n, 3))
+                                   * bound[:, None, :] for seed, n, bound in self._noise], axis=1)
+            position, velocity = position + draw[0], velocity + draw[1]
+        position, velocity = position.astype(f32).astype(float), velocity.astype(f32).astype(float)
         self._speed = np.linalg.norm(velocity, axis=1)
         t = self._ticks * self.period
         sample = np.minimum(np.full(f.size, self._time_us * 1e-6), t)
