@@ -13,7 +13,7 @@ import pytest
 from gcs.flight import assemble
 from gcs.flight.runner import fly
 from gcs.results.metrics import run_metrics
-from mission import load_mission
+from mission import Mission, load_mission
 from tests.conftest import MISSIONS, mission_variant
 from tests.gcs.faulty_link import FaultyPlant
 
@@ -112,14 +112,16 @@ def test_boxed_in_pair_flight_records_every_relaxed_step(tmp_path):
     """UAV1 and UAV3 start 2.5 m apart, inside their pair barrier (3 m), each just outside the barrier of a
     wall behind it: they must part at 0.55 m/s and may back towards the walls at 0.05 m/s each, so the QP is
     infeasible.  Each such step is relaxed, is a line in events and counts in safety_events, and no
-    command is ever non-finite (the walls giving less than the pair: test_cbf_stress.py)."""
-    data = load_mission(MISSIONS / "paper.yaml").model_dump(exclude_none=True)
+    command is ever non-finite (the walls giving less than the pair: test_cbf_stress.py).  ``gcs check``
+    rejects a start inside a pair barrier; a flight can still get there (a lost vehicle, a disturbance past
+    its bound), so the scene is built past the check to pin what the loop does then."""
+    data = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 1.0})).model_dump(mode="json")
     vehicles = data["vehicles"]
     vehicles[0]["position_m"], vehicles[2]["position_m"] = [-2.0, 4.0, 4.0], [-2.0, 6.5, 4.0]
-    walls = [{"name": "wall1", "center_m": [-2.0, 4.0 - 2.55, 4.0], "radius_m": 1.5},
-             {"name": "wall3", "center_m": [-2.0, 6.5 + 2.55, 4.0], "radius_m": 1.5}]
-    mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 1.0}, vehicles=vehicles,
-                                           obstacles=walls))
+    data["obstacles"] = [{"name": "wall1", "center_m": [-2.0, 4.0 - 2.55, 4.0], "radius_m": 1.5},
+                         {"name": "wall3", "center_m": [-2.0, 6.5 + 2.55, 4.0], "radius_m": 1.5}]
+    mission = Mission.model_validate(data)
+    assert any("inside their pair barrier" in why for _, why in mission.problems())
     rec = fly(mission, assemble.Configuration("cbf", "ido"), FaultyPlant(mission))
     events = run_metrics(rec)["safety_events"]
     relaxed_lines = [e for e in rec.events if "safety QP relaxed" in e]
