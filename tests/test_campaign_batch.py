@@ -26,8 +26,8 @@ from tests.conftest import mission_variant
 ROBUST = assemble.Configuration("robust", "ido")
 
 
-def _paper_mc(flights: int, duration_s: float) -> tuple[list[dict], list[Mission]]:
-    campaign = load_campaign(ROOT / "campaign" / "paper-mc.yaml")
+def _paper_mc(flights: int, duration_s: float, name: str = "paper-mc") -> tuple[list[dict], list[Mission]]:
+    campaign = load_campaign(ROOT / "campaign" / f"{name}.yaml")
     points = points_for(campaign)
     datas = []
     for i in range(flights):
@@ -80,10 +80,12 @@ def test_no_row_joins_two_flights(tmp_path):
     assert np.linalg.norm(position[0] - position[counts[0]]) == 0.0
 
 
-@pytest.mark.parametrize("avoidance, noise", [("robust", False), ("cbf", False), ("robust", True)],
-                         ids=["robust", "cbf", "robust-noisy"])
-def test_a_batched_flight_is_its_lone_mavlink_flight_bit_for_bit(avoidance, noise):
-    datas, missions = _paper_mc(3, 3.0)
+@pytest.mark.parametrize("avoidance, noise, campaign", [("robust", False, "paper-mc"), ("cbf", False, "paper-mc"),
+                                                       ("robust", True, "paper-mc"), ("robust", False, "falsify-cruise")],
+                         ids=["robust", "cbf", "robust-noisy", "robust-px4"])
+def test_a_batched_flight_is_its_lone_mavlink_flight_bit_for_bit(avoidance, noise, campaign):
+    datas, missions = _paper_mc(3, 3.0, campaign)
+    assert all(m.px4_profile == (campaign == "falsify-cruise") for m in missions)
     if noise:  # each flight's telemetry noise is its own emulator's draw, from its seed
         for d in datas:
             d["run"]["telemetry_noise"] = {"position_m": [0.02] * 3, "velocity_mps": [0.02] * 3}
@@ -111,6 +113,8 @@ def test_flights_that_cannot_share_a_batch_have_other_keys_or_none(tmp_path):
                 batch_key(base, assemble.Configuration("cbf", "ido"))}) == 4
     lossy = load_mission(mission_variant(tmp_path, "paper.yaml", link_faults={"loss": 0.1}))
     assert batch_key(lossy, ROBUST) is None
+    px4 = load_mission(ROOT / "mission" / "cruise.yaml")  # the px4 profile batches, with its own kind
+    assert batch_key(px4, ROBUST) not in (None, key)
     assert batch_key(base, assemble.Configuration("apf", "ido")) is None
 
 

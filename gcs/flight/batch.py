@@ -55,13 +55,12 @@ substep, gains, safety and observer settings, limits) must be the same."""
 def batch_key(mission: Mission, config: assemble.Configuration) -> str | None:
     """The compatibility key of a flight: flights of equal keys can fly as one batch; None: it flies alone.
 
-    A flight flies alone on the px4 profile (its plant is the aircraft model behind PX4's attitude loop), under
-    link faults (the observers then act on each vehicle's own late samples), with the APF baseline, or with a
-    fleet larger than MAX_FLEET.  Flights of a batch share the telemetry noise's bounds (``run``), each with its
-    own draw.
+    A flight flies alone under link faults (the observers then act on each vehicle's own late samples), with
+    the APF baseline, or with a fleet larger than MAX_FLEET.  Flights of a batch share the set-point profile and
+    the aircraft models (``vehicle_defaults``) and the telemetry noise's bounds (``run``), each with its own draw.
     """
     n, m = len(mission.vehicles), len(mission.obstacles)
-    if (mission.px4_profile or mission.link_faults.active or config.avoidance not in ("robust", "cbf")
+    if (mission.link_faults.active or config.avoidance not in ("robust", "cbf")
             or n > MAX_FLEET or n * m > MAX_FLEET * MAX_FLEET):
         return None
     d = mission.model_dump(mode="json")

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from mission import Mission, MissionError
-from plant_sim.attitude import decode_set_points
+from plant_sim.aircraft import AircraftModel, Px4Fleet
+from plant_sim.attitude import decode_px4_set_point, decode_set_points
 from plant_sim.dynamics import FixedWingFleet, SineInput
 from plant_sim.emulator import Emulator, airframe
 from plant_sim.px4 import flyable_set_points
@@ -186,19 +187,33 @@ class BatchTransport:
     telemetry's speed, decoded by :func:`plant_sim.attitude.decode_set_points` at the vehicle's true speed
     (``math.hypot``, as the emulator takes it) and held from the next integration on.  Telemetry noise is each
     flight's own: the emulator's draw for that flight's seed and the instant (:meth:`plant_sim.emulator.Emulator.
-    sent_state`).  So a flight in a batch gets, step for step, the bits a lone flight gets over MAVLink
-    (tests/test_campaign_batch.py).  Ideal profile without link faults only (:func:`gcs.flight.batch.batch_key`).
+    sent_state`).  On the px4 profile the plant is :class:`plant_sim.aircraft.Px4Fleet` (the aircraft behind
+    PX4's attitude loop), the set-points are the lead ones of :class:`gcs.link.setpoint.Px4Encoder`, and each is
+    decoded as the emulator's PX4 decodes it (:func:`plant_sim.attitude.decode_px4_set_point`).  So a flight in
+    a batch gets, step for step, the bits a lone flight gets over MAVLink (tests/test_campaign_batch.py).  One
+    profile per batch, without link faults (:func:`gcs.flight.batch.batch_key`).
     """
 
     last_delay = None
 
     def __init__(self, missions: list[Mission]):
-        if any(m.px4_profile or m.link_faults.active for m in missions):
-            raise ValueError("a batch flies the ideal profile, without link faults")
+        if any(m.link_faults.active for m in missions) or len({m.px4_profile for m in missions}) > 1:
+            raise ValueError("a batch flies one set-point profile, without link faults")
         fleets = [fleet_from_mission(m) for m in missions]
         counts = [f.size for f in fleets]
         first = fleets[0]
-        fleet = FixedWingFleet(
+        self.px4 = None
+        make = FixedWingFleet
+        if missions[0].px4_profile:  # the aircraft behind PX4's attitude loop, and the encoder that leads it
+            model = AircraftModel(**{k: np.concatenate([getattr(f.model, k) for f in fleets])
+                                     for k in AircraftModel.__dataclass_fields__})
+            make = partial(Px4Fleet, model)
+            each = [setpoint.Px4Scales.of(m) for m in missions]
+            scales = setpoint.Px4Scales(mass=np.concatenate([x.mass for x in each]),
+                                        aircraft={k: np.concatenate([x.aircraft[k] for x in each]) for k in each[0].aircraft},
+                                        drag_per_m=each[0].drag_per_m, v_floor=each[0].v_floor, g=each[0].g)
+            self.px4 = setpoint.Px4Encoder(scales, 1.0 / missions[0].run.control_rate_hz)
+        fleet = make(
             mass=np.concatenate([f.mass for f in fleets]), limits=sum((f.limits for f in fleets), []),
             position=np.concatenate([f.position for f in fleets]), velocity=np.concatenate([f.velocity for f in fleets]),
             A=first.A, B=first.B, C=first.C, delta0=np.concatenate([f.delta for f in fleets]),
@@ -244,6 +259,8 @@ class BatchTransport:
 
     def send_commands(self, command: Allocation, chi: np.ndarray, gamma: np.ndarray,
                       disturbance: np.ndarray | None = None) -> Allocation:
+        if self.px4 is not None:
+            return self._send_px4(command, chi, gamma, disturbance)
         sp = setpoint.encode(command, chi, gamma, self._speed, self.scales)
         applied = setpoint.held(sp, self._speed, self.scales)
         q, rate, thrust = (x.astype(float) for x in (sp.quaternion, sp.body_pitch_rate, sp.thrust))
@@ -255,6 +272,18 @@ class BatchTransport:
         self._set_point[ok] = np.stack(decoded, axis=1)[ok]
         return applied
 
+    def _send_px4(self, command: Allocation, chi, gamma, disturbance) -> Allocation:
+        """The px4 profile: the lead set-points of the encoder, decoded row by row as the emulator's PX4 does
+        (:func:`plant_sim.attitude.decode_px4_set_point`, Px4Vehicle._set_attitude_target)."""
+        sp, applied = self.px4.send(command, chi, gamma, self._speed, disturbance)
+        ok = flyable_set_points(sp.quaternion.astype(float), np.zeros(len(sp.thrust)))
+        mask = np.broadcast_to(sp.type_mask, sp.thrust.shape)
+        for i, (q, thrust) in enumerate(zip(sp.quaternion.tolist(), sp.thrust.tolist())):
+            decoded, _ = decode_px4_set_point(q, thrust, int(mask[i]))
+            if decoded is not None and ok[i]:
+                self._set_point[i, :3] = (decoded.roll_rad, decoded.pitch_rad, decoded.throttle)
+        return applied
+
     def engage(self) -> bool:
         self._armed = True
         return False
@@ -263,8 +292,11 @@ class BatchTransport:
         self._ticks += 1
         dt_us = round(dt * 1e6)
         if self._armed:
-            thrust, lift, bank, chi, gamma = self._set_point.T
-            self.fleet.set_command(thrust, lift, bank, chi=chi, gamma=gamma)
+            if self.px4 is not None:
+                self.fleet.set_attitude_setpoint(*self._set_point[:, :3].T)
+            else:
+                thrust, lift, bank, chi, gamma = self._set_point.T
+                self.fleet.set_command(thrust, lift, bank, chi=chi, gamma=gamma)
             self.fleet.advance(dt_us * 1e-6, self.substep)
         self._time_us += dt_us
 
