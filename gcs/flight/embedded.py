@@ -178,8 +178,9 @@ class _GroupInput:
 class BatchTransport:
     """Several flights' emulated fleets as one, in lockstep, with the wire's arithmetic and without its bytes.
 
-    One :class:`plant_sim.dynamics.FixedWingFleet` of every flight's vehicles, each with its own initial state,
-    exosystem state and disturbance input; nothing in the point mass couples two vehicles, so each flight
+    One :class:`plant_sim.dynamics.FixedWingFleet` (px4 profile: :class:`plant_sim.aircraft.Px4Fleet`) of
+    every flight's vehicles, each with its own initial state, exosystem state and disturbance input; nothing in
+    the point mass couples two vehicles, so each flight
     flies as its own fleet would.  What crosses between it and the ground station is what crosses the byte
     pipes of :func:`lockstep_transport` on the ideal profile, computed the same way for the whole batch at
     once: LOCAL_POSITION_NED and DIST as float32 (in NED, which is a swap and a sign), stamped with the
@@ -240,7 +241,8 @@ class BatchTransport:
                                                                m.run.telemetry_noise.velocity_mps], dtype=float))
                        for m in missions] if any(noisy(m) for m in missions) else None
         self._speed = None
-        self._set_point = np.full((fleet.size, 5), np.nan)  # thrust, lift, bank, course, flight path: held from now
+        self._set_point = np.full((fleet.size, 5), np.nan)  # thrust, lift, bank, course, flight path (px4: roll,
+        # pitch, throttle): held from the next integration on
 
     def read_states(self) -> Telemetry:
         f = self.fleet
