@@ -132,6 +132,8 @@ class Emulator:
         """Per vehicle its last set-point: thrust, lift, bank, course, flight path."""
         self._set_point_us = np.full(n, _NEVER, dtype=np.int64)
         self._loss_timeout_us = np.array([v.loss_timeout_us for v in self.vehicles], dtype=np.int64)
+        self._constants = px4.FleetConstants(self.vehicles)
+        """The vehicles' airframes as arrays, for the fleet path of :meth:`receive_all`."""
         self._unsigned = np.array([not v.mav.signing.sign_outgoing for v in self.vehicles])
         """Vehicles whose telemetry may be packed fleet-wide (a signing vehicle signs each packet itself)."""
         self._alone = np.repeat(~self._unsigned[:, None], len(STREAMS), axis=1)
@@ -165,11 +167,24 @@ class Emulator:
     def receive_all(self, items: list[tuple[int, bytes]]) -> list[bool]:
         """:meth:`receive` of every (vehicle index, bytes) in order, parsed together (:func:`plant_sim.px4.receive_all`:
         the set-points of the whole fleet decoded at once); what each returns."""
-        accepted = px4.receive_all([(self.vehicles[i], data) for i, data in items], self.time_us,
-                                   lambda c: self._states([items[c][0]])[0],
-                                   lambda cs: self._speeds([items[c][0] for c in cs]),
-                                   lambda c: self._sync_modes(items[c][0]))
-        self._sync_set_points(dict.fromkeys(i for i, _ in items))  # nothing reads them in between: the last ones
+        indices = [i for i, _ in items]
+        vehicles = self.vehicles
+        done = []
+
+        def stored(datagrams: np.ndarray, values: np.ndarray) -> None:  # the usual tick: the flyable set-points
+            rows = np.asarray(indices)[datagrams]
+            self._set_point[rows], self._set_point_us[rows] = values, self.time_us
+            done.append(datagrams)
+        accepted = px4.receive_all([(vehicles[i], data) for i, data in items], self.time_us,
+                                   lambda c: self._states([indices[c]])[0],
+                                   lambda cs: self._speeds([indices[c] for c in cs]),
+                                   lambda c: self._sync_modes(indices[c]), self._constants.rows(indices), stored)
+        rest = indices
+        if done:
+            left = np.ones(len(items), dtype=bool)
+            left[done[0]] = False
+            rest = [indices[c] for c in np.flatnonzero(left).tolist()]
+        self._sync_set_points(dict.fromkeys(rest))  # nothing reads them in between: the last ones
         return accepted
 
     def advance(self, dt_s: float) -> None:

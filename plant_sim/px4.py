@@ -401,30 +401,98 @@ def flyable_set_points(q, body_pitch_rate) -> np.ndarray:
         return (np.abs(norm - 1.0) <= SET_POINT_NORM_TOLERANCE) & (np.abs(body_pitch_rate) <= MAX_BODY_PITCH_RATE_RADPS)
 
 
-def _set_point_rows(rows: mavwire.Rows, vehicles: list[Px4Vehicle], speeds: Callable[[list[int]], list[float]]) -> list:
-    """SET_ATTITUDE_TARGET rows as the arguments of ``Px4Vehicle._set_attitude_target`` (row r is vehicle r's): the
-    fields as plain Python values, and, from :data:`mavwire.NUMPY_ROWS` rows on, what the set-point decoders make
-    of them, decoded for all rows at once (fewer are decoded one by one: numpy's set-up costs more)."""
+class FleetConstants:
+    """What the fleet path needs of many vehicles' airframes, as arrays (row i: vehicle i of ``vehicles``)."""
+
+    def __init__(self, vehicles: Sequence[Px4Vehicle]):
+        self.sysid = np.array([v.sysid for v in vehicles])
+        self.px4 = np.array([v.airframe.px4_profile for v in vehicles], dtype=bool)
+        self.decoding = np.array([v.decoding for v in vehicles], dtype=float).reshape(len(vehicles), 5)
+        """The arguments of :func:`plant_sim.attitude.decode_set_points` after the speed, one row each."""
+
+    def rows(self, indices) -> FleetConstants:
+        """The constants of the vehicles ``indices`` (rows of these), in that order."""
+        sub = object.__new__(FleetConstants)
+        sub.sysid, sub.px4, sub.decoding = self.sysid[indices], self.px4[indices], self.decoding[indices]
+        return sub
+
+
+def _decode_rows(rows: mavwire.Rows, px4: np.ndarray, decoding: np.ndarray, chunks: Sequence[int],
+                 speeds: Callable[[list[int]], list[float]]) -> tuple:
+    """What :func:`decode_set_points` and :func:`flyable_set_points` make of SET_ATTITUDE_TARGET rows, row r
+    decoded with the airframe ``px4[r]``, ``decoding[r]`` and the speed of datagram ``chunks[r]`` (asked only where
+    the pitch rate is read): (flyable, ok, thrust N, lift N, bank, course, flight path), (rows,) each."""
     f = rows.fields
-    if len(rows) < mavwire.NUMPY_ROWS:
-        return list(zip(f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(),
-                        f["thrust"].tolist(), f["type_mask"].tolist(), [None] * len(rows), [None] * len(rows)))
     q, rate, thrust = (f[name].astype(float) for name in ("q", "body_pitch_rate", "thrust"))
     mask = f["type_mask"]
-    px4 = np.array([v.airframe.px4_profile for v in vehicles])
     flyable = flyable_set_points(q, np.where(px4, 0.0, rate))
     speed = np.zeros(len(rows))
     needs = np.flatnonzero((mask & _NEEDS_SPEED) == 0)  # the speed is read only where the pitch rate is
     if len(needs):
-        speed[needs] = speeds([rows.chunks[r] for r in needs.tolist()])
-    ok, *decoded = decode_set_points(q, rate, thrust, mask, speed, *np.array([v.decoding for v in vehicles]).T)
-    set_points = set_points_of(zip(*(x.tolist() for x in decoded)), ok & ~px4)
+        speed[needs] = speeds([chunks[r] for r in needs.tolist()])
+    return (flyable, *decode_set_points(q, rate, thrust, mask, speed, *decoding.T))
+
+
+def _set_point_rows(rows: mavwire.Rows, vehicles: list[Px4Vehicle], speeds: Callable[[list[int]], list[float]],
+                    constants: FleetConstants | None = None) -> list:
+    """SET_ATTITUDE_TARGET rows as the arguments of ``Px4Vehicle._set_attitude_target`` (row r is vehicle r's): the
+    fields as plain Python values, and, from :data:`mavwire.NUMPY_ROWS` rows on, what the set-point decoders make
+    of them, decoded for all rows at once (fewer are decoded one by one: numpy's set-up costs more).
+    ``constants``, where given, are ``vehicles``' (:class:`FleetConstants`)."""
+    f = rows.fields
+    if len(rows) < mavwire.NUMPY_ROWS:
+        return list(zip(f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(),
+                        f["thrust"].tolist(), f["type_mask"].tolist(), [None] * len(rows), [None] * len(rows)))
+    constants = constants or FleetConstants(vehicles)
+    flyable, ok, *decoded = _decode_rows(rows, constants.px4, constants.decoding, rows.chunks, speeds)
+    set_points = set_points_of(zip(*(x.tolist() for x in decoded)), ok & ~constants.px4)
     return list(zip(f["target_system"].tolist(), f["q"].tolist(), f["body_pitch_rate"].tolist(), f["thrust"].tolist(),
-                    mask.tolist(), set_points, flyable.tolist()))
+                    f["type_mask"].tolist(), set_points, flyable.tolist()))
+
+
+def _only_set_points(batch: mavwire.Batch, count: int) -> bool:
+    """Whether the batch of ``count`` datagrams is one decoded SET_ATTITUDE_TARGET in each, and nothing else."""
+    rows = batch.rows.get(_SET_ATTITUDE_TARGET)
+    return (rows is not None and len(batch.rows) == 1 and len(rows) == len(batch.events) == count
+            and rows.chunks == list(range(count)))
+
+
+def _store_set_points(items: Sequence[tuple[Px4Vehicle, bytes]], rows: mavwire.Rows, now_us: int,
+                      speeds: Callable[[list[int]], list[float]], constants: FleetConstants,
+                      stored: Callable[[np.ndarray, np.ndarray], None]) -> list[bool]:
+    """:func:`receive_all` of datagrams that are one SET_ATTITUDE_TARGET each, for different vehicles (of
+    ``constants``, in order).  The set-points that the ideal profile flies as they are (addressed to the
+    vehicle, decodable, flyable) are stored for all at once and handed to ``stored(datagrams, values)``:
+    their indices and (rows, 5) thrust, lift, bank, course, flight path; every other row goes through
+    ``Px4Vehicle._set_attitude_target`` as in :func:`receive_all`."""
+    f = rows.fields
+    n = len(items)
+    flyable, ok, *decoded = _decode_rows(rows, constants.px4, constants.decoding, rows.chunks, speeds)
+    good = flyable & ok & ~constants.px4 & (f["target_system"] == constants.sysid)
+    taken = np.flatnonzero(good)
+    values = np.column_stack(decoded)[taken]
+    set_points = set_points_of(values.tolist(), np.ones(len(taken), dtype=bool))
+    for c, sp in zip(taken.tolist(), set_points):
+        vehicle = items[c][0]
+        vehicle.set_point, vehicle.set_point_us = sp, now_us
+    if len(taken) < n:
+        others = np.flatnonzero(~good).tolist()
+        args = zip(f["target_system"][others].tolist(), f["q"][others].tolist(),
+                   f["body_pitch_rate"][others].tolist(), f["thrust"][others].tolist(),
+                   f["type_mask"][others].tolist(), flyable[others].tolist())
+        decoded_rows = set_points_of(zip(*(x[others].tolist() for x in decoded)), ok[others] & ~constants.px4[others])
+        for c, (target, q, rate, thrust, mask, fly), sp in zip(others, args, decoded_rows):
+            items[c][0]._set_attitude_target(target, q, rate, thrust, mask, now_us, lambda c=c: speeds([c])[0], sp, fly)
+    for vehicle, _ in items:
+        vehicle._finish(now_us)
+    stored(taken, values)
+    return [True] * n
 
 
 def receive_all(items: Sequence[tuple[Px4Vehicle, bytes]], now_us: int, state: Callable[[int], VehicleState],
-                speeds: Callable[[list[int]], list[float]], after: Callable[[int], None] | None = None) -> list[bool]:
+                speeds: Callable[[list[int]], list[float]], after: Callable[[int], None] | None = None,
+                constants: FleetConstants | None = None,
+                stored: Callable[[np.ndarray, np.ndarray], None] | None = None) -> list[bool]:
     """:meth:`Px4Vehicle.receive` of every (vehicle, datagram) in order, parsed together: the same messages
     handled in the same order by the same handlers (tests/plant_sim/test_emulator.py compares the two).
 
@@ -436,9 +504,18 @@ def receive_all(items: Sequence[tuple[Px4Vehicle, bytes]], now_us: int, state: C
     speeds of the vehicles of datagrams ``cs``, asked only when needed;
     ``after(c)`` runs after each datagram that held a message other than a
     set-point (one that may change the vehicle's modes).
+    ``constants``, optional, are the datagrams' vehicles' :class:`FleetConstants`.
+    With ``stored``: when the datagrams are the usual tick's, a set-point
+    each for different vehicles, the flyable ones are stored for all at once
+    and ``stored(datagrams, values)`` is told which and what
+    (:func:`_store_set_points`); their vehicles' ``set_point`` is set as ever.
     Returns, per datagram, whether it held a packet that passed every check.
     """
     batch = mavwire.parse_fleet([(v._parser, data) for v, data in items], lambda c, data: items[c][0]._parse_rest(data))
+    if (stored is not None and len(items) >= mavwire.NUMPY_ROWS and _only_set_points(batch, len(items))
+            and len({id(v) for v, _ in items}) == len(items)):
+        constants = constants or FleetConstants([v for v, _ in items])
+        return _store_set_points(items, batch.rows[_SET_ATTITUDE_TARGET], now_us, speeds, constants, stored)
     events, e, out = batch.events, 0, []
     set_points = None
     for c, (vehicle, _) in enumerate(items):
@@ -449,7 +526,9 @@ def receive_all(items: Sequence[tuple[Px4Vehicle, bytes]], now_us: int, state: C
             if kind == _SET_ATTITUDE_TARGET:
                 if set_points is None:
                     rows = batch.rows[kind]
-                    set_points = _set_point_rows(rows, [items[c][0] for c in rows.chunks], speeds)
+                    chunks = rows.chunks
+                    set_points = _set_point_rows(rows, [items[c][0] for c in chunks], speeds,
+                                                 None if constants is None else constants.rows(chunks))
                 row = set_points[x]
                 vehicle._set_attitude_target(*row[:5], now_us, lambda c=c: speeds([c])[0], *row[5:])
                 accepted = True

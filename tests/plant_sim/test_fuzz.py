@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 import mission as mission_package
 from mission import load_mission
 from mission.signing import SignedLink
+from plant_sim import px4
 from plant_sim.emulator import Emulator
 from tests.fuzz_frames import FUZZ, examples, hostile_datagram, to_vehicle
 from tests.interop.conftest import free_udp_ports, plant_sim_thread
@@ -199,3 +200,31 @@ def test_receive_all_of_a_fleets_worth_of_set_points_and_damage_is_receive_of_ea
     assert _endpoint_state(fleet) == _endpoint_state(each)
     decoded = [v.set_point for v in fleet.vehicles]
     assert sum(sp is not None for sp in decoded) > 50 and any(v.rejected for v in fleet.vehicles)
+
+
+def test_receive_all_of_a_set_point_each_stores_the_flyable_ones_at_once(monkeypatch):
+    """The usual tick, one clean SET_ATTITUDE_TARGET per vehicle (some unflyable, some without pitch rate, some
+    addressed elsewhere or rates only): the flyable ones are stored for all at once, and every vehicle's
+    set-point, rejections and the emulator's arrays are those of receiving each datagram in turn."""
+    mission = load_mission(Path(mission_package.__file__).parent / "swarm-100.yaml")
+    fleet, each = Emulator(mission), Emulator(mission)
+    fleet.fleet.velocity[:] = each.fleet.velocity[:] = np.random.default_rng(4).normal(20.0, 3.0, (100, 3))
+    sender = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    rng = np.random.default_rng(5)
+    datagrams = []
+    for i, sysid in enumerate(fleet.sysids):
+        roll = float(rng.uniform(-0.6, 0.6))
+        q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0] if i % 7 else [2.0, 0.0, 0.0, 0.0]  # unflyable
+        rate = float(rng.normal()) if i % 17 else 2000.0  # beyond MAX_BODY_PITCH_RATE_RADPS
+        datagrams.append((i, sender.set_attitude_target_encode(i, sysid if i % 11 else 0, 1, [0x05, 0x07, 0x80, 0x05][i % 4],
+                                                               q, 0.0, rate, 0.0, float(rng.uniform(-0.2, 1.2)))
+                          .pack(sender)))
+        sender.seq = (sender.seq + 1) % 256
+    stored = []
+    store = px4._store_set_points
+    monkeypatch.setattr(px4, "_store_set_points", lambda *a: stored.append(1) or store(*a))
+    accepted = fleet.receive_all(datagrams)
+    assert stored == [1]
+    assert accepted == [each.receive(i, data) for i, data in datagrams]
+    assert _endpoint_state(fleet) == _endpoint_state(each)
+    assert 40 < sum(v.set_point is not None for v in fleet.vehicles) < 100 and any(v.rejected for v in fleet.vehicles)
