@@ -81,6 +81,10 @@ class VehicleStatus:
     """Recent arrival lags of complete samples (link time - the vehicle's sample time), s (:meth:`add_lag`)."""
     least_lag: float = math.inf
     """``min(lags)``, kept up to date by :meth:`add_lag` (read twice a tick for every vehicle)."""
+    lag_minima: deque = field(default_factory=deque, repr=False)
+    """(count, lag) of the lags in :attr:`lags` that no later one undercuts, oldest first: the first is the least."""
+    lag_count: int = 0
+    """Lags appended so far."""
     truth: dict[int, tuple[int, np.ndarray]] = field(default_factory=dict)
     """Recent DIST samples by their time in ms: (us, ENU disturbance)."""
     truth_newest: int = 0
@@ -93,13 +97,17 @@ class VehicleStatus:
     """Accept the next position whatever its time (after the vehicle was lost)."""
 
     def add_lag(self, lag: float) -> None:
-        """Append to :attr:`lags` and keep :attr:`least_lag`; a full scan only when the least lag leaves."""
-        dropped = self.lags[0] if len(self.lags) == self.lags.maxlen else math.inf
+        """Append to :attr:`lags` and keep :attr:`least_lag`: the window's minimum from :attr:`lag_minima`, which
+        holds, oldest first, each lag that no later one is at or below (so its first is the least)."""
         self.lags.append(lag)
-        if lag <= self.least_lag:
-            self.least_lag = lag
-        elif dropped <= self.least_lag:
-            self.least_lag = min(self.lags)
+        minima, count = self.lag_minima, self.lag_count
+        while minima and minima[-1][1] >= lag:
+            minima.pop()
+        minima.append((count, lag))
+        if minima[0][0] <= count - self.lags.maxlen:  # the oldest has left the window
+            minima.popleft()
+        self.lag_count = count + 1
+        self.least_lag = minima[0][1]
 
     def sample_complete(self) -> bool:
         """Whether the truth (DIST), where the vehicle sends it, for the state's instant has arrived."""
