@@ -86,6 +86,29 @@ def relative_rotation_vector(p, q) -> tuple[float, float, float]:
     return scale * x, scale * y, scale * z
 
 
+def quaternion_zyx_rows(yaw, pitch, roll) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`quaternion_zyx` of arrays of angles, the same operations elementwise: (x, y, z, w) arrays."""
+    sz, cz = np.sin(yaw / 2.0), np.cos(yaw / 2.0)
+    sy, cy = np.sin(pitch / 2.0), np.cos(pitch / 2.0)
+    sx, cx = np.sin(roll / 2.0), np.cos(roll / 2.0)
+    return compose_quaternions(compose_quaternions((0.0, 0.0, sz, cz), (0.0, sy, 0.0, cy)), (sx, 0.0, 0.0, cx))
+
+
+def relative_rotation_vector_rows(p, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`relative_rotation_vector` of quaternions given as (x, y, z, w) arrays, the same operations
+    elementwise (both branches computed, each row taking its own)."""
+    x, y, z, w = compose_quaternions((-p[0], -p[1], -p[2], p[3]), q)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        norm = np.sqrt(x * x + y * y + z * z + w * w)
+        x, y, z, w = x / norm, y / norm, z / norm, w / norm
+        flip = w < 0
+        x, y, z, w = (np.where(flip, -c, c) for c in (x, y, z, w))
+        angle = 2 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
+        angle2 = angle * angle
+        scale = np.where(angle <= 1e-3, 2 + angle2 / 12 + 7 * angle2 * angle2 / 2880, angle / np.sin(angle / 2))
+    return scale * x, scale * y, scale * z
+
+
 def flight_path_of(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """ENU (course chi, flight-path angle gamma, bank mu), rad, of a quaternion (w, x, y, z); any norm but 0."""
     norm = math.sqrt(w * w + x * x + y * y + z * z)

@@ -14,7 +14,10 @@ endpoints' modes and set-points are mirrored in arrays after each input, and
 the streams' due times are one (vehicles x streams) array, so a step costs a
 few whole-fleet numpy operations and touches only the vehicles that lose
 their set-points or have a message due; each stream is packed for all its
-due vehicles at once (:class:`mavwire.RowPacker`).  Disarmed
+due vehicles at once (:class:`mavwire.RowPacker`), and the position,
+attitude and HUD streams of many vehicles are built in numpy too
+(:class:`plant_sim.telemetry.FleetEncoder`, the same bits as each
+vehicle's own encoder).  Disarmed
 vehicles are frozen where they are, exosystem included; the dynamics' own
 clock, which drives the disturbance input w(t), runs only while at least one
 vehicle is armed.
@@ -41,7 +44,7 @@ from .attitude import Airframe, AttitudeSetPoint
 from .loiter import LoiterGuidance
 from .px4 import COMPONENT_ID, HOLD, OFFBOARD, Px4Vehicle
 from .scenario import fleet_from_mission
-from .telemetry import STREAM_CLASSES, STREAMS, FleetSchedule, Home, VehicleState
+from .telemetry import FLEET_STREAMS, STREAM_CLASSES, STREAMS, FleetEncoder, FleetSchedule, Home, VehicleState
 
 _NEVER = np.iinfo(np.int64).min // 2
 """The set-point time of a vehicle that has had none (older than any timeout)."""
@@ -49,6 +52,9 @@ _PACKERS = {name: mavwire.RowPacker(cls) for name, cls in STREAM_CLASSES.items()
 _VECTOR = [STREAMS.index("LOCAL_POSITION_NED"), STREAMS.index("DEBUG_VECT")]
 """The streams at the control rate, built from the fleet's arrays in numpy (columns of the schedule)."""
 _NOT_VECTOR = [k for k in range(len(STREAMS)) if k not in _VECTOR]
+_FLEET = np.isin(STREAMS, FLEET_STREAMS)
+"""The streams built for many vehicles at once in numpy (:class:`plant_sim.telemetry.FleetEncoder`) from
+:data:`mavwire.NUMPY_ROWS` due vehicles on; below that, each vehicle's encoder builds its own."""
 _HEARTBEAT = STREAMS.index("HEARTBEAT")
 
 
@@ -113,6 +119,7 @@ class Emulator:
         d = mission.vehicle_defaults
         home = Home(mission.home.latitude_deg, mission.home.longitude_deg, mission.home.altitude_m)
         n = len(self.sysids)
+        self._home = home
         self.schedule = FleetSchedule(n, rates_hz)
         """Every vehicle's telemetry due times; row i is ``vehicles[i].schedule``."""
         self.vehicles = [Px4Vehicle(sysid, airframe(mission, i), home, d.offboard_loss_timeout_s, self.schedule.rows[i],
@@ -373,12 +380,17 @@ class Emulator:
 
         Each stream is packed for all its due vehicles at once (LOCAL_POSITION_NED
         and DEBUG_VECT, the streams at the control rate, straight from the
-        fleet's arrays); a vehicle that signs, and HEARTBEAT, go one by one.
-        The per-vehicle state is taken once, for the vehicles that need it.
+        fleet's arrays; GLOBAL_POSITION_INT, ATTITUDE, ATTITUDE_QUATERNION and
+        VFR_HUD built in numpy from :data:`mavwire.NUMPY_ROWS` vehicles on); a
+        vehicle that signs, and HEARTBEAT, go one by one.  The per-vehicle state
+        is taken once, for the vehicles whose encoder needs it.
         """
-        rows = np.flatnonzero((due & self._needs_state).any(axis=1))
+        together = _FLEET & ((due & ~self._alone).sum(axis=0) >= mavwire.NUMPY_ROWS)  # streams built in numpy
+        state_of = due & self._needs_state
+        state_of[:, together] &= self._alone[:, together]
+        rows = np.flatnonzero(state_of.any(axis=1))
         states = dict(zip(rows.tolist(), self._states(rows))) if len(rows) else {}
-        arrays = None
+        arrays = encoder = None
         for k in np.flatnonzero(due.any(axis=0)).tolist():
             name, rows = STREAMS[k], np.flatnonzero(due[:, k])
             alone = self._alone[rows, k]
@@ -387,6 +399,9 @@ class Emulator:
                 if arrays is None:
                     arrays = *self.sent_state(), self.fleet.disturbance()
                 self._emit_vector(name, batch, *arrays)
+            elif together[k]:
+                encoder = encoder or self._fleet_encoder()
+                self._emit_fleet(name, batch, encoder)
             elif len(batch):
                 self._emit_rows(name, batch.tolist(), states)
             for i in rows[alone].tolist():
@@ -398,6 +413,25 @@ class Emulator:
         values = [mavwire.wire_values(cls, v.encoder.fields(name, states[i])) for v, i in zip(vehicles, rows)]
         packets = _PACKERS[name].pack_rows([v.mav.seq for v in vehicles], [v.sysid for v in vehicles], COMPONENT_ID,
                                            values)
+        for vehicle, packet in zip(vehicles, packets):
+            vehicle.emit_packed(packet)
+
+    def _fleet_encoder(self) -> FleetEncoder:
+        """The fleet's telemetry state now, as :meth:`_states` takes it, for :class:`FleetEncoder`."""
+        f = self.fleet
+        speed, course, flight_path = f.flight_path()
+        throttle = f.throttle if _flies_attitude(f) else f.thrust / self.thrust_scale
+        body = np.column_stack(f.body_euler()) if _flies_attitude(f) else None
+        return FleetEncoder(self._home, self.time_us, *self.sent_state(), speed, course, flight_path, f.bank,
+                            throttle, body)
+
+    def _emit_fleet(self, name: str, rows: np.ndarray, encoder: FleetEncoder) -> None:
+        """One of :data:`plant_sim.telemetry.FLEET_STREAMS` for the vehicles ``rows``, built and packed for all
+        at once: each vehicle's encoder's bytes."""
+        vehicles = [self.vehicles[i] for i in rows.tolist()]
+        fields = encoder.fields(name, rows, [v.encoder for v in vehicles])
+        columns = mavwire.wire_values(STREAM_CLASSES[name], fields)
+        packets = _PACKERS[name].pack([v.mav.seq for v in vehicles], self._sysid[rows], COMPONENT_ID, columns)
         for vehicle, packet in zip(vehicles, packets):
             vehicle.emit_packed(packet)
 

@@ -21,7 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .attitude import euler_of, quaternion_zyx, relative_rotation_vector
+from .attitude import (
+    euler_of,
+    quaternion_zyx,
+    quaternion_zyx_rows,
+    relative_rotation_vector,
+    relative_rotation_vector_rows,
+)
 
 EARTH_RADIUS_M = 6378137.0
 
@@ -275,3 +281,117 @@ class TelemetryEncoder:
     def _debug_vect(self, s):
         east, north, up = s.disturbance
         return b"DIST", s.time_us, north, east, -up
+
+
+# -- many vehicles at once ------------------------------------------------------------------------------
+FLEET_STREAMS = ("GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION", "VFR_HUD")
+"""The streams :class:`FleetEncoder` builds for many vehicles at once (the rest is TelemetryEncoder's alone)."""
+
+
+def _clamped_rows(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """:func:`_clamped` elementwise, as int64: the nearest integer in [lo, hi] (halves to even, as ``round``), 0 for NaN."""
+    with np.errstate(invalid="ignore"):
+        return np.where(x != x, 0.0, np.where(x <= lo, lo, np.where(x >= hi, hi, np.rint(x)))).astype(np.int64)
+
+
+class FleetEncoder:
+    """:meth:`TelemetryEncoder.fields` of one stream for many vehicles at once, from the fleet's arrays.
+
+    The same operations as each vehicle's encoder, elementwise in numpy, so
+    the same values bit for bit (tests/plant_sim/test_telemetry_bytes.py);
+    the attitude rates are read from, and written back to, each vehicle's
+    encoder, which may go on alone afterwards.
+
+    Parameters
+    ----------
+    home : Home
+    time_us : int
+        The instant of every state.
+    position, velocity : (N, 3) arrays
+        ENU, as telemetry carries them.
+    speed, course, flight_path, bank, throttle : (N,) arrays
+        As in :class:`VehicleState`.
+    body : (N, 3) array or None
+        The body's Euler (roll, pitch, yaw) where it is not the wind frame's (:attr:`VehicleState.body`).
+    """
+
+    def __init__(self, home: Home, time_us: int, position, velocity, speed, course, flight_path, bank, throttle,
+                 body=None):
+        self.home, self.time_us = home, time_us
+        self.position, self.velocity = position, velocity
+        self.speed, self.course, self.flight_path, self.bank, self.throttle = speed, course, flight_path, bank, throttle
+        self.body = body
+        self._attitude: tuple | None = None
+        """The rows whose attitude was last taken, and it (both attitude streams of a vehicle share it)."""
+
+    def fields(self, name: str, rows: np.ndarray, encoders: Sequence[TelemetryEncoder]) -> tuple:
+        """The constructor arguments of stream ``name`` (one of :data:`FLEET_STREAMS`) for the vehicles ``rows``
+        (whose encoders are ``encoders``), each an array over the rows or a constant."""
+        ms = self.time_us // 1000
+        if name == "GLOBAL_POSITION_INT":
+            return self._global_position_int(rows, ms)
+        if name == "VFR_HUD":
+            return self._vfr_hud(rows)
+        euler, quat, rates = self.attitude(rows, encoders)
+        if name == "ATTITUDE":
+            return (ms, *euler, *rates)
+        x, y, z, w = quat
+        return (ms, w, x, y, z, *rates)
+
+    def _global_position_int(self, rows, ms):
+        h = self.home
+        east, north, up = self.position[rows].T
+        lat0 = math.radians(h.latitude_deg)
+        lat = h.latitude_deg + np.degrees(north / EARTH_RADIUS_M)
+        lon = h.longitude_deg + np.degrees(east / (EARTH_RADIUS_M * math.cos(lat0)))
+        alt = h.altitude_m + up
+        ve, vn, vu = self.velocity[rows].T
+        vn, ve, vd = vn * 100.0, ve * 100.0, -vu * 100.0
+        heading = np.degrees(math.pi / 2 - self.course[rows]) % 360.0
+        hdg = _clamped_rows(heading * 100.0, 0, 2**16 - 1) % 36000
+        int32, int16 = (-2**31, 2**31 - 1), (-32768, 32767)
+        return (ms, _clamped_rows(lat * 1e7, *int32), _clamped_rows(lon * 1e7, *int32),
+                _clamped_rows(alt * 1000.0, *int32), _clamped_rows(up * 1000.0, *int32), _clamped_rows(vn, *int16),
+                _clamped_rows(ve, *int16), _clamped_rows(vd, *int16), hdg)
+
+    def _vfr_hud(self, rows):
+        speed, course = self.speed[rows], self.course[rows]
+        throttle = _clamped_rows(np.abs(self.throttle[rows]) * 100.0, 0, 100)
+        up = self.position[rows, 2]
+        with np.errstate(invalid="ignore"):
+            heading = np.where(course == course, np.floor(np.degrees(math.pi / 2 - course) % 360.0) % 360, 0.0)
+        return speed, speed, heading.astype(np.int64), throttle, self.home.altitude_m + up, self.velocity[rows, 2]
+
+    def attitude(self, rows: np.ndarray, encoders: Sequence[TelemetryEncoder]) -> tuple:
+        """Euler angles, quaternion (x, y, z, w) and body rates of the vehicles ``rows``, as arrays: what
+        ``TelemetryEncoder._euler_and_rates`` gives each, its rate state brought up to date as it does."""
+        if self._attitude is not None and np.array_equal(self._attitude[0], rows):
+            return self._attitude[1]
+        if self.body is None:
+            euler = euler_of(self.course[rows], self.flight_path[rows], self.bank[rows])
+        else:
+            euler = tuple(self.body[rows].T)
+        quat = quaternion_zyx_rows(euler[2], euler[1], euler[0])
+        quat = tuple(np.broadcast_to(c, rows.shape) for c in quat)
+        lasts = [e._last_attitude for e in encoders]
+        t = self.time_us
+        seen = np.array([last is not None for last in lasts])
+        last_us = np.array([last[0] if last is not None else t for last in lasts], dtype=np.int64)
+        last_quat = np.array([last[1] if last is not None else (0.0, 0.0, 0.0, 1.0) for last in lasts]).reshape(-1, 4)
+        rates = np.array([e._rates for e in encoders], dtype=float).reshape(-1, 3)
+        newer = t > last_us
+        moved = seen & newer
+        if moved.any():
+            dt = (t - last_us[moved]) * 1e-6
+            turn = relative_rotation_vector_rows(tuple(last_quat[moved].T), tuple(c[moved] for c in quat))
+            rates[moved] = np.column_stack([c / dt for c in turn])
+        quat_rows, rate_rows = np.column_stack(quat).tolist(), rates.tolist()
+        for e, q, r, first, later in zip(encoders, quat_rows, rate_rows, (~seen).tolist(), newer.tolist()):
+            if first or later:
+                e._last_attitude = (t, tuple(q))
+                if later:
+                    e._rates = tuple(r)
+                e._attitude_of = None
+        out = euler, quat, tuple(rates.T)
+        self._attitude = rows, out  # taken again for other rows, it is the same: their rate state is now up to date
+        return out

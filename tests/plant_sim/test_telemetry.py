@@ -120,3 +120,40 @@ def test_headings_are_whole_degrees_in_0_to_359_and_centidegrees_below_36000(cou
                      flight_path=0.0, bank=0.0, throttle=0.0, disturbance=(0.0, 0.0, 0.0), armed=False)
     assert encoder.message("VFR_HUD", s).heading == heading
     assert encoder.message("GLOBAL_POSITION_INT", s).hdg == 100 * heading
+
+
+@pytest.mark.parametrize("body", [False, True])
+def test_fleet_encoder_gives_each_encoders_fields_bit_for_bit(body):
+    """FleetEncoder's fields of the numpy-built streams are, value for value and bit for bit, what each vehicle's
+    TelemetryEncoder gives for its VehicleState: random states (a NaN course, headings near 0 and 360 deg, positions
+    off the integer range), the body's own attitude or the wind frame's, rates over several instants."""
+    from plant_sim.telemetry import FLEET_STREAMS, FleetEncoder
+
+    rng = np.random.default_rng(11 + body)
+    n, home = 40, Home(47.397742, 8.545594, 488.0)
+    scalar = [TelemetryEncoder(mavlink.MAVLink(None), home) for _ in range(n)]
+    fleet = [TelemetryEncoder(mavlink.MAVLink(None), home) for _ in range(n)]
+    rows = np.arange(n)
+    for t in (0, 20_000, 40_000, 40_000, 100_000):
+        position = rng.normal(0.0, 300.0, (n, 3))
+        position[0] = (3e6, -3e6, 5e5)  # beyond int32 at 1e7 per degree and 1000 per metre
+        velocity = rng.normal(0.0, 20.0, (n, 3))
+        speed = np.linalg.norm(velocity, axis=1)
+        course = rng.uniform(-math.pi, math.pi, n)
+        course[1], course[2], course[3] = math.nan, math.pi / 2 + 1e-17, math.pi / 2 - 1e-12
+        flight_path, bank, throttle = rng.uniform(-0.3, 0.3, n), rng.uniform(-0.8, 0.8, n), rng.uniform(-1.2, 1.2, n)
+        euler = rng.uniform(-1.0, 1.0, (n, 3)) if body else None
+        encoder = FleetEncoder(home, t, position, velocity, speed, course, flight_path, bank, throttle, euler)
+        states = [VehicleState(t, *row, armed=True, disturbance=(0.0, 0.0, 0.0),
+                               body=None if euler is None else tuple(euler[i].tolist()))
+                  for i, row in enumerate(zip(position.tolist(), velocity.tolist(), speed.tolist(), course.tolist(),
+                                              flight_path.tolist(), bank.tolist(), throttle.tolist()))]
+        for name in FLEET_STREAMS:
+            got = encoder.fields(name, rows, fleet)
+            for i, s in enumerate(states):
+                want = scalar[i].fields(name, s)
+                mine = [np.broadcast_to(np.asarray(v), (n,))[i].item() for v in got]
+                assert len(mine) == len(want), name
+                for a, b in zip(mine, want):
+                    assert type(a) is type(b) or (isinstance(b, int) and float(a).is_integer()), (name, i, a, b)
+                    assert repr(float(a)) == repr(float(b)), (name, i, a, b)

@@ -5,6 +5,7 @@ flight, the offboard-loss failsafe with its STATUSTEXT, a disarmed frozen
 vehicle, a stream interval that does not divide the step and irregular steps.
 """
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -54,3 +55,40 @@ def test_fleet_wide_streams_are_the_per_vehicle_encoders_bytes(name):
             assert packet == STREAM_CLASSES[stream](*vehicle.encoder.fields(stream, states[i])).pack(mav), (i, stream)
             checked += 1
     assert checked == 2 * vehicles
+
+
+@pytest.mark.parametrize("name", ["swarm-100"])
+def test_streams_built_for_the_fleet_at_once_are_each_vehicles_encoders_bytes(monkeypatch, name):
+    """GLOBAL_POSITION_INT, ATTITUDE, ATTITUDE_QUATERNION and VFR_HUD built in numpy for many vehicles
+    (FleetEncoder) are, packet for packet, what each vehicle's own encoder sends: the attitude rates over
+    several samples (turning, streams at intervals of their own, some sent one by one at the instant the fleet's
+    rates were taken) and integer fields clamped off the map included."""
+    mission = load_mission(MISSIONS / f"{name}.yaml")
+    together, each = Emulator(mission), Emulator(mission)
+    built = []
+    fleet_emit = Emulator._emit_fleet
+    monkeypatch.setattr(Emulator, "_emit_fleet", lambda self, n, rows, enc: built.append(n) or fleet_emit(self, n, rows, enc))
+    n = len(together.vehicles)
+    bank = np.linspace(-0.6, 0.6, n)
+    for e in (together, each):
+        for i in range(70):  # ATTITUDE at 20 Hz for most, so that the ATTITUDE_QUATERNIONs of a few come (one by
+            e.schedule.rows[i].set_interval("ATTITUDE", 50_000, 0)  # one) at the instant the fleet's rates were taken
+            if i % 6 == 0:
+                e.schedule.rows[i].set_interval("ATTITUDE_QUATERNION", 50_000, 0)
+        e.fleet.set_command(np.full(n, 5.0), e.fleet.mass * e.fleet.g * 1.1, bank)
+    got = {id(together): [], id(each): []}
+    for step in range(12):
+        for e in (together, each):
+            e.fleet.advance(0.05, 0.01)  # the plant moves (its vehicles are disarmed, so the emulator would not)
+            e.fleet.position[::7, 2] += 1e9 * (step == 5)  # off the map once: clamped integer fields
+            if e is each:
+                monkeypatch.setattr(mavwire, "NUMPY_ROWS", 10 ** 6)
+            e.advance(0.05)
+            monkeypatch.setattr(mavwire, "NUMPY_ROWS", 32)
+            for i in range(n):
+                got[id(e)].extend((i, p) for p in e.outgoing(i))
+    assert {"GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION", "VFR_HUD"} <= set(built)
+    fleet, alone = got[id(together)], got[id(each)]
+    assert len(fleet) == len(alone)
+    for k, (new, old) in enumerate(zip(fleet, alone)):
+        assert new == old, f"packet {k}: vehicle {new[0]} sent {describe(new[1])}, alone {describe(old[1])}"
