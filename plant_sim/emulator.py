@@ -229,6 +229,11 @@ class Emulator:
         """Packets vehicle ``index`` sent since the last call, in order, one MAVLink packet each."""
         return self.vehicles[index].take_outgoing()
 
+    def outgoing_all(self, indices: list[int]) -> list[list[bytes]]:
+        """:meth:`outgoing` of each vehicle ``indices[k]``, in one call."""
+        vehicles = self.vehicles
+        return [v.take_outgoing() if v.has_outgoing() else [] for v in map(vehicles.__getitem__, indices)]
+
     def mode(self, index: int) -> str:
         """Flight mode name of vehicle ``index``, e.g. ``"OFFBOARD"`` or ``"HOLD"``."""
         return self.vehicles[index].mode

@@ -176,6 +176,10 @@ class Px4Vehicle:
         out, self._outbox = self._outbox, []
         return out
 
+    def has_outgoing(self) -> bool:
+        """Whether packets were sent since the last :meth:`take_outgoing`."""
+        return bool(self._outbox)
+
     def send(self, msg: mavlink.MAVLink_message) -> None:
         if self.signing is not None:
             self.signing.before_send()

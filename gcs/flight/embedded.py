@@ -69,8 +69,11 @@ def lockstep_pair(mission: Mission, tlog_path: Path | None = None, signing_key: 
     # looked up on each call, so that gcs bench can time the emulator's methods
     def receive_all(items):  # the fleet's set-points of a tick in one call (Link.send_rows)
         emulator.receive_all(items)
+    def outgoing_all(indices):  # every pipe's packets of a poll in one call (Link.poll)
+        return emulator.outgoing_all(indices)
     pipes = [PipeConnection(f"pipe:{sysid}", lambda data, i=i: emulator.receive(i, data), partial(emulator.outgoing, i),
-                            tlog, write_many=receive_all, key=i) for i, sysid in enumerate(emulator.sysids)]
+                            tlog, write_many=receive_all, key=i, read_many=outgoing_all)
+             for i, sysid in enumerate(emulator.sysids)]
     for pipe, sysid in zip(pipes, emulator.sysids):
         pipe.vehicle = sysid
         if signing_key is not None:

@@ -84,6 +84,9 @@ class Connection:
         self.write_many: Callable[[list[tuple[object, bytes]]], None] | None = None
         """Where several connections' packets may go in one call (with :attr:`key`); None: one write each."""
         self.key: object = None
+        self.read_many: Callable[[list[object]], list[list[bytes]]] | None = None
+        """Where several connections' waiting bytes may be read in one call (by their :attr:`key`, as
+        :meth:`read_chunks` of each); None: each reads its own."""
         self.faults: LinkFaultModel | None = None
         """Injected faults between this end and the vehicles (tests, ``link_faults:``); None: a clean link."""
         self.vehicle: int = 0
@@ -232,15 +235,18 @@ class PipeConnection(Connection):
     ``write_many``, optional, takes several pipes' packets in one call, as a
     list of (``key``, bytes): :meth:`~gcs.link.vehicles.Link.send_rows`
     hands the fleet's set-points to the pipes that share it at once.
+    ``read_many``, optional, gives several pipes' waiting packets in one
+    call, ``read_many(keys)`` -> one list per key as ``read`` gives it:
+    :meth:`~gcs.link.vehicles.Link.poll` reads the pipes that share it at once.
     """
 
     def __init__(self, name: str, write: Callable[[bytes], None], read: Callable[[], list[bytes]],
                  tlog: Tlog | None = None, write_many: Callable[[list[tuple[object, bytes]]], None] | None = None,
-                 key: object = None):
+                 key: object = None, read_many: Callable[[list[object]], list[list[bytes]]] | None = None):
         self._write, self._read_bytes = write, read
         mav = mavlink.MAVLink(self, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID)
         super().__init__(name, mav, tlog)
-        self.write_many, self.key = write_many, key
+        self.write_many, self.key, self.read_many = write_many, key, read_many
 
     def write(self, buf: bytes) -> None:
         """The pymavlink file interface: ``MAVLink.send`` writes the packed packet here."""

@@ -231,37 +231,45 @@ class Link:
         """Read and handle the connections ``conns`` together; what each receives is logged as
         ``Connection.receive`` logs it."""
         chunks, owner = [], []
-        for conn in conns:
-            for data in conn.read_chunks():
-                chunks.append((conn._parser, data))
-                owner.append(conn)
+        read_many = conns[0].read_many if conns else None
+        if read_many is not None and all(c.read_many is read_many for c in conns):  # pipes that share a reader
+            waiting = read_many([c.key for c in conns])
+        else:
+            waiting = [conn.read_chunks() for conn in conns]
+        for conn, got in zip(conns, waiting):
+            if got:
+                parser = conn._parser
+                for data in got:
+                    chunks.append((parser, data))
+                    owner.append(conn)
         if not chunks:
             return
         batch = mavwire.parse_fleet(chunks, lambda c, data: owner[c].parse_rest(data))
-        columns: dict[int, tuple | None] = {}
-        vehicles = self.vehicles
+        plans: dict[int, tuple | bool] = {}
+        """Message id -> its telemetry columns (:attr:`_columns`), True for a message read whole (HEARTBEAT,
+        COMMAND_ACK, ...), False for one nobody handles."""
+        for kind, rows in batch.rows.items():
+            prepare = self._columns.get(kind)
+            plans[kind] = prepare(rows) if prepare is not None else kind in self._handled_ids
+        logged = any(conn.tlog is not None for conn in conns)
+        vehicles, rows_of = self.vehicles, batch.rows
         for c, kind, x in batch.events:
-            conn = owner[c]
             if kind < 0:
+                conn = owner[c]
                 if conn.tlog is not None:
                     conn.tlog.write(x.get_msgbuf())
                 self._dispatch(x, conn)
                 continue
-            rows = batch.rows[kind]
-            if conn.tlog is not None:
-                conn.tlog.write(rows.frames[x])
-            if kind not in columns:
-                prepare = self._columns.get(kind)
-                columns[kind] = prepare(rows) if prepare is not None else None
-            fields = columns[kind]
-            if fields is None:  # a message read whole (HEARTBEAT, COMMAND_ACK, ...), or one nobody handles
-                if kind in self._handled_ids:
-                    self._dispatch(rows.message(x), conn)
-                continue
-            sysids, handler, arguments = fields
-            vehicle = vehicles.get(sysids[x])
-            if vehicle is not None:
-                handler(vehicle, *arguments[x])
+            if logged and owner[c].tlog is not None:
+                owner[c].tlog.write(rows_of[kind].frames[x])
+            plan = plans[kind]
+            if plan is True:
+                self._dispatch(rows_of[kind].message(x), owner[c])
+            elif plan is not False:
+                sysids, handler, arguments = plan
+                vehicle = vehicles.get(sysids[x])
+                if vehicle is not None:
+                    handler(vehicle, *arguments[x])
 
     def _local_position_columns(self, rows: mavwire.Rows) -> tuple:
         f = rows.fields

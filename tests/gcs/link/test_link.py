@@ -126,7 +126,8 @@ def test_tlog_reads_back_with_pymavlink(paper, tmp_path):
 
 def test_lockstep_notices_a_missing_position(paper):
     transport = lockstep_transport(paper)
-    transport.link.connections[0]._read_bytes = lambda: []
+    pipe = transport.link.connections[0]
+    pipe._read_bytes, pipe.read_many = (lambda: []), None  # read alone, and nothing arrives
     transport._step_plant(0.02)
     transport._ticks += 1
     with pytest.raises(LinkError, match="lockstep: no position of time 20 ms from UAV1"):
