@@ -231,6 +231,13 @@ def _min(a, b):
 _SET_POINT_FIELDS = tuple(f.name for f in dataclass_fields(SetPoint))
 
 
+def set_point_of(values) -> SetPoint:
+    """``SetPoint(*values)``, its fields set directly (as :func:`set_points_of` does)."""
+    sp = object.__new__(SetPoint)
+    sp.__dict__.update(zip(_SET_POINT_FIELDS, values))
+    return sp
+
+
 def set_points_of(rows, ok) -> list[SetPoint | bool]:
     """``SetPoint(*row)`` of each row of floats where ``ok``, False elsewhere (:func:`decode_set_points`'s
     output, for many vehicles; the fields are set directly, without the frozen dataclass's slower ``__init__``)."""

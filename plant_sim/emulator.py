@@ -418,8 +418,7 @@ class Emulator:
         values = [mavwire.wire_values(cls, v.encoder.fields(name, states[i])) for v, i in zip(vehicles, rows)]
         packets = _PACKERS[name].pack_rows([v.mav.seq for v in vehicles], [v.sysid for v in vehicles], COMPONENT_ID,
                                            values)
-        for vehicle, packet in zip(vehicles, packets):
-            vehicle.emit_packed(packet)
+        Px4Vehicle.emit_all(vehicles, packets)
 
     def _fleet_encoder(self) -> FleetEncoder:
         """The fleet's telemetry state now, as :meth:`_states` takes it, for :class:`FleetEncoder`."""
@@ -437,8 +436,7 @@ class Emulator:
         fields = encoder.fields(name, rows, [v.encoder for v in vehicles])
         columns = mavwire.wire_values(STREAM_CLASSES[name], fields)
         packets = _PACKERS[name].pack([v.mav.seq for v in vehicles], self._sysid[rows], COMPONENT_ID, columns)
-        for vehicle, packet in zip(vehicles, packets):
-            vehicle.emit_packed(packet)
+        Px4Vehicle.emit_all(vehicles, packets)
 
     def _emit_vector(self, name: str, rows: np.ndarray, position, velocity, disturbance) -> None:
         """A control-rate stream for the vehicles ``rows`` from the fleet's arrays; TelemetryEncoder's bytes."""
@@ -452,8 +450,7 @@ class Emulator:
         else:  # columns of arrays
             columns = _vector_values(name, self.time_us, pos.T, vel.T, dist.T)
             packets = packer.pack(seq, self._sysid[rows], COMPONENT_ID, columns)
-        for vehicle, packet in zip(vehicles, packets):
-            vehicle.emit_packed(packet)
+        Px4Vehicle.emit_all(vehicles, packets)
 
 
 def _vector_values(name: str, time_us: int, position, velocity, disturbance) -> tuple:

@@ -37,6 +37,7 @@ from .attitude import (
     decode_px4_set_point,
     decode_set_point,
     decode_set_points,
+    set_point_of,
     set_points_of,
 )
 from .telemetry import DEFAULT_RATES_HZ, STREAM_IDS, Home, StreamSchedule, TelemetryEncoder, VehicleState
@@ -132,8 +133,8 @@ class Px4Vehicle:
         self._parser = mavwire.Parser(self.mav)  # pymavlink's parse_buffer, with whole valid frames decoded faster
         self.armed = False
         self.main_mode, self.sub_mode = HOLD
-        self.set_point: SetPoint | AttitudeSetPoint | None = None
-        """The last flyable set-point, decoded on receipt."""
+        self._set_point: SetPoint | AttitudeSetPoint | list[float] | None = None
+        """:attr:`set_point`, or the five values of a SetPoint that :func:`receive_all` stored (made on first use)."""
         self.set_point_us: int | None = None
         """Uptime at which it arrived."""
         self.loss_timeout_us = round(offboard_loss_timeout_s * 1e6)
@@ -158,6 +159,18 @@ class Px4Vehicle:
         }
 
     # -- state ---------------------------------------------------------------------------
+    @property
+    def set_point(self) -> SetPoint | AttitudeSetPoint | None:
+        """The last flyable set-point, decoded on receipt."""
+        sp = self._set_point
+        if type(sp) is list:  # stored by the fleet path as its values
+            sp = self._set_point = set_point_of(sp)
+        return sp
+
+    @set_point.setter
+    def set_point(self, value: SetPoint | AttitudeSetPoint | None) -> None:
+        self._set_point = value
+
     @property
     def mode(self) -> str:
         """Name of the flight mode, e.g. ``"OFFBOARD"`` or ``"HOLD"``."""
@@ -374,6 +387,14 @@ class Px4Vehicle:
         when."""
         self.send(self.heartbeat() if name == "HEARTBEAT" else self.encoder.message(name, s))
 
+    @staticmethod
+    def emit_all(vehicles: Sequence[Px4Vehicle], packets: Sequence[bytes]) -> None:
+        """:meth:`emit_packed` of ``packets[k]`` by ``vehicles[k]``, for each k."""
+        for vehicle, packet in zip(vehicles, packets):
+            vehicle._outbox.append(packet)
+            mav = vehicle.mav
+            mav.seq = (mav.seq + 1) % 256
+
     def emit_packed(self, packet: bytes) -> None:
         """Send a packet packed elsewhere (the emulator's fleet-wide telemetry) with this vehicle's ``mav.seq``."""
         self._outbox.append(packet)
@@ -475,10 +496,9 @@ def _store_set_points(items: Sequence[tuple[Px4Vehicle, bytes]], rows: mavwire.R
     good = flyable & ok & ~constants.px4 & (f["target_system"] == constants.sysid)
     taken = np.flatnonzero(good)
     values = np.column_stack(decoded)[taken]
-    set_points = set_points_of(values.tolist(), np.ones(len(taken), dtype=bool))
-    for c, sp in zip(taken.tolist(), set_points):
+    for c, sp in zip(taken.tolist(), values.tolist()):  # each a SetPoint's values, made into one when it is read
         vehicle = items[c][0]
-        vehicle.set_point, vehicle.set_point_us = sp, now_us
+        vehicle._set_point, vehicle.set_point_us = sp, now_us
     if len(taken) < n:
         others = np.flatnonzero(~good).tolist()
         args = zip(f["target_system"][others].tolist(), f["q"][others].tolist(),
