@@ -18,6 +18,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from operator import attrgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -126,6 +127,16 @@ class VehicleStatus:
         return hit[1] if hit is not None else np.full(3, np.nan)
 
 
+_FAULTS = attrgetter("faults")
+
+
+def _faulty(conns: Sequence[Connection]) -> bool:
+    """Whether injected faults act on any of ``conns`` now (``Connection.faulty``; each fault model asked once)."""
+    models = set(map(_FAULTS, conns))
+    models.discard(None)
+    return any(model.active for model in models)
+
+
 def _text(field) -> str:
     """A MAVLink char[] field as str, without its padding (pymavlink gives str or bytes)."""
     if isinstance(field, str):
@@ -210,8 +221,12 @@ class Link:
         columns (:meth:`_fleet`); a connection under faults hands its
         messages through its fault model (``Connection.receive``).
         """
+        ready = self._ready()
+        if not _faulty(ready):
+            self._fleet(ready)
+            return
         run: list[Connection] = []
-        for conn in self._ready():
+        for conn in ready:
             if conn.faulty:
                 self._fleet(run)
                 run = []
