@@ -140,10 +140,10 @@ class MavlinkTransport:
         else:
             self.link.poll()
             t = self._ticks * self.period
-            sample_time = np.array([v.sample_us() * 1e-6 for v in vs])
+            sample_time = np.array([v.sample_us() for v in vs]) * 1e-6
             due = self._ticks * round(1e6 * self.period) // 1000  # the emulator's clock is whole microseconds
-            stale = [] if self.faults else [v.name for v in vs if v.state_boot_ms != due]  # faults: freshest
-            if stale:
+            if not self.faults and any(v.state_boot_ms != due for v in vs):  # faults: the freshest
+                stale = [v.name for v in vs if v.state_boot_ms != due]
                 raise LinkError(f"lockstep: no position of time {due} ms from {', '.join(stale)}")
         position = np.array([v.position for v in vs])
         velocity = np.array([v.velocity for v in vs])

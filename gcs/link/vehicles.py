@@ -128,6 +128,10 @@ class VehicleStatus:
 
 
 _FAULTS = attrgetter("faults")
+_HEARTBEAT = (mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+"""The ground station's HEARTBEAT: type GCS, no autopilot, active, MAVLink version 3."""
+_HEARTBEAT_PACKER = mavwire.RowPacker(mavlink.MAVLink_heartbeat_message)
+_HEARTBEAT_COLUMNS = mavwire.wire_values(mavlink.MAVLink_heartbeat_message, _HEARTBEAT)
 
 
 def _faulty(conns: Sequence[Connection]) -> bool:
@@ -335,10 +339,11 @@ class Link:
         v.resync = False
         v.position, v.velocity = position, velocity
         v.state_boot_ms, v.state_at = time_boot_ms, self.clock()
-        if v.sample_complete():
-            v.sample_at = v.state_at
         if v.disturbance_us is None:  # a vehicle without the DIST stream: the sample is complete
+            v.sample_at = v.state_at
             v.add_lag(v.state_at - v.sample_us() * 1e-6)
+        elif time_boot_ms in v.truth:  # its DIST came first (v.sample_complete())
+            v.sample_at = v.state_at
 
     def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
         self._debug_vect(v, _text(msg.name) == "DIST", msg.time_usec, all(map(math.isfinite, (msg.x, msg.y, msg.z))),
@@ -356,14 +361,17 @@ class Link:
         ms = time_usec // 1000
         truth = v.truth
         if ms not in truth:
-            if truth and ms < v.truth_newest:
+            if not truth:
+                v.truth_newest = ms
+            elif ms < v.truth_newest:
                 v.truth_in_order = False
-            v.truth_newest = max(v.truth_newest, ms) if truth else ms
+            else:
+                v.truth_newest = ms
         truth[ms] = (time_usec, disturbance)
         if len(truth) > TRUTH_WINDOW:  # the oldest: while they came in order, the first key
             del truth[next(iter(truth)) if v.truth_in_order else min(truth)]
-        if v.state_at is not None and v.state_boot_ms == ms:
-            v.add_lag(v.state_at - v.sample_us() * 1e-6)
+        if v.state_boot_ms == ms and v.state_at is not None:
+            v.add_lag(v.state_at - time_usec * 1e-6)  # v.sample_us(): this DIST's microseconds
             v.sample_at = self.clock()
 
     def _on_ack(self, v: VehicleStatus, msg, conn) -> None:
@@ -387,10 +395,10 @@ class Link:
         self.poll()
         now = self.clock()
         if now >= self._next_heartbeat:
-            hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                                   mavlink.MAV_STATE_ACTIVE, 3)
-            for conn in self.connections:
-                conn.send(hb)
+            if not self._send_packed(self.connections, _HEARTBEAT_PACKER, _HEARTBEAT_COLUMNS):
+                hb = mavlink.MAVLink_heartbeat_message(*_HEARTBEAT)
+                for conn in self.connections:
+                    conn.send(hb)
             self._next_heartbeat = now + 1.0
         for v in self.vehicles.values():
             if not v.lost and v.heartbeat_at is not None and now - v.heartbeat_at > HEARTBEAT_LOST_S:
@@ -413,12 +421,17 @@ class Link:
         nor be under injected faults; otherwise each goes by :meth:`send`.
         Pipes that share a ``write_many`` take their packets in one call.
         """
-        conns = [self.vehicles[s].connection for s in sysids]
-        if any(c is None or c.signing is not None or c.faulty or c.mav.protocol_marker != mavwire.MAGIC_V2
-               for c in conns):
+        if not self._send_packed([self.vehicles[s].connection for s in sysids], packer, columns):
             for i, sysid in enumerate(sysids):
                 self.send(sysid, message(i))
-            return
+
+    def _send_packed(self, conns: list[Connection | None], packer: mavwire.RowPacker, columns: Sequence) -> bool:
+        """One packet of ``packer``'s type from ``columns`` to each connection ``conns[i]`` (in order, as
+        ``Connection.send`` would send it), all packed at once; False, and nothing sent, if some connection is
+        None, signs, is under injected faults or does not speak MAVLink 2."""
+        if any(c is None or c.signing is not None or c.faulty or c.mav.protocol_marker != mavwire.MAGIC_V2
+               for c in conns):
+            return False
         seq = []
         for conn in conns:  # in order: vehicles that share a connection take its numbers one after the other
             mav = conn.mav
@@ -436,6 +449,7 @@ class Link:
                 conn._write_packet(buf)
         for write_many, items in together.items():
             write_many(items)
+        return True
 
     def send_command(self, sysid: int, command: int, params: Sequence[float], confirmation: int = 0) -> None:
         """COMMAND_LONG to one autopilot without waiting: its ACK lands in ``acks`` when it comes."""

@@ -164,3 +164,31 @@ def test_least_lag_is_the_minimum_of_the_lag_window_as_lags_come_and_go():
         v.add_lag(float(lag))
         np.testing.assert_allclose(v.least_lag, lags[max(0, k + 1 - LAG_WINDOW):k + 1].min(), rtol=0, atol=0)
     assert len(v.lags) == LAG_WINDOW
+
+
+@pytest.mark.parametrize("pipes, shared", [(3, True), (40, True), (40, False)])
+def test_the_heartbeat_goes_to_every_pipe_as_connection_send_packs_it(pipes, shared):
+    """The ground station's 1 Hz HEARTBEAT, packed for all pipes at once (one write_many call where they share
+    it, in numpy from NUMPY_ROWS pipes on): on each pipe pymavlink's packet of its own sequence number."""
+    written, calls = [], []
+
+    def write_many(items):
+        calls.append(len(items))
+        written.extend(items)
+    conns = [PipeConnection(f"pipe:{i}", lambda data, i=i: written.append((i, data)), lambda: [],
+                            write_many=write_many if shared else None, key=i) for i in range(pipes)]
+    rng = np.random.default_rng(pipes)
+    for conn in conns:
+        conn.mav.seq = int(rng.integers(0, 256))
+    before = [conn.mav.seq for conn in conns]
+    link = Link(conns, [], clock=lambda: 0.0, sleep=lambda s: None)
+    link.service()
+    assert calls == ([pipes] if shared else [])
+    assert [i for i, _ in written] == list(range(pipes))
+    for (i, data), seq, conn in zip(written, before, conns):
+        mav = mavlink.MAVLink(None, srcSystem=conn.mav.srcSystem, srcComponent=conn.mav.srcComponent)
+        mav.seq = seq
+        assert data == mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                         mavlink.MAV_STATE_ACTIVE, 3).pack(mav)
+        assert conn.mav.seq == (seq + 1) % 256 and conn.mav.total_packets_sent == 1
+        assert conn.mav.total_bytes_sent == len(data)
