@@ -377,7 +377,9 @@ class Rows:
     zeros; bytes past the dialect's fields are dropped), as pymavlink's
     ``decode`` does, and read as one numpy structured array of
     :func:`field_dtype`: ``rows["x"]`` is every packet's ``x`` as pymavlink
-    would decode it, bit for bit.
+    would decode it, bit for bit.  The columns are read when first asked
+    for: a type that nobody reads (telemetry a ground station only logs)
+    costs no decode.
     """
 
     def __init__(self, decoder: _Decoder, frames: list[bytes], chunks: list[int] | None = None):
@@ -387,12 +389,34 @@ class Rows:
         """Each packet's bytes (what a tlog records)."""
         self.chunks = chunks
         """Each packet's chunk, the index in what :func:`parse_fleet` was given (None outside it)."""
-        size = decoder.size
+
+    @functools.cached_property
+    def fields(self) -> np.ndarray:
+        """Every row's payload as one structured array of :func:`field_dtype`."""
+        size = self._decoder.size
         full, zeros = size + MIN_FRAME, bytes(size)
-        payloads = b"".join([f[HEADER_LEN:-2] if len(f) == full else (f[HEADER_LEN:-2] + zeros)[:size] for f in frames])
-        self.fields = np.frombuffer(payloads, dtype=field_dtype(decoder.cls))
-        header = np.frombuffer(b"".join([f[:HEADER_LEN] for f in frames]), dtype=_HEADER_DTYPE)
-        self.seq, self.system, self.component = header["seq"], header["system"], header["component"]
+        payloads = b"".join([f[HEADER_LEN:-2] if len(f) == full else (f[HEADER_LEN:-2] + zeros)[:size]
+                             for f in self.frames])
+        return np.frombuffer(payloads, dtype=field_dtype(self.cls))
+
+    @functools.cached_property
+    def _header(self) -> np.ndarray:
+        return np.frombuffer(b"".join([f[:HEADER_LEN] for f in self.frames]), dtype=_HEADER_DTYPE)
+
+    @property
+    def seq(self) -> np.ndarray:
+        """Each row's sequence number."""
+        return self._header["seq"]
+
+    @property
+    def system(self) -> np.ndarray:
+        """Each row's sender system id."""
+        return self._header["system"]
+
+    @property
+    def component(self) -> np.ndarray:
+        """Each row's sender component id."""
+        return self._header["component"]
 
     def __len__(self) -> int:
         return len(self.frames)
