@@ -128,6 +128,7 @@ class VehicleStatus:
 
 
 _FAULTS = attrgetter("faults")
+_LOCAL_POSITION_NED, _DEBUG_VECT = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_DEBUG_VECT
 _HEARTBEAT = (mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
 """The ground station's HEARTBEAT: type GCS, no autopilot, active, MAVLink version 3."""
 _HEARTBEAT_PACKER = mavwire.RowPacker(mavlink.MAVLink_heartbeat_message)
@@ -271,6 +272,8 @@ class Link:
             prepare = self._columns.get(kind)
             plans[kind] = prepare(rows) if prepare is not None else kind in self._handled_ids
         logged = any(conn.tlog is not None for conn in conns)
+        if not logged and self._samples(batch, plans):
+            return
         vehicles, rows_of = self.vehicles, batch.rows
         for c, kind, x in batch.events:
             if kind < 0:
@@ -289,6 +292,31 @@ class Link:
                 vehicle = vehicles.get(sysids[x])
                 if vehicle is not None:
                     handler(vehicle, *arguments[x])
+
+    def _samples(self, batch: mavwire.Batch, plans: dict) -> bool:
+        """Handle the usual batch, each vehicle's sample (a LOCAL_POSITION_NED and right after it its DEBUG_VECT,
+        each in a chunk of its own) and telemetry nobody reads, pair by pair instead of event by event; False
+        (nothing done) for any other batch.  The handlers run in the event loop's order."""
+        rows = batch.rows
+        lpn, dv = rows.get(_LOCAL_POSITION_NED), rows.get(_DEBUG_VECT)
+        if lpn is None or dv is None or len(lpn) != len(dv) or True in plans.values():
+            return False  # a message read whole (HEARTBEAT, COMMAND_ACK, ...)
+        if len(batch.events) != sum(map(len, rows.values())):
+            return False  # pymavlink's messages among them
+        systems = lpn.system.tolist()
+        chunks = np.empty(2 * len(lpn), dtype=np.int64)
+        chunks[0::2], chunks[1::2] = lpn.chunks, dv.chunks
+        if systems != dv.system.tolist() or not (np.diff(chunks) > 0).all():
+            return False  # not each vehicle's position and then its DIST, in chunks of their own, one after the other
+        _, on_position, positions = plans[_LOCAL_POSITION_NED]
+        _, on_dist, dists = plans[_DEBUG_VECT]
+        vehicles = self.vehicles
+        for sysid, position, dist in zip(systems, positions, dists):
+            vehicle = vehicles.get(sysid)
+            if vehicle is not None:
+                on_position(vehicle, *position)
+                on_dist(vehicle, *dist)
+        return True
 
     def _local_position_columns(self, rows: mavwire.Rows) -> tuple:
         f = rows.fields

@@ -261,3 +261,47 @@ def test_the_dist_window_keeps_the_latest_samples_whatever_their_order():
         inbox.append(mavlink.MAVLink_debug_vect_message(b"DIST", 1000 * t + 7, 0.0, 0.0, 0.1).pack(mav))
     link.poll()
     assert sorted(link.vehicles[1].truth) == sorted(set(times))[-TRUTH_WINDOW:]
+
+
+def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_them(monkeypatch):
+    """The lockstep tick, each vehicle's LOCAL_POSITION_NED and then its DEBUG_VECT in chunks of their own,
+    handled pair by pair (Link._samples): every vehicle as event by event, under a clock that moves with every
+    reading; with stale, repeated, non-finite and not-DIST samples, a vehicle nobody flies and telemetry nobody
+    reads among them, and batches that are not such pairs (a heartbeat, a DIST missing)."""
+    lpn, dist = mavlink.MAVLink_local_position_ned_message, mavlink.MAVLink_debug_vect_message
+    nan = float("nan")
+    packers = {s: mavlink.MAVLink(None, s, 1) for s in (1, 2, 3, 9)}
+    ticks = []
+    for k in range(12):
+        tick = []
+        for s in (1, 2, 3, 9):
+            t = 20 * k if not (s == 2 and k == 5) else 20 * (k - 2)  # vehicle 2 once sends a stale state
+            x = nan if (s == 3 and k == 4) else 1.0 + k
+            name = b"DIST" if not (s == 1 and k == 7) else b"DISX"
+            tick.append((s, lpn(t, x, 2.0, -3.0, 0.5, 0.0, 0.1).pack(packers[s])))
+            tick.append((s, dist(name, 1000 * t + 3, 0.01 * k, 0.0, nan if (s == 2 and k == 9) else 0.1)
+                         .pack(packers[s])))
+            if k % 3 == 0:
+                tick.append((s, mavlink.MAVLink_attitude_message(t, 0.1, 0.2, 0.3, 0, 0, 0).pack(packers[s])))
+        if k == 6:
+            tick.append((1, mavlink.MAVLink_heartbeat_message(1, 12, 129, 6 << 16, 4, 3).pack(packers[1])))
+        if k == 8:
+            tick = tick[:-1]  # vehicle 9's DIST is missing
+        ticks.append(tick)
+    pipe_of = {1: 0, 2: 1, 3: 2, 9: 2}
+    states, paired = [], []
+    for pairs in (True, False):
+        samples = Link._samples
+        monkeypatch.setattr(Link, "_samples", lambda self, *a: paired.append(samples(self, *a)) or paired[-1]
+                            if pairs else False)
+        boxes = [[], [], []]
+        conns = [PipeConnection(f"pipe:{k}", lambda data: None, lambda box=box: [box.pop(0) for _ in range(len(box))])
+                 for k, box in enumerate(boxes)]
+        link = Link(conns, VEHICLES[:3], clock=_ticking(), sleep=lambda s: None)
+        for tick in ticks:
+            for s, data in tick:
+                boxes[pipe_of[s]].append(data)
+            link.poll()
+        states.append(_link_state(link))
+    assert states[0] == states[1]
+    assert 5 <= paired.count(True) < len(paired) == len(ticks) and states[0][0]  # some ticks taken, some rejected
