@@ -314,19 +314,33 @@ class RowPacker:
         for name, column in zip(self.layout.names[1:-1], columns, strict=True):
             rows[name] = column
         raw = rows.view(np.uint8).reshape(n, -1)
-        nonzero = raw[:, HEADER_LEN:HEADER_LEN + self.size] != 0
-        mlen = np.where(nonzero.any(axis=1), self.size - np.argmax(nonzero[:, ::-1], axis=1), 1)
+        size, stride = self.size, self.layout.itemsize
+        if raw[:, HEADER_LEN + size - 1].all():  # every payload ends in a nonzero byte: none is trimmed
+            mlen = size
+        else:
+            nonzero = raw[:, HEADER_LEN:HEADER_LEN + size] != 0
+            used = np.flatnonzero(nonzero.any(axis=0))
+            if len(used) and nonzero[:, used[-1]].all():  # the same last nonzero byte in every payload
+                mlen = int(used[-1]) + 1
+            else:
+                mlen = np.where(nonzero.any(axis=1), size - np.argmax(nonzero[:, ::-1], axis=1), 1)
         header = raw[:, :HEADER_LEN]
         header[:, 0], header[:, 1], header[:, 4], header[:, 5], header[:, 6] = MAGIC_V2, mlen, seq, system, component
         header[:, 7], header[:, 8], header[:, 9] = self.msgid & 0xFF, (self.msgid >> 8) & 0xFF, self.msgid >> 16
+        buf_of = rows.tobytes
+        if type(mlen) is int:  # one length: the CRC_EXTRA in one column, the packets in one comprehension
+            end = HEADER_LEN + mlen
+            raw[:, end] = self.extra  # the CRC covers it; its place then takes the CRC
+            buf = buf_of()
+            view = memoryview(buf)
+            return [buf[start:start + end] + mcrf4xx(view[start + 1:start + end + 1]).to_bytes(2, "little")
+                    for start in range(0, n * stride, stride)]
         end = HEADER_LEN + mlen
-        raw[np.arange(n), end] = self.extra  # the CRC covers it; its place then takes the CRC
-        buf, stride = rows.tobytes(), self.layout.itemsize
+        raw[np.arange(n), end] = self.extra
+        buf = buf_of()
         view = memoryview(buf)
-        out = []
-        for start, stop in zip(range(0, n * stride, stride), (end + np.arange(0, n * stride, stride)).tolist()):
-            out.append(buf[start:stop] + mcrf4xx(view[start + 1:stop + 1]).to_bytes(2, "little"))
-        return out
+        return [buf[start:stop] + mcrf4xx(view[start + 1:stop + 1]).to_bytes(2, "little")
+                for start, stop in zip(range(0, n * stride, stride), (end + np.arange(0, n * stride, stride)).tolist())]
 
     def pack_rows(self, seq: Sequence[int], system: Sequence[int], component: int, rows: Sequence) -> list[bytes]:
         """Packets of rows given as the payload's values in ``struct`` order (:func:`wire_values`)."""
