@@ -508,7 +508,8 @@ def _store_set_points(items: Sequence[tuple[Px4Vehicle, bytes]], rows: mavwire.R
         for c, (target, q, rate, thrust, mask, fly), sp in zip(others, args, decoded_rows):
             items[c][0]._set_attitude_target(target, q, rate, thrust, mask, now_us, lambda c=c: speeds([c])[0], sp, fly)
     for vehicle, _ in items:
-        vehicle._finish(now_us)
+        if vehicle.rejected or vehicle._reported:  # what _finish tests first: nothing to report otherwise
+            vehicle._finish(now_us)
     stored(taken, values)
     return [True] * n
 
