@@ -296,7 +296,15 @@ class Link:
     def _samples(self, batch: mavwire.Batch, plans: dict) -> bool:
         """Handle the usual batch, each vehicle's sample (a LOCAL_POSITION_NED and right after it its DEBUG_VECT,
         each in a chunk of its own) and telemetry nobody reads, pair by pair instead of event by event; False
-        (nothing done) for any other batch.  The handlers run in the event loop's order."""
+        (nothing done) for any other batch.
+
+        The pairs are taken in the event loop's order.  A pair that is the
+        vehicle's next sample in every respect (finite, named DIST, of the
+        position's instant, newer than the state and every DIST held, the
+        vehicle neither resyncing nor new to DIST) is stored here as
+        :meth:`_local_position` and :meth:`_debug_vect` store it, reading the
+        clock as often and in the same order; any other goes to them.
+        """
         rows = batch.rows
         lpn, dv = rows.get(_LOCAL_POSITION_NED), rows.get(_DEBUG_VECT)
         if lpn is None or dv is None or len(lpn) != len(dv) or True in plans.values():
@@ -310,12 +318,29 @@ class Link:
             return False  # not each vehicle's position and then its DIST, in chunks of their own, one after the other
         _, on_position, positions = plans[_LOCAL_POSITION_NED]
         _, on_dist, dists = plans[_DEBUG_VECT]
-        vehicles = self.vehicles
+        vehicles, clock = self.vehicles, self.clock
         for sysid, position, dist in zip(systems, positions, dists):
-            vehicle = vehicles.get(sysid)
-            if vehicle is not None:
-                on_position(vehicle, *position)
-                on_dist(vehicle, *dist)
+            v = vehicles.get(sysid)
+            if v is None:
+                continue
+            t, finite, xyz, uvw = position
+            named, us, fine, d = dist
+            newest, truth = v.state_boot_ms, v.truth
+            if not (finite and named and fine and us // 1000 == t and newest is not None and t > newest
+                    and not v.resync and truth and t > v.truth_newest and v.disturbance_us is not None):
+                on_position(v, *position)
+                on_dist(v, *dist)
+                continue
+            # The usual next sample, in order: what the two handlers do with it, their tests taken above.
+            v.position, v.velocity = xyz, uvw
+            v.state_boot_ms, v.state_at = t, clock()
+            v.disturbance, v.disturbance_us = d, us
+            v.truth_newest = t
+            truth[t] = (us, d)
+            if len(truth) > TRUTH_WINDOW:
+                del truth[next(iter(truth)) if v.truth_in_order else min(truth)]
+            v.add_lag(v.state_at - us * 1e-6)
+            v.sample_at = clock()
         return True
 
     def _local_position_columns(self, rows: mavwire.Rows) -> tuple:

@@ -272,7 +272,7 @@ def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_the
     nan = float("nan")
     packers = {s: mavlink.MAVLink(None, s, 1) for s in (1, 2, 3, 9)}
     ticks = []
-    for k in range(12):
+    for k in range(80):  # past the DIST window
         tick = []
         for s in (1, 2, 3, 9):
             t = 20 * k if not (s == 2 and k == 5) else 20 * (k - 2)  # vehicle 2 once sends a stale state
@@ -287,6 +287,8 @@ def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_the
             tick.append((1, mavlink.MAVLink_heartbeat_message(1, 12, 129, 6 << 16, 4, 3).pack(packers[1])))
         if k == 8:
             tick = tick[:-1]  # vehicle 9's DIST is missing
+        if k == 30:  # vehicle 3's DIST of this instant comes twice
+            tick.insert(6, (3, dist(b"DIST", 1000 * 20 * k + 3, 0.5, 0.0, 0.1).pack(packers[3])))
         ticks.append(tick)
     pipe_of = {1: 0, 2: 1, 3: 2, 9: 2}
     states, paired = [], []
@@ -302,6 +304,7 @@ def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_the
             for s, data in tick:
                 boxes[pipe_of[s]].append(data)
             link.poll()
-        states.append(_link_state(link))
+        states.append(_link_state(link) + [(v.truth_newest, v.truth_in_order, v.resync, list(v.lag_minima))
+                                           for v in link.vehicles.values()])
     assert states[0] == states[1]
-    assert 5 <= paired.count(True) < len(paired) == len(ticks) and states[0][0]  # some ticks taken, some rejected
+    assert 50 <= paired.count(True) < len(paired) == len(ticks) and states[0][0]  # most ticks taken, some rejected
