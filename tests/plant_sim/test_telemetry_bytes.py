@@ -67,7 +67,8 @@ def test_streams_built_for_the_fleet_at_once_are_each_vehicles_encoders_bytes(mo
     together, each = Emulator(mission), Emulator(mission)
     built = []
     fleet_emit = Emulator._emit_fleet
-    monkeypatch.setattr(Emulator, "_emit_fleet", lambda self, n, rows, enc: built.append(n) or fleet_emit(self, n, rows, enc))
+    monkeypatch.setattr(Emulator, "_emit_fleet",
+                        lambda self, name, rows, encoder: built.append(name) or fleet_emit(self, name, rows, encoder))
     n = len(together.vehicles)
     bank = np.linspace(-0.6, 0.6, n)
     for e in (together, each):
@@ -77,6 +78,7 @@ def test_streams_built_for_the_fleet_at_once_are_each_vehicles_encoders_bytes(mo
                 e.schedule.rows[i].set_interval("ATTITUDE_QUATERNION", 50_000, 0)
         e.fleet.set_command(np.full(n, 5.0), e.fleet.mass * e.fleet.g * 1.1, bank)
     got = {id(together): [], id(each): []}
+    numpy_rows = mavwire.NUMPY_ROWS
     for step in range(12):
         for e in (together, each):
             e.fleet.advance(0.05, 0.01)  # the plant moves (its vehicles are disarmed, so the emulator would not)
@@ -84,7 +86,7 @@ def test_streams_built_for_the_fleet_at_once_are_each_vehicles_encoders_bytes(mo
             if e is each:
                 monkeypatch.setattr(mavwire, "NUMPY_ROWS", 10 ** 6)
             e.advance(0.05)
-            monkeypatch.setattr(mavwire, "NUMPY_ROWS", 32)
+            monkeypatch.setattr(mavwire, "NUMPY_ROWS", numpy_rows)
             for i in range(n):
                 got[id(e)].extend((i, p) for p in e.outgoing(i))
     assert {"GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION", "VFR_HUD"} <= set(built)

@@ -293,9 +293,9 @@ def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_the
     pipe_of = {1: 0, 2: 1, 3: 2, 9: 2}
     states, paired = [], []
     for pairs in (True, False):
-        samples = Link._samples
-        monkeypatch.setattr(Link, "_samples", lambda self, *a: paired.append(samples(self, *a)) or paired[-1]
-                            if pairs else False)
+        def offered(self, *args, samples=Link._samples, pairs=pairs):
+            return paired.append(samples(self, *args)) or paired[-1] if pairs else False
+        monkeypatch.setattr(Link, "_samples", offered)
         boxes = [[], [], []]
         conns = [PipeConnection(f"pipe:{k}", lambda data: None, lambda box=box: [box.pop(0) for _ in range(len(box))])
                  for k, box in enumerate(boxes)]

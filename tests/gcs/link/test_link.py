@@ -185,7 +185,7 @@ def test_the_heartbeat_goes_to_every_pipe_as_connection_send_packs_it(pipes, sha
     link.service()
     assert calls == ([pipes] if shared else [])
     assert [i for i, _ in written] == list(range(pipes))
-    for (i, data), seq, conn in zip(written, before, conns):
+    for (_, data), seq, conn in zip(written, before, conns):
         mav = mavlink.MAVLink(None, srcSystem=conn.mav.srcSystem, srcComponent=conn.mav.srcComponent)
         mav.seq = seq
         assert data == mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
