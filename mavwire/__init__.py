@@ -314,19 +314,33 @@ class RowPacker:
         for name, column in zip(self.layout.names[1:-1], columns, strict=True):
             rows[name] = column
         raw = rows.view(np.uint8).reshape(n, -1)
-        nonzero = raw[:, HEADER_LEN:HEADER_LEN + self.size] != 0
-        mlen = np.where(nonzero.any(axis=1), self.size - np.argmax(nonzero[:, ::-1], axis=1), 1)
+        size, stride = self.size, self.layout.itemsize
+        if raw[:, HEADER_LEN + size - 1].all():  # every payload ends in a nonzero byte: none is trimmed
+            mlen = size
+        else:
+            nonzero = raw[:, HEADER_LEN:HEADER_LEN + size] != 0
+            used = np.flatnonzero(nonzero.any(axis=0))
+            if len(used) and nonzero[:, used[-1]].all():  # the same last nonzero byte in every payload
+                mlen = int(used[-1]) + 1
+            else:
+                mlen = np.where(nonzero.any(axis=1), size - np.argmax(nonzero[:, ::-1], axis=1), 1)
         header = raw[:, :HEADER_LEN]
         header[:, 0], header[:, 1], header[:, 4], header[:, 5], header[:, 6] = MAGIC_V2, mlen, seq, system, component
         header[:, 7], header[:, 8], header[:, 9] = self.msgid & 0xFF, (self.msgid >> 8) & 0xFF, self.msgid >> 16
+        buf_of = rows.tobytes
+        if type(mlen) is int:  # one length: the CRC_EXTRA in one column, the packets in one comprehension
+            end = HEADER_LEN + mlen
+            raw[:, end] = self.extra  # the CRC covers it; its place then takes the CRC
+            buf = buf_of()
+            view = memoryview(buf)
+            return [buf[start:start + end] + mcrf4xx(view[start + 1:start + end + 1]).to_bytes(2, "little")
+                    for start in range(0, n * stride, stride)]
         end = HEADER_LEN + mlen
-        raw[np.arange(n), end] = self.extra  # the CRC covers it; its place then takes the CRC
-        buf, stride = rows.tobytes(), self.layout.itemsize
+        raw[np.arange(n), end] = self.extra
+        buf = buf_of()
         view = memoryview(buf)
-        out = []
-        for start, stop in zip(range(0, n * stride, stride), (end + np.arange(0, n * stride, stride)).tolist()):
-            out.append(buf[start:stop] + mcrf4xx(view[start + 1:stop + 1]).to_bytes(2, "little"))
-        return out
+        return [buf[start:stop] + mcrf4xx(view[start + 1:stop + 1]).to_bytes(2, "little")
+                for start, stop in zip(range(0, n * stride, stride), (end + np.arange(0, n * stride, stride)).tolist())]
 
     def pack_rows(self, seq: Sequence[int], system: Sequence[int], component: int, rows: Sequence) -> list[bytes]:
         """Packets of rows given as the payload's values in ``struct`` order (:func:`wire_values`)."""
@@ -377,7 +391,9 @@ class Rows:
     zeros; bytes past the dialect's fields are dropped), as pymavlink's
     ``decode`` does, and read as one numpy structured array of
     :func:`field_dtype`: ``rows["x"]`` is every packet's ``x`` as pymavlink
-    would decode it, bit for bit.
+    would decode it, bit for bit.  The columns are read when first asked
+    for: a type that nobody reads (telemetry a ground station only logs)
+    costs no decode.
     """
 
     def __init__(self, decoder: _Decoder, frames: list[bytes], chunks: list[int] | None = None):
@@ -387,12 +403,34 @@ class Rows:
         """Each packet's bytes (what a tlog records)."""
         self.chunks = chunks
         """Each packet's chunk, the index in what :func:`parse_fleet` was given (None outside it)."""
-        size = decoder.size
+
+    @functools.cached_property
+    def fields(self) -> np.ndarray:
+        """Every row's payload as one structured array of :func:`field_dtype`."""
+        size = self._decoder.size
         full, zeros = size + MIN_FRAME, bytes(size)
-        payloads = b"".join([f[HEADER_LEN:-2] if len(f) == full else (f[HEADER_LEN:-2] + zeros)[:size] for f in frames])
-        self.fields = np.frombuffer(payloads, dtype=field_dtype(decoder.cls))
-        header = np.frombuffer(b"".join([f[:HEADER_LEN] for f in frames]), dtype=_HEADER_DTYPE)
-        self.seq, self.system, self.component = header["seq"], header["system"], header["component"]
+        payloads = b"".join([f[HEADER_LEN:-2] if len(f) == full else (f[HEADER_LEN:-2] + zeros)[:size]
+                             for f in self.frames])
+        return np.frombuffer(payloads, dtype=field_dtype(self.cls))
+
+    @functools.cached_property
+    def _header(self) -> np.ndarray:
+        return np.frombuffer(b"".join([f[:HEADER_LEN] for f in self.frames]), dtype=_HEADER_DTYPE)
+
+    @property
+    def seq(self) -> np.ndarray:
+        """Each row's sequence number."""
+        return self._header["seq"]
+
+    @property
+    def system(self) -> np.ndarray:
+        """Each row's sender system id."""
+        return self._header["system"]
+
+    @property
+    def component(self) -> np.ndarray:
+        """Each row's sender component id."""
+        return self._header["component"]
 
     def __len__(self) -> int:
         return len(self.frames)

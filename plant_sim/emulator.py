@@ -14,7 +14,10 @@ endpoints' modes and set-points are mirrored in arrays after each input, and
 the streams' due times are one (vehicles x streams) array, so a step costs a
 few whole-fleet numpy operations and touches only the vehicles that lose
 their set-points or have a message due; each stream is packed for all its
-due vehicles at once (:class:`mavwire.RowPacker`).  Disarmed
+due vehicles at once (:class:`mavwire.RowPacker`), and the position,
+attitude and HUD streams of many vehicles are built in numpy too
+(:class:`plant_sim.telemetry.FleetEncoder`, the same bits as each
+vehicle's own encoder).  Disarmed
 vehicles are frozen where they are, exosystem included; the dynamics' own
 clock, which drives the disturbance input w(t), runs only while at least one
 vehicle is armed.
@@ -41,7 +44,7 @@ from .attitude import Airframe, AttitudeSetPoint
 from .loiter import LoiterGuidance
 from .px4 import COMPONENT_ID, HOLD, OFFBOARD, Px4Vehicle
 from .scenario import fleet_from_mission
-from .telemetry import STREAM_CLASSES, STREAMS, FleetSchedule, Home, VehicleState
+from .telemetry import FLEET_STREAMS, STREAM_CLASSES, STREAMS, FleetEncoder, FleetSchedule, Home, VehicleState
 
 _NEVER = np.iinfo(np.int64).min // 2
 """The set-point time of a vehicle that has had none (older than any timeout)."""
@@ -49,6 +52,9 @@ _PACKERS = {name: mavwire.RowPacker(cls) for name, cls in STREAM_CLASSES.items()
 _VECTOR = [STREAMS.index("LOCAL_POSITION_NED"), STREAMS.index("DEBUG_VECT")]
 """The streams at the control rate, built from the fleet's arrays in numpy (columns of the schedule)."""
 _NOT_VECTOR = [k for k in range(len(STREAMS)) if k not in _VECTOR]
+_FLEET = np.isin(STREAMS, FLEET_STREAMS)
+"""The streams built for many vehicles at once in numpy (:class:`plant_sim.telemetry.FleetEncoder`) from
+:data:`mavwire.NUMPY_ROWS` due vehicles on; below that, each vehicle's encoder builds its own."""
 _HEARTBEAT = STREAMS.index("HEARTBEAT")
 
 
@@ -113,6 +119,7 @@ class Emulator:
         d = mission.vehicle_defaults
         home = Home(mission.home.latitude_deg, mission.home.longitude_deg, mission.home.altitude_m)
         n = len(self.sysids)
+        self._home = home
         self.schedule = FleetSchedule(n, rates_hz)
         """Every vehicle's telemetry due times; row i is ``vehicles[i].schedule``."""
         self.vehicles = [Px4Vehicle(sysid, airframe(mission, i), home, d.offboard_loss_timeout_s, self.schedule.rows[i],
@@ -132,6 +139,8 @@ class Emulator:
         """Per vehicle its last set-point: thrust, lift, bank, course, flight path."""
         self._set_point_us = np.full(n, _NEVER, dtype=np.int64)
         self._loss_timeout_us = np.array([v.loss_timeout_us for v in self.vehicles], dtype=np.int64)
+        self._constants = px4.FleetConstants(self.vehicles)
+        """The vehicles' airframes as arrays, for the fleet path of :meth:`receive_all`."""
         self._unsigned = np.array([not v.mav.signing.sign_outgoing for v in self.vehicles])
         """Vehicles whose telemetry may be packed fleet-wide (a signing vehicle signs each packet itself)."""
         self._alone = np.repeat(~self._unsigned[:, None], len(STREAMS), axis=1)
@@ -165,11 +174,24 @@ class Emulator:
     def receive_all(self, items: list[tuple[int, bytes]]) -> list[bool]:
         """:meth:`receive` of every (vehicle index, bytes) in order, parsed together (:func:`plant_sim.px4.receive_all`:
         the set-points of the whole fleet decoded at once); what each returns."""
-        accepted = px4.receive_all([(self.vehicles[i], data) for i, data in items], self.time_us,
-                                   lambda c: self._states([items[c][0]])[0],
-                                   lambda cs: self._speeds([items[c][0] for c in cs]),
-                                   lambda c: self._sync_modes(items[c][0]))
-        self._sync_set_points(dict.fromkeys(i for i, _ in items))  # nothing reads them in between: the last ones
+        indices = [i for i, _ in items]
+        vehicles = self.vehicles
+        done = []
+
+        def stored(datagrams: np.ndarray, values: np.ndarray) -> None:  # the usual tick: the flyable set-points
+            rows = np.asarray(indices)[datagrams]
+            self._set_point[rows], self._set_point_us[rows] = values, self.time_us
+            done.append(datagrams)
+        accepted = px4.receive_all([(vehicles[i], data) for i, data in items], self.time_us,
+                                   lambda c: self._states([indices[c]])[0],
+                                   lambda cs: self._speeds([indices[c] for c in cs]),
+                                   lambda c: self._sync_modes(indices[c]), self._constants.rows(indices), stored)
+        rest = indices
+        if done:
+            left = np.ones(len(items), dtype=bool)
+            left[done[0]] = False
+            rest = [indices[c] for c in np.flatnonzero(left).tolist()]
+        self._sync_set_points(dict.fromkeys(rest))  # nothing reads them in between: the last ones
         return accepted
 
     def advance(self, dt_s: float) -> None:
@@ -206,6 +228,11 @@ class Emulator:
     def outgoing(self, index: int) -> list[bytes]:
         """Packets vehicle ``index`` sent since the last call, in order, one MAVLink packet each."""
         return self.vehicles[index].take_outgoing()
+
+    def outgoing_all(self, indices: list[int]) -> list[list[bytes]]:
+        """:meth:`outgoing` of each vehicle ``indices[k]``, in one call."""
+        vehicles = self.vehicles
+        return [v.take_outgoing() if v.has_outgoing() else [] for v in map(vehicles.__getitem__, indices)]
 
     def mode(self, index: int) -> str:
         """Flight mode name of vehicle ``index``, e.g. ``"OFFBOARD"`` or ``"HOLD"``."""
@@ -358,12 +385,17 @@ class Emulator:
 
         Each stream is packed for all its due vehicles at once (LOCAL_POSITION_NED
         and DEBUG_VECT, the streams at the control rate, straight from the
-        fleet's arrays); a vehicle that signs, and HEARTBEAT, go one by one.
-        The per-vehicle state is taken once, for the vehicles that need it.
+        fleet's arrays; GLOBAL_POSITION_INT, ATTITUDE, ATTITUDE_QUATERNION and
+        VFR_HUD built in numpy from :data:`mavwire.NUMPY_ROWS` vehicles on); a
+        vehicle that signs, and HEARTBEAT, go one by one.  The per-vehicle state
+        is taken once, for the vehicles whose encoder needs it.
         """
-        rows = np.flatnonzero((due & self._needs_state).any(axis=1))
+        together = _FLEET & ((due & ~self._alone).sum(axis=0) >= mavwire.NUMPY_ROWS)  # streams built in numpy
+        state_of = due & self._needs_state
+        state_of[:, together] &= self._alone[:, together]
+        rows = np.flatnonzero(state_of.any(axis=1))
         states = dict(zip(rows.tolist(), self._states(rows))) if len(rows) else {}
-        arrays = None
+        arrays = encoder = None
         for k in np.flatnonzero(due.any(axis=0)).tolist():
             name, rows = STREAMS[k], np.flatnonzero(due[:, k])
             alone = self._alone[rows, k]
@@ -372,6 +404,9 @@ class Emulator:
                 if arrays is None:
                     arrays = *self.sent_state(), self.fleet.disturbance()
                 self._emit_vector(name, batch, *arrays)
+            elif together[k]:
+                encoder = encoder or self._fleet_encoder()
+                self._emit_fleet(name, batch, encoder)
             elif len(batch):
                 self._emit_rows(name, batch.tolist(), states)
             for i in rows[alone].tolist():
@@ -383,8 +418,25 @@ class Emulator:
         values = [mavwire.wire_values(cls, v.encoder.fields(name, states[i])) for v, i in zip(vehicles, rows)]
         packets = _PACKERS[name].pack_rows([v.mav.seq for v in vehicles], [v.sysid for v in vehicles], COMPONENT_ID,
                                            values)
-        for vehicle, packet in zip(vehicles, packets):
-            vehicle.emit_packed(packet)
+        Px4Vehicle.emit_all(vehicles, packets)
+
+    def _fleet_encoder(self) -> FleetEncoder:
+        """The fleet's telemetry state now, as :meth:`_states` takes it, for :class:`FleetEncoder`."""
+        f = self.fleet
+        speed, course, flight_path = f.flight_path()
+        throttle = f.throttle if _flies_attitude(f) else f.thrust / self.thrust_scale
+        body = np.column_stack(f.body_euler()) if _flies_attitude(f) else None
+        return FleetEncoder(self._home, self.time_us, *self.sent_state(), speed, course, flight_path, f.bank,
+                            throttle, body)
+
+    def _emit_fleet(self, name: str, rows: np.ndarray, encoder: FleetEncoder) -> None:
+        """One of :data:`plant_sim.telemetry.FLEET_STREAMS` for the vehicles ``rows``, built and packed for all
+        at once: each vehicle's encoder's bytes."""
+        vehicles = [self.vehicles[i] for i in rows.tolist()]
+        fields = encoder.fields(name, rows, [v.encoder for v in vehicles])
+        columns = mavwire.wire_values(STREAM_CLASSES[name], fields)
+        packets = _PACKERS[name].pack([v.mav.seq for v in vehicles], self._sysid[rows], COMPONENT_ID, columns)
+        Px4Vehicle.emit_all(vehicles, packets)
 
     def _emit_vector(self, name: str, rows: np.ndarray, position, velocity, disturbance) -> None:
         """A control-rate stream for the vehicles ``rows`` from the fleet's arrays; TelemetryEncoder's bytes."""
@@ -398,8 +450,7 @@ class Emulator:
         else:  # columns of arrays
             columns = _vector_values(name, self.time_us, pos.T, vel.T, dist.T)
             packets = packer.pack(seq, self._sysid[rows], COMPONENT_ID, columns)
-        for vehicle, packet in zip(vehicles, packets):
-            vehicle.emit_packed(packet)
+        Px4Vehicle.emit_all(vehicles, packets)
 
 
 def _vector_values(name: str, time_us: int, position, velocity, disturbance) -> tuple:

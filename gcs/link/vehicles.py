@@ -18,6 +18,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from operator import attrgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -81,6 +82,10 @@ class VehicleStatus:
     """Recent arrival lags of complete samples (link time - the vehicle's sample time), s (:meth:`add_lag`)."""
     least_lag: float = math.inf
     """``min(lags)``, kept up to date by :meth:`add_lag` (read twice a tick for every vehicle)."""
+    lag_minima: deque = field(default_factory=deque, repr=False)
+    """(count, lag) of the lags in :attr:`lags` that no later one undercuts, oldest first: the first is the least."""
+    lag_count: int = 0
+    """Lags appended so far."""
     truth: dict[int, tuple[int, np.ndarray]] = field(default_factory=dict)
     """Recent DIST samples by their time in ms: (us, ENU disturbance)."""
     truth_newest: int = 0
@@ -93,13 +98,17 @@ class VehicleStatus:
     """Accept the next position whatever its time (after the vehicle was lost)."""
 
     def add_lag(self, lag: float) -> None:
-        """Append to :attr:`lags` and keep :attr:`least_lag`; a full scan only when the least lag leaves."""
-        dropped = self.lags[0] if len(self.lags) == self.lags.maxlen else math.inf
+        """Append to :attr:`lags` and keep :attr:`least_lag`: the window's minimum from :attr:`lag_minima`, which
+        holds, oldest first, each lag that no later one is at or below (so its first is the least)."""
         self.lags.append(lag)
-        if lag <= self.least_lag:
-            self.least_lag = lag
-        elif dropped <= self.least_lag:
-            self.least_lag = min(self.lags)
+        minima, count = self.lag_minima, self.lag_count
+        while minima and minima[-1][1] >= lag:
+            minima.pop()
+        minima.append((count, lag))
+        if minima[0][0] <= count - self.lags.maxlen:  # the oldest has left the window
+            minima.popleft()
+        self.lag_count = count + 1
+        self.least_lag = minima[0][1]
 
     def sample_complete(self) -> bool:
         """Whether the truth (DIST), where the vehicle sends it, for the state's instant has arrived."""
@@ -116,6 +125,21 @@ class VehicleStatus:
             return None
         hit = self.truth.get(self.state_boot_ms)
         return hit[1] if hit is not None else np.full(3, np.nan)
+
+
+_FAULTS = attrgetter("faults")
+_LOCAL_POSITION_NED, _DEBUG_VECT = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_DEBUG_VECT
+_HEARTBEAT = (mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+"""The ground station's HEARTBEAT: type GCS, no autopilot, active, MAVLink version 3."""
+_HEARTBEAT_PACKER = mavwire.RowPacker(mavlink.MAVLink_heartbeat_message)
+_HEARTBEAT_COLUMNS = mavwire.wire_values(mavlink.MAVLink_heartbeat_message, _HEARTBEAT)
+
+
+def _faulty(conns: Sequence[Connection]) -> bool:
+    """Whether injected faults act on any of ``conns`` now (``Connection.faulty``; each fault model asked once)."""
+    models = set(map(_FAULTS, conns))
+    models.discard(None)
+    return any(model.active for model in models)
 
 
 def _text(field) -> str:
@@ -202,8 +226,12 @@ class Link:
         columns (:meth:`_fleet`); a connection under faults hands its
         messages through its fault model (``Connection.receive``).
         """
+        ready = self._ready()
+        if not _faulty(ready):
+            self._fleet(ready)
+            return
         run: list[Connection] = []
-        for conn in self._ready():
+        for conn in ready:
             if conn.faulty:
                 self._fleet(run)
                 run = []
@@ -223,37 +251,97 @@ class Link:
         """Read and handle the connections ``conns`` together; what each receives is logged as
         ``Connection.receive`` logs it."""
         chunks, owner = [], []
-        for conn in conns:
-            for data in conn.read_chunks():
-                chunks.append((conn._parser, data))
-                owner.append(conn)
+        read_many = conns[0].read_many if conns else None
+        if read_many is not None and all(c.read_many is read_many for c in conns):  # pipes that share a reader
+            waiting = read_many([c.key for c in conns])
+        else:
+            waiting = [conn.read_chunks() for conn in conns]
+        for conn, got in zip(conns, waiting):
+            if got:
+                parser = conn._parser
+                for data in got:
+                    chunks.append((parser, data))
+                    owner.append(conn)
         if not chunks:
             return
         batch = mavwire.parse_fleet(chunks, lambda c, data: owner[c].parse_rest(data))
-        columns: dict[int, tuple | None] = {}
-        vehicles = self.vehicles
+        plans: dict[int, tuple | bool] = {}
+        """Message id -> its telemetry columns (:attr:`_columns`), True for a message read whole (HEARTBEAT,
+        COMMAND_ACK, ...), False for one nobody handles."""
+        for kind, rows in batch.rows.items():
+            prepare = self._columns.get(kind)
+            plans[kind] = prepare(rows) if prepare is not None else kind in self._handled_ids
+        logged = any(conn.tlog is not None for conn in conns)
+        if not logged and self._samples(batch, plans):
+            return
+        vehicles, rows_of = self.vehicles, batch.rows
         for c, kind, x in batch.events:
-            conn = owner[c]
             if kind < 0:
+                conn = owner[c]
                 if conn.tlog is not None:
                     conn.tlog.write(x.get_msgbuf())
                 self._dispatch(x, conn)
                 continue
-            rows = batch.rows[kind]
-            if conn.tlog is not None:
-                conn.tlog.write(rows.frames[x])
-            if kind not in columns:
-                prepare = self._columns.get(kind)
-                columns[kind] = prepare(rows) if prepare is not None else None
-            fields = columns[kind]
-            if fields is None:  # a message read whole (HEARTBEAT, COMMAND_ACK, ...), or one nobody handles
-                if kind in self._handled_ids:
-                    self._dispatch(rows.message(x), conn)
+            if logged and owner[c].tlog is not None:
+                owner[c].tlog.write(rows_of[kind].frames[x])
+            plan = plans[kind]
+            if plan is True:
+                self._dispatch(rows_of[kind].message(x), owner[c])
+            elif plan is not False:
+                sysids, handler, arguments = plan
+                vehicle = vehicles.get(sysids[x])
+                if vehicle is not None:
+                    handler(vehicle, *arguments[x])
+
+    def _samples(self, batch: mavwire.Batch, plans: dict) -> bool:
+        """Handle the usual batch, each vehicle's sample (a LOCAL_POSITION_NED and right after it its DEBUG_VECT,
+        each in a chunk of its own) and telemetry nobody reads, pair by pair instead of event by event; False
+        (nothing done) for any other batch.
+
+        The pairs are taken in the event loop's order.  A pair that is the
+        vehicle's next sample in every respect (finite, named DIST, of the
+        position's instant, newer than the state and every DIST held, the
+        vehicle neither resyncing nor new to DIST) is stored here as
+        :meth:`_local_position` and :meth:`_debug_vect` store it, reading the
+        clock as often and in the same order; any other goes to them.
+        """
+        rows = batch.rows
+        lpn, dv = rows.get(_LOCAL_POSITION_NED), rows.get(_DEBUG_VECT)
+        if lpn is None or dv is None or len(lpn) != len(dv) or True in plans.values():
+            return False  # a message read whole (HEARTBEAT, COMMAND_ACK, ...)
+        if len(batch.events) != sum(map(len, rows.values())):
+            return False  # pymavlink's messages among them
+        systems = lpn.system.tolist()
+        chunks = np.empty(2 * len(lpn), dtype=np.int64)
+        chunks[0::2], chunks[1::2] = lpn.chunks, dv.chunks
+        if systems != dv.system.tolist() or not (np.diff(chunks) > 0).all():
+            return False  # not each vehicle's position and then its DIST, in chunks of their own, one after the other
+        _, on_position, positions = plans[_LOCAL_POSITION_NED]
+        _, on_dist, dists = plans[_DEBUG_VECT]
+        vehicles, clock = self.vehicles, self.clock
+        for sysid, position, dist in zip(systems, positions, dists):
+            v = vehicles.get(sysid)
+            if v is None:
                 continue
-            sysids, handler, arguments = fields
-            vehicle = vehicles.get(sysids[x])
-            if vehicle is not None:
-                handler(vehicle, *arguments[x])
+            t, finite, xyz, uvw = position
+            named, us, fine, d = dist
+            newest, truth = v.state_boot_ms, v.truth
+            if not (finite and named and fine and us // 1000 == t and newest is not None and t > newest
+                    and not v.resync and truth and t > v.truth_newest and v.disturbance_us is not None):
+                on_position(v, *position)
+                on_dist(v, *dist)
+                continue
+            # The usual next sample, in order: what the two handlers do with it, their tests taken above.
+            v.position, v.velocity = xyz, uvw
+            v.state_boot_ms, v.state_at = t, clock()
+            v.disturbance, v.disturbance_us = d, us
+            v.truth_newest = t
+            truth[t] = (us, d)
+            if len(truth) > TRUTH_WINDOW:
+                del truth[next(iter(truth)) if v.truth_in_order else min(truth)]
+            v.add_lag(v.state_at - us * 1e-6)
+            v.sample_at = clock()
+        return True
 
     def _local_position_columns(self, rows: mavwire.Rows) -> tuple:
         f = rows.fields
@@ -304,10 +392,11 @@ class Link:
         v.resync = False
         v.position, v.velocity = position, velocity
         v.state_boot_ms, v.state_at = time_boot_ms, self.clock()
-        if v.sample_complete():
-            v.sample_at = v.state_at
         if v.disturbance_us is None:  # a vehicle without the DIST stream: the sample is complete
+            v.sample_at = v.state_at
             v.add_lag(v.state_at - v.sample_us() * 1e-6)
+        elif time_boot_ms in v.truth:  # its DIST came first (v.sample_complete())
+            v.sample_at = v.state_at
 
     def _on_debug_vect(self, v: VehicleStatus, msg, conn) -> None:
         self._debug_vect(v, _text(msg.name) == "DIST", msg.time_usec, all(map(math.isfinite, (msg.x, msg.y, msg.z))),
@@ -325,14 +414,17 @@ class Link:
         ms = time_usec // 1000
         truth = v.truth
         if ms not in truth:
-            if truth and ms < v.truth_newest:
+            if not truth:
+                v.truth_newest = ms
+            elif ms < v.truth_newest:
                 v.truth_in_order = False
-            v.truth_newest = max(v.truth_newest, ms) if truth else ms
+            else:
+                v.truth_newest = ms
         truth[ms] = (time_usec, disturbance)
         if len(truth) > TRUTH_WINDOW:  # the oldest: while they came in order, the first key
             del truth[next(iter(truth)) if v.truth_in_order else min(truth)]
-        if v.state_at is not None and v.state_boot_ms == ms:
-            v.add_lag(v.state_at - v.sample_us() * 1e-6)
+        if v.state_boot_ms == ms and v.state_at is not None:
+            v.add_lag(v.state_at - time_usec * 1e-6)  # v.sample_us(): this DIST's microseconds
             v.sample_at = self.clock()
 
     def _on_ack(self, v: VehicleStatus, msg, conn) -> None:
@@ -356,10 +448,10 @@ class Link:
         self.poll()
         now = self.clock()
         if now >= self._next_heartbeat:
-            hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                                   mavlink.MAV_STATE_ACTIVE, 3)
-            for conn in self.connections:
-                conn.send(hb)
+            if not self._send_packed(self.connections, _HEARTBEAT_PACKER, _HEARTBEAT_COLUMNS):
+                hb = mavlink.MAVLink_heartbeat_message(*_HEARTBEAT)
+                for conn in self.connections:
+                    conn.send(hb)
             self._next_heartbeat = now + 1.0
         for v in self.vehicles.values():
             if not v.lost and v.heartbeat_at is not None and now - v.heartbeat_at > HEARTBEAT_LOST_S:
@@ -382,12 +474,17 @@ class Link:
         nor be under injected faults; otherwise each goes by :meth:`send`.
         Pipes that share a ``write_many`` take their packets in one call.
         """
-        conns = [self.vehicles[s].connection for s in sysids]
-        if any(c is None or c.signing is not None or c.faulty or c.mav.protocol_marker != mavwire.MAGIC_V2
-               for c in conns):
+        if not self._send_packed([self.vehicles[s].connection for s in sysids], packer, columns):
             for i, sysid in enumerate(sysids):
                 self.send(sysid, message(i))
-            return
+
+    def _send_packed(self, conns: list[Connection | None], packer: mavwire.RowPacker, columns: Sequence) -> bool:
+        """One packet of ``packer``'s type from ``columns`` to each connection ``conns[i]`` (in order, as
+        ``Connection.send`` would send it), all packed at once; False, and nothing sent, if some connection is
+        None, signs, is under injected faults or does not speak MAVLink 2."""
+        if any(c is None or c.signing is not None or c.faulty or c.mav.protocol_marker != mavwire.MAGIC_V2
+               for c in conns):
+            return False
         seq = []
         for conn in conns:  # in order: vehicles that share a connection take its numbers one after the other
             mav = conn.mav
@@ -405,6 +502,7 @@ class Link:
                 conn._write_packet(buf)
         for write_many, items in together.items():
             write_many(items)
+        return True
 
     def send_command(self, sysid: int, command: int, params: Sequence[float], confirmation: int = 0) -> None:
         """COMMAND_LONG to one autopilot without waiting: its ACK lands in ``acks`` when it comes."""
