@@ -173,17 +173,26 @@ def test_fuzz_receive_all_is_receive_of_each_datagram_in_turn(items, steady, sig
     assert np.array_equal(fleet.fleet.position, each.fleet.position)
 
 
+def _two_swarms():
+    """Two emulators of swarm-100 (one for the fleet path, one to receive each datagram in turn) and a sender."""
+    mission = load_mission(Path(mission_package.__file__).parent / "swarm-100.yaml")
+    return Emulator(mission), Emulator(mission), mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+
+
+def _rolled(rng, i: int) -> list[float]:
+    """A set-point quaternion rolled by a random angle; every seventh one not a unit quaternion (unflyable)."""
+    roll = float(rng.uniform(-0.6, 0.6))
+    return [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0] if i % 7 else [2.0, 0.0, 0.0, 0.0]
+
+
 def test_receive_all_of_a_fleets_worth_of_set_points_and_damage_is_receive_of_each():
     """100 vehicles, a set-point each (some damaged, unflyable, without pitch rate, addressed elsewhere), among
     commands: the numpy decode of the fleet path and the one-by-one path agree on every vehicle's set-point."""
-    mission = load_mission(Path(mission_package.__file__).parent / "swarm-100.yaml")
-    fleet, each = Emulator(mission), Emulator(mission)
-    sender = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    fleet, each, sender = _two_swarms()
     rng = np.random.default_rng(3)
     datagrams = []
     for i, sysid in enumerate(fleet.sysids):
-        roll = float(rng.uniform(-0.6, 0.6))
-        q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0] if i % 7 else [2.0, 0.0, 0.0, 0.0]  # unflyable
+        q = _rolled(rng, i)
         target = sysid if i % 11 else 0
         mask = [0x05, 0x07, 0x80, 0x05, 0x00][i % 5]
         packet = bytearray(sender.set_attitude_target_encode(i, target, 1, mask, q, 0.0, float(rng.normal()), 0.0,
@@ -206,15 +215,12 @@ def test_receive_all_of_a_set_point_each_stores_the_flyable_ones_at_once(monkeyp
     """The usual tick, one clean SET_ATTITUDE_TARGET per vehicle (some unflyable, some without pitch rate, some
     addressed elsewhere or rates only): the flyable ones are stored for all at once, and every vehicle's
     set-point, rejections and the emulator's arrays are those of receiving each datagram in turn."""
-    mission = load_mission(Path(mission_package.__file__).parent / "swarm-100.yaml")
-    fleet, each = Emulator(mission), Emulator(mission)
+    fleet, each, sender = _two_swarms()
     fleet.fleet.velocity[:] = each.fleet.velocity[:] = np.random.default_rng(4).normal(20.0, 3.0, (100, 3))
-    sender = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     rng = np.random.default_rng(5)
     datagrams = []
     for i, sysid in enumerate(fleet.sysids):
-        roll = float(rng.uniform(-0.6, 0.6))
-        q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0] if i % 7 else [2.0, 0.0, 0.0, 0.0]  # unflyable
+        q = _rolled(rng, i)
         rate = float(rng.normal()) if i % 17 else 2000.0  # beyond MAX_BODY_PITCH_RATE_RADPS
         datagrams.append((i, sender.set_attitude_target_encode(i, sysid if i % 11 else 0, 1, [0x05, 0x07, 0x80, 0x05][i % 4],
                                                                q, 0.0, rate, 0.0, float(rng.uniform(-0.2, 1.2)))
