@@ -152,6 +152,16 @@ def test_apf_trap_with_the_robust_filter():
     assert s["relaxed_steps"] == 0 and crossings_reported(rec)
 
 
+def test_cruise_commands_keep_within_the_bank_limit(tmp_path):
+    """Every bank the ground station commands on cruise is within the aircraft's bank limit: the filter's
+    answers on the lift floor (zero lift, u_z a rounding error below 0) keep the last bank instead of swinging
+    the roll set-point to 180 degrees."""
+    path = variant(tmp_path, "cruise.yaml", lambda d: d["run"].update(duration_s=1.0))
+    rec, _ = flown(path)
+    limit = np.radians(load_mission(path).vehicle_defaults.limits.bank_max_deg)
+    assert np.abs(rec.bank).max() <= limit + 1e-9
+
+
 @pytest.mark.slow
 def test_cruise_with_the_robust_filter():
     """The cruise mission at its real input limits (bank, load factor, thrust, stall): no collision, no sample

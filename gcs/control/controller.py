@@ -255,6 +255,7 @@ class FormationController:
         self._pending: list[tuple[np.ndarray, tuple, float, float, np.ndarray]] = []  # ..., u at its ramp's end
         self._held_end = None  # where the held input's ramp ends this step (None: it is held)
         self._uncommitted = None  # the last command, until commit() says what the vehicle applies
+        self._last_bank = None  # the last command's bank, for a command of zero lift
         self._last_delay = (0.0, 0.0)  # the window of the last command committed, after its control instant
         # the imperfect link: topology, trust, per-vehicle samples, and the candidate inputs of a lossy link
         self.law = self._base_law
@@ -634,8 +635,10 @@ class FormationController:
             guard = self.guard.filter(position, velocity, u, model.wind_axes(chi, gamma), drift, box, rate,
                                       horizon, moving, at_sample=at_sample)
             u = guard.input
-        command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift),
+        # zero lift keeps the last command's bank: the roll set-point does not swing with rounding noise
+        command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift, self._last_bank),
                                       self.mass, self.limits, self.g)
+        self._last_bank = np.clip(command.bank, -self.limits.bank_max, self.limits.bank_max)
         self._t, self._velocity, self._frame = t, measured_velocity, (chi, gamma)
         self._uncommitted = command  # what the observers assume is applied unless commit() says otherwise
         return ControlOutput(

@@ -293,7 +293,12 @@ class Allocation:
     (the autopilot's attitude lag, :mod:`gcs.control.lag`); None: held."""
 
 
-def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift: np.ndarray | bool = True) -> Allocation:
+ZERO_LIFT_G = 1e-6
+"""Lift |(u_y, u_z)| at or below this, g, is zero lift (the QP's tolerance): its bank is the one given."""
+
+
+def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift: np.ndarray | bool = True,
+             zero_lift_bank: np.ndarray | None = None) -> Allocation:
     """Allocation (47), corrected: ``mu = atan2(u_y, u_z)``, ``L = m g sqrt(u_y^2 + u_z^2)``, ``T = u_x m g``.
 
     NOTES.md: the printed ``L = u_y m g / sin(mu)`` is 0/0 in wings-level
@@ -301,6 +306,10 @@ def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift:
     ``u_z < 0``, the same point of the (u_y, u_z) plane is reached with ``L < 0``
     and ``|mu| <= 90 deg``, which is how a real aircraft pushes over; otherwise
     ``L >= 0`` and the bank may exceed 90 deg.
+
+    Zero lift (``|(u_y, u_z)| <= ZERO_LIFT_G``, the QP's tolerance) has no bank of its own: it gets
+    ``zero_lift_bank`` (wings level without it), not the atan2 of rounding noise, which for a
+    ``u_z`` of -1e-9 on the lift floor is 180 degrees, a roll set-point PX4 would fly inverted.
 
     Parameters
     ----------
@@ -312,6 +321,8 @@ def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift:
         Gravitational acceleration, m/s^2.
     negative_lift : bool or array_like of bool, shape (N,)
         Per vehicle: whether negative lift is allowed.
+    zero_lift_bank : array_like, shape (N,), optional
+        The bank of a vehicle asked for zero lift, rad (the controller passes its last command's).
 
     Returns
     -------
@@ -322,8 +333,11 @@ def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift:
     mg = np.asarray(mass, dtype=float) * g
     flip = np.where(np.asarray(negative_lift) & (u[:, 2] < 0.0), -1.0, 1.0)
     bank = np.arctan2(flip * u[:, 1], flip * u[:, 2])
-    lift = flip * mg * np.hypot(u[:, 1], u[:, 2])
-    return Allocation(thrust=mg * u[:, 0], lift=lift, bank=bank)
+    size = np.hypot(u[:, 1], u[:, 2])
+    zero = size <= ZERO_LIFT_G
+    if zero.any():
+        bank = np.where(zero, 0.0 if zero_lift_bank is None else zero_lift_bank, bank)
+    return Allocation(thrust=mg * u[:, 0], lift=flip * mg * size, bank=bank)
 
 
 def deallocate(alloc: Allocation, mass: np.ndarray, g: float = GRAVITY) -> np.ndarray:

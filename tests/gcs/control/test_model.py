@@ -221,6 +221,17 @@ class TestAllocation:
         np.testing.assert_allclose(alloc.lift * np.sin(alloc.bank), 3.0 * G * u[:, 1], atol=1e-12)
         np.testing.assert_allclose(alloc.lift * np.cos(alloc.bank), 3.0 * G * u[:, 2], atol=1e-12)
 
+    def test_zero_lift_has_the_bank_it_is_given(self):
+        """Lift within the QP's tolerance of zero: on the lift floor a u_z of -3e-9 gives atan2 180 degrees, a
+        roll set-point of inverted flight; zero lift gets the bank given (wings level without one)."""
+        u = np.array([[0.68, 8.9e-17, -3.1e-9], [0.5, -4e-17, 2e-10], [0.3, 0.2, 1.0]])
+        alloc = model.allocate(u, np.ones(3), negative_lift=False)
+        np.testing.assert_array_equal(alloc.bank[:2], 0.0)
+        assert alloc.bank[2] == np.arctan2(0.2, 1.0)
+        held = model.allocate(u, np.ones(3), negative_lift=False, zero_lift_bank=np.array([0.3, -0.2, 0.9]))
+        np.testing.assert_array_equal(held.bank, [0.3, -0.2, np.arctan2(0.2, 1.0)])
+        np.testing.assert_allclose(model.deallocate(held, np.ones(3)), u, atol=1e-8)
+
     def test_negative_lift_is_per_vehicle(self):
         """negative_lift may differ by vehicle; u_z >= 0 always gives L >= 0."""
         u = np.array([[0.0, 0.5, -1.0], [0.0, 0.5, -1.0], [0.0, 0.5, 1.0]])
