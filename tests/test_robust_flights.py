@@ -162,6 +162,24 @@ def test_cruise_commands_keep_within_the_bank_limit(tmp_path):
     assert np.abs(rec.bank).max() <= limit + 1e-9
 
 
+def test_the_report_counts_the_steps_the_lag_kept_the_input_from_the_command(tmp_path):
+    """On the px4 profile the autopilot ramps the applied input from the attitude reached to the one
+    commanded: metrics.json counts the steps on which it strayed beyond the stated model error, and the
+    report no longer says every barrier held by construction; the idealised paper vehicles apply the command
+    as it is (no such step)."""
+    from gcs.results.report import _safety_lines
+    lagging = variant(tmp_path, "cruise.yaml", lambda d: d["run"].update(duration_s=1.0))
+    _, cruise = flown(lagging)
+    assert cruise["summary"]["departure_steps"] > 0 and cruise["summary"]["departure_max_g"] > 0.01
+    assert cruise["summary"]["relaxed_steps"] == 0
+    line = _safety_lines({"robust_ido": cruise})[2]
+    assert "by construction" not in line and f"on {cruise['summary']['departure_steps']} steps" in line
+    ideal = variant(tmp_path, "paper.yaml", lambda d: d["run"].update(duration_s=1.0))
+    _, paper = flown(ideal)
+    assert paper["summary"]["departure_steps"] == 0
+    assert "by construction" in _safety_lines({"robust_ido": paper})[2]
+
+
 @pytest.mark.slow
 def test_cruise_with_the_robust_filter():
     """The cruise mission at its real input limits (bank, load factor, thrust, stall): no collision, no sample

@@ -118,6 +118,10 @@ class ControlOutput:
     """u of (43) before the robust filter, (N, 3); None without one."""
     guard: RobustResult | None = None
     """The robust filter's diagnostics, if it ran."""
+    departure: np.ndarray | None = None
+    """(N,) how far the input the vehicle applies strays from the command within the period, |u| in g: the
+    larger of its start's and its end's distance (an autopilot's lag ramps it from one to the other);
+    set by :meth:`FormationController.commit`."""
 
 
 class FormationController:
@@ -256,6 +260,7 @@ class FormationController:
         self._held_end = None  # where the held input's ramp ends this step (None: it is held)
         self._uncommitted = None  # the last command, until commit() says what the vehicle applies
         self._last_bank = None  # the last command's bank, for a command of zero lift
+        self._last_output: ControlOutput | None = None  # the last step's, which commit() completes
         self._last_delay = (0.0, 0.0)  # the window of the last command committed, after its control instant
         # the imperfect link: topology, trust, per-vehicle samples, and the candidate inputs of a lossy link
         self.law = self._base_law
@@ -641,7 +646,7 @@ class FormationController:
         self._last_bank = np.clip(command.bank, -self.limits.bank_max, self.limits.bank_max)
         self._t, self._velocity, self._frame = t, measured_velocity, (chi, gamma)
         self._uncommitted = command  # what the observers assume is applied unless commit() says otherwise
-        return ControlOutput(
+        self._last_output = ControlOutput(
             command=command, frame_chi=chi, frame_gamma=gamma, requested_input=u, saturation=sat,
             virtual_velocity=virtual, safe_velocity=safe, filtered_velocity=filtered.copy(),
             disturbance_estimate=d_hat,
@@ -649,6 +654,7 @@ class FormationController:
             eso_estimate=self.eso.estimate().copy() if self.eso is not None else None,
             safety=diag, untrusted=distrust, nominal_input=nominal if guard is not None else None, guard=guard,
         )
+        return self._last_output
 
     def commit(self, applied: Allocation, delay: tuple[float, float] | None = None) -> None:
         """Record the input the vehicle will actually apply (after the wire's quantisation).
@@ -674,6 +680,10 @@ class FormationController:
         u = model.deallocate(applied, self.mass, self.g)
         end = u if applied.ramp_to is None else model.deallocate(applied.ramp_to, self.mass, self.g)
         self._pending.append((u, self._frame, self._t + lo, self._t + hi, end))
+        if self._uncommitted is not None and self._last_output is not None:
+            asked = model.deallocate(self._uncommitted, self.mass, self.g)
+            self._last_output.departure = np.maximum(np.linalg.norm(u - asked, axis=1),
+                                                     np.linalg.norm(end - asked, axis=1))
         self._uncommitted = None
         if self.faults.input_hold_s is not None:
             if not self._history:  # what the vehicles held before: in effect until this one may have arrived

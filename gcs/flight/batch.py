@@ -114,7 +114,7 @@ class _BatchRecorder(_Recorder):
             virtual_velocity=vec(), safe_velocity=vec(), saturated=np.zeros((k, n), bool),
             qp_rows=np.zeros((k, b), int), qp_status=np.zeros((k, b), int), qp_time=np.zeros((k, b)),
             qp_active=np.zeros((k, n), int), lost=np.zeros((k, n), bool), state_age=np.zeros((k, n)),
-            guard_status=np.zeros((k, b), int), saturation_acted=np.zeros((k, n), bool),
+            guard_status=np.zeros((k, b), int), saturation_acted=np.zeros((k, n), bool), departure=np.zeros((k, n)),
         )
         self.guard_causes: list = [[] for _ in missions]
         self.substeps: list[tuple[np.ndarray, np.ndarray]] = []

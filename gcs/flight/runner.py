@@ -155,6 +155,8 @@ class Record:
     """Per relaxed or fallback step of the robust filter: (step index, the rows that gave)."""
     saturation_acted: np.ndarray | None = None
     """(K, N) bool: the projection onto the flyable inputs changed the command (after any robust filter)."""
+    departure: np.ndarray | None = None
+    """(K, N) how far the input applied within the period strayed from the command, g (ControlOutput.departure)."""
     substep_time: np.ndarray | None = None
     """(S,) times of the plant's integration substeps, where the transport reports them (lockstep)."""
     substep_position: np.ndarray | None = None
@@ -222,7 +224,7 @@ class _Recorder:
             virtual_velocity=vec(), safe_velocity=vec(), saturated=np.zeros((k, n), bool),
             qp_rows=np.zeros(k, int), qp_status=np.zeros(k, int), qp_time=np.zeros(k), qp_active=np.zeros((k, n), int),
             lost=np.zeros((k, n), bool), state_age=np.zeros((k, n)), guard_status=np.zeros(k, int),
-            saturation_acted=np.zeros((k, n), bool),
+            saturation_acted=np.zeros((k, n), bool), departure=np.zeros((k, n)),
         )
         self.guard_causes: list = []
         self.substeps: list[tuple[np.ndarray, np.ndarray]] = []
@@ -252,6 +254,8 @@ class _Recorder:
         a["safe_velocity"][k] = out.safe_velocity
         a["saturated"][k] = out.saturation.any
         a["saturation_acted"][k] = out.saturation.any
+        if out.departure is not None:
+            a["departure"][k] = out.departure
         if out.guard is not None:
             a["guard_status"][k] = GUARD_STATUS[out.guard.status]
             if out.guard.status in ("relaxed", "fallback"):

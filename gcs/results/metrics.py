@@ -18,6 +18,13 @@ DEFINITIONS = {
     "saturated_steps": "summary: control steps on which the projection onto the flyable inputs changed some "
                        "vehicle's command; with the robust filter, whose answer is flyable as it is, only steps it "
                        "could not solve",
+    "departure_steps": "summary: control steps on which the input some vehicle applied within the period strayed "
+                       "from the command by more than the stated model error covers (g |u_applied - u_command| > "
+                       "min(observer.ido.model_error_mps2) + 1e-3 m/s^2): a lagging autopilot ramps the applied "
+                       "input from the attitude it has to the one commanded, and its rate limits can keep it short; "
+                       "the robust filter's guarantee assumes its command in effect over the window, so on these "
+                       "steps the guarantee is not underpinned (docs/robust-filter.md); departure_max_g: the largest "
+                       "such distance, g",
     "relaxed_steps": "summary: steps on which the robust filter's QP was infeasible and was solved with slack "
                      "(relaxed) or fell back to the nearest flyable input (fallback); relaxed_by_cause counts them by "
                      "the kind of row that gave (obstacle, pair, untrusted, speed, solver); widened_steps: steps that "
@@ -151,6 +158,20 @@ def _safety_events(rec: Record) -> dict | None:
         out[f"{status}_steps"] = int(hit.sum())
         out[f"{status}_first_s"] = _r(rec.time[hit][0]) if hit.any() else None
     return out
+
+
+DEPARTURE_TOLERANCE_MPS2 = 1e-3
+"""Departures of the applied input below the stated model error plus this (float32 rounding on the wire) are
+covered."""
+
+
+def _departure(rec: Record) -> dict:
+    """departure_steps and departure_max_g (DEFINITIONS)."""
+    if rec.departure is None or not len(rec.departure):
+        return {"departure_steps": 0, "departure_max_g": 0.0}
+    covered = min(rec.mission.observer.ido.model_error_mps2) + DEPARTURE_TOLERANCE_MPS2
+    over = rec.departure * rec.mission.gravity_mps2 > covered
+    return {"departure_steps": int(over.any(axis=1).sum()), "departure_max_g": _r(float(rec.departure.max()))}
 
 
 def barrier_minimum(rec: Record) -> dict:
@@ -292,6 +313,7 @@ def run_metrics(rec: Record) -> dict:
         **barrier_minimum(rec),
         "samples_below_stall": int(sum(f["input_envelope"]["samples_below_stall"] for f in followers.values())),
         "saturated_steps": int(rec.saturation_acted.any(axis=1).sum()) if rec.saturation_acted is not None else 0,
+        **_departure(rec),
         **_guard(rec),
         "disturbance_bound": disturbance_bound(rec),
     }

@@ -564,8 +564,15 @@ def _safety_lines(runs: dict) -> list[str]:
                 causes = ", ".join(f"{n} {kind}" for kind, n in s["relaxed_by_cause"].items())
                 text += (f"; the QP was infeasible on {s['relaxed_steps']} steps ({causes}), which the events "
                          "list one by one: there the guarantee does not hold")
-            else:
+            elif not s.get("departure_steps"):
                 text += "; the QP was feasible on every step, so every barrier held by construction"
+            else:
+                text += "; the QP was feasible on every step"
+            if s.get("departure_steps"):
+                text += (f"; on {s['departure_steps']} steps the input applied strayed from the command by more "
+                         f"than the stated model error (up to {s['departure_max_g']:.3g} g: the autopilot's lag): "
+                         "there the guarantee, which takes the command in effect over the window, is not "
+                         "underpinned")
             text += f"; disturbance taken as {s['disturbance_bound']}"
         elif value < 0:
             text += f": {s['margin_used_m']:.3f} m inside the barrier, with no guarantee (the paper's chain)"

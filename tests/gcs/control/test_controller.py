@@ -289,3 +289,21 @@ def test_each_vehicle_has_its_own_robust_window(mission):
         np.testing.assert_allclose(window, expected, atol=1e-9)
         np.testing.assert_array_equal(exact, [False, False] + [True] * (n - 2))  # stale states are not
     assert at_sample[0].all()
+
+
+def test_commit_says_how_far_the_applied_input_strays_from_the_command(mission):
+    """ControlOutput.departure: the larger of the applied input's distances from the command at its start and
+    at its ramp's end, |u| in g per vehicle; zero where the vehicle applies the command as it is."""
+    ctl = make(mission)
+    t = 1.0
+    pos_l, vel_l, _ = leader(t)
+    offsets = np.array([v.offset_m for v in mission.vehicles], float)
+    ctl.reset(t, np.tile(vel_l, (4, 1)), DELTA_BOUNDS)
+    out = ctl.step(t, offsets + pos_l, np.tile(vel_l, (4, 1)))
+    asked = model.deallocate(out.command, ctl.mass, ctl.g)
+    start = asked + np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, -0.2, 0.0], [0.0, 0.0, 0.05]])
+    end = asked + np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.3], [0.0, 0.1, 0.0], [0.0, 0.0, 0.0]])
+    applied = model.allocate(start, ctl.mass, ctl.g)
+    applied = model.Allocation(applied.thrust, applied.lift, applied.bank, ramp_to=model.allocate(end, ctl.mass, ctl.g))
+    ctl.commit(applied)
+    np.testing.assert_allclose(out.departure, [0.0, 0.3, 0.2, 0.05], atol=1e-9)
