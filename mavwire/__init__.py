@@ -328,19 +328,26 @@ class RowPacker:
         header[:, 0], header[:, 1], header[:, 4], header[:, 5], header[:, 6] = MAGIC_V2, mlen, seq, system, component
         header[:, 7], header[:, 8], header[:, 9] = self.msgid & 0xFF, (self.msgid >> 8) & 0xFF, self.msgid >> 16
         buf_of = rows.tobytes
-        if type(mlen) is int:  # one length: the CRC_EXTRA in one column, the packets in one comprehension
+        if type(mlen) is int:  # one length: the CRC_EXTRA and then the CRC in one column, the packets cut at once
             end = HEADER_LEN + mlen
             raw[:, end] = self.extra  # the CRC covers it; its place then takes the CRC
+            view = memoryview(buf_of())
+            crc = np.fromiter(map(mcrf4xx, map(view.__getitem__, map(slice, range(1, n * stride, stride),
+                                                                       range(end + 1, n * stride, stride)))),
+                              dtype=np.uint16, count=n)
+            raw[:, end:end + 2] = crc.astype("<u2").view(np.uint8).reshape(n, 2)
             buf = buf_of()
-            view = memoryview(buf)
-            return [buf[start:start + end] + mcrf4xx(view[start + 1:start + end + 1]).to_bytes(2, "little")
-                    for start in range(0, n * stride, stride)]
-        end = HEADER_LEN + mlen
-        raw[np.arange(n), end] = self.extra
+            return list(map(buf.__getitem__, map(slice, range(0, n * stride, stride),
+                                                 range(end + 2, n * stride + 2, stride))))
+        end, every = HEADER_LEN + mlen, np.arange(n)
+        raw[every, end] = self.extra
+        view = memoryview(buf_of())
+        start = np.arange(0, n * stride, stride)
+        crc = np.fromiter(map(mcrf4xx, map(view.__getitem__, map(slice, (start + 1).tolist(), (start + end + 1).tolist()))),
+                          dtype=np.uint16, count=n)
+        raw[every, end], raw[every, end + 1] = crc & 0xFF, crc >> 8
         buf = buf_of()
-        view = memoryview(buf)
-        return [buf[start:stop] + mcrf4xx(view[start + 1:stop + 1]).to_bytes(2, "little")
-                for start, stop in zip(range(0, n * stride, stride), (end + np.arange(0, n * stride, stride)).tolist())]
+        return list(map(buf.__getitem__, map(slice, start.tolist(), (start + end + 2).tolist())))
 
     def pack_rows(self, seq: Sequence[int], system: Sequence[int], component: int, rows: Sequence) -> list[bytes]:
         """Packets of rows given as the payload's values in ``struct`` order (:func:`wire_values`)."""
