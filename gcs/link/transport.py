@@ -24,7 +24,7 @@ from .enums import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
 from .errors import LinkError
 from .faults import LinkFaultModel
 from .network import Tlog, UrlConnection
-from .vehicles import Link
+from .vehicles import Link, samples
 
 CONNECT_TIMEOUT_S = 10.0
 LATENCY_MARGIN_S = 0.005
@@ -135,20 +135,21 @@ class MavlinkTransport:
         vs = [self.link.vehicles[s] for s in self.sysids]
         if self.realtime:
             t = self._await_fresh(vs)
-            origin = self._origin_us or {}
-            sample_time = np.array([(v.sample_us() - origin.get(v.sysid, v.sample_us())) * 1e-6 for v in vs])
         else:
             self.link.poll()
             t = self._ticks * self.period
-            sample_time = np.array([v.sample_us() for v in vs]) * 1e-6
             due = self._ticks * round(1e6 * self.period) // 1000  # the emulator's clock is whole microseconds
             if not self.faults and any(v.state_boot_ms != due for v in vs):  # faults: the freshest
                 stale = [v.name for v in vs if v.state_boot_ms != due]
                 raise LinkError(f"lockstep: no position of time {due} ms from {', '.join(stale)}")
-        position = np.array([v.position for v in vs])
-        velocity = np.array([v.velocity for v in vs])
-        truth = [v.state_truth() for v in vs]
-        dist = None if any(d is None for d in truth) else np.array(truth)
+        us, position, velocity, truth = samples(vs)
+        if self.realtime:
+            origin = self._origin_us or {}
+            sample_time = np.array([(u - origin.get(v.sysid, u)) * 1e-6 for v, u in zip(vs, us)])
+        else:
+            sample_time = np.array(us) * 1e-6
+        position, velocity = np.array(position), np.array(velocity)
+        dist = None if truth is None else np.array(truth)
         self._speed = np.linalg.norm(velocity, axis=1)
         settled = self.engaged and self.link.clock() - self._engaged_at > MODE_SETTLE_S
         lost = np.array([v.lost or (settled and not (v.armed and v.mode == "OFFBOARD")) for v in vs])

@@ -127,6 +127,28 @@ class VehicleStatus:
         return hit[1] if hit is not None else np.full(3, np.nan)
 
 
+def samples(vehicles: Sequence[VehicleStatus]) -> tuple[list[int], list, list, list | None]:
+    """Each vehicle's :meth:`~VehicleStatus.sample_us`, position, velocity and :meth:`~VehicleStatus.state_truth`,
+    in one pass (the truth None if some vehicle sends no DIST)."""
+    us, position, velocity, truth = [], [], [], []
+    complete = True
+    for v in vehicles:
+        ms = v.state_boot_ms
+        hit = v.truth.get(ms)
+        position.append(v.position)
+        velocity.append(v.velocity)
+        if hit is not None:
+            us.append(hit[0])
+            truth.append(hit[1])
+            continue
+        us.append(1000 * ms)
+        if v.disturbance_us is None:
+            complete = False
+        else:
+            truth.append(np.full(3, np.nan))
+    return us, position, velocity, truth if complete else None
+
+
 _FAULTS = attrgetter("faults")
 _LOCAL_POSITION_NED, _DEBUG_VECT = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_DEBUG_VECT
 _HEARTBEAT = (mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
@@ -482,24 +504,34 @@ class Link:
         """One packet of ``packer``'s type from ``columns`` to each connection ``conns[i]`` (in order, as
         ``Connection.send`` would send it), all packed at once; False, and nothing sent, if some connection is
         None, signs, is under injected faults or does not speak MAVLink 2."""
-        if any(c is None or c.signing is not None or c.faulty or c.mav.protocol_marker != mavwire.MAGIC_V2
-               for c in conns):
-            return False
+        mavs = []
+        for c in conns:  # c.faulty, c.sent and the rest written out: this runs for every vehicle every tick
+            if c is None or c.signing is not None or (c.faults is not None and c.faults.active):
+                return False
+            mav = c.mav
+            if mav.protocol_marker != mavwire.MAGIC_V2:
+                return False
+            mavs.append(mav)
         seq = []
-        for conn in conns:  # in order: vehicles that share a connection take its numbers one after the other
-            mav = conn.mav
-            seq.append(mav.seq)
-            mav.seq = (mav.seq + 1) % 256
-        packets = packer.pack(seq, [c.mav.srcSystem for c in conns], [c.mav.srcComponent for c in conns], columns)
+        for mav in mavs:  # in order: vehicles that share a connection take its numbers one after the other
+            q = mav.seq
+            seq.append(q)
+            mav.seq = (q + 1) % 256
+        packets = packer.pack(seq, [m.srcSystem for m in mavs], [m.srcComponent for m in mavs], columns)
         together: dict = {}
-        for conn, buf in zip(conns, packets):
-            conn.sent(buf)
+        last, items = None, None
+        for conn, mav, buf in zip(conns, mavs, packets):
+            mav.total_packets_sent += 1  # Connection.sent
+            mav.total_bytes_sent += len(buf)
             if conn.tlog is not None:
                 conn.tlog.write(buf)
-            if conn.write_many is not None:
-                together.setdefault(conn.write_many, []).append((conn.key, buf))
-            else:
+            write_many = conn.write_many
+            if write_many is None:
                 conn._write_packet(buf)
+                continue
+            if write_many is not last:
+                last, items = write_many, together.setdefault(write_many, [])
+            items.append((conn.key, buf))
         for write_many, items in together.items():
             write_many(items)
         return True
