@@ -19,6 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+try:
+    from numpy._core.umath import clip as clip  # np.clip's own ufunc, without its Python layers (numpy >= 2)
+except ImportError:  # pragma: no cover
+    clip = np.clip
 _SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # its own inverse
 
 
@@ -35,6 +39,11 @@ def enu_from_ned(vec) -> np.ndarray:
 def enu_of_ned(north: float, east: float, down: float) -> np.ndarray:
     """One telemetry vector's components -> its ENU array: a swap and a sign, not a matrix product."""
     return np.array((east, north, -down), dtype=float)
+
+
+def norm(rows: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """``np.linalg.norm(rows, axis=1)`` of a real (N, k) array, the same operations without its checks."""
+    return np.sqrt(np.add.reduce(rows * rows, axis=1, keepdims=keepdims))
 
 
 def wrap_pi(angle):
@@ -60,9 +69,9 @@ def quaternion_zyx(roll, pitch, yaw) -> np.ndarray:
 def euler_of_quaternion(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of :func:`quaternion_zyx`: ``[w, x, y, z]`` (N, 4), normalised here -> (roll, pitch, yaw)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    w, x, y, z = (q / norm(q, keepdims=True)).T
     return (np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-            np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
+            np.arcsin(clip(2 * (w * y - z * x), -1.0, 1.0)),
             np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 

@@ -34,6 +34,7 @@ from mission import Mission
 from ..control.lag import AttitudeLag, LagModel
 from ..control.model import Allocation, acceleration, deallocate, drift
 from . import frames
+from .frames import clip
 
 TYPE_MASK = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
              | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
@@ -84,7 +85,7 @@ def encode(command: Allocation, course, flight_path_angle, speed, scales: Setpoi
     v_f = np.maximum(np.asarray(speed, dtype=float), scales.v_floor)
     rate = scales.g / v_f * (load - np.cos(gamma) * np.cos(mu))
     low = np.where(scales.reverse_thrust, -1.0, 0.0)
-    thrust = np.clip(np.asarray(command.thrust, dtype=float) / scales.thrust_scale, low, 1.0)
+    thrust = clip(np.asarray(command.thrust, dtype=float) / scales.thrust_scale, low, 1.0)
     f32 = np.float32
     return Setpoints(quaternion=frames.quaternion_from_wind(mu, course, gamma).astype(f32),
                      body_pitch_rate=rate.astype(f32), thrust=thrust.astype(f32))
@@ -185,14 +186,16 @@ def setpoint_scales(mission: Mission) -> SetpointScales | Px4Scales:
 def rotation_zyx(roll, pitch, yaw) -> np.ndarray:
     """(N, 3, 3) rotation FRD body -> NED of ZYX Euler angles, ``R_z(yaw) R_y(pitch) R_x(roll)``."""
     cr, sr, cp, spi, cy, sy = (f(x) for x in (roll, pitch, yaw) for f in (np.cos, np.sin))
-    return np.stack([np.stack([cy * cp, cy * spi * sr - sy * cr, cy * spi * cr + sy * sr], -1),
-                     np.stack([sy * cp, sy * spi * sr + cy * cr, sy * spi * cr - cy * sr], -1),
-                     np.stack([-spi, cp * sr, cp * cr], -1)], -2)
+    out = np.empty(np.broadcast(cr, cp, cy).shape + (3, 3), dtype=np.result_type(cr, cp, cy))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = cy * cp, cy * spi * sr - sy * cr, cy * spi * cr + sy * sr
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = sy * cp, sy * spi * sr + cy * cr, sy * spi * cr - cy * sr
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -spi, cp * sr, cp * cr
+    return out
 
 
 def euler_zyx(rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(roll, pitch, yaw) of (N, 3, 3) rotations, as PX4's ``matrix::Eulerf`` takes them (pitch in [-pi/2, pi/2])."""
-    pitch = np.arcsin(np.clip(-rotation[:, 2, 0], -1.0, 1.0))
+    pitch = np.arcsin(clip(-rotation[:, 2, 0], -1.0, 1.0))
     return (np.arctan2(rotation[:, 2, 1], rotation[:, 2, 2]), pitch,
             np.arctan2(rotation[:, 1, 0], rotation[:, 0, 0]))
 
@@ -217,12 +220,12 @@ def encode_px4(command: Allocation, course, flight_path_angle, speed, scales: Px
     course, gamma, mu = (np.asarray(x, dtype=float) for x in (course, flight_path_angle, command.bank))
     speed = np.asarray(speed, dtype=float)
     c_max = a["lift_coefficient_max"]
-    c_l = np.clip(np.asarray(command.lift, dtype=float) / scales.dynamic_pressure_area(speed), -c_max, c_max)
+    c_l = clip(np.asarray(command.lift, dtype=float) / scales.dynamic_pressure_area(speed), -c_max, c_max)
     alpha = (c_l - a["lift_coefficient_zero"]) / a["lift_curve_slope_per_rad"]
     roll, pitch, yaw = euler_zyx(body_attitude(course, gamma, mu, alpha))
     t_max = scales.max_thrust(speed)
     wanted = np.asarray(command.thrust, dtype=float) + scales.polar_drag_less_model(speed, c_l)
-    throttle = np.clip(wanted / np.where(t_max > 0, t_max, 1.0), 0.0, 1.0)
+    throttle = clip(wanted / np.where(t_max > 0, t_max, 1.0), 0.0, 1.0)
     f32 = np.float32
     return Setpoints(quaternion=frames.quaternion_zyx(roll, pitch, yaw).astype(f32),
                      body_pitch_rate=np.zeros(len(throttle), dtype=f32), thrust=throttle.astype(f32),
@@ -241,15 +244,17 @@ def coordinated(roll, pitch, course, flight_path_angle) -> tuple[np.ndarray, np.
     coordinated turn); alpha is body x's angle to the velocity in that plane,
     mu the lift direction's angle about the velocity from the vertical plane.
     """
-    roll, pitch, course, gamma = np.broadcast_arrays(*(np.asarray(x, dtype=float)
-                                                       for x in (roll, pitch, course, flight_path_angle)))
+    roll, pitch, course, gamma = (np.asarray(x, dtype=float) for x in (roll, pitch, course, flight_path_angle))
+    if not roll.shape == pitch.shape == course.shape == gamma.shape:
+        roll, pitch, course, gamma = np.broadcast_arrays(roll, pitch, course, gamma)
     chi_ned = np.pi / 2 - course
     cr, sr, cp, spi = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
     vh, vd = np.cos(gamma), -np.sin(gamma)  # a unit velocity
     a, b, c = cr * vh, sr * spi * vh, -sr * cp * vd
-    beta = np.arcsin(np.clip(c / np.maximum(np.hypot(a, b), 1e-12), -1.0, 1.0)) - np.arctan2(b, a)
+    beta = np.arcsin(clip(c / np.maximum(np.hypot(a, b), 1e-12), -1.0, 1.0)) - np.arctan2(b, a)
     body = rotation_zyx(roll, pitch, chi_ned - beta)
-    v_ned = np.stack([vh * np.cos(chi_ned), vh * np.sin(chi_ned), vd], -1)
+    v_ned = np.empty(vh.shape + (3,))
+    v_ned[..., 0], v_ned[..., 1], v_ned[..., 2] = vh * np.cos(chi_ned), vh * np.sin(chi_ned), vd
     v_body = np.einsum("nji,nj->ni", body, v_ned)
     alpha = np.arctan2(v_body[:, 2], v_body[:, 0])
     wind = np.einsum("nij,njk->nik", body, rotation_zyx(np.zeros_like(alpha), -alpha, np.zeros_like(alpha)))
@@ -273,13 +278,13 @@ def held_px4(sp: Setpoints, course, flight_path_angle, speed, scales: Px4Scales)
 def flown(roll, pitch, throttle, course, flight_path_angle, speed, scales: Px4Scales) -> Allocation:
     """(T, L, mu) of an attitude and throttle reached, flown along (chi, gamma) at V (:func:`held_px4`)."""
     a = scales.aircraft
-    roll = np.clip(roll, -a["roll_limit_rad"], a["roll_limit_rad"])
-    pitch = np.clip(pitch, a["pitch_limit_min_rad"], a["pitch_limit_max_rad"])
+    roll = clip(roll, -a["roll_limit_rad"], a["roll_limit_rad"])
+    pitch = clip(pitch, a["pitch_limit_min_rad"], a["pitch_limit_max_rad"])
     alpha, mu = coordinated(roll, pitch, course, flight_path_angle)
     c_max = a["lift_coefficient_max"]
-    c_l = np.clip(a["lift_coefficient_zero"] + a["lift_curve_slope_per_rad"] * alpha, -c_max, c_max)
+    c_l = clip(a["lift_coefficient_zero"] + a["lift_curve_slope_per_rad"] * alpha, -c_max, c_max)
     speed = np.asarray(speed, dtype=float)
-    thrust = np.clip(throttle, 0.0, 1.0) * scales.max_thrust(speed)
+    thrust = clip(throttle, 0.0, 1.0) * scales.max_thrust(speed)
     return Allocation(thrust=thrust - scales.polar_drag_less_model(speed, c_l),
                       lift=c_l * scales.dynamic_pressure_area(speed), bank=mu)
 
@@ -349,4 +354,4 @@ class Px4Encoder:
         a = acceleration(u, course, gamma, s.g, drift(v, s.g, s.drag_per_m))
         v1 = v + self.lag.period * (a if disturbance is None else a + disturbance)
         horizontal = np.hypot(v1[:, 0], v1[:, 1])
-        return np.arctan2(v1[:, 1], v1[:, 0]), np.arctan2(v1[:, 2], horizontal), np.linalg.norm(v1, axis=1)
+        return np.arctan2(v1[:, 1], v1[:, 0]), np.arctan2(v1[:, 2], horizontal), frames.norm(v1)
