@@ -479,9 +479,8 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
     unknown packets are pymavlink's alone.  ``tail`` returning None drops
     the whole chunk (the emulator's rule for a datagram pymavlink chokes on).
     """
-    groups: dict[int, list[bytes]] = {}
-    owners: dict[int, list[int]] = {}
-    decoders: dict[int, _Decoder] = {}
+    slots: dict[int, tuple[list[bytes], list[int], _Decoder]] = {}
+    """Message id -> its frames, their chunks and its decoder."""
     events: list[tuple[int, int, object]] = []
 
     for c, (parser, data) in enumerate(chunks):
@@ -491,17 +490,16 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
                 data = bytes(data)
             n = len(data)
             if n >= MIN_FRAME and data[0] == MAGIC_V2 and data[2] == 0 and data[1] + MIN_FRAME == n:
-                decoder = _DECODERS.get(data[7] | data[8] << 8 | data[9] << 16)  # one whole frame: the usual chunk
+                msgid = data[7] | data[8] << 8 | data[9] << 16  # one whole frame: the usual chunk
+                decoder = _DECODERS.get(msgid)
                 if decoder is not None and data[-2] | data[-1] << 8 == mcrf4xx(decoder.extra, mcrf4xx(data[1:-2])):
-                    msgid = decoder.cls.id  # what the loop below does with whole_frames' one frame, written out
-                    group = groups.get(msgid)
-                    if group is None:
-                        group = groups[msgid] = []
-                        owners[msgid] = []
-                        decoders[msgid] = decoder
+                    slot = slots.get(msgid)  # what the loop below does with whole_frames' one frame, written out
+                    if slot is None:
+                        slot = slots[msgid] = ([], [], decoder)
+                    group = slot[0]
                     events.append((c, msgid, len(group)))
                     group.append(data)
-                    owners[msgid].append(c)
+                    slot[1].append(c)
                     mav.total_bytes_received += n
                     mav.total_packets_received += 1
                     mav.have_prefix_error = False
@@ -509,14 +507,13 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
             found = whole_frames(data, memoryview(data))[0]
             for start, end, decoder, _ in found:
                 msgid = decoder.cls.id
-                group = groups.get(msgid)
-                if group is None:
-                    group = groups[msgid] = []
-                    owners[msgid] = []
-                    decoders[msgid] = decoder
+                slot = slots.get(msgid)
+                if slot is None:
+                    slot = slots[msgid] = ([], [], decoder)
+                group = slot[0]
                 events.append((c, msgid, len(group)))
                 group.append(data[start:end])
-                owners[msgid].append(c)
+                slot[1].append(c)
                 k = end
             parser.count(k, len(found))
         if k < len(data):
@@ -526,4 +523,4 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
                 del events[first:]
                 continue
             events.extend((c, -1, m) for m in messages)
-    return Batch({msgid: Rows(decoders[msgid], group, owners[msgid]) for msgid, group in groups.items()}, events)
+    return Batch({msgid: Rows(decoder, group, owners) for msgid, (group, owners, decoder) in slots.items()}, events)

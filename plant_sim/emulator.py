@@ -232,7 +232,7 @@ class Emulator:
     def outgoing_all(self, indices: list[int]) -> list[list[bytes]]:
         """:meth:`outgoing` of each vehicle ``indices[k]``, in one call."""
         vehicles = self.vehicles
-        return [v.take_outgoing() if v.has_outgoing() else [] for v in map(vehicles.__getitem__, indices)]
+        return [v.take_outgoing() if v._outbox else [] for v in map(vehicles.__getitem__, indices)]  # has_outgoing()
 
     def mode(self, index: int) -> str:
         """Flight mode name of vehicle ``index``, e.g. ``"OFFBOARD"`` or ``"HOLD"``."""

@@ -272,20 +272,16 @@ class Link:
     def _fleet(self, conns: list[Connection]) -> None:
         """Read and handle the connections ``conns`` together; what each receives is logged as
         ``Connection.receive`` logs it."""
-        chunks, owner = [], []
         read_many = conns[0].read_many if conns else None
         if read_many is not None and all(c.read_many is read_many for c in conns):  # pipes that share a reader
             waiting = read_many([c.key for c in conns])
         else:
             waiting = [conn.read_chunks() for conn in conns]
-        for conn, got in zip(conns, waiting):
-            if got:
-                parser = conn._parser
-                for data in got:
-                    chunks.append((parser, data))
-                    owner.append(conn)
-        if not chunks:
+        arrived = [(conn, got) for conn, got in zip(conns, waiting) if got]
+        if not arrived:
             return
+        chunks = [(conn._parser, data) for conn, got in arrived for data in got]
+        owner = [conn for conn, got in arrived for _ in got]
         batch = mavwire.parse_fleet(chunks, lambda c, data: owner[c].parse_rest(data))
         plans: dict[int, tuple | bool] = {}
         """Message id -> its telemetry columns (:attr:`_columns`), True for a message read whole (HEARTBEAT,
