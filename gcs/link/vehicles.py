@@ -18,7 +18,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -150,6 +150,8 @@ def samples(vehicles: Sequence[VehicleStatus]) -> tuple[list[int], list, list, l
 
 
 _FAULTS = attrgetter("faults")
+_KIND = itemgetter(1)
+"""An event's message id (:attr:`mavwire.Batch.events`)."""
 _LOCAL_POSITION_NED, _DEBUG_VECT = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_DEBUG_VECT
 _HEARTBEAT = (mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
 """The ground station's HEARTBEAT: type GCS, no autopilot, active, MAVLink version 3."""
@@ -313,8 +315,8 @@ class Link:
 
     def _samples(self, batch: mavwire.Batch, plans: dict) -> bool:
         """Handle the usual batch, each vehicle's sample (a LOCAL_POSITION_NED and right after it its DEBUG_VECT,
-        each in a chunk of its own) and telemetry nobody reads, pair by pair instead of event by event; False
-        (nothing done) for any other batch.
+        in chunks of their own, as the emulator's pipes carry them, or in one, as a UDP datagram does) and
+        telemetry nobody reads, pair by pair instead of event by event; False (nothing done) for any other batch.
 
         The pairs are taken in the event loop's order.  A pair that is the
         vehicle's next sample in every respect (finite, named DIST, of the
@@ -330,10 +332,13 @@ class Link:
         if len(batch.events) != sum(map(len, rows.values())):
             return False  # pymavlink's messages among them
         systems = lpn.system.tolist()
-        chunks = np.empty(2 * len(lpn), dtype=np.int64)
-        chunks[0::2], chunks[1::2] = lpn.chunks, dv.chunks
-        if systems != dv.system.tolist() or not (np.diff(chunks) > 0).all():
-            return False  # not each vehicle's position and then its DIST, in chunks of their own, one after the other
+        if systems != dv.system.tolist():
+            return False
+        kinds = np.fromiter(map(_KIND, batch.events), dtype=np.int64, count=len(batch.events))
+        order = np.empty(2 * len(lpn), dtype=np.int64)
+        order[0::2], order[1::2] = np.flatnonzero(kinds == _LOCAL_POSITION_NED), np.flatnonzero(kinds == _DEBUG_VECT)
+        if not (np.diff(order) > 0).all():
+            return False  # not each vehicle's position and then its DIST, one pair after the other
         _, on_position, positions = plans[_LOCAL_POSITION_NED]
         _, on_dist, dists = plans[_DEBUG_VECT]
         vehicles, clock = self.vehicles, self.clock

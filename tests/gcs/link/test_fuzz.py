@@ -12,6 +12,7 @@ import socket
 import time
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
@@ -263,11 +264,13 @@ def test_the_dist_window_keeps_the_latest_samples_whatever_their_order():
     assert sorted(link.vehicles[1].truth) == sorted(set(times))[-TRUTH_WINDOW:]
 
 
-def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_them(monkeypatch):
-    """The lockstep tick, each vehicle's LOCAL_POSITION_NED and then its DEBUG_VECT in chunks of their own,
-    handled pair by pair (Link._samples): every vehicle as event by event, under a clock that moves with every
-    reading; with stale, repeated, non-finite and not-DIST samples, a vehicle nobody flies and telemetry nobody
-    reads among them, and batches that are not such pairs (a heartbeat, a DIST missing)."""
+@pytest.mark.parametrize("joined", [False, True], ids=["pipes", "datagrams"])
+def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_them(monkeypatch, joined):
+    """The lockstep tick, each vehicle's LOCAL_POSITION_NED and then its DEBUG_VECT in chunks of their own (or,
+    ``joined``, in one, as plant-sim's datagrams carry them), handled pair by pair (Link._samples): every vehicle
+    as event by event, under a clock that moves with every reading; with stale, repeated, non-finite and
+    not-DIST samples, a vehicle nobody flies and telemetry nobody reads among them, and batches that are not
+    such pairs (a heartbeat, a DIST missing, a DIST before its position in one chunk)."""
     lpn, dist = mavlink.MAVLink_local_position_ned_message, mavlink.MAVLink_debug_vect_message
     nan = float("nan")
     packers = {s: mavlink.MAVLink(None, s, 1) for s in (1, 2, 3, 9)}
@@ -289,6 +292,16 @@ def test_the_sample_pairs_of_link_poll_are_handled_as_the_event_loop_handles_the
             tick = tick[:-1]  # vehicle 9's DIST is missing
         if k == 30:  # vehicle 3's DIST of this instant comes twice
             tick.insert(6, (3, dist(b"DIST", 1000 * 20 * k + 3, 0.5, 0.0, 0.1).pack(packers[3])))
+        if k == 40:  # vehicle 2's DIST before its position
+            tick[2:4] = tick[3:1:-1]
+        if joined:  # each vehicle's messages of the tick in one chunk
+            chunks = []
+            for s, data in tick:
+                if chunks and chunks[-1][0] == s:
+                    chunks[-1] = (s, chunks[-1][1] + data)
+                else:
+                    chunks.append((s, data))
+            tick = chunks
         ticks.append(tick)
     pipe_of = {1: 0, 2: 1, 3: 2, 9: 2}
     states, paired = [], []
