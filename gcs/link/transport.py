@@ -231,15 +231,12 @@ class MavlinkTransport:
         estimated as the least arrival lag seen recently (the lag of the
         fastest packet); the uplink adds at most LATENCY_MARGIN_S.
         """
-        lo, hi = [], []
-        for sysid in self.sysids:
-            v = self.link.vehicles[sysid]
-            if not v.lags or v.lost:
-                continue
-            sampled = v.sample_us() * 1e-6 + v.least_lag
-            lo.append(sent_from - sampled)
-            hi.append(sent_to - sampled + LATENCY_MARGIN_S)
-        return (max(0.0, min(lo)), max(hi)) if lo else None
+        vehicles = self.link.vehicles
+        sampled = [v.sample_us() * 1e-6 + v.least_lag for v in map(vehicles.__getitem__, self.sysids)
+                   if v.lags and not v.lost]
+        # min over the vehicles of sent_from - sampled, max of sent_to - sampled + margin: subtraction is monotonic
+        # in rounding too, so these are those of the latest and the earliest sample, exactly
+        return (max(0.0, sent_from - max(sampled)), sent_to - min(sampled) + LATENCY_MARGIN_S) if sampled else None
 
     def _time_tick(self, sent: float) -> None:
         """Record the tick just sent in :attr:`ticks`.
@@ -250,13 +247,20 @@ class MavlinkTransport:
         on this clock (a vehicle's sample time plus its least arrival lag,
         plus one control period; the earliest over the vehicles).
         """
-        vs = [v for v in (self.link.vehicles[s] for s in self.sysids)
-              if not v.lost and v.lags and v.sample_at is not None and v.sysid in (self._origin_us or {})]
-        if not vs:
+        origin = self._origin_us or {}
+        due, since, last = [], [], []
+        for v in map(self.link.vehicles.__getitem__, self.sysids):
+            if v.lost or not v.lags or v.sample_at is None or v.sysid not in origin:
+                continue
+            us = v.sample_us()
+            due.append(us * 1e-6 + v.least_lag)
+            since.append((us - origin[v.sysid]) * 1e-6)
+            last.append(v.sample_at)
+        if not due:
             return
-        due_next = min(v.sample_us() * 1e-6 + v.least_lag for v in vs) + self.period
-        index = round(float(np.median([(v.sample_us() - self._origin_us[v.sysid]) * 1e-6 for v in vs])) / self.period)
-        self.ticks.append((index, sent - max(v.sample_at for v in vs), sent <= due_next))
+        due_next = min(due) + self.period
+        index = round(float(np.median(since)) / self.period)
+        self.ticks.append((index, sent - max(last), sent <= due_next))
 
     def _send_last(self) -> None:
         ms = int(1e3 * (self.link.clock() - self._origin)) if self.realtime else round(1e3 * self._ticks * self.period)
