@@ -206,6 +206,10 @@ class Link:
         """Telemetry refused by content: ``non_finite`` (a NaN or inf position, velocity or DIST; the
         previous state stands, and an unknown state stays NaN)."""
         self._next_heartbeat = -np.inf
+        self._oldest_heartbeat = math.inf
+        """At most the earliest heartbeat time of the vehicles not lost (a newer heartbeat leaves it low until
+        :meth:`service` next looks at every vehicle): while no vehicle's heartbeat is older than the loss timeout,
+        none is."""
         self._fds = [c.fileno() for c in self.connections]
         """Each connection's descriptor (None: nothing to wait on), fixed once it is open."""
         self._poll_set = select.poll()
@@ -390,6 +394,8 @@ class Link:
         elif conn.vehicle != v.sysid:  # several vehicles on it: broadcasts take no one vehicle's channel
             conn.vehicle, conn.shared = 0, True
         v.heartbeat_at = self.clock()
+        if v.heartbeat_at < self._oldest_heartbeat:
+            self._oldest_heartbeat = v.heartbeat_at
         px4 = msg.autopilot == mavlink.MAV_AUTOPILOT_PX4
         v.mode = px4_mode_name(msg.custom_mode) if px4 else f"mode {msg.custom_mode}"
         v.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -476,10 +482,17 @@ class Link:
                 for conn in self.connections:
                     conn.send(hb)
             self._next_heartbeat = now + 1.0
+        if now - self._oldest_heartbeat <= HEARTBEAT_LOST_S:
+            return  # nobody silent that long (subtraction is monotonic: the oldest heartbeat is the first to age)
+        oldest = math.inf
         for v in self.vehicles.values():
-            if not v.lost and v.heartbeat_at is not None and now - v.heartbeat_at > HEARTBEAT_LOST_S:
-                v.lost = True
-                self.event(f"{v.name} (sysid {v.sysid}) lost: no heartbeat for {now - v.heartbeat_at:.1f} s")
+            if not v.lost and v.heartbeat_at is not None:
+                if now - v.heartbeat_at > HEARTBEAT_LOST_S:
+                    v.lost = True
+                    self.event(f"{v.name} (sysid {v.sysid}) lost: no heartbeat for {now - v.heartbeat_at:.1f} s")
+                else:
+                    oldest = min(oldest, v.heartbeat_at)
+        self._oldest_heartbeat = oldest
 
     def send(self, sysid: int, msg) -> None:
         """To the vehicle's own connection, or to all while it has not been heard."""
