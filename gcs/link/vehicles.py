@@ -133,19 +133,14 @@ def samples(vehicles: Sequence[VehicleStatus]) -> tuple[list[int], list, list, l
     us, position, velocity, truth = [], [], [], []
     complete = True
     for v in vehicles:
-        ms = v.state_boot_ms
-        hit = v.truth.get(ms)
+        hit = v.truth.get(v.state_boot_ms)
         position.append(v.position)
         velocity.append(v.velocity)
-        if hit is not None:
-            us.append(hit[0])
-            truth.append(hit[1])
-            continue
-        us.append(1000 * ms)
+        us.append(hit[0] if hit is not None else 1000 * v.state_boot_ms)
         if v.disturbance_us is None:
             complete = False
-        else:
-            truth.append(np.full(3, np.nan))
+        elif complete:
+            truth.append(hit[1] if hit is not None else np.full(3, np.nan))
     return us, position, velocity, truth if complete else None
 
 
