@@ -328,19 +328,26 @@ class RowPacker:
         header[:, 0], header[:, 1], header[:, 4], header[:, 5], header[:, 6] = MAGIC_V2, mlen, seq, system, component
         header[:, 7], header[:, 8], header[:, 9] = self.msgid & 0xFF, (self.msgid >> 8) & 0xFF, self.msgid >> 16
         buf_of = rows.tobytes
-        if type(mlen) is int:  # one length: the CRC_EXTRA in one column, the packets in one comprehension
+        if type(mlen) is int:  # one length: the CRC_EXTRA and then the CRC in one column, the packets cut at once
             end = HEADER_LEN + mlen
             raw[:, end] = self.extra  # the CRC covers it; its place then takes the CRC
+            view = memoryview(buf_of())
+            crc = np.fromiter(map(mcrf4xx, map(view.__getitem__, map(slice, range(1, n * stride, stride),
+                                                                       range(end + 1, n * stride, stride)))),
+                              dtype=np.uint16, count=n)
+            raw[:, end:end + 2] = crc.astype("<u2").view(np.uint8).reshape(n, 2)
             buf = buf_of()
-            view = memoryview(buf)
-            return [buf[start:start + end] + mcrf4xx(view[start + 1:start + end + 1]).to_bytes(2, "little")
-                    for start in range(0, n * stride, stride)]
-        end = HEADER_LEN + mlen
-        raw[np.arange(n), end] = self.extra
+            return list(map(buf.__getitem__, map(slice, range(0, n * stride, stride),
+                                                 range(end + 2, n * stride + 2, stride))))
+        end, every = HEADER_LEN + mlen, np.arange(n)
+        raw[every, end] = self.extra
+        view = memoryview(buf_of())
+        start = np.arange(0, n * stride, stride)
+        crc = np.fromiter(map(mcrf4xx, map(view.__getitem__, map(slice, (start + 1).tolist(), (start + end + 1).tolist()))),
+                          dtype=np.uint16, count=n)
+        raw[every, end], raw[every, end + 1] = crc & 0xFF, crc >> 8
         buf = buf_of()
-        view = memoryview(buf)
-        return [buf[start:stop] + mcrf4xx(view[start + 1:stop + 1]).to_bytes(2, "little")
-                for start, stop in zip(range(0, n * stride, stride), (end + np.arange(0, n * stride, stride)).tolist())]
+        return list(map(buf.__getitem__, map(slice, start.tolist(), (start + end + 2).tolist())))
 
     def pack_rows(self, seq: Sequence[int], system: Sequence[int], component: int, rows: Sequence) -> list[bytes]:
         """Packets of rows given as the payload's values in ``struct`` order (:func:`wire_values`)."""
@@ -472,9 +479,8 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
     unknown packets are pymavlink's alone.  ``tail`` returning None drops
     the whole chunk (the emulator's rule for a datagram pymavlink chokes on).
     """
-    groups: dict[int, list[bytes]] = {}
-    owners: dict[int, list[int]] = {}
-    decoders: dict[int, _Decoder] = {}
+    slots: dict[int, tuple[list[bytes], list[int], _Decoder]] = {}
+    """Message id -> its frames, their chunks and its decoder."""
     events: list[tuple[int, int, object]] = []
 
     for c, (parser, data) in enumerate(chunks):
@@ -484,17 +490,16 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
                 data = bytes(data)
             n = len(data)
             if n >= MIN_FRAME and data[0] == MAGIC_V2 and data[2] == 0 and data[1] + MIN_FRAME == n:
-                decoder = _DECODERS.get(data[7] | data[8] << 8 | data[9] << 16)  # one whole frame: the usual chunk
+                msgid = data[7] | data[8] << 8 | data[9] << 16  # one whole frame: the usual chunk
+                decoder = _DECODERS.get(msgid)
                 if decoder is not None and data[-2] | data[-1] << 8 == mcrf4xx(decoder.extra, mcrf4xx(data[1:-2])):
-                    msgid = decoder.cls.id  # what the loop below does with whole_frames' one frame, written out
-                    group = groups.get(msgid)
-                    if group is None:
-                        group = groups[msgid] = []
-                        owners[msgid] = []
-                        decoders[msgid] = decoder
+                    slot = slots.get(msgid)  # what the loop below does with whole_frames' one frame, written out
+                    if slot is None:
+                        slot = slots[msgid] = ([], [], decoder)
+                    group = slot[0]
                     events.append((c, msgid, len(group)))
                     group.append(data)
-                    owners[msgid].append(c)
+                    slot[1].append(c)
                     mav.total_bytes_received += n
                     mav.total_packets_received += 1
                     mav.have_prefix_error = False
@@ -502,14 +507,13 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
             found = whole_frames(data, memoryview(data))[0]
             for start, end, decoder, _ in found:
                 msgid = decoder.cls.id
-                group = groups.get(msgid)
-                if group is None:
-                    group = groups[msgid] = []
-                    owners[msgid] = []
-                    decoders[msgid] = decoder
+                slot = slots.get(msgid)
+                if slot is None:
+                    slot = slots[msgid] = ([], [], decoder)
+                group = slot[0]
                 events.append((c, msgid, len(group)))
                 group.append(data[start:end])
-                owners[msgid].append(c)
+                slot[1].append(c)
                 k = end
             parser.count(k, len(found))
         if k < len(data):
@@ -519,4 +523,4 @@ def parse_fleet(chunks: Sequence[tuple[Parser, bytes]],
                 del events[first:]
                 continue
             events.extend((c, -1, m) for m in messages)
-    return Batch({msgid: Rows(decoders[msgid], group, owners[msgid]) for msgid, group in groups.items()}, events)
+    return Batch({msgid: Rows(decoder, group, owners) for msgid, (group, owners, decoder) in slots.items()}, events)

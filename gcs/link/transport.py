@@ -24,7 +24,7 @@ from .enums import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
 from .errors import LinkError
 from .faults import LinkFaultModel
 from .network import Tlog, UrlConnection
-from .vehicles import Link
+from .vehicles import Link, samples
 
 CONNECT_TIMEOUT_S = 10.0
 LATENCY_MARGIN_S = 0.005
@@ -135,20 +135,21 @@ class MavlinkTransport:
         vs = [self.link.vehicles[s] for s in self.sysids]
         if self.realtime:
             t = self._await_fresh(vs)
-            origin = self._origin_us or {}
-            sample_time = np.array([(v.sample_us() - origin.get(v.sysid, v.sample_us())) * 1e-6 for v in vs])
         else:
             self.link.poll()
             t = self._ticks * self.period
-            sample_time = np.array([v.sample_us() for v in vs]) * 1e-6
             due = self._ticks * round(1e6 * self.period) // 1000  # the emulator's clock is whole microseconds
             if not self.faults and any(v.state_boot_ms != due for v in vs):  # faults: the freshest
                 stale = [v.name for v in vs if v.state_boot_ms != due]
                 raise LinkError(f"lockstep: no position of time {due} ms from {', '.join(stale)}")
-        position = np.array([v.position for v in vs])
-        velocity = np.array([v.velocity for v in vs])
-        truth = [v.state_truth() for v in vs]
-        dist = None if any(d is None for d in truth) else np.array(truth)
+        us, position, velocity, truth = samples(vs)
+        if self.realtime:
+            origin = self._origin_us or {}
+            sample_time = np.array([(u - origin.get(v.sysid, u)) * 1e-6 for v, u in zip(vs, us)])
+        else:
+            sample_time = np.array(us) * 1e-6
+        position, velocity = np.array(position), np.array(velocity)
+        dist = None if truth is None else np.array(truth)
         self._speed = np.linalg.norm(velocity, axis=1)
         settled = self.engaged and self.link.clock() - self._engaged_at > MODE_SETTLE_S
         lost = np.array([v.lost or (settled and not (v.armed and v.mode == "OFFBOARD")) for v in vs])
@@ -230,15 +231,12 @@ class MavlinkTransport:
         estimated as the least arrival lag seen recently (the lag of the
         fastest packet); the uplink adds at most LATENCY_MARGIN_S.
         """
-        lo, hi = [], []
-        for sysid in self.sysids:
-            v = self.link.vehicles[sysid]
-            if not v.lags or v.lost:
-                continue
-            sampled = v.sample_us() * 1e-6 + v.least_lag
-            lo.append(sent_from - sampled)
-            hi.append(sent_to - sampled + LATENCY_MARGIN_S)
-        return (max(0.0, min(lo)), max(hi)) if lo else None
+        vehicles = self.link.vehicles
+        sampled = [v.sample_us() * 1e-6 + v.least_lag for v in map(vehicles.__getitem__, self.sysids)
+                   if v.lags and not v.lost]
+        # min over the vehicles of sent_from - sampled, max of sent_to - sampled + margin: subtraction is monotonic
+        # in rounding too, so these are those of the latest and the earliest sample, exactly
+        return (max(0.0, sent_from - max(sampled)), sent_to - min(sampled) + LATENCY_MARGIN_S) if sampled else None
 
     def _time_tick(self, sent: float) -> None:
         """Record the tick just sent in :attr:`ticks`.
@@ -249,13 +247,20 @@ class MavlinkTransport:
         on this clock (a vehicle's sample time plus its least arrival lag,
         plus one control period; the earliest over the vehicles).
         """
-        vs = [v for v in (self.link.vehicles[s] for s in self.sysids)
-              if not v.lost and v.lags and v.sample_at is not None and v.sysid in (self._origin_us or {})]
-        if not vs:
+        origin = self._origin_us or {}
+        due, since, last = [], [], []
+        for v in map(self.link.vehicles.__getitem__, self.sysids):
+            if v.lost or not v.lags or v.sample_at is None or v.sysid not in origin:
+                continue
+            us = v.sample_us()
+            due.append(us * 1e-6 + v.least_lag)
+            since.append((us - origin[v.sysid]) * 1e-6)
+            last.append(v.sample_at)
+        if not due:
             return
-        due_next = min(v.sample_us() * 1e-6 + v.least_lag for v in vs) + self.period
-        index = round(float(np.median([(v.sample_us() - self._origin_us[v.sysid]) * 1e-6 for v in vs])) / self.period)
-        self.ticks.append((index, sent - max(v.sample_at for v in vs), sent <= due_next))
+        due_next = min(due) + self.period
+        index = round(float(np.median(since)) / self.period)
+        self.ticks.append((index, sent - max(last), sent <= due_next))
 
     def _send_last(self) -> None:
         ms = int(1e3 * (self.link.clock() - self._origin)) if self.realtime else round(1e3 * self._ticks * self.period)

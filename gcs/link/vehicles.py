@@ -18,7 +18,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -127,7 +127,26 @@ class VehicleStatus:
         return hit[1] if hit is not None else np.full(3, np.nan)
 
 
+def samples(vehicles: Sequence[VehicleStatus]) -> tuple[list[int], list, list, list | None]:
+    """Each vehicle's :meth:`~VehicleStatus.sample_us`, position, velocity and :meth:`~VehicleStatus.state_truth`,
+    in one pass (the truth None if some vehicle sends no DIST)."""
+    us, position, velocity, truth = [], [], [], []
+    complete = True
+    for v in vehicles:
+        hit = v.truth.get(v.state_boot_ms)
+        position.append(v.position)
+        velocity.append(v.velocity)
+        us.append(hit[0] if hit is not None else 1000 * v.state_boot_ms)
+        if v.disturbance_us is None:
+            complete = False
+        elif complete:
+            truth.append(hit[1] if hit is not None else np.full(3, np.nan))
+    return us, position, velocity, truth if complete else None
+
+
 _FAULTS = attrgetter("faults")
+_KIND = itemgetter(1)
+"""An event's message id (:attr:`mavwire.Batch.events`)."""
 _LOCAL_POSITION_NED, _DEBUG_VECT = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_DEBUG_VECT
 _HEARTBEAT = (mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3)
 """The ground station's HEARTBEAT: type GCS, no autopilot, active, MAVLink version 3."""
@@ -182,6 +201,10 @@ class Link:
         """Telemetry refused by content: ``non_finite`` (a NaN or inf position, velocity or DIST; the
         previous state stands, and an unknown state stays NaN)."""
         self._next_heartbeat = -np.inf
+        self._oldest_heartbeat = math.inf
+        """At most the earliest heartbeat time of the vehicles not lost (a newer heartbeat leaves it low until
+        :meth:`service` next looks at every vehicle): while no vehicle's heartbeat is older than the loss timeout,
+        none is."""
         self._fds = [c.fileno() for c in self.connections]
         """Each connection's descriptor (None: nothing to wait on), fixed once it is open."""
         self._poll_set = select.poll()
@@ -250,20 +273,16 @@ class Link:
     def _fleet(self, conns: list[Connection]) -> None:
         """Read and handle the connections ``conns`` together; what each receives is logged as
         ``Connection.receive`` logs it."""
-        chunks, owner = [], []
         read_many = conns[0].read_many if conns else None
         if read_many is not None and all(c.read_many is read_many for c in conns):  # pipes that share a reader
             waiting = read_many([c.key for c in conns])
         else:
             waiting = [conn.read_chunks() for conn in conns]
-        for conn, got in zip(conns, waiting):
-            if got:
-                parser = conn._parser
-                for data in got:
-                    chunks.append((parser, data))
-                    owner.append(conn)
-        if not chunks:
+        arrived = [(conn, got) for conn, got in zip(conns, waiting) if got]
+        if not arrived:
             return
+        chunks = [(conn._parser, data) for conn, got in arrived for data in got]
+        owner = [conn for conn, got in arrived for _ in got]
         batch = mavwire.parse_fleet(chunks, lambda c, data: owner[c].parse_rest(data))
         plans: dict[int, tuple | bool] = {}
         """Message id -> its telemetry columns (:attr:`_columns`), True for a message read whole (HEARTBEAT,
@@ -295,8 +314,8 @@ class Link:
 
     def _samples(self, batch: mavwire.Batch, plans: dict) -> bool:
         """Handle the usual batch, each vehicle's sample (a LOCAL_POSITION_NED and right after it its DEBUG_VECT,
-        each in a chunk of its own) and telemetry nobody reads, pair by pair instead of event by event; False
-        (nothing done) for any other batch.
+        in chunks of their own, as the emulator's pipes carry them, or in one, as a UDP datagram does) and
+        telemetry nobody reads, pair by pair instead of event by event; False (nothing done) for any other batch.
 
         The pairs are taken in the event loop's order.  A pair that is the
         vehicle's next sample in every respect (finite, named DIST, of the
@@ -312,10 +331,13 @@ class Link:
         if len(batch.events) != sum(map(len, rows.values())):
             return False  # pymavlink's messages among them
         systems = lpn.system.tolist()
-        chunks = np.empty(2 * len(lpn), dtype=np.int64)
-        chunks[0::2], chunks[1::2] = lpn.chunks, dv.chunks
-        if systems != dv.system.tolist() or not (np.diff(chunks) > 0).all():
-            return False  # not each vehicle's position and then its DIST, in chunks of their own, one after the other
+        if systems != dv.system.tolist():
+            return False
+        kinds = np.fromiter(map(_KIND, batch.events), dtype=np.int64, count=len(batch.events))
+        order = np.empty(2 * len(lpn), dtype=np.int64)
+        order[0::2], order[1::2] = np.flatnonzero(kinds == _LOCAL_POSITION_NED), np.flatnonzero(kinds == _DEBUG_VECT)
+        if not (np.diff(order) > 0).all():
+            return False  # not each vehicle's position and then its DIST, one pair after the other
         _, on_position, positions = plans[_LOCAL_POSITION_NED]
         _, on_dist, dists = plans[_DEBUG_VECT]
         vehicles, clock = self.vehicles, self.clock
@@ -367,6 +389,8 @@ class Link:
         elif conn.vehicle != v.sysid:  # several vehicles on it: broadcasts take no one vehicle's channel
             conn.vehicle, conn.shared = 0, True
         v.heartbeat_at = self.clock()
+        if v.heartbeat_at < self._oldest_heartbeat:
+            self._oldest_heartbeat = v.heartbeat_at
         px4 = msg.autopilot == mavlink.MAV_AUTOPILOT_PX4
         v.mode = px4_mode_name(msg.custom_mode) if px4 else f"mode {msg.custom_mode}"
         v.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -453,10 +477,17 @@ class Link:
                 for conn in self.connections:
                     conn.send(hb)
             self._next_heartbeat = now + 1.0
+        if now - self._oldest_heartbeat <= HEARTBEAT_LOST_S:
+            return  # nobody silent that long (subtraction is monotonic: the oldest heartbeat is the first to age)
+        oldest = math.inf
         for v in self.vehicles.values():
-            if not v.lost and v.heartbeat_at is not None and now - v.heartbeat_at > HEARTBEAT_LOST_S:
-                v.lost = True
-                self.event(f"{v.name} (sysid {v.sysid}) lost: no heartbeat for {now - v.heartbeat_at:.1f} s")
+            if not v.lost and v.heartbeat_at is not None:
+                if now - v.heartbeat_at > HEARTBEAT_LOST_S:
+                    v.lost = True
+                    self.event(f"{v.name} (sysid {v.sysid}) lost: no heartbeat for {now - v.heartbeat_at:.1f} s")
+                else:
+                    oldest = min(oldest, v.heartbeat_at)
+        self._oldest_heartbeat = oldest
 
     def send(self, sysid: int, msg) -> None:
         """To the vehicle's own connection, or to all while it has not been heard."""
@@ -482,24 +513,34 @@ class Link:
         """One packet of ``packer``'s type from ``columns`` to each connection ``conns[i]`` (in order, as
         ``Connection.send`` would send it), all packed at once; False, and nothing sent, if some connection is
         None, signs, is under injected faults or does not speak MAVLink 2."""
-        if any(c is None or c.signing is not None or c.faulty or c.mav.protocol_marker != mavwire.MAGIC_V2
-               for c in conns):
-            return False
+        mavs = []
+        for c in conns:  # c.faulty, c.sent and the rest written out: this runs for every vehicle every tick
+            if c is None or c.signing is not None or (c.faults is not None and c.faults.active):
+                return False
+            mav = c.mav
+            if mav.protocol_marker != mavwire.MAGIC_V2:
+                return False
+            mavs.append(mav)
         seq = []
-        for conn in conns:  # in order: vehicles that share a connection take its numbers one after the other
-            mav = conn.mav
-            seq.append(mav.seq)
-            mav.seq = (mav.seq + 1) % 256
-        packets = packer.pack(seq, [c.mav.srcSystem for c in conns], [c.mav.srcComponent for c in conns], columns)
+        for mav in mavs:  # in order: vehicles that share a connection take its numbers one after the other
+            q = mav.seq
+            seq.append(q)
+            mav.seq = (q + 1) % 256
+        packets = packer.pack(seq, [m.srcSystem for m in mavs], [m.srcComponent for m in mavs], columns)
         together: dict = {}
-        for conn, buf in zip(conns, packets):
-            conn.sent(buf)
+        last, items = None, None
+        for conn, mav, buf in zip(conns, mavs, packets):
+            mav.total_packets_sent += 1  # Connection.sent
+            mav.total_bytes_sent += len(buf)
             if conn.tlog is not None:
                 conn.tlog.write(buf)
-            if conn.write_many is not None:
-                together.setdefault(conn.write_many, []).append((conn.key, buf))
-            else:
+            write_many = conn.write_many
+            if write_many is None:
                 conn._write_packet(buf)
+                continue
+            if write_many is not last:
+                last, items = write_many, together.setdefault(write_many, [])
+            items.append((conn.key, buf))
         for write_many, items in together.items():
             write_many(items)
         return True
