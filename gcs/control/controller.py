@@ -642,7 +642,7 @@ class FormationController:
             u = guard.input
         # zero lift keeps the last command's bank: the roll set-point does not swing with rounding noise
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift, self._last_bank),
-                                      self.mass, self.limits, self.g)
+                                      self.mass, self.limits, self.g, self._last_bank)
         self._last_bank = np.clip(command.bank, -self.limits.bank_max, self.limits.bank_max)
         self._t, self._velocity, self._frame = t, measured_velocity, (chi, gamma)
         self._uncommitted = command  # what the observers assume is applied unless commit() says otherwise

@@ -293,8 +293,9 @@ class Allocation:
     (the autopilot's attitude lag, :mod:`gcs.control.lag`); None: held."""
 
 
-ZERO_LIFT_G = 1e-6
-"""Lift |(u_y, u_z)| at or below this, g, is zero lift (the QP's tolerance): its bank is the one given."""
+ZERO_LIFT_G = 1e-5
+"""Lift |(u_y, u_z)| at or below this, g, is zero lift (ten times the tolerance :func:`saturate` takes as
+flyable): its bank is the one given."""
 
 
 def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift: np.ndarray | bool = True,
@@ -307,7 +308,7 @@ def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift:
     and ``|mu| <= 90 deg``, which is how a real aircraft pushes over; otherwise
     ``L >= 0`` and the bank may exceed 90 deg.
 
-    Zero lift (``|(u_y, u_z)| <= ZERO_LIFT_G``, the QP's tolerance) has no bank of its own: it gets
+    Zero lift (``|(u_y, u_z)| <= ZERO_LIFT_G``, within the QP's tolerance) has no bank of its own: it gets
     ``zero_lift_bank`` (wings level without it), not the atan2 of rounding noise, which for a
     ``u_z`` of -1e-9 on the lift floor is 180 degrees, a roll set-point PX4 would fly inverted.
 
@@ -484,6 +485,7 @@ def saturate(
     mass: np.ndarray,
     limits: list[InputLimits] | FleetLimits,
     g: float = GRAVITY,
+    zero_lift_bank: np.ndarray | None = None,
 ) -> tuple[Allocation, Saturation]:
     """The nearest flyable (T, L, mu) to a command, and which limits acted.
 
@@ -504,6 +506,8 @@ def saturate(
         The limits of the N vehicles.
     g : float
         Gravitational acceleration, m/s^2.
+    zero_lift_bank : array_like, shape (N,), optional
+        The bank where the projection gives zero lift (:func:`allocate`).
 
     Returns
     -------
@@ -522,13 +526,16 @@ def saturate(
     moved_any = moved.any(axis=1)
     thrust = np.where(moved[:, 0], projected[:, 0] * mg, alloc.thrust)
     flip = lim.load_factor_min < 0
-    again = allocate(projected, mass, g, flip)
+    again = allocate(projected, mass, g, flip, zero_lift_bank)
     lift = np.where(moved_any, again.lift, alloc.lift)
-    bank = np.where(moved_any, again.bank, alloc.bank)
+    # ... except a bank beyond the limit: within the tolerance of the sector that is a lift of the tolerance's
+    # size near its apex (u_z a rounding error below 0 and u_y one beside it: 150 degrees), whose bank is the
+    # projection's
+    bank = np.where(moved_any | (np.abs(alloc.bank) > lim.bank_max + 1e-9), again.bank, alloc.bank)
     # Tolerances keep values that are on a limit after float32 rounding from being reported as saturated.
     sat = Saturation(
         thrust=np.abs(thrust - alloc.thrust) > 1e-6 * np.maximum(1.0, np.abs(alloc.thrust)),
-        bank=np.abs(bank - alloc.bank) > 1e-6,
+        bank=(np.abs(bank - alloc.bank) > 1e-6) & moved_any,  # a tolerance's bank (above) is not a limit acting
         load_factor=np.abs(lift - alloc.lift) > 1e-6 * np.maximum(1.0, np.abs(alloc.lift)),
     )
     return Allocation(thrust=thrust, lift=lift, bank=bank), sat

@@ -232,6 +232,26 @@ class TestAllocation:
         np.testing.assert_array_equal(held.bank, [0.3, -0.2, np.arctan2(0.2, 1.0)])
         np.testing.assert_allclose(model.deallocate(held, np.ones(3)), u, atol=1e-8)
 
+    def test_near_the_sectors_apex_the_bank_is_the_one_given(self):
+        """Within the tolerance of the upright sector's apex (u_z a rounding error below 0, u_y one beside it) atan2
+        gives a bank of 150 degrees; allocate() gives it the bank passed for zero lift, and saturate() gives a
+        command it moves onto the apex that bank too."""
+        lim = model.FleetLimits.of([model.InputLimits(thrust_max_n=20.0, reverse_thrust=False,
+                                                      bank_max_rad=np.radians(45), load_factor_min=0.0,
+                                                      load_factor_max=3.0)] * 2)
+        mass, hold = np.full(2, 3.0), np.array([0.2, -0.1])
+        u = np.array([[0.5, 5e-7, -9e-7], [0.5, 0.3, 1.0]])
+        assert np.degrees(np.arctan2(u[0, 1], u[0, 2])) > 149
+        alloc = model.allocate(u, mass, G, negative_lift=False, zero_lift_bank=hold)
+        assert alloc.bank[0] == 0.2 and alloc.bank[1] == np.arctan2(0.3, 1.0)
+        out, sat = model.saturate(alloc, mass, lim, G, zero_lift_bank=hold)
+        assert out.bank[0] == 0.2 and not sat.any[0]
+        below = model.allocate(np.array([[0.5, 0.0, -1e-3], [0.5, 0.0, -1e-3]]), mass, G, negative_lift=False)
+        assert np.degrees(below.bank[0]) == 180.0
+        out, _ = model.saturate(below, mass, lim, G, zero_lift_bank=hold)
+        np.testing.assert_array_equal(out.bank, hold)
+        assert np.all(np.abs(out.lift) < 1e-9)
+
     def test_negative_lift_is_per_vehicle(self):
         """negative_lift may differ by vehicle; u_z >= 0 always gives L >= 0."""
         u = np.array([[0.0, 0.5, -1.0], [0.0, 0.5, -1.0], [0.0, 0.5, 1.0]])
