@@ -328,21 +328,11 @@ class RowPacker:
         header[:, 0], header[:, 1], header[:, 4], header[:, 5], header[:, 6] = MAGIC_V2, mlen, seq, system, component
         header[:, 7], header[:, 8], header[:, 9] = self.msgid & 0xFF, (self.msgid >> 8) & 0xFF, self.msgid >> 16
         buf_of = rows.tobytes
-        if type(mlen) is int:  # one length: the CRC_EXTRA and then the CRC in one column, the packets cut at once
-            end = HEADER_LEN + mlen
-            raw[:, end] = self.extra  # the CRC covers it; its place then takes the CRC
-            view = memoryview(buf_of())
-            crc = np.fromiter(map(mcrf4xx, map(view.__getitem__, map(slice, range(1, n * stride, stride),
-                                                                       range(end + 1, n * stride, stride)))),
-                              dtype=np.uint16, count=n)
-            raw[:, end:end + 2] = crc.astype("<u2").view(np.uint8).reshape(n, 2)
-            buf = buf_of()
-            return list(map(buf.__getitem__, map(slice, range(0, n * stride, stride),
-                                                 range(end + 2, n * stride + 2, stride))))
-        end, every = HEADER_LEN + mlen, np.arange(n)
+        # each row's CRC_EXTRA after its payload (the CRC covers it), then the CRC in its place; the packets cut at once
+        every, start = np.arange(n), np.arange(0, n * stride, stride)
+        end = HEADER_LEN + mlen  # one length, or one per row
         raw[every, end] = self.extra
         view = memoryview(buf_of())
-        start = np.arange(0, n * stride, stride)
         crc = np.fromiter(map(mcrf4xx, map(view.__getitem__, map(slice, (start + 1).tolist(), (start + end + 1).tolist()))),
                           dtype=np.uint16, count=n)
         raw[every, end], raw[every, end + 1] = crc & 0xFF, crc >> 8
