@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
+from gcs.control.controller import FormationController
 from gcs.flight import assemble
 from gcs.flight.embedded import lockstep_transport
 from gcs.flight.runner import GUARD_STATUS, fly, nearest_neighbour_distance, surface_distances
@@ -123,9 +124,56 @@ def test_slot_inside_an_obstacle_is_held_outside():
     assert s["min_barrier_m"] >= 0.0 and s["collisions"] == 0 and reported(rec, metrics)
     assert s["final_slot_error_max_m"] > 1.0  # the slot cannot be reached
     # the vehicles held at the barrier creep about v_floor: the QP stays feasible there only because the wind
-    # axes cannot jump within a held command (245 relaxed steps where they switched at v_floor) and the IDO
-    # knows that a vehicle below v_floor when its command takes effect does not turn (107 without that)
-    assert s["relaxed_steps"] <= 10 and s["ido_coverage_min"] == 1.0
+    # axes cannot jump within a held command (245 relaxed steps where they switched at v_floor), the IDO
+    # knows that a vehicle below v_floor when its command takes effect does not turn (107 without that), and
+    # the filter's disturbance box moves only at d's rate where the IDO's widens at v_floor (4 without that)
+    assert s["relaxed_steps"] == 0 and s["ido_coverage_min"] == 1.0
+
+
+def test_without_the_continued_box_the_slot_in_obstacle_relaxes(monkeypatch):
+    """Negative control for the disturbance box continued from the last sample: with the IDO's box alone, the
+    steps on which a vehicle held at the Trap's barrier crosses v_floor leave the QP infeasible."""
+    monkeypatch.setattr(FormationController, "_continued", lambda self, t, d_lo, d_hi, lo, hi: (d_lo, d_hi))
+    _, metrics = flown(MISSIONS / "slot-in-obstacle.yaml")
+    assert metrics["summary"]["relaxed_steps"] > 0
+
+
+def _boxes_and_truth(path, monkeypatch):
+    """Fly ``path`` and return the filter's disturbance box at each sample with the true d then (DEBUG_VECT)."""
+    boxes = {}
+    real = FormationController._disturbance_box
+
+    def spy(self, velocity, ido_bounds, sampled_at):
+        box, rate = real(self, velocity, ido_bounds, sampled_at)
+        boxes[sampled_at] = (box[0].copy(), box[1].copy())
+        return box, rate
+    monkeypatch.setattr(FormationController, "_disturbance_box", spy)
+    rec, _ = flown(path)
+    times = np.asarray(rec.time)
+    missed = 0
+    for t, (lo, hi) in boxes.items():
+        k = int(np.argmin(np.abs(times - t)))
+        assert abs(times[k] - t) < 1e-9
+        truth = np.asarray(rec.disturbance)[k]
+        slack = 1e-5 * (1.0 + np.abs(truth))  # the wire's float32
+        missed += int(np.sum((truth < lo - slack) | (truth > hi + slack)))
+    return len(boxes), missed
+
+
+@pytest.mark.parametrize("name", ["slot-in-obstacle.yaml", "paper.yaml"])
+def test_the_filters_disturbance_box_holds_the_true_disturbance(monkeypatch, name):
+    """The box the robust filter takes d to lie in, the IDO's interval continued from the last sample's box,
+    holds the plant's true disturbance at every sample (the IDO's own coverage is checked elsewhere)."""
+    count, missed = _boxes_and_truth(MISSIONS / name, monkeypatch)
+    assert count > 1000 and missed == 0
+
+
+def test_a_box_continued_without_d_s_rate_misses_the_disturbance(monkeypatch):
+    """Negative control for the growth by d's rate: continued as if d did not move between samples, the box
+    misses the true disturbance."""
+    monkeypatch.setattr(FormationController, "_d_moved", lambda self, step, lo, hi: np.zeros((len(lo), 3)))
+    count, missed = _boxes_and_truth(MISSIONS / "paper.yaml", monkeypatch)
+    assert missed > 0
 
 
 def test_the_printed_eq43_drags_the_vehicle_through(tmp_path, monkeypatch):

@@ -240,6 +240,7 @@ class FormationController:
         """
         n = len(velocity)
         self._exosystem = None
+        self._last_box = None
         if self.ido is not None:
             if delta_bounds is None:
                 raise ValueError("the IDO needs the bound on the exosystem's initial state")
@@ -528,6 +529,7 @@ class FormationController:
                 lo, hi = np.maximum(lo, a_lo), np.minimum(hi, a_hi)
                 b_lo, b_hi = self._exosystem.disturbance_bounds()
                 d_lo, d_hi = np.maximum(d_lo, b_lo), np.minimum(d_hi, b_hi)
+            d_lo, d_hi = self._continued(sampled_at, d_lo, d_hi, lo, hi)
             delta = np.maximum(np.abs(lo), np.abs(hi))
             rate = np.linalg.norm(delta @ self._rate_of_state.T + self._rate_of_input, axis=1)
             error = self.ido.model_error  # the plant's departure from F + G u acts as more disturbance
@@ -537,6 +539,36 @@ class FormationController:
             return (d_lo, d_hi), rate
         bound = np.broadcast_to(self.disturbance_bound, (n, 3))
         return (-bound, bound), np.full(n, self.disturbance_rate_bound)
+
+    def _continued(self, sampled_at: float | None, d_lo: np.ndarray, d_hi: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The disturbance box at the sample, intersected with the last sample's box grown by how far d can move
+        since: ``|d(t) - d(t_prev)| <= (t - t_prev) max |d'|``, with ``|d'|`` per axis over the step bounded from
+        the last state interval (``IntervalObserver._reach``): docs/robust-filter.md (R7).
+
+        Both boxes hold, so their intersection does.  The IDO's interval holds d through its internal state,
+        which also carries the input's part of Theta: where the wind axes may turn fast (a speed near v_floor)
+        that part widens it for a step, while d, the exosystem's output, moves only at its rate.  The boxes are
+        (N, 3) at ``sampled_at``; the state interval ``[lo, hi]`` (N, p) is kept for the next step.  Without a
+        common sample time (a lossy link's per-vehicle samples) the box is returned as it is.
+        """
+        last, self._last_box = self._last_box, None
+        if sampled_at is None:
+            return d_lo, d_hi
+        if last is not None and last[1].shape == d_lo.shape and sampled_at >= last[0]:
+            t_prev, p_lo, p_hi, s_lo, s_hi = last
+            step = sampled_at - t_prev
+            reach = self._d_moved(step, s_lo, s_hi)
+            c_lo, c_hi = np.maximum(d_lo, p_lo - reach), np.minimum(d_hi, p_hi + reach)
+            keep = c_lo <= c_hi  # empty only where an assumption failed: then the IDO's box alone
+            d_lo, d_hi = np.where(keep, c_lo, d_lo), np.where(keep, c_hi, d_hi)
+        self._last_box = (sampled_at, d_lo, d_hi, lo, hi)
+        return d_lo, d_hi
+
+    def _d_moved(self, step: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """How far d can move per axis in ``step`` seconds from a state in ``[lo, hi]``, (N, 3):
+        ``step max |d'|``, from ``|d'| = |C A delta + C B w|`` over the step."""
+        return self.ido._reach(np.full(len(lo), step), lo, hi)[1] * step
 
     def _frame_for(self, velocity: np.ndarray, safe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Wind axes of the command: the velocity's, or at low speed the safe velocity's direction."""
