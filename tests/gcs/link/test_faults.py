@@ -101,13 +101,27 @@ def test_duplicates_arrive_twice():
     assert set(got) == set(range(10_000))
 
 
+def overtaken_by_at_most_one(order) -> bool:
+    """Whether every packet k arrives after no packet but k + 1 of those sent after it: each arrives no earlier
+    than one below the highest packet delivered before it."""
+    o = np.asarray(order)
+    return bool(np.all(o[1:] >= np.maximum.accumulate(o)[:-1] - 1))
+
+
+def test_the_late_arrival_rule_rejects_a_packet_overtaken_by_two():
+    assert overtaken_by_at_most_one([0, 2, 1, 3, 5, 4, 6])
+    assert not overtaken_by_at_most_one([2, 1, 0, 3, 5, 4, 6])  # 0 overtaken by 1 and 2, each pair adjacent
+    assert not overtaken_by_at_most_one([1, 2, 0, 3])  # 0 overtaken by 1 and 2
+    assert not overtaken_by_at_most_one([0, 3, 1, 2])  # 1 overtaken by 3
+
+
 def test_a_held_back_packet_arrives_right_after_its_successor():
     """Every packet that arrives out of order is exactly one late: none overtaken by two or more."""
     m, clock = model(reorder=0.2)
     order = [k for _, k in pump(m, clock, 5000)]
     swapped = [(a, b) for a, b in zip(order, order[1:]) if a > b]
     assert len(swapped) > 700
-    assert [(a, b) for a, b in swapped if a - b != 1] == []
+    assert overtaken_by_at_most_one(order)
     assert sorted(order) == list(range(5000))
     assert m.counts["uplink reordered"] >= len(swapped)
 
