@@ -54,14 +54,21 @@ def outside(rec) -> int:
     return int(np.count_nonzero(~inside))
 
 
+COVERAGE_S = 6.0
+"""Length of the coverage flights and of their negative controls, s."""
+
+
+@pytest.mark.parametrize("noise", [NOISE_MPS, 0.0])
 @pytest.mark.parametrize("rate_hz", [5, 10, 50])
 @pytest.mark.parametrize("w", [2.0, -2.0])
-def test_interval_holds_at_every_control_rate_with_w_at_its_bound_and_noisy_telemetry(tmp_path, rate_hz, w):
-    """Coverage is 100 % at 5, 10 and 50 Hz, w = +-w*, 0.05 m/s of velocity noise on every sample.
+def test_interval_holds_at_every_control_rate_with_w_at_its_bound_and_noisy_telemetry(tmp_path, rate_hz, w, noise):
+    """Coverage is 100 % at 5, 10 and 50 Hz, w = +-w*, with 0.05 m/s of velocity noise on every sample and
+    without noise (where the chord bound is the only widening besides ``Phi |W^-1 B| w*``: the flights
+    of the chord bound's negative control).
 
     The first-order widening ``Phi |Theta(t1) - Theta(t0)|`` missed d on 175 samples at 50 Hz and 32 at
     10 Hz with w = -w* on this mission, without noise."""
-    rec = fly(tmp_path, rate_hz, w, duration=6.0)
+    rec = fly(tmp_path, rate_hz, w, noise=noise, duration=COVERAGE_S)
     assert rec.complete
     assert len(rec.time) >= 6 * rate_hz
     assert outside(rec) == 0, f"{outside(rec)} samples outside"
@@ -92,10 +99,11 @@ def test_without_the_chord_bound_the_interval_misses(tmp_path, monkeypatch):
     """Protection pinned: the second-order chord bound ``Gamma kappa`` (:meth:`IntervalObserver.chord_deviation`).
 
     Without it the observer assumes Theta follows its chord within each period, and at 10 Hz with w = -w*
-    the true disturbance leaves the interval."""
+    and no noise (the coverage test's ``[-2.0-10-0.0]``, where the interval holds) the true disturbance
+    leaves the interval."""
     monkeypatch.setattr(ido.IntervalObserver, "chord_deviation",
                         lambda self, dt, bound: np.zeros((len(bound.smooth), self.design.H.shape[0])))
-    rec = fly(tmp_path, 10, -2.0, noise=0.0)
+    rec = fly(tmp_path, 10, -2.0, noise=0.0, duration=COVERAGE_S)
     assert outside(rec) > 0
 
 
