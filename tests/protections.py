@@ -15,6 +15,7 @@ CBF's, keep the claim.
 
 from __future__ import annotations
 
+import sys
 from pkgutil import resolve_name
 
 import numpy as np
@@ -44,16 +45,61 @@ def _robust_candidates(monkeypatch, keep):
     monkeypatch.setattr(ROBUST_CANDIDATES, patched)
 
 
+def _pair_rows_off(monkeypatch):
+    monkeypatch.setattr(PAIR_ROWS, lambda self, position: np.zeros((0, 2), int))
+
+
+def _obstacle_rows_off(monkeypatch):
+    monkeypatch.setattr(OBSTACLE_ROWS, lambda self, position: (np.zeros(0, int), np.zeros(0, int)))
+
+
+def _untrusted_rows_off(monkeypatch):
+    monkeypatch.setattr(UNTRUSTED, lambda age, lost, policy: np.zeros(len(age), bool))
+
+
+def _robust_pair_rows_off(monkeypatch):
+    _robust_candidates(monkeypatch, lambda vehicles, obstacles, pairs: (vehicles, obstacles, np.zeros((0, 2), int)))
+
+
+def _robust_obstacle_rows_off(monkeypatch):
+    _robust_candidates(monkeypatch, lambda vehicles, obstacles, pairs: (_NONE, _NONE, pairs))
+
+
+def _robust_untrusted_rows_off(monkeypatch):
+    monkeypatch.setattr(ROBUST_MOVING, lambda self, position, moving, trusted: (_NONE, _NONE))
+
+
+SWITCHES = {
+    "without_pair_rows": _pair_rows_off,
+    "without_obstacle_rows": _obstacle_rows_off,
+    "without_untrusted_rows": _untrusted_rows_off,
+    "without_robust_pair_rows": _robust_pair_rows_off,
+    "without_robust_obstacle_rows": _robust_obstacle_rows_off,
+    "without_robust_untrusted_rows": _robust_untrusted_rows_off,
+}
+"""Each fixture's switch by the fixture's name, to take several protections out at once (:func:`switch_off`)."""
+OFF: frozenset[str] = frozenset()
+"""The switches in effect (set and undone with them): what a cached flight depends on besides its scene."""
+
+
+def switch_off(monkeypatch, *names: str) -> None:
+    """Take out the protections of the fixtures ``names`` until ``monkeypatch`` is undone."""
+    module = sys.modules[__name__]
+    for name in names:
+        SWITCHES[name](monkeypatch)
+        monkeypatch.setattr(module, "OFF", module.OFF | {name})
+
+
 @pytest.fixture
 def without_pair_rows(monkeypatch):
     """Vehicle-pair barriers off: no pair of vehicles gets a row."""
-    monkeypatch.setattr(PAIR_ROWS, lambda self, position: np.zeros((0, 2), int))
+    switch_off(monkeypatch, "without_pair_rows")
 
 
 @pytest.fixture
 def without_obstacle_rows(monkeypatch):
     """Obstacle barriers off: no (vehicle, obstacle) row."""
-    monkeypatch.setattr(OBSTACLE_ROWS, lambda self, position: (np.zeros(0, int), np.zeros(0, int)))
+    switch_off(monkeypatch, "without_obstacle_rows")
 
 
 @pytest.fixture
@@ -61,24 +107,24 @@ def without_untrusted_rows(monkeypatch):
     """The rows for untrusted vehicles off: every vehicle is trusted, however stale its state or lost its
     link, so a cut vehicle keeps ordinary pair rows at its last reported state and is never a moving
     obstacle.  (Patching ``gcs.control.controller.moving_obstacles`` to return ``MovingObstacles.none()``
-    instead flies the cut-vehicle scene to the same 1.28 m.)"""
-    monkeypatch.setattr(UNTRUSTED, lambda age, lost, policy: np.zeros(len(age), bool))
+    instead flies the cut-vehicle scene to the same 1.30 m.)"""
+    switch_off(monkeypatch, "without_untrusted_rows")
 
 
 @pytest.fixture
 def without_robust_pair_rows(monkeypatch):
     """The robust filter's vehicle-pair barriers off (its obstacle rows and the CBF's pair rows stay)."""
-    _robust_candidates(monkeypatch, lambda vehicles, obstacles, pairs: (vehicles, obstacles, np.zeros((0, 2), int)))
+    switch_off(monkeypatch, "without_robust_pair_rows")
 
 
 @pytest.fixture
 def without_robust_obstacle_rows(monkeypatch):
     """The robust filter's obstacle barriers off (its pair rows and the CBF's obstacle rows stay)."""
-    _robust_candidates(monkeypatch, lambda vehicles, obstacles, pairs: (_NONE, _NONE, pairs))
+    switch_off(monkeypatch, "without_robust_obstacle_rows")
 
 
 @pytest.fixture
 def without_robust_untrusted_rows(monkeypatch):
     """The robust filter's rows for untrusted vehicles off: no (trusted vehicle, moving obstacle) row (the
     CBF's rows for untrusted vehicles, and the robust filter's other rows, stay)."""
-    monkeypatch.setattr(ROBUST_MOVING, lambda self, position, moving, trusted: (_NONE, _NONE))
+    switch_off(monkeypatch, "without_robust_untrusted_rows")

@@ -18,11 +18,13 @@ same flight collides.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gcs.results.metrics import run_metrics
+from tests import protections
 from tests.protections import (
     without_obstacle_rows,
     without_pair_rows,
@@ -31,7 +33,7 @@ from tests.protections import (
     without_robust_untrusted_rows,
     without_untrusted_rows,
 )
-from tests.scenes import fly_scene, scene
+from tests.scenes import Flown, fly_scene, scene
 
 SPEED_MPS = 8.0
 GAINS = {"formation": {"position_gain": [1, 1, 1]}}
@@ -98,10 +100,21 @@ def cut_vehicle_loiters_across():
 
 
 PAIR_SCENES = [head_on, swapping_sides, convoy]
+_FLOWN: dict[tuple, Flown] = {}
+
+
+def flight(make, safety: str = "cbf", *args) -> Flown:
+    """``fly_scene(make(*args), safety)``, flown once per scene, configuration and set of protections switched
+    off (``protections.OFF``): lockstep flights are deterministic, so the figures of docs/protections.md
+    (:func:`test_the_figures_of_docs_protections_are_the_flights`) reuse the flights the tests fly."""
+    key = (make.__qualname__, args, safety, protections.OFF)
+    if key not in _FLOWN:
+        _FLOWN[key] = fly_scene(make(*args), safety)
+    return _FLOWN[key]
 
 
 def closest_pair(make) -> tuple[float, float]:
-    flown = fly_scene(make())
+    flown = flight(make)
     return float(flown.separation().min()), flown.mission.safety.min_separation_m
 
 
@@ -121,19 +134,19 @@ def test_without_pair_barriers_the_same_flight_collides(make):
 
 # -- obstacle rows ----------------------------------------------------------------------------------------
 def test_obstacle_rows_keep_the_vehicle_out_of_the_obstacle():
-    flown = fly_scene(obstacle_ahead())
+    flown = flight(obstacle_ahead)
     assert flown.clearance().min() >= 0.0
     assert flown.position[-1, 0, 0] > 15.0  # it went round, not stopped short
 
 
 @pytest.mark.usefixtures(without_obstacle_rows.__name__)
 def test_without_obstacle_rows_the_vehicle_enters_the_obstacle():
-    assert fly_scene(obstacle_ahead()).clearance().min() < 0.0
+    assert flight(obstacle_ahead).clearance().min() < 0.0
 
 
 # -- rows for untrusted (stale or lost) vehicles ------------------------------------------------------------
 def _cut_flight():
-    flown = fly_scene(cut_vehicle_loiters_across())
+    flown = flight(cut_vehicle_loiters_across)
     i = flown.mission.index_of(CUT_VEHICLE)
     hold = [t for t, modes in zip(flown.time, flown.modes) if modes[i] == "HOLD"]
     assert hold and hold[0] <= CUT_START_S + 1.5, "the cut vehicle never went to HOLD"
@@ -189,7 +202,7 @@ GAVE_WAY = re.compile(r"robust filter (?:relaxed|fallback): infeasible, gave way
 
 
 def robust_flight(make):
-    return fly_scene(make(), "robust")
+    return flight(make, "robust")
 
 
 def assert_kept_or_reported(flown, kind: str):
@@ -261,7 +274,7 @@ CUTS = ["uplink", "both"]
 
 
 def _flown_back(direction):
-    flown = fly_scene(cut_vehicle_flies_back_at_a_stiff_neighbour(direction), "robust")
+    flown = flight(cut_vehicle_flies_back_at_a_stiff_neighbour, "robust", direction)
     i = flown.mission.index_of(CUT_VEHICLE)
     hold = [t for t, modes in zip(flown.time, flown.modes) if modes[i] == "HOLD"]
     assert hold and hold[0] <= 1.5, "the cut vehicle never went to HOLD"
@@ -286,3 +299,131 @@ def test_robust_untrusted_rows_keep_a_stiff_neighbour_clear_of_a_cut_vehicle(dir
 def test_without_robust_untrusted_rows_the_stiff_neighbour_hits_the_cut_vehicle(direction):
     flown, closest = _flown_back(direction)
     assert closest < flown.mission.safety.min_separation_m
+
+
+# -- the figures of docs/protections.md --------------------------------------------------------------------------
+PAGE = Path(__file__).resolve().parent.parent / "docs" / "protections.md"
+
+
+def cut_vehicle_loiters_across_with_the_paper_cap():
+    """:func:`cut_vehicle_loiters_across` with paper.yaml's 3 m cap on the untrusted vehicle's barrier growth."""
+    mission = cut_vehicle_loiters_across()
+    return mission.model_copy(update={"safety": mission.safety.model_copy(update={"stale_grow_max_m": 3.0})})
+
+
+def flown_without(make, safety="cbf", off=(), *args) -> Flown:
+    """:func:`flight` with the protections of the fixtures ``off`` switched off while it flies."""
+    with pytest.MonkeyPatch.context() as patch:
+        protections.switch_off(patch, *off)
+        return flight(make, safety, *args)
+
+
+def _m(x: float) -> str:
+    return f"{x:.2f}"
+
+
+def _closest(flown) -> str:
+    return _m(flown.separation().min())
+
+
+def _clearance(flown) -> str:
+    return _m(flown.clearance().min())
+
+
+def _summary(flown) -> dict:
+    return run_metrics(flown.record)["summary"]
+
+
+def _barrier(flown) -> str:
+    return _m(_summary(flown)["min_barrier_m"])
+
+
+def _closest_at(flown) -> str:
+    return f"{_closest(flown)} m at {flown.time[np.argmin(flown.separation())]:.2f} s"
+
+
+def _relaxed_span(flown) -> str:
+    times = [re.match(r"t=([0-9.]+)s", e).group(1) for e in flown.record.events if GAVE_WAY.search(e)]
+    return f"{times[0]}-{times[-1]} s"
+
+
+def _event_time(flown, pattern: str) -> str:
+    return next(re.match(r"t=([0-9.]+)s", e).group(1) for e in flown.record.events if re.search(pattern, e))
+
+
+def page_figures() -> list[str]:
+    """Each measured figure of docs/protections.md in the words around it there, from the scenes' flights (those
+    the tests above fly come from :func:`flight`'s cache)."""
+    robust, pair, rpair = "robust", ["without_pair_rows"], ["without_robust_pair_rows"]
+    out = [
+        "(head-on {} m with them, {} m without; obstacle ahead clearance {} m with them, {} m without".format(
+            _closest(flight(head_on, robust)), _closest(flown_without(head_on, robust, rpair)),
+            _clearance(flight(obstacle_ahead, robust)),
+            _clearance(flown_without(obstacle_ahead, robust, ["without_robust_obstacle_rows"]))),
+        f"fly at each other to swap places; closest pair {_closest(flight(head_on))} m",
+        f"`::test_without_pair_barriers_the_same_flight_collides[head_on]` with `without_pair_rows`: "
+        f"{_closest(flown_without(head_on, 'cbf', pair))} m",
+        f"a third behind; {_closest(flight(swapping_sides))} m",
+        f"`::test_without_pair_barriers_the_same_flight_collides[swapping_sides]`: "
+        f"{_closest(flown_without(swapping_sides, 'cbf', pair))} m",
+        f"close up behind it; {_closest(flight(convoy))} m",
+        f"`::test_without_pair_barriers_the_same_flight_collides[convoy]`: {_closest(flown_without(convoy, 'cbf', pair))} m",
+        f"it goes round, clearance {_clearance(flight(obstacle_ahead))} m",
+        f"with `without_obstacle_rows`: clearance "
+        f"{_clearance(flown_without(obstacle_ahead, 'cbf', ['without_obstacle_rows']))} m (inside)",
+        f"across its neighbour's path; closest pair {_closest(flight(cut_vehicle_loiters_across))} m",
+        f"kept at its last reported state): "
+        f"{_closest(flown_without(cut_vehicle_loiters_across, 'cbf', ['without_untrusted_rows']))} m",
+    ]
+    for make in ROBUST_PAIR_SCENES:
+        flown = flight(make, robust)
+        relaxed = _summary(flown)["relaxed_steps"]
+        out += [f"closest pair {_closest(flown)} m, smallest barrier value {_barrier(flown)} m, "
+                + ("no relaxed step" if relaxed == 0 else f"{relaxed} relaxed steps")
+                + f". The `cbf` configuration on the same flight: {_closest(flight(make))} m",
+                f"`::test_without_robust_pair_barriers_the_same_flight_collides[{make.__name__}]` with "
+                f"`without_robust_pair_rows`: {_closest(flown_without(make, robust, rpair))} m (the `cbf` "
+                f"configuration without its pair rows: {_closest(flown_without(make, 'cbf', pair))} m)"]
+    asked = np.linalg.norm(flight(head_on_paper_gains).record.requested_input, axis=2).max()
+    out.append(f"in the `cbf` configuration the CBF's safe velocity asks for up to {asked:.0f} g")
+    brakeless = flight(obstacle_ahead_without_brakes, robust)
+    causes = _summary(brakeless)["relaxed_by_cause"]
+    out += [f"it goes round, clearance {_clearance(brakeless)} m; on {_summary(brakeless)['relaxed_steps']} steps the "
+            f"QP is infeasible, each an event naming the obstacle (`obstacle: {causes.get('obstacle', 0)}`)",
+            f"(smallest barrier value {_barrier(brakeless)} m, as the report says). The `cbf` configuration: clearance "
+            f"{_clearance(flight(obstacle_ahead_without_brakes))} m",
+            f"`without_robust_obstacle_rows`: clearance "
+            f"{_clearance(flown_without(obstacle_ahead_without_brakes, robust, ['without_robust_obstacle_rows']))} m "
+            f"(inside; the `cbf` configuration without its obstacle rows: "
+            f"{_clearance(flown_without(obstacle_ahead_without_brakes, 'cbf', ['without_obstacle_rows']))} m)"]
+    stiff = cut_vehicle_flies_back_at_a_stiff_neighbour
+    up, both = flight(stiff, robust, "uplink"), flight(stiff, robust, "both")
+    off_up = flown_without(stiff, robust, ["without_robust_untrusted_rows"], "uplink")
+    off_both = flown_without(stiff, robust, ["without_robust_untrusted_rows"], "both")
+    trusted = flown_without(stiff, robust, ["without_untrusted_rows"], "uplink")
+    summary = _summary(trusted)
+    out += [f"Closest pair {_closest_at(up)}, smallest barrier value {_barrier(up)} m on the true positions, "
+            f"{_summary(up)['relaxed_steps']} of {len(up.record.time)} steps relaxed ({_relaxed_span(up)}), each an "
+            f"event that gave way on the untrusted row (`untrusted: {_summary(up)['relaxed_by_cause'].get('untrusted', 0)}`). "
+            f"The `cbf` configuration: {_closest(flight(stiff, 'cbf', 'uplink'))} m",
+            f"the cut vehicle is untrusted from {_event_time(both, 'UAV1 untrusted')} s, its state ever older, and "
+            f"lost at {_event_time(both, 'UAV1 lost')} s",
+            f"closest pair {_closest_at(both)}, smallest barrier value {_barrier(both)} m, "
+            f"{_summary(both)['relaxed_steps']} steps relaxed (`untrusted`)",
+            f"(the CBF's rows for untrusted vehicles stay): {_closest_at(off_up)}; cut both ways {_closest_at(off_both)}",
+            f"a vehicle that flies none of it): {_closest(trusted)} m, {summary['relaxed_steps']} relaxed steps "
+            f"(`pair`, and {summary['relaxed_by_cause'].get('solver', 0)} where even the relaxed problem failed)",
+            f"the head-on pair comes to {_closest(flight(head_on_paper_gains))} m with the pair rows on "
+            f"({_closest(flown_without(head_on_paper_gains, 'cbf', pair))} m without)",
+            f"the vehicle behind comes to {_closest(flight(weak_leader_convoy))} m with the pair rows on "
+            f"({_closest(flown_without(weak_leader_convoy, 'cbf', pair))} m without)",
+            f"3 m cap the same flight comes to {_closest(flight(cut_vehicle_loiters_across_with_the_paper_cap))} m"]
+    return out
+
+
+def test_the_figures_of_docs_protections_are_the_flights():
+    """Every distance, barrier value and count docs/protections.md gives for a flight scene is what the scene flies
+    now: a change that moves a figure fails here until the page says the new one."""
+    page = " ".join(PAGE.read_text(encoding="utf-8").split())
+    stale = [figure for figure in page_figures() if figure not in page]
+    assert stale == [], "docs/protections.md does not say (re-measured):\n" + "\n".join(stale)
