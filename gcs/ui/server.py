@@ -36,6 +36,8 @@ from .snapshot import Publisher
 SEND_INTERVAL_S = 0.05
 """The WebSocket's update period (20 Hz)."""
 START_TIMEOUT_S = 10.0
+CLOSE_TIMEOUT_S = 1.0
+"""How long :meth:`PageServer.stop` waits for the WebSockets to send their last snapshot and close."""
 COOKIE = "gcs_token"
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 """The page's files, shipped as package data."""
@@ -87,6 +89,10 @@ def app(publisher: Publisher, token: str | None, replay=None) -> FastAPI:
     @api.get("/")
     async def index():
         return HTMLResponse(_static("index.html"), headers={"Cache-Control": "no-store"})
+
+    @api.get("/favicon.ico")
+    async def favicon():
+        return Response(status_code=204)  # no icon, and no error in the browser's console for the lack of one
 
     @api.get("/static/{name}")
     async def static(name: str):
@@ -141,7 +147,8 @@ def app(publisher: Publisher, token: str | None, replay=None) -> FastAPI:
         try:
             await ws.send_text(json.dumps({"type": "scene", "scene": publisher.scene}))
             seq, events_total = 0, -1
-            while not publisher.closing:
+            while True:
+                closing = publisher.closing  # read first: the snapshot published before the server closes is sent
                 snap = publisher.latest
                 if snap is not None and snap.seq != seq:
                     seq = snap.seq
@@ -151,7 +158,10 @@ def app(publisher: Publisher, token: str | None, replay=None) -> FastAPI:
                     if replay is not None:
                         message["replay"] = replay.position()
                     await ws.send_text(json.dumps(message))
+                if closing:
+                    break
                 await asyncio.sleep(SEND_INTERVAL_S)
+            await ws.close()
         except (WebSocketDisconnect, RuntimeError, OSError):
             pass
         finally:
@@ -201,7 +211,13 @@ class PageServer:
         return f"http://{host}:{self.port}/" + (f"?token={self.token}" if self.token else "")
 
     def stop(self) -> None:
-        self._publisher.closing = True  # the WebSockets end, so that uvicorn need not wait for them
+        """End the WebSockets, each after sending the newest snapshot (so that a page learns that the flight is
+        over), waiting :data:`CLOSE_TIMEOUT_S` for them at most; then the server."""
+        self._publisher.closing = True
+        deadline = time.monotonic() + CLOSE_TIMEOUT_S
+        while self._publisher.clients > 0 and self._thread is not None and self._thread.is_alive() \
+                and time.monotonic() < deadline:
+            time.sleep(0.02)
         self._server.should_exit = True
         if self._thread is not None:
             self._thread.join(timeout=5.0)

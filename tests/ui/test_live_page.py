@@ -31,7 +31,6 @@ SAMPLE_JS = """() => ({
     id: +r.dataset.id, stale: r.classList.contains('stale'),
     mode: r.querySelector('td.mode').textContent, armed: r.querySelector('td.armed').textContent})),
   events: [...document.querySelectorAll('#events li')].map(li => li.textContent),
-  errors: window.__errors || [],
 })"""
 
 
@@ -52,8 +51,10 @@ def watched(browser, tmp_path_factory):
     gcs = Gcs("run", str(path), "--avoidance", "cbf", "--out", str(tmp / "out"), "--ui", "127.0.0.1:0",
               "--pace", "1", "--outage", f"{SILENCED}:{OUTAGE_START_S}:{OUTAGE_S}", cwd=tmp)
     page = browser.new_page()
-    requests = []
+    requests, errors = [], []
     page.on("request", lambda r: requests.append(r.url))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
     try:
         url = gcs.url()
         refused = _post(url + "api/hold", {"vehicle": "all"})
@@ -69,11 +70,13 @@ def watched(browser, tmp_path_factory):
                 page.screenshot(path=str(shot))
             time.sleep(0.1)
         code = gcs.wait()
+        ended = page.evaluate(SAMPLE_JS)  # gcs has written its results and exited; the page stays open
     finally:
         page.close()
         gcs.stop()
     return {"samples": [s for s in samples if np.isfinite(s["t"])], "code": code, "refused": refused,
-            "out": tmp / "out", "shot": shot, "stderr": gcs.stderr, "url": url, "requests": requests}
+            "out": tmp / "out", "shot": shot, "stderr": gcs.stderr, "url": url, "requests": requests,
+            "errors": errors, "ended": ended}
 
 
 def test_the_flight_completes_with_the_page_open(watched):
@@ -124,6 +127,13 @@ def test_the_live_page_loads_nothing_from_elsewhere(watched):
     assert watched["requests"] and any(u.endswith(".js") for u in watched["requests"])
     assert all(u.startswith((origin, origin.replace("http://", "ws://"))) for u in watched["requests"]), \
         watched["requests"]
+
+
+def test_the_page_says_the_flight_is_over_and_logs_no_error(watched):
+    """The page is sent the last snapshot before its server stops, so it shows the flight over and does not try to
+    reconnect to a server that is gone; nothing it loads fails and no script throws."""
+    assert watched["ended"]["status"] == "flight over"
+    assert watched["errors"] == []
 
 
 def test_the_screenshot_shows_the_page(watched):

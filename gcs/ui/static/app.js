@@ -85,7 +85,6 @@ function drawSide() {
   const [x0, x1, z0, z1] = [Math.min(...xs) - 5, Math.max(...xs) + 5, Math.min(...zs) - 3, Math.max(...zs) + 3];
   const w = svg.clientWidth || 600, h = svg.clientHeight || 170;
   const sx = (x) => (x - x0) / (x1 - x0) * w, sz = (z) => h - (z - z0) / (z1 - z0) * h;
-  const k = Math.min(w / (x1 - x0), h / (z1 - z0));
   for (const o of scene.obstacles) {
     const a = along(o.center);
     el("ellipse", { cx: sx(a), cy: sz(o.center[2]), rx: o.radius * w / (x1 - x0), ry: o.radius * h / (z1 - z0), class: "obstacle" }, svg);
@@ -96,7 +95,6 @@ function drawSide() {
     if (v.pos[0] === null) return;
     el("circle", { cx: sx(along(v.pos)), cy: sz(v.pos[2]), r: 4, fill: v.stale ? "#ff9800" : color(i), class: "side-vehicle" }, svg);
   });
-  void k;
 }
 
 // Rows are made once per vehicle and updated in place: a button under the pointer stays the same element
