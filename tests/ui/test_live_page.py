@@ -16,12 +16,18 @@ from gcs.flight import assemble
 from gcs.flight.flights import fly_all
 from gcs.link.enums import MAIN_AUTO, SUB_LOITER
 from gcs.ui.command import serving
+from gcs.ui.server import PageServer
+from gcs.ui.snapshot import Publisher, scene
 from mission import load_mission
-from tests.conftest import mission_variant, tlog_messages
+from tests.conftest import MISSIONS, mission_variant, tlog_messages
 from tests.ui.conftest import Gcs
 
-FLIGHT_S = 5.0
-OUTAGE_START_S, OUTAGE_S = 1.5, 2.0
+FLIGHT_S = 7.0
+OUTAGE_START_S, OUTAGE_S = 1.5, 3.0
+"""Past the 3 s without a heartbeat after which the ground station counts a vehicle lost, and back in time for
+PX4's HOLD on the lost link and the ground station's OFFBOARD afterwards to show (near 6 s)."""
+NUMERIC = ("speed", "bank", "n", "barrier", "ido")
+"""The table's columns of numbers (data-col of their cells)."""
 SILENCED = 2
 SAMPLE_JS = """() => ({
   t: parseFloat((document.getElementById('clock').textContent.match(/[-\\d.]+/) || ['NaN'])[0]),
@@ -29,7 +35,8 @@ SAMPLE_JS = """() => ({
   markers: [...document.querySelectorAll('#top g.vehicle')].map(g => [+g.dataset.id, +g.dataset.x, +g.dataset.y]),
   rows: [...document.querySelectorAll('#vehicles tbody tr')].map(r => ({
     id: +r.dataset.id, stale: r.classList.contains('stale'),
-    mode: r.querySelector('td.mode').textContent, armed: r.querySelector('td.armed').textContent})),
+    mode: r.querySelector('td.mode').textContent, armed: r.querySelector('td.armed').textContent,
+    cells: Object.fromEntries([...r.querySelectorAll('td[data-col]')].map(td => [td.dataset.col, td.textContent]))})),
   events: [...document.querySelectorAll('#events li')].map(li => li.textContent),
 })"""
 
@@ -113,6 +120,28 @@ def test_a_silenced_vehicle_turns_stale_within_3_5_s(watched):
     assert {r["id"] for s in stale for r in s["rows"] if r["stale"]} == {SILENCED}
     assert OUTAGE_START_S < stale[0]["t"] < OUTAGE_START_S + 3.5
     assert not any(r["stale"] for r in samples[-1]["rows"])  # back after the outage
+
+
+def test_the_table_shows_numbers(watched):
+    """Speed, bank, load factor, barrier distance and IDO width are finite numbers in every row, the silenced
+    vehicle's too (the ground station keeps its last state while it hears nothing)."""
+    flying = [s for s in watched["samples"] if s["rows"] and s["t"] > 0.5]
+    assert len(flying) > 20
+    for s in flying:
+        for r in s["rows"]:
+            values = [float(r["cells"][c]) for c in NUMERIC]  # "–" (no value) fails here
+            assert np.isfinite(values).all(), (s["t"], r)
+
+
+def test_the_event_log_shows_a_vehicle_lost_and_back_and_its_modes(watched):
+    events = watched["ended"]["events"]
+    lost = [e for e in events if f"(sysid {SILENCED}) lost: no heartbeat" in e]
+    back = [e for e in events if f"(sysid {SILENCED}) is back: heartbeat received" in e]
+    assert lost and back and events.index(lost[0]) < events.index(back[0]), events
+    at = float(lost[0].split("s:")[0].removeprefix("t="))
+    assert OUTAGE_START_S + 2.0 < at < OUTAGE_START_S + OUTAGE_S, events  # 3 s after its last heartbeat
+    modes = [e.split("s: ", 1)[1] for e in events if f"UAV{SILENCED} mode " in e]
+    assert modes[-2:] == [f"UAV{SILENCED} mode HOLD", f"UAV{SILENCED} mode OFFBOARD"], events
 
 
 def test_a_view_only_page_refuses_hold(watched):
@@ -250,3 +279,78 @@ def test_replay_shows_the_recorded_flight_with_pause_and_seek(watched, browser, 
         gcs.stop()
     assert stale == [SILENCED]  # the outage, read back from the tlog
     assert modes == ["OFFBOARD"] * 4
+
+
+def _row(sysid: int, pos, **kw) -> dict:
+    """A table row as :class:`gcs.ui.snapshot.FlightView` publishes it: an ordinary vehicle unless ``kw`` says."""
+    row = {"id": sysid, "name": f"UAV{sysid}", "mode": "OFFBOARD", "armed": True, "lost": False, "link_age_s": 0.02,
+           "stale": False, "pos": pos, "slot": [p + 1.0 for p in pos], "heading": 0.8, "speed": 16.0,
+           "stalled": False, "bank_deg": 12.0, "load_factor": 1.02, "barrier_m": 20.0, "ido_width": 0.5,
+           "relaxed": 0}
+    return {**row, **kw}
+
+
+CRAFTED = {"t": 12.0, "leader": [40.0, 40.0, 40.0], "flying": True, "vehicles": [
+    _row(1, [40.0, 43.0, 45.0]),
+    _row(2, [40.0, 37.0, 45.0], speed=8.5, stalled=True),
+    _row(3, [40.0, 43.0, 35.0], relaxed=3, barrier_m=-0.4),
+    _row(4, [38.0, 36.0, 35.0], stale=True, lost=True, link_age_s=3.4, bank_deg=None, load_factor=None,
+         ido_width=None),
+]}
+"""Four vehicles: as they should be, below its stall speed, inside a barrier with relaxed steps, and lost."""
+CELL = """([id, col]) => {
+  const td = document.querySelector(`#vehicles tr[data-id='${id}'] td[data-col='${col}']`);
+  return [td.textContent, td.className, getComputedStyle(td).backgroundColor];
+}"""
+TOP = """() => ({r: [...document.querySelectorAll('#top circle.obstacle')].map(c => +c.getAttribute('r')),
+  markers: [...document.querySelectorAll('#top g.vehicle')].map(g => g.getAttribute('transform'))})"""
+
+
+@pytest.fixture
+def crafted_page(browser):
+    """The page over one published state and no flight: what it draws for a state is all that can change."""
+    publisher = Publisher(scene(load_mission(MISSIONS / "paper.yaml"), "cbf_ido", control=False))
+    publisher.publish(CRAFTED, ["t=12.00s: crafted"])
+    server = PageServer(publisher, "127.0.0.1:0")
+    page = browser.new_page()
+    try:
+        page.goto(server.start())
+        page.wait_for_function("document.querySelectorAll('#vehicles tbody tr').length === 4", timeout=10_000)
+        yield page
+    finally:
+        page.close()
+        server.stop()
+
+
+def test_the_table_highlights_stall_barrier_relaxed_stale_and_lost(crafted_page):
+    cell = lambda sysid, col: crafted_page.evaluate(CELL, [sysid, col])  # noqa: E731
+    white = cell(1, "speed")[2]
+    assert cell(1, "speed")[:2] == ["16.0", "speed"] and cell(1, "relaxed")[:2] == ["0", "relaxed"]
+    assert cell(1, "barrier")[:2] == ["20.0", "barrier"] and cell(2, "relaxed")[2] == white
+    assert cell(2, "speed") == ["8.5", "stall", "rgb(255, 171, 145)"]  # red: below the stall speed
+    assert cell(3, "barrier") == ["-0.4", "hot", "rgb(255, 245, 157)"]  # yellow: inside a barrier
+    assert cell(3, "relaxed") == ["3", "hot", "rgb(255, 245, 157)"]  # yellow: relaxed steps
+    assert [cell(4, c)[0] for c in ("bank", "n", "ido")] == ["–"] * 3  # no value: a dash, never NaN
+    classes = crafted_page.evaluate("[...document.querySelectorAll('#vehicles tbody tr')].map(r => r.className)")
+    assert classes == ["", "", "", "stale lost"]
+    assert cell(4, "name")[2] == "rgb(255, 205, 210)"  # pink: lost (orange when only stale)
+    assert cell(3, "name")[2] == white
+
+
+def test_the_top_view_zooms_with_the_wheel_and_pans_with_a_drag(crafted_page):
+    box = crafted_page.locator("#top").bounding_box()
+    crafted_page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    fitted = crafted_page.evaluate(TOP)
+    crafted_page.mouse.wheel(0, -300)  # zoom in: the scale grows by exp(0.3)
+    crafted_page.wait_for_function(f"+document.querySelector('#top circle.obstacle').getAttribute('r') "
+                                   f"> {fitted['r'][0] * 1.2}", timeout=5_000)
+    zoomed = crafted_page.evaluate(TOP)
+    np.testing.assert_allclose(np.array(zoomed["r"]) / fitted["r"], np.exp(0.3), rtol=1e-3)
+    assert all(a != b for a, b in zip(zoomed["markers"], fitted["markers"]))
+    crafted_page.mouse.down()
+    crafted_page.mouse.move(box["x"] + box["width"] / 2 + 60, box["y"] + box["height"] / 2 + 30, steps=3)
+    crafted_page.mouse.up()
+    panned = crafted_page.evaluate(TOP)
+    assert panned["r"] == zoomed["r"] and all(a != b for a, b in zip(panned["markers"], zoomed["markers"]))
+    crafted_page.dblclick("#top")  # fit the whole mission again
+    assert crafted_page.evaluate(TOP) == fitted
