@@ -173,14 +173,14 @@ def test_hold_one_then_hold_all(browser, tmp_path):
     """With --ui-control: HOLD on one vehicle leaves it in HOLD while the others fly on; HOLD all then ends the
     flight as Ctrl-C does, every vehicle sent HOLD and accepting it."""
     mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 12.0}))
-    flown = {}
+    flown, asked = {}, []
     with serving(mission, "cbf_ido", "127.0.0.1:0", pace=1.0, control=True) as live:
         flight = threading.Thread(target=lambda: flown.update(fly_all(
             mission, [assemble.Configuration("cbf", "ido")], tlog_dir=tmp_path, watch=live.watch)))
         flight.start()
         page = browser.new_page()
         try:
-            page.on("dialog", lambda dialog: dialog.accept())
+            page.on("dialog", lambda dialog: (asked.append((dialog.type, dialog.message)), dialog.accept()))
             page.goto(live.url)
             page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
             clock = "parseFloat(document.getElementById('clock').textContent.slice(4))"
@@ -202,6 +202,8 @@ def test_hold_one_then_hold_all(browser, tmp_path):
         finally:
             page.close()
     assert not flight.is_alive()
+    assert asked == [("confirm", "Send UAV4 (sysid 4) to HOLD?"),  # each HOLD was confirmed first
+                     ("confirm", "Send every vehicle to HOLD and end the flight?")]
     assert after_one == ["OFFBOARD", "OFFBOARD", "OFFBOARD", "HOLD"]
     record = flown["cbf_ido"]
     assert not record.complete and record.time[-1] < 11.0  # ended there, as on Ctrl-C
