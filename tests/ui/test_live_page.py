@@ -264,6 +264,8 @@ def test_replay_shows_the_recorded_flight_with_pause_and_seek(watched, browser, 
         page.wait_for_function("document.querySelectorAll('#top g.vehicle').length === 4", timeout=20_000)
         clock = "parseFloat(document.getElementById('clock').textContent.slice(4))"
         page.wait_for_function(f"{clock} > 0.5", timeout=10_000)
+        drawn = page.evaluate("['circle.obstacle', 'circle.barrier', 'circle.slot', 'rect.leader']"
+                              ".map(q => document.querySelectorAll('#top ' + q).length)")
         page.click("#play")  # pause
         page.wait_for_function("document.getElementById('play').textContent === 'Play'", timeout=5_000)
         paused = page.evaluate(clock)
@@ -279,6 +281,8 @@ def test_replay_shows_the_recorded_flight_with_pause_and_seek(watched, browser, 
     finally:
         page.close()
         gcs.stop()
+    # the mission's obstacles with their barriers, each vehicle's slot and the leader's reference
+    assert drawn == [len(load_mission(mission).obstacles)] * 2 + [4, 1]
     assert stale == [SILENCED]  # the outage, read back from the tlog
     assert modes == ["OFFBOARD"] * 4
 
