@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from gcs.flight import assemble
 from gcs.flight.flights import fly_all
 from gcs.link.enums import MAIN_AUTO, SUB_LOITER
+from gcs.ui import report_html
 from gcs.ui.command import serving
 from gcs.ui.server import PageServer
 from gcs.ui.snapshot import Publisher, scene
@@ -241,6 +242,8 @@ def test_report_html_is_self_contained_and_interactive(watched, browser):
         page.mouse.move(box["x"] + box["width"] / 2 + 120, box["y"] + box["height"] / 2 + 40, steps=5)
         page.mouse.up()
         rotated = page.evaluate(canvas)
+        page.mouse.wheel(0, -300)  # zoom in
+        zoomed = page.evaluate(canvas)
         page.screenshot(path=str(watched["out"].parent / "report.png"), full_page=False)
         page.locator("#runs3d input").first.uncheck()
         hidden = page.evaluate(canvas)
@@ -251,7 +254,49 @@ def test_report_html_is_self_contained_and_interactive(watched, browser):
     assert figures and all(src.startswith("data:image/png;base64") and width > 0 for src, width in figures)
     markdown = (watched["out"] / "report.md").read_text()
     assert tables == markdown.count("\n|---")
-    assert len({before, rotated, hidden}) == 3
+    assert len({before, rotated, zoomed, hidden}) == 4
+
+
+PIXELS = """(rgb) => {  // pixels of the 3-D view within a small distance of the colour rgb
+  const c = document.getElementById('view3d'), d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+  let n = 0;
+  for (let i = 0; i < d.length; i += 4)
+    if (d[i + 3] > 0 && Math.abs(d[i] - rgb[0]) + Math.abs(d[i + 1] - rgb[1]) + Math.abs(d[i + 2] - rgb[2]) < 40) n++;
+  return n;
+}"""
+FIRST_RUN, SECOND_RUN = (30, 136, 229), (229, 57, 53)
+"""view3d.js's colours of the first two runs (the second is also the barrier rings')."""
+
+
+def test_report_html_toggles_one_run_of_two(browser, tmp_path):
+    """A report of two runs: hiding either leaves the other drawn."""
+    mission = load_mission(mission_variant(tmp_path, "paper.yaml", run={"duration_s": 4.0}))
+    records = fly_all(mission, [assemble.Configuration("cbf", "ido"), assemble.Configuration("apf", "ido")])
+    report = tmp_path / "report.html"
+    report.write_text(report_html.document("# Two runs\n\n| run |\n|---|\n| cbf_ido |\n| apf_ido |\n", tmp_path,
+                                           "two runs", report_html.trajectories(records, mission)))
+    page = browser.new_page()
+    try:
+        page.goto(report.as_uri())
+        page.wait_for_load_state("load")
+        boxes = page.locator("#runs3d input")
+        assert [boxes.nth(i).get_attribute("data-run") for i in range(boxes.count())] == ["cbf_ido", "apf_ido"]
+        look = lambda: [page.evaluate(PIXELS, list(rgb)) for rgb in (FIRST_RUN, SECOND_RUN)]  # noqa: E731
+        both = look()
+        boxes.nth(0).uncheck()
+        second_only = look()
+        boxes.nth(1).uncheck()
+        neither = look()
+        boxes.nth(0).check()
+        first_only = look()
+    finally:
+        page.close()
+    # the first run's colour only while it is shown (the second, drawn over it, hides most of it when both are)
+    assert neither[0] == 0 and second_only[0] == 0 and both[0] > 0 and first_only[0] > 0
+    # the second run alone is still drawn, about as many pixels as the first alone; without it its colour is only
+    # the barrier rings'
+    assert second_only[1] - neither[1] > 0.5 * first_only[0]
+    assert first_only[1] <= neither[1] < second_only[1]
 
 
 def test_replay_shows_the_recorded_flight_with_pause_and_seek(watched, browser, tmp_path):
