@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import threading
 import time
@@ -16,6 +17,7 @@ from websockets.sync.client import connect as ws_connect
 
 from gcs.flight import assemble
 from gcs.flight.flights import fly_all
+from gcs.ui import server as server_module
 from gcs.ui.bind import is_loopback, parse_bind
 from gcs.ui.command import serving
 from gcs.ui.server import PageServer
@@ -166,28 +168,85 @@ FLIGHT_S = 5.0
 
 OPEN_S, CLOSED_S = 0.4, 0.4
 """The page opens and closes in turn, so that the machine's other load falls alike on ticks with and without it."""
+SMALL_BUFFER = 4096
+"""Socket buffers of the page that never reads, and the server's send buffer, in the timing test (bytes)."""
+SCENE_PADDING = 256 * 1024
+"""Bytes added to the scene, every WebSocket's first message, in the timing test: more than the small socket
+buffers and asyncio's 64 KiB write buffer hold, so that the stream to a page that never reads is held up from its
+first message on, as it would be after a few minutes on a slow link."""
+DRAIN_S = 0.2
 
 
-def test_the_page_does_not_slow_the_loop(tmp_path):
-    """Same paced flight: the ticks while a page reads every snapshot take as long as those without one."""
+def _small_send_buffer(listen):
+    def small(host, port):
+        sock = listen(host, port)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SMALL_BUFFER)  # the connections accepted inherit it
+        return sock
+    return small
+
+
+def _never_reading_page(port: int) -> socket.socket:
+    """A WebSocket to the page's server, opened and then never read from (nor its handshake's answer)."""
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, SMALL_BUFFER)
+    sock.settimeout(5)
+    sock.connect(("127.0.0.1", port))
+    sock.sendall((f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nOrigin: http://127.0.0.1:{port}\r\n"
+                  "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                  "Sec-WebSocket-Version: 13\r\n\r\n").encode())
+    return sock
+
+
+def _drain(sock: socket.socket, seconds: float) -> list[int]:
+    """What a never-reading page had been sent, read for ``seconds``: the seq of each state message, in order."""
+    data, end = bytearray(), time.monotonic() + seconds
+    sock.settimeout(0.02)
+    while time.monotonic() < end:
+        try:
+            chunk = sock.recv(1 << 16)
+        except TimeoutError:
+            continue
+        if not chunk:
+            break
+        data += chunk
+    return [int(m) for m in re.findall(rb'"type": "state", "seq": (\d+)', data)]
+
+
+def test_the_page_does_not_slow_the_loop(tmp_path, monkeypatch):
+    """Same paced flight: the ticks while a page reads every snapshot, and another page never reads, take as long as
+    those without either.
+
+    The page that never reads is held up from its first message (small socket buffers and a padded scene); read
+    after its window, it shows it: after the snapshot its stream was stuck on, the next one it is sent is the newest,
+    several snapshots later."""
+    monkeypatch.setattr(server_module, "_listen", _small_send_buffer(server_module._listen))
     path = mission_variant(tmp_path, "paper.yaml", run={"duration_s": FLIGHT_S})
     mission = load_mission(path)
-    received = []
+    received, held = [], []
 
-    def page(url, stop):
+    def page(url, port, stop):
         origin = url.replace("ws://", "http://").removesuffix("/ws")
         while not stop.wait(CLOSED_S):
-            with ws_connect(url, origin=origin, open_timeout=5) as ws:
-                until = time.monotonic() + OPEN_S
-                while (left := until - time.monotonic()) > 0 and not stop.is_set():
-                    try:
-                        received.append(json.loads(ws.recv(timeout=left)))
-                    except TimeoutError:  # nothing new in the time left (the flight may be over)
-                        break
+            stuck = _never_reading_page(port)
+            try:
+                with ws_connect(url, origin=origin, open_timeout=5, max_size=None) as ws:
+                    opened = time.monotonic()
+                    until = opened + OPEN_S
+                    while (left := until - time.monotonic()) > 0 and not stop.is_set():
+                        try:
+                            received.append(json.loads(ws.recv(timeout=left)))
+                        except TimeoutError:  # nothing new in the time left (the flight may be over)
+                            break
+                    was_open = time.monotonic() - opened
+                held.append((was_open, _drain(stuck, DRAIN_S)))
+            finally:
+                stuck.close()
 
     stop = threading.Event()
     with serving(mission, "cbf_ido", "127.0.0.1:0", pace=1.0, control=False) as live:
-        reader = threading.Thread(target=page, args=(live.url.replace("http://", "ws://") + "ws", stop))
+        live.publisher.scene = dict(live.publisher.scene, padding="." * SCENE_PADDING)
+        reader = threading.Thread(target=page, args=(live.url.replace("http://", "ws://") + "ws",
+                                                     live.server.port, stop))
         reader.start()
         start = time.perf_counter()
         try:
@@ -198,6 +257,8 @@ def test_the_page_does_not_slow_the_loop(tmp_path):
         wall = time.perf_counter() - start
     assert records["cbf_ido"].complete
     assert wall >= 0.95 * FLIGHT_S  # paced at real time
+    jumps = [seqs[1] - seqs[0] for was_open, seqs in held if was_open >= OPEN_S and len(seqs) >= 2]
+    assert len(jumps) >= 3 and min(jumps) >= 4, held  # held up for its window (20 snapshots a second)
     states = [m for m in received if m["type"] == "state"]
     assert len(states) > 20  # the page was sent snapshots at 10 Hz or more while it was open
     assert len(states) / (len(received) - len(states)) >= 10 * OPEN_S * 0.8
