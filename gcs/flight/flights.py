@@ -59,6 +59,9 @@ def _fly_one(mission: Mission, cfg, transport, tlog: Path | None, progress, watc
                 live.close()
     rec.tlog = tlog
     rec.telemetry = live.path if live is not None and live.written == len(rec.time) else None
+    account = view.account() if view is not None else None
+    if account is not None and rec.link is not None:
+        rec.link = {**rec.link, "ui": account}  # the page's part: the loop's work per tick, page open and closed
     return rec
 
 
@@ -94,8 +97,9 @@ def fly_all(mission: Mission, configs, progress: Callable[[str, float], None] | 
     FLIGHT_WORKERS) flights run at once, each in a forked process; each is deterministic, so the
     records are those of flying them one after another.
     An interrupted run ends the series: the records so far are returned, the last incomplete.
-    ``watch(run, transport)``, if given, returns a second sink for each flight (the page, :mod:`gcs.ui`);
-    the flights then fly in this process, one after another.  ``plant`` is the emulator's dynamics
+    ``watch(run, transport)``, if given, returns a second sink for each flight (the page, :mod:`gcs.ui`),
+    whose ``account()``, unless None, becomes the run's ``link["ui"]``; the flights then fly in this process, one
+    after another.  ``plant`` is the emulator's dynamics
     (:data:`gcs.flight.embedded.PLANTS`).
     """
     workers = 1 if watch is not None else FLIGHT_WORKERS if workers is None else workers

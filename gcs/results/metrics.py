@@ -80,7 +80,11 @@ DEFINITIONS = {
             "positions ignored as late, duplicated or reordered (states_ignored); in real time, the tick "
             "latency (from the last message of the samples a tick uses to its last set-point leaving, ms) and "
             "the fraction of the vehicles' samples answered before the next was due (ticks_on_time); under "
-            "injected link faults (faults), their seed, spec and every packet's fate by direction",
+            "injected link faults (faults), their seed, spec and every packet's fate by direction; with --ui, the "
+            "page's part (ui): the pace factor (null: unpaced), the snapshots published, and the loop's own work "
+            "per tick (read, compute, send, advance and the page's snapshot; not the pacing wait) with a page "
+            "connected and without (tick_work_ms: page_open and page_closed, each its ticks and the p50, p99 and "
+            "max, ms), the numbers gcs prints at the end of the flight",
 }
 
 

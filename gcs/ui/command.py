@@ -88,7 +88,8 @@ class LivePage:
     def watch(self, name: str, transport) -> FlightView:
         """The runner's sink for one flight (:func:`gcs.flight.flights.fly_all`'s ``watch``)."""
         self.publisher.scene = dict(self.publisher.scene, run=name)
-        view = FlightView(self.mission, transport, self.publisher, pace=self.pace, control=self.control)
+        view = FlightView(self.mission, transport, self.publisher, pace=self.pace, control=self.control,
+                          served=self.server is not None)
         self.views.append(view)
         return view
 

@@ -145,13 +145,15 @@ class FlightView:
         Lockstep only: fly at this many times real time (1.0: real time); None: as fast as it goes.
     control : bool
         Whether operator commands are obeyed (``--ui-control``); the server refuses them otherwise.
+    served : bool
+        Whether a page is served (``--ui``); without, :meth:`account` is None (``--pace`` alone).
     """
 
     def __init__(self, mission: Mission, transport, publisher: Publisher, pace: float | None = None,
                  control: bool = False, clock: Callable[[], float] = time.perf_counter,
-                 sleep: Callable[[float], None] = time.sleep):
+                 sleep: Callable[[float], None] = time.sleep, served: bool = False):
         self.mission, self.transport, self.publisher = mission, transport, publisher
-        self.pace, self.control = pace, control
+        self.pace, self.control, self.served = pace, control, served
         self._clock, self._sleep = clock, sleep
         self.centers = np.array([o.center_m for o in mission.obstacles]).reshape(-1, 3)
         self.barriers = np.array([o.radius_m for o in mission.obstacles]) + mission.safety.margin_m
@@ -268,6 +270,23 @@ class FlightView:
             })
         return {"t": _num(rec.time[k], 2), "leader": [_num(x, 2) for x in rec.leader[k]], "vehicles": rows,
                 "flying": True}
+
+    def account(self) -> dict | None:
+        """The page's part of the flight for ``metrics.json`` (the run's ``link.ui``); None when none was served.
+
+        ``tick_work_ms``: the loop's own work per tick (as :attr:`tick_s`), ms, with a page connected
+        (``page_open``) and without (``page_closed``): the ticks, and the median (p50), p99 and largest.
+        """
+        if not self.served:
+            return None
+        seconds = np.array([t[0] for t in self.tick_s], float)
+        page_open = np.array([t[1] for t in self.tick_s], bool)
+        work = {}
+        for name, chosen in (("page_open", page_open), ("page_closed", ~page_open)):
+            ms = 1e3 * seconds[chosen]
+            p50, p99, top = np.percentile(ms, [50, 99, 100]) if ms.size else (math.nan,) * 3
+            work[name] = {"ticks": int(ms.size), "p50": _num(p50, 4), "p99": _num(p99, 4), "max": _num(top, 4)}
+        return {"pace": self.pace, "snapshots": int(sum(t[2] for t in self.tick_s)), "tick_work_ms": work}
 
     def finish(self) -> None:
         """The flight is over: the page says so."""

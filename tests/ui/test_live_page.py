@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 import urllib.error
@@ -90,6 +91,21 @@ def watched(browser, tmp_path_factory):
 def test_the_flight_completes_with_the_page_open(watched):
     assert watched["code"] == 0, watched["stderr"]
     assert "loop work per tick" in watched["stderr"]
+
+
+def test_metrics_json_holds_the_tick_timing_gcs_printed(watched):
+    """The run's link.ui: the loop's work per tick with the page open and closed, the numbers of the line on stderr."""
+    run = json.loads((watched["out"] / "metrics.json").read_text())["runs"]["cbf_ido"]
+    ui = run["link"]["ui"]
+    assert ui["pace"] == 1.0 and ui["snapshots"] >= 10 * FLIGHT_S
+    work = ui["tick_work_ms"]
+    assert work["page_open"]["ticks"] + work["page_closed"]["ticks"] == run["samples"] - 1  # all but the first
+    assert work["page_open"]["ticks"] > 0.8 * run["samples"]  # the page opened as the flight began
+    line = re.search(r"loop work per tick, median: ([\d.]+) ms with the page open \((\d+) ticks\)", watched["stderr"])
+    assert line, watched["stderr"]
+    assert work["page_open"]["p50"] == pytest.approx(float(line.group(1)), abs=0.006)
+    assert work["page_open"]["ticks"] == int(line.group(2))
+    assert 0 < work["page_open"]["p50"] <= work["page_open"]["p99"] <= work["page_open"]["max"]
 
 
 def test_one_marker_per_vehicle_and_they_move(watched):

@@ -77,3 +77,17 @@ def test_pacing_only_ever_waits():
     link (real time already) nothing is paced."""
     assert _paced(2.0, work_s=0.015).slept == []
     assert _paced(1.0, work_s=0.003, realtime=True).slept == []
+
+
+def test_the_account_of_a_served_page_is_its_tick_timing():
+    mission = load_mission(MISSIONS / "paper.yaml")
+    publisher = Publisher(scene(mission, "cbf_ido", control=False))
+    transport = types.SimpleNamespace(realtime=False)
+    view = FlightView(mission, transport, publisher, pace=2.0, served=True)
+    view.tick_s = [(0.004, True, True), (0.002, True, False), (0.003, True, False), (0.001, False, True)]
+    assert view.account() == {"pace": 2.0, "snapshots": 2, "tick_work_ms": {
+        "page_open": {"ticks": 3, "p50": 3.0, "p99": pytest.approx(3.98), "max": 4.0},
+        "page_closed": {"ticks": 1, "p50": 1.0, "p99": 1.0, "max": 1.0}}}
+    view.tick_s = [(0.002, False, True)]  # never opened: its class is empty, not zero
+    assert view.account()["tick_work_ms"]["page_open"] == {"ticks": 0, "p50": None, "p99": None, "max": None}
+    assert FlightView(mission, transport, publisher, pace=1.0).account() is None  # --pace without --ui
