@@ -34,20 +34,29 @@ def _missing(reason: str):
 def pytest_collection_modifyitems(items):
     """Every test that drives the browser is marked ``browser``: ``-m "not browser"`` leaves them out."""
     for item in items:
-        if "browser" in getattr(item, "fixturenames", ()):
+        if {"browser", "chromium"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.browser)
 
 
 @pytest.fixture(scope="module")
-def browser(tmp_path_factory):
-    """A Playwright browser context of chromium with a fresh user-data-dir; closed after the module."""
+def chromium() -> str:
+    """The path of the chromium to drive, once it and Playwright are known to be there (skip or fail if not)."""
     path = os.environ.get("GCS_CHROMIUM") or shutil.which("chromium") or CHROMIUM
     if not Path(path).exists():
         _missing(f"no browser: {path} is missing (apt-get install chromium, or GCS_CHROMIUM=PATH)")
     try:
-        from playwright.sync_api import sync_playwright
+        import playwright.sync_api  # noqa: F401
     except ImportError:
         _missing("the playwright package is not installed (pip install -e '.[test]')")
+    return path
+
+
+@pytest.fixture(scope="module")
+def browser(chromium, tmp_path_factory):
+    """A Playwright browser context of chromium with a fresh user-data-dir; closed after the module."""
+    from playwright.sync_api import sync_playwright
+
+    path = chromium
     pw = sync_playwright().start()
     try:
         context = pw.chromium.launch_persistent_context(str(tmp_path_factory.mktemp("chromium-profile")),
