@@ -87,31 +87,25 @@ def test_without_the_token_every_request_and_websocket_is_refused(served):
         assert json.loads(ws.recv(timeout=5))["type"] == "scene"
 
 
-def test_a_bind_to_every_address_refuses_what_comes_without_the_token(publisher):
-    """``--ui 0.0.0.0:0`` as gcs binds it (the token is not asked for: a bind beyond loopback gets one), reached
-    through 127.0.0.1 alone: without the token, or with a wrong one, every request and WebSocket is refused; with it
-    they are served, but a WebSocket from another origin is refused all the same."""
-    server = PageServer(publisher, "0.0.0.0:0")
-    try:
-        server.start()
-        port, token = server.port, server.token
-        assert token is not None and server.url.endswith(f":{port}/?token={token}")
-        base = f"http://127.0.0.1:{port}"
-        for path in ("/", "/static/app.js", "/api/scene", "/api/state"):
-            assert _request(base + path)[0] == 403, path
-            assert _request(f"{base}{path}?token={token[:-1]}")[0] == 403, path
-            assert _request(f"{base}{path}?token={token}")[0] == 200, path
-        url = f"ws://127.0.0.1:{port}/ws"
-        for bad in (url, f"{url}?token=wrong"):
-            with pytest.raises(InvalidStatus):
-                ws_connect(bad, origin=base, open_timeout=5)
-        with ws_connect(f"{url}?token={token}", origin=base, open_timeout=5) as ws:
-            assert json.loads(ws.recv(timeout=5))["scene"]["mission"] == "paper"
-        for origin in ("http://evil.example", f"http://{socket.gethostname()}.evil.example:{port}", None):
-            with pytest.raises(InvalidStatus):
-                ws_connect(f"{url}?token={token}", origin=origin, open_timeout=5)
-    finally:
-        server.stop()
+def test_a_page_with_a_token_refuses_a_wrong_one_and_another_origin(served):
+    """The token a bind beyond loopback gets (``test_only_a_loopback_bind_goes_without_a_token``), enforced as on
+    such a bind, but on 127.0.0.1 (tests serve nothing beyond loopback): a wrong token is refused on every request
+    and WebSocket, the right one served, and a WebSocket from another origin is refused even with it."""
+    server = served(require_token=True)
+    port, token = server.port, server.token
+    assert token is not None and server.url.endswith(f":{port}/?token={token}")
+    base = f"http://127.0.0.1:{port}"
+    for path in ("/", "/static/app.js", "/api/scene", "/api/state"):
+        assert _request(f"{base}{path}?token={token[:-1]}")[0] == 403, path
+        assert _request(f"{base}{path}?token={token}")[0] == 200, path
+    url = f"ws://127.0.0.1:{port}/ws"
+    with pytest.raises(InvalidStatus):
+        ws_connect(f"{url}?token=wrong", origin=base, open_timeout=5)
+    with ws_connect(f"{url}?token={token}", origin=base, open_timeout=5) as ws:
+        assert json.loads(ws.recv(timeout=5))["scene"]["mission"] == "paper"
+    for origin in ("http://evil.example", f"http://{socket.gethostname()}.evil.example:{port}", None):
+        with pytest.raises(InvalidStatus):
+            ws_connect(f"{url}?token={token}", origin=origin, open_timeout=5)
 
 
 def test_a_websocket_from_another_origin_is_refused(served):
