@@ -70,7 +70,7 @@ def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
 
 
 def free_udp_ports(count: int, attempts: int = 50) -> int:
-    """A base port such that base .. base + count - 1 are all free for UDP on 0.0.0.0 right now."""
+    """A base port such that base .. base + count - 1 are all free for UDP on 127.0.0.1 right now."""
     rng = random.Random()
     for _ in range(attempts):
         base = rng.randrange(20000, 32768 - count)  # below Linux's ephemeral range, which port-0 binds draw from
@@ -79,7 +79,7 @@ def free_udp_ports(count: int, attempts: int = 50) -> int:
             for port in range(base, base + count):
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 socks.append(sock)
-                sock.bind(("0.0.0.0", port))
+                sock.bind((HOST, port))
             return base
         except OSError:
             continue

@@ -16,7 +16,7 @@ DEADLINE_S = 12.0
 def mavproxy_command(port: int, state_dir: Path) -> list[str]:
     script = Path(sys.executable).with_name("mavproxy.py")
     launcher = [sys.executable, str(script)] if script.exists() else [sys.executable, "-m", "MAVProxy.mavproxy"]
-    return [*launcher, f"--master=udpin:0.0.0.0:{port}", "--daemon", "--non-interactive",
+    return [*launcher, f"--master=udpin:127.0.0.1:{port}", "--daemon", "--non-interactive",
             f"--state-basedir={state_dir}"]
 
 

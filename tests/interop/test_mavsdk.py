@@ -1,7 +1,7 @@
 """MAVSDK 4.x (its C++ core through ctypes) flies plant-sim vehicles: discovery, telemetry, arming, offboard.
 
 plant-sim runs as a subprocess, as a user would start it; MAVSDK listens on
-``udpin://0.0.0.0:PORT`` like it does for PX4 SITL.  Every wait is bounded.
+``udpin://127.0.0.1:PORT`` like it does for PX4 SITL.  Every wait is bounded.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ async def connect(ports: list[int]) -> Mavsdk:
     """One MAVSDK instance listening on each port."""
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     for port in ports:
-        await m.add_any_connection(f"udpin://0.0.0.0:{port}")
+        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
     return m
 
 
@@ -94,7 +94,7 @@ async def autopilots(m: Mavsdk, count: int, timeout: float = 10.0) -> dict[int, 
 def test_mavsdk_flies_one_vehicle(tmp_path, base_port):
     async def scenario():
         async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
-            await m.add_any_connection(f"udpin://0.0.0.0:{base_port}")
+            await m.add_any_connection(f"udpin://127.0.0.1:{base_port}")
             system = await m.first_autopilot(timeout_s=10.0)
             assert system is not None, "MAVSDK discovered no autopilot"
             assert await system.get_system_id() == 1
@@ -126,7 +126,7 @@ def test_mavsdk_flies_a_px4_profile_vehicle(tmp_path, base_port):
 
     async def scenario():
         async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
-            await m.add_any_connection(f"udpin://0.0.0.0:{base_port}")
+            await m.add_any_connection(f"udpin://127.0.0.1:{base_port}")
             system = await m.first_autopilot(timeout_s=10.0)
             assert system is not None, "MAVSDK discovered no autopilot"
             await fly_offboard(system, 0, roll_deg=20.0, mission=path)
