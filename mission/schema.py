@@ -223,7 +223,7 @@ class VehicleDefaults(Strict):
 # -- leader reference ------------------------------------------------------------------
 class PolynomialRef(Strict):
     kind: Literal["polynomial"]
-    coefficients: Annotated[list[list[Number]], Field(min_length=3, max_length=3)]
+    coefficients: Annotated[list[list[Number]], Field(min_length=3, max_length=3, json_schema_extra={"unit": "m/sᵏ"})]
     """Per axis (x, y, z), the coefficients c0, c1, c2, ... of l_d(t) = sum c_k t^k, m/s^k."""
 
 
@@ -275,9 +275,9 @@ class Formation(Strict):
     """Directed edges [from, to] by vehicle id: 'to' uses the state of 'from'."""
     pinned: Annotated[list[Integer], Field(min_length=1)]
     """Ids of the followers that receive the leader's state (S)."""
-    position_gain: Annotated[list[Positive], Field(min_length=3, max_length=3)]
+    position_gain: Annotated[list[Positive], Field(min_length=3, max_length=3, json_schema_extra={"unit": "1/s"})]
     """Diagonal of lambda_l, per axis, 1/s."""
-    velocity_gain: Annotated[list[Positive], Field(min_length=3, max_length=3)]
+    velocity_gain: Annotated[list[Positive], Field(min_length=3, max_length=3, json_schema_extra={"unit": "1/s"})]
     """Diagonal of lambda_zeta, per axis, 1/s."""
     command_filter_s: Positive = 0.05
     """Time constant of the first-order filter that differentiates s_c."""

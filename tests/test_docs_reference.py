@@ -48,6 +48,15 @@ def test_units_come_from_the_key_suffix():
     assert docs_reference.unit_of("loss") == ""
 
 
+def test_a_key_whose_name_carries_no_unit_takes_it_from_the_schema():
+    fields = dict(docs_reference.schema_fields(Mission))
+    for path, unit in (("formation.position_gain", "1/s"), ("formation.velocity_gain", "1/s"),
+                       ('leader.reference (kind: "polynomial").coefficients', "m/sᵏ")):
+        assert docs_reference.unit_of(path.rpartition(".")[2], fields[path]) == unit, path
+    page = docs_reference.mission_reference()
+    assert "| `position_gain` | list of 3 numbers > 0 | 1/s |" in page
+
+
 def test_the_performance_page_holds_the_tables_of_the_committed_bench_document():
     import json
 

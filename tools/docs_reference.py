@@ -38,7 +38,12 @@ UNITS = [
 ]
 
 
-def unit_of(key: str) -> str:
+def unit_of(key: str, field: FieldInfo | None = None) -> str:
+    """The unit of a mission key: the schema's ``json_schema_extra={"unit": ...}`` for a key whose name carries
+    none (``position_gain``, 1/s), else the key's suffix; "" for a number without a unit."""
+    extra = field.json_schema_extra if field is not None else None
+    if isinstance(extra, dict) and extra.get("unit"):
+        return str(extra["unit"])
     for suffix, unit in UNITS:
         if key.endswith(suffix):
             return unit
@@ -192,7 +197,8 @@ def mission_reference() -> str:
              "Every key of a mission file, from the pydantic schema in `mission/schema.py`.  ",
              "Positions are local ENU (x east, y north, z up); angles are degrees in the file.  ",
              "Unknown keys, non-finite numbers and booleans where a number belongs are errors, reported as ",
-             "`FILE:LINE: key.path: what is wrong` by `gcs check`.  The unit comes from the key's suffix.  ",
+             "`FILE:LINE: key.path: what is wrong` by `gcs check`.  The unit comes from the key's suffix ",
+             "(`_s`, `_mps`, `_per_s`, ...), or from the schema for a key whose name carries none.  ",
              "A key whose type is *section* has a table of its own below; `[]` marks a list of such sections.\n"]
     sections: list[tuple[str, type[BaseModel]]] = []
     first_path: dict[type[BaseModel], str] = {}
@@ -217,7 +223,7 @@ def mission_reference() -> str:
                 elsewhere = [first_path[m] for m in models if not first_path[m].startswith(here)]
                 description = (f"as `{elsewhere[0]}`, below" if elsewhere and len(models) == 1
                                else "the section below" if len(models) == 1 else "the sections below")
-            lines.append(f"| `{name}` | {_cell(ftype)} | {unit_of(name)} | {default_text(field)} | "
+            lines.append(f"| `{name}` | {_cell(ftype)} | {unit_of(name, field)} | {default_text(field)} | "
                          f"{_cell(description)} |\n")
     return "".join(lines)
 
