@@ -234,7 +234,11 @@ def parser() -> argparse.ArgumentParser:
             r.add_argument("--avoidance", choices=assemble.AVOIDANCE, default="robust",
                            help="robust: the paper's chain and the robust barrier filter on the input (default); "
                                 "cbf: the paper's chain alone; apf: potential fields")
-            r.add_argument("--observer", choices=OBSERVERS, default="ido")
+            r.add_argument("--observer", choices=OBSERVERS, default="ido",
+                           help="the disturbance estimate (43) compensates: ido: the interval observer, whose guaranteed "
+                                "interval the robust filter also takes (default); eso: the extended-state observer; "
+                                "none: no estimate (d = 0).  Without the IDO the robust filter takes the mission's "
+                                "stated disturbance bounds")
             r.add_argument("--connect", action="append", metavar="URL",
                            help="fly external vehicles in real time over this pymavlink URL (udpin:0.0.0.0:14540, "
                                 "udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/ttyUSB0:57600); repeat for several "
