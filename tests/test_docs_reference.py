@@ -104,3 +104,34 @@ def test_a_missed_target_reads_not_met():
     assert first.endswith("| **not met** |") and "1.400 ms" in first
     (met, *_) = performance_table._control_targets([{**row, "ours_median_ms": 0.9}])
     assert met.endswith("| met |")
+
+
+def _layout() -> dict[str, str]:
+    """docs/development.md's layout block: each folder's text by its path (``gcs/control``, ``plant_sim``)."""
+    page = (docs_reference.ROOT / "docs" / "development.md").read_text(encoding="utf-8")
+    block = page.split("## The layout", 1)[1].split("```\n", 2)[1]
+    out, top, current = {}, None, None
+    for line in block.splitlines():
+        indent, words = len(line) - len(line.lstrip()), line.split(None, 1)
+        if indent <= 2 and words and words[0].endswith("/"):  # "mission/  ..." or "  flight/  ..."
+            name = words[0].rstrip("/")
+            top = name if indent == 0 else top
+            current = name if indent == 0 else f"{top}/{name}"
+            out[current] = words[1] if len(words) > 1 else ""
+        elif indent > 2 and current:
+            out[current] += " " + line.strip()
+        else:  # "  cli.py  ...": a file, not a folder
+            current = None
+    return out
+
+
+@pytest.mark.parametrize("folder", ["mission", "plant_sim", "gcs/flight", "gcs/results", "gcs/link", "gcs/control",
+                                    "gcs/bench", "gcs/campaign", "tools"])
+def test_the_development_layout_names_every_module(folder):
+    """gcs/ui's line names the view's parts (the live page, replay, report.html) rather than its modules."""
+    import re
+
+    text = _layout()[folder]
+    modules = sorted(p.stem for p in (docs_reference.ROOT / folder).glob("*.py") if p.stem != "__init__")
+    missing = [m for m in modules if not re.search(rf"\b{m}\b", text)]
+    assert modules and missing == [], f"docs/development.md's layout leaves out {folder}/{missing}"
