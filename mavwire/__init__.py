@@ -23,7 +23,7 @@ itself uses.
   fields as numpy columns (:class:`Rows`), and every message in arrival order.
 
 It imports nothing of the ground station, the emulator or the mission: both
-ends use it (ARCHITECTURE.md).
+ends use it (docs/development.md, "The import rules").
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 # APF goal non-reachability, made real.  The paper claims it on its own
 # scenario, but there every final slot is more than 20 m from obstacle 5
-# (NOTES.md).  Here the leader comes to rest and UAV2's final slot lies
+# (docs/scheme.md).  Here the leader comes to rest and UAV2's final slot lies
 # 0.8 m outside an obstacle's barrier surface, inside APF's influence
 # distance: the push balances the pull short of the slot, while the CBF
 # constraint is inactive at the slot and lets UAV2 reach it.
@@ -54,7 +54,7 @@ disturbance:
 observer:
   ido:
     # The four printed designs (W, Q1..Q4) are all invalid: none gives a
-    # Metzler H (`gcs check` rejects them).  Choice (NOTES.md): this Q gives
+    # Metzler H (`gcs check` rejects them).  Choice (docs/scheme.md): this Q gives
     # A - Q C real distinct eigenvalues {-8, -12, -15}; H = diag of them and
     # W follows from Lemma 2.
     Q: [[10, 3, 0], [1, 10, 0], [0, 1, 15]]

@@ -40,7 +40,7 @@ formation:
   pinned: [1]
   position_gain: [3, 3, 8]      # lambda_l (printed)
   velocity_gain: [5, 5, 7]      # lambda_zeta (printed)
-  command_filter_s: 0.05        # choice: first-order filter that differentiates s_c (NOTES.md: 50 ms)
+  command_filter_s: 0.05        # choice: first-order filter that differentiates s_c, 50 ms
 
 disturbance:
   A: [[0, 1, 0], [-1, 0, 0], [0, -1, 0]]   # printed
@@ -62,7 +62,7 @@ observer:
     #   Q2 = [[14, 3, 0], [-18, 3, 0], [0, -10, 10]]    (A - Q C has complex rightmost eigenvalues)
     #   Q3 = [[40, 3, 0], [-1, 9, 0], [0, -10, 20]]
     #   Q4 = [[7, 3, 0], [-9, 9, 0], [0, -10, 25]]      (A - Q C has complex rightmost eigenvalues)
-    # Choice (NOTES.md): this Q gives A - Q C real distinct eigenvalues
+    # Choice (docs/scheme.md): this Q gives A - Q C real distinct eigenvalues
     # {-8, -12, -15}; H = diag of them and W follows from Lemma 2.
     Q: [[10, 3, 0], [1, 10, 0], [0, 1, 15]]
   eso:

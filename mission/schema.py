@@ -202,7 +202,7 @@ class VehicleDefaults(Strict):
     """How (T, L, mu) become SET_ATTITUDE_TARGET.  ``ideal``: the lift as a body pitch-rate feed-forward, for
     the paper's idealised point mass; PX4 drops that field, so no PX4 aircraft flies it.  ``px4``: the lift in
     the quaternion's pitch through the aircraft's lift model, the thrust as a throttle through its thrust
-    model (README, "The set-point contract").  Every mission with an aircraft model flies ``px4``."""
+    model (docs/setpoint-contract.md).  Every mission with an aircraft model flies ``px4``."""
     aircraft: Aircraft | None = None
     """The aircraft model of every vehicle that does not set its own; required by the px4 profile."""
     v_floor_mps: Positive = 1.0

@@ -60,7 +60,7 @@ disturbance:
 observer:
   ido:
     # The four printed designs (W, Q1..Q4) are all invalid: none gives a
-    # Metzler H (`gcs check` rejects them).  Choice (NOTES.md): this Q gives
+    # Metzler H (`gcs check` rejects them).  Choice (docs/scheme.md): this Q gives
     # A - Q C real distinct eigenvalues {-8, -12, -15}; H = diag of them and
     # W follows from Lemma 2.
     Q: [[10, 3, 0], [1, 10, 0], [0, 1, 15]]

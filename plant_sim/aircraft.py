@@ -3,7 +3,7 @@
 PX4's fixed-wing attitude controller flies the roll and pitch of a
 SET_ATTITUDE_TARGET quaternion, ignores its yaw in the air (the yaw loop
 coordinates the turn) and passes the thrust through as a throttle in [0, 1]
-(INTEROP.md, "What PX4 really does").  :class:`Px4Fleet` is that aircraft:
+(docs/setpoint-contract.md, "What PX4 does with SET_ATTITUDE_TARGET").  :class:`Px4Fleet` is that aircraft:
 
 * roll phi and pitch theta follow their set-points (clipped to FW_R_LIM,
   FW_P_LIM_MIN..FW_P_LIM_MAX) through a first-order response with the time

@@ -1,7 +1,7 @@
 """Point-mass fixed-wing dynamics (5) for N vehicles, with the disturbance exosystem (8).
 
 The aircraft is integrated in Cartesian form, which is regular at V = 0 and
-identical to (5) for V > 0 (NOTES.md)::
+identical to (5) for V > 0 (docs/scheme.md, "The model (5)-(7)")::
 
     dl/dt = v
     dv/dt = [0, 0, -g] - k |v| v + g (u_x e_V + u_y e_chi + u_z e_gamma) + C delta

@@ -1,7 +1,7 @@
 """One PX4-flavoured MAVLink endpoint (component 1) per emulated vehicle: modes, commands, set-points.
 
 The endpoint speaks what MAVSDK, MAVProxy and QGroundControl expect of a
-PX4 fixed-wing (INTEROP.md): a HEARTBEAT with ``MAV_AUTOPILOT_PX4`` and
+PX4 fixed-wing (docs/real-vehicles.md, "What plant-sim does on the wire"): a HEARTBEAT with ``MAV_AUTOPILOT_PX4`` and
 PX4's ``custom_mode = main << 16 | sub << 24``, COMMAND_ACK for every
 COMMAND_LONG addressed to it, PING answers, and SET_ATTITUDE_TARGET
 set-points, decoded on receipt (:mod:`plant_sim.attitude`).  It flies only

@@ -1,4 +1,4 @@
-"""The house rules of ARCHITECTURE.md, checked on the source.
+"""The house rules of docs/development.md ("The import rules"), checked on the source.
 
 Who may import whom is a set of import-linter contracts in ``pyproject.toml``
 (``[tool.importlinter]``), run here and by ``.ci/run``:

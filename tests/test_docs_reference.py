@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import typing
+from pathlib import Path
 
 import pytest
 
@@ -135,3 +136,66 @@ def test_the_development_layout_names_every_module(folder):
     modules = sorted(p.stem for p in (docs_reference.ROOT / folder).glob("*.py") if p.stem != "__init__")
     missing = [m for m in modules if not re.search(rf"\b{m}\b", text)]
     assert modules and missing == [], f"docs/development.md's layout leaves out {folder}/{missing}"
+
+
+# Where the repository's text names .md files: source, YAML and the docs themselves.
+NAMED_IN = ["gcs", "plant_sim", "mission", "mavwire", "tools", "tests", "benchmarks", "campaign", "docs"]
+TOP_FILES = ["README.md", "pyproject.toml", "mkdocs.yml", ".ci/run"]
+SUFFIXES = {".py", ".yaml", ".yml", ".md", ".toml", ".js", ".html"}
+MD_PATH = r"(?<![\w./-])((?:\.\./)*\w[\w./-]*\.md)\b"
+WRITTEN = {"report.md", "tables.md"}
+"""Files of a results folder (gcs/flight/flights.py writes them), named as such, not files of the repository."""
+PLACEHOLDERS = {"docs/PAGE.md", "page.md"}
+"""tests/gcs/control/test_docstrings.py's citation pattern, and the page it writes into a temporary folder."""
+
+
+def _texts():
+    root = docs_reference.ROOT
+    files = [root / f for f in TOP_FILES] + [p for d in NAMED_IN for p in sorted((root / d).rglob("*"))
+                                             if p.suffix in SUFFIXES and p.is_file()]
+    for path in files:
+        yield path, path.read_text(encoding="utf-8")
+
+
+def _resolve(name: str, named_in):
+    root = docs_reference.ROOT
+    for base in (root, root / "docs", root / "docs" / "reference", named_in.parent):
+        if (base / name).is_file():
+            return base / name
+    return None
+
+
+def test_every_md_file_named_in_the_repository_exists():
+    """A page, docstring or comment that sends the reader to a .md file names one the repository has (relative
+    to the repository's root, docs/, docs/reference/ or the naming file's folder)."""
+    import re
+
+    missing, names = [], 0
+    for path, text in _texts():
+        for match in re.finditer(MD_PATH, text):
+            name = match.group(1)
+            names += 1
+            if Path(name).name in WRITTEN or name in PLACEHOLDERS:
+                continue
+            if _resolve(name, path) is None:
+                missing.append(f"{path.relative_to(docs_reference.ROOT)}: {name}")
+    assert names > 100 and missing == [], "\n".join(missing)
+
+
+def test_every_section_named_beside_a_page_is_a_heading_of_it():
+    """``docs/scheme.md, "The model (5)-(7)"`` (or after README): the quoted section is a heading of that page."""
+    import re
+
+    wrong, cited = [], 0
+    for path, text in _texts():
+        for match in re.finditer(r"(?<![\w./-])((?:\.\./)*\w[\w./-]*\.md|README)\b" + r',\s+"([^"]+)"', text):
+            page = _resolve("README.md" if match.group(1) == "README" else match.group(1), path)
+            if page is None or page.suffix != ".md":
+                continue
+            cited += 1
+            title = " ".join(match.group(2).split())
+            headings = {" ".join(line.lstrip("#").split()) for line in page.read_text(encoding="utf-8").splitlines()
+                        if line.startswith("#")}
+            if title not in headings:
+                wrong.append(f"{path.relative_to(docs_reference.ROOT)}: {match.group(1)}, \"{title}\"")
+    assert cited > 10 and wrong == [], "\n".join(wrong)

@@ -30,7 +30,7 @@ def test_cbf_ido_has_no_collisions_and_keeps_separation(paper_flights):
     assert summary["collisions"] == 0
     assert summary["min_clearance_m"] > 0.0
     assert summary["min_separation_m"] >= mission.safety.min_separation_m
-    # NOTES.md: a velocity-level barrier on a second-order plant leaks a little inside d_safe;
+    # docs/scheme.md: a velocity-level barrier on a second-order plant leaks a little inside d_safe;
     # the leak stays well inside the 1 m margin.
     assert summary["min_clearance_m"] > 0.5 * mission.safety.margin_m
 

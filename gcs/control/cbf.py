@@ -505,8 +505,8 @@ class CBFSafetyFilter:
         """The QP's rows ``A s >= l`` at these positions, with the untrusted vehicles as moving obstacles.
 
         Obstacle rows are (38)-(40) with the condition of corrected (41),
-        ``2 (l_i - c_o)^T s_i >= -alpha h_io`` (NOTES.md: the printed ``h_dot >= 0``
-        has no class-K term and keeps vehicles from ever approaching an obstacle;
+        ``2 (l_i - c_o)^T s_i >= -alpha h_io`` (docs/scheme.md, "The CBF-QP safety filter (37)-(41)": the
+        printed ``h_dot >= 0`` has no class-K term and keeps vehicles from ever approaching an obstacle;
         one row per obstacle per vehicle, within range).  Pair rows
         ``2 (l_i - l_j)^T (s_i - s_j) >= -alpha h_ij`` are the vehicle-vehicle barriers
         the paper claims but does not write.  Moving-obstacle rows are those of the

@@ -1,7 +1,7 @@
 """The obstacle-avoidance formation controller (43), composed from the parts.
 
 One call of :meth:`FormationController.step` is one control period on the
-data path of ARCHITECTURE.md::
+data path of docs/scheme.md::
 
     vehicle state -> observer (IDO/ESO) -> formation law (33) -> safety filter
     (CBF-QP or APF) -> command filter -> acceleration law (43) -> allocation
@@ -15,9 +15,9 @@ Acceleration law (43), with s_f the command-filtered safe velocity::
 The printed (43) also has ``-L_l^-1 z_l``, a pull of each vehicle towards its
 slot that bypasses the safety filter: at equilibrium ``v -> s_f - z_l /
 lambda_z``, so a slot inside or behind a barrier drags the vehicle through it
-(NOTES.md).  Without it the cascade ``z_l' = -lambda_l z_l + L_l^-1 z_z``,
-``z_z' = -lambda_z z_z + L_l (d - d_hat)`` still converges, and the vehicle
-tracks the safe velocity; ``slot_feedback=True`` restores the printed form.
+(docs/scheme.md, "The acceleration law (43)").  Without it the cascade
+``z_l' = -lambda_l z_l + L_l^-1 z_z``, ``z_z' = -lambda_z z_z + L_l (d - d_hat)`` still
+converges, and the vehicle tracks the safe velocity; ``slot_feedback=True`` restores the printed form.
 
 The robust filter (``gcs.control.robust``), where the configuration has one,
 then decides the input: it returns the u nearest to (43)'s that keeps every
@@ -213,8 +213,8 @@ class FormationController:
               held: tuple[Allocation, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         """Start the observers and filters at time t from the measured velocity.
 
-        The IDO's interval starts from the bound on delta(0) (NOTES.md: the initial
-        interval needs a known bound on delta(0), mapped into psi(0)); the ESO from
+        The IDO's interval starts from the bound on delta(0) (docs/ido.md, (I8): the
+        initial interval needs a known bound on delta(0), mapped into psi(0)); the ESO from
         the velocity with a zero estimate; the command filter at the first safe
         velocity.  The formation graph, trust and link bookkeeping start afresh.
 
@@ -559,8 +559,8 @@ class FormationController:
         baseline), the command filter's ``s_f``, and then, corrected (43),
         ``u = G^-1 (ds_f/dt - L_l^-1 lambda_z z_z - F - d_hat)`` with ``z_z = L_l (v -
         s_f)``: the printed ``-L_l^-1 z_l`` is left out unless ``slot_feedback``
-        (NOTES.md: it pulls each vehicle to its slot past the filter).  d_hat is the
-        IDO's midpoint ``(d_hi + d_lo) / 2`` of (43), on a lossy link the point of the
+        (docs/scheme.md, "The acceleration law (43)": it pulls each vehicle to its slot past the filter).
+        d_hat is the IDO's midpoint ``(d_hi + d_lo) / 2`` of (43), on a lossy link the point of the
         IDO interval nearest zero, the ESO's estimate, or zero.  The robust filter,
         if given, then decides u; allocation (47) in its corrected form and the
         projection onto the flyable inputs follow (module docstring).
@@ -660,7 +660,8 @@ class FormationController:
         """Record the input the vehicle will actually apply (after the wire's quantisation).
 
         The observers must see this, not the request: otherwise a clipped or
-        rounded command looks like a disturbance (NOTES.md).  It is the u of the
+        rounded command looks like a disturbance
+        (docs/scheme.md, "The interval disturbance observer (9)-(20)").  It is the u of the
         known acceleration ``F + G u`` in the IDO's Theta (12), (14) and in the ESO's
         docs/scheme.md (S3).  Without a call the observers take the command of the
         last :meth:`step` as applied.

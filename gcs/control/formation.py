@@ -11,7 +11,7 @@ asked to follow; in the full scheme it is the (command-filtered) safe
 velocity of (41).
 
 With gains that are the same for every follower, ``L_l^-1 lambda_l z_l``
-equals ``lambda_l (l - kappa - l_d)`` exactly (see NOTES.md), so the law is
+equals ``lambda_l (l - kappa - l_d)`` exactly (docs/scheme.md, "The formation law (28)-(33)"), so the law is
 per-vehicle, but every follower then needs the leader's state: the printed
 law is centralised.  That is fine for a ground station, which has every
 state.  With follower-specific gains the sparse LU of ``L_r + S`` is used.
@@ -103,7 +103,8 @@ class FormationLaw:
         """Virtual formation velocity s'_d of (33): ``s'_d = -L_l^-1 lambda_l z_l + dl_d/dt``.
 
         With gains that are the same for every follower, ``L_l^-1 lambda_l z_l`` is
-        computed as ``lambda_l (l - kappa - l_d)``, which it equals exactly (NOTES.md);
+        computed as ``lambda_l (l - kappa - l_d)``, which it equals exactly (docs/scheme.md,
+        "The formation law (28)-(33)");
         otherwise through the sparse LU of ``L_r + S``.
 
         Parameters

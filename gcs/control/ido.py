@@ -1,4 +1,4 @@
-"""Interval disturbance observer (IDO), eqs. (8)-(27), in the corrected form of NOTES.md.
+"""Interval disturbance observer (IDO), eqs. (8)-(27), in the corrected form of docs/scheme.md.
 
 The disturbance of each follower comes from the exosystem (8)::
 
@@ -267,7 +267,7 @@ class IDODesign:
 
     @property
     def input_gain(self) -> np.ndarray:
-        """``|W^-1 B| w*`` of (17)-(18), and of corrected (15)-(16) (NOTES.md: the printed (15)-(16) drop the absolute value).
+        """``|W^-1 B| w*`` of (17)-(18) and of (15)-(16), corrected (docs/scheme.md: printed without the ``| |``).
 
         Returns
         -------
@@ -314,7 +314,7 @@ def design_ido(
     Hurwitz.  Without ``W``, H defaults to ``diag(eig(A - Q C))`` (which needs
     real, distinct, negative eigenvalues) and W comes from Lemma 2:
     ``W^-1 = O2^-1 O1`` with the observability matrices of ``(A - Q C, q1)`` and
-    ``(H, q2)``; q1 and q2 default to rows of ones.  NOTES.md: none of the
+    ``(H, q2)``; q1 and q2 default to rows of ones.  docs/scheme.md: none of the
     paper's four printed designs is valid (every H is Hurwitz, none Metzler).
 
     Parameters
@@ -955,7 +955,7 @@ class IntervalObserver:
                commanded: np.ndarray | None = None) -> None:
         """Advance the interval over one period ``[t0, t0 + dt]``: corrected (15)-(16), discretised.
 
-        Corrected (15)-(16) carry ``|W^-1 B| w*`` (NOTES.md: the printed ones drop the
+        Corrected (15)-(16) carry ``|W^-1 B| w*`` (docs/scheme.md: the printed ones drop the
         absolute value); the discretisation keeps the order of the bounds (module
         docstring)::
 
@@ -1139,7 +1139,7 @@ class IntervalObserver:
     def state_bounds(self, velocity: np.ndarray, index=None) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on the exosystem state delta, from corrected (19)-(20).
 
-        NOTES.md: since ``delta = W psi + Q v`` (9), the bounds use the parts of W,
+        docs/scheme.md: since ``delta = W psi + Q v`` (9), the bounds use the parts of W,
         not of ``W^-1`` as printed; v is measured, so
         ``delta_hi = W+ psi_hi - W- psi_lo + Q v~ + |Q| e`` and
         ``delta_lo = W+ psi_lo - W- psi_hi + Q v~ - |Q| e``.
@@ -1166,7 +1166,7 @@ class IntervalObserver:
     def disturbance_bounds(self, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper disturbance bounds, corrected (19)-(20): ``d = C delta`` split with C+ and C-.
 
-        NOTES.md: the bounds come from ``delta = W psi + Q v`` with the parts of W
+        docs/scheme.md: the bounds come from ``delta = W psi + Q v`` with the parts of W
         (:meth:`state_bounds`), not the printed parts of ``W^-1``; C is split the same
         way where it has negative entries.
 

@@ -1,6 +1,6 @@
 """Point-mass fixed-wing model (5)-(7), the allocation (47) and input limits.
 
-Frames and conventions (ARCHITECTURE.md): local ENU, x east, y north, z up.
+Frames and conventions (docs/scheme.md, "The model (5)-(7)"): local ENU, x east, y north, z up.
 The course angle chi is measured from +x towards +y, the flight-path angle
 gamma is positive up, and the bank angle mu is positive for a turn that
 increases chi.  Everything is SI and radians.
@@ -10,7 +10,7 @@ Equivalent input, as in the paper::
     u_x = T / (m g),   u_y = L sin(mu) / (m g),   u_z = L cos(mu) / (m g)
 
 Differentiating the velocity vector ``V e_V`` of (5) gives the corrected
-form of (6)/(7) (see ``../shared/paper/NOTES.md``)::
+form of (6)/(7) (docs/scheme.md, "The model (5)-(7)")::
 
     dv/dt = F + G u + d,    F = [0, 0, -g],    G = g [e_V, e_chi, e_gamma]
 
@@ -47,8 +47,8 @@ def gravity_vector(g: float = GRAVITY) -> np.ndarray:
 def wind_axes(chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
     """Rotation ``R = [e_V, e_chi, e_gamma]`` (columns) for each vehicle.
 
-    The columns of the corrected (7), divided by g (NOTES.md: ``G = g [e_V, e_chi,
-    e_gamma]``, from differentiating ``V e_V`` of (5)).
+    The columns of the corrected (7), divided by g (``G = g [e_V, e_chi, e_gamma]``, from
+    differentiating ``V e_V`` of (5): docs/scheme.md, "The model (5)-(7)").
 
     Parameters
     ----------
@@ -76,7 +76,7 @@ def wind_axes(chi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
 def input_matrix(chi: np.ndarray, gamma: np.ndarray, g: float = GRAVITY) -> np.ndarray:
     """Input matrix G of (6), corrected (7): ``G = g [e_V, e_chi, e_gamma]``.
 
-    NOTES.md: the printed (7) is wrong in four entries (it matches only when
+    docs/scheme.md, "The model (5)-(7)": the printed (7) is wrong in four entries (it matches only when
     chi == gamma) and singular at chi - gamma = +-90 deg; the corrected G is g
     times a rotation, so ``det G = g^3``.
 
@@ -302,7 +302,7 @@ def allocate(u: np.ndarray, mass: np.ndarray, g: float = GRAVITY, negative_lift:
              zero_lift_bank: np.ndarray | None = None) -> Allocation:
     """Allocation (47), corrected: ``mu = atan2(u_y, u_z)``, ``L = m g sqrt(u_y^2 + u_z^2)``, ``T = u_x m g``.
 
-    NOTES.md: the printed ``L = u_y m g / sin(mu)`` is 0/0 in wings-level
+    docs/scheme.md, "Allocation (47)": the printed ``L = u_y m g / sin(mu)`` is 0/0 in wings-level
     flight.  Where the vehicle may fly negative lift (``negative_lift``) and
     ``u_z < 0``, the same point of the (u_y, u_z) plane is reached with ``L < 0``
     and ``|mu| <= 90 deg``, which is how a real aircraft pushes over; otherwise
@@ -441,7 +441,7 @@ def project_input(u: np.ndarray, mass: np.ndarray, limits: list[InputLimits] | F
     (positive lift), together with, where ``n_min < 0``, the pushed-over sector
     (negative lift down to n_min, ``|mu| <= mu_max``).  Unlike clipping the
     bank with the lift held, this never turns a push-over into a pull-up
-    (NOTES.md): with negative lift disallowed and no lift floor (``n_min = 0``),
+    (docs/scheme.md, "Allocation (47)"): with negative lift disallowed and no lift floor (``n_min = 0``),
     ``u = (., 0, -0.5)`` becomes ``(., 0, 0)``.  The paper sets no input limits:
     the set is docs/scheme.md (S1) and the projection (S2).
 

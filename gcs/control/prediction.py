@@ -76,7 +76,7 @@ def predict(position: np.ndarray, velocity: np.ndarray, sample: np.ndarray, unti
     """Each vehicle's state carried from its sample time to ``until`` with the likeliest inputs.
 
     Integrates ``dp/dt = v``, ``dv/dt = F(v) + G(v) u(r) + d_hat``, the corrected
-    form of (6) (NOTES.md: ``G = g [e_V, e_chi, e_gamma]``), in equal substeps of
+    form of (6) (``G = g [e_V, e_chi, e_gamma]``, docs/scheme.md, "The model (5)-(7)"), in equal substeps of
     at most ``max_step_s`` per vehicle: explicit midpoint in velocity, position
     from the mean velocity.  The input of a substep is the one in effect at its
     middle (:func:`input_at`).  A sample at or after ``until`` is kept.

@@ -1,7 +1,7 @@
 """The virtual leader's reference l_d(t) and its first two derivatives.
 
-The leader is virtual (NOTES.md: the paper's reference passes 3.6 m from the
-centre of obstacle 5, whose radius is 5), so it is a pure function of time.
+The leader is virtual (the paper's reference passes 3.6 m from the centre of
+obstacle 5, whose radius is 5: docs/scheme.md, "The corrections at a glance"), so it is a pure function of time.
 """
 
 from __future__ import annotations

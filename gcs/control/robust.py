@@ -1,6 +1,6 @@
 """Robust barrier filter on the command: a high-order CBF-QP on the equivalent input u.
 
-The last decision on the data path (ARCHITECTURE.md): the paper's chain
+The last decision on the data path (docs/scheme.md): the paper's chain
 (33) -> (41) -> (43) proposes a nominal equivalent input ``u_nom`` per vehicle;
 this filter returns the input nearest to it that provably keeps every barrier,
 and that the vehicle can fly as it is.  Allocation (47) only encodes it.
@@ -543,7 +543,7 @@ class RobustBarrierFilter:
         The barriers are the h of (38) for obstacles and ``|p_i - p_j|^2 - D^2`` for
         pairs, kept by the high-order condition ``h'' + (a1 + a2) h' + a1 a2 h >= 0``
         with the disturbance at its worst over the box and a sampled-data tightening
-        (module docstring; NOTES.md, "a robust form that is a guarantee": the
+        (module docstring; docs/scheme.md, "What the corrected scheme still does not guarantee": the
         paper's velocity-level barrier (41) on a second-order plant keeps no
         margin).  The paper has no equation for this filter.  Input limits and the
         speed barriers are rows of the same QP.  Tries the box around the nominal,

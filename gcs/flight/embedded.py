@@ -1,6 +1,6 @@
 """The embedded emulator for the default lockstep run.
 
-This is the one module of ``gcs`` that imports ``plant_sim`` (ARCHITECTURE.md).
+This is the one module of ``gcs`` that imports ``plant_sim`` (docs/development.md, "The import rules").
 It starts the mission's emulated vehicles in this process and connects each
 to the ground station's link by an in-memory byte pipe.  The bytes are the
 MAVLink packets that would cross UDP; the plant advances exactly one control

@@ -1,7 +1,7 @@
 """MAVLink and PX4 constants the link uses, with names.
 
 PX4 packs its flight mode into HEARTBEAT.custom_mode as
-``main_mode << 16 | sub_mode << 24`` (INTEROP.md).
+``main_mode << 16 | sub_mode << 24`` (docs/real-vehicles.md, "What plant-sim does on the wire").
 """
 
 from __future__ import annotations

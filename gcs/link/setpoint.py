@@ -5,7 +5,7 @@ Two profiles, chosen by the mission (``vehicle_defaults.setpoint_profile``):
 flies, and ``ideal``, below, for the paper's idealised point mass only.
 
 The ideal profile.  Each vehicle gets, at the control rate, addressed to its own system id and
-component 1 (README, "The set-point contract"):
+component 1 (docs/setpoint-contract.md, "The ideal profile"):
 
 * the attitude quaternion of (mu, chi, gamma), see :mod:`.frames`;
 * the lift as a body pitch-rate feed-forward

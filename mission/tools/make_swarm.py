@@ -144,7 +144,7 @@ HEADER = """\
 # out; the flight ends {tail:g} s after the formation has passed the last
 # obstacle, to show it close up again.
 #
-# Safety.  The obstacle barrier leaks on a second-order plant (README); 6 m of
+# Safety.  The obstacle barrier leaks on a second-order plant (docs/scheme.md); 6 m of
 # margin absorbs it at these limits (cruise.yaml found 3 m too little).  The
 # pair barrier is min_separation + margin = {pair:g} m against the 20 m spacing.
 # A velocity barrier with class-K gain alpha starts bending an approach at

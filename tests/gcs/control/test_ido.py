@@ -37,7 +37,7 @@ Q_PRINTED = {
     "Q4": np.array([[7, 3, 0], [-9, 9, 0], [0, -10, 25]], float),
 }
 W_STAR = 2.0
-# A valid design (NOTES.md): A - Q C has eigenvalues {-8, -12, -15}.
+# A valid design (docs/scheme.md): A - Q C has eigenvalues {-8, -12, -15}.
 Q_VALID = np.array([[10, 3, 0], [1, 10, 0], [0, 1, 15]], float)
 DELTA0_LO, DELTA0_HI = -np.ones(3), np.ones(3)
 

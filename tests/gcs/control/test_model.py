@@ -19,7 +19,7 @@ def e_v(chi, gamma):
 
 
 def corrected_g(chi, gamma, g=G):
-    """g [e_V, e_chi, e_gamma] from NOTES.md, shape (N, 3, 3)."""
+    """g [e_V, e_chi, e_gamma] of docs/scheme.md's corrected (7), shape (N, 3, 3)."""
     e_chi = np.stack([-np.sin(chi), np.cos(chi), 0 * chi], axis=-1)
     e_gamma = np.stack([-np.sin(gamma) * np.cos(chi), -np.sin(gamma) * np.sin(chi), np.cos(gamma)], axis=-1)
     return g * np.stack([e_v(chi, gamma), e_chi, e_gamma], axis=-1)
@@ -365,7 +365,7 @@ class TestSaturation:
     def test_push_over_keeps_its_sign(self):
         """Saturation is a projection: a push-over u = (., 0, -0.5) with negative lift disallowed and the bank
         limited is flown as zero lift, (., 0, 0), not as a pull-up (., 0.35, 0.35) as a bank clip with the
-        lift held would fly it (NOTES.md)."""
+        lift held would fly it (docs/scheme.md, "Allocation (47)")."""
         lim = model.InputLimits(bank_max_rad=np.radians(45.0), load_factor_min=0.0, load_factor_max=3.0)
         u = np.array([[0.1, 0.0, -0.5], [0.1, 0.3, -0.5]])
         alloc = model.allocate(u, np.ones(2), G, negative_lift=False)
