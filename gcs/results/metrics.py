@@ -81,6 +81,36 @@ DEFINITIONS = {
             "latency (from the last message of the samples a tick uses to its last set-point leaving, ms) and "
             "the fraction of the vehicles' samples answered before the next was due (ticks_on_time); under "
             "injected link faults (faults), their seed, spec and every packet's fate by direction",
+    # The file's own layout and the keys of summary that aggregate the followers' (one block, kept together).
+    "mission": "the mission's name",
+    "generated_by": "the formation-gcs version that wrote the file",
+    "complete": "false when the flight was interrupted (per run, and for the file: every run complete)",
+    "definitions": "this table: what each key means",
+    "safety": "the mission's safety.margin_m and safety.min_separation_m, which the barriers and collisions count "
+              "from",
+    "trapped_vehicle": "where the mission names one (metrics.trapped_vehicle): its id, name and final_slot_error_m "
+                       "in each run",
+    "runs": "one entry per configuration flown (robust_ido, cbf_ido, ...), by name",
+    "avoidance": "per run: the safety filter flown (robust, cbf or apf)",
+    "observer": "per run: the disturbance observer whose estimate fed (43) (ido, eso or none)",
+    "samples": "per run: control samples recorded",
+    "duration_s": "per run: mission time from the first sample to the last",
+    "summary": "per run: the fleet's headline numbers, each defined under its own key",
+    "events": "per run: [time_s, text] of each notable step: the controller's (lost vehicles, topology changes, "
+              "re-pinning, trust), stall-speed crossings, relaxed or fallback steps of the filters, and where the "
+              "flight stopped",
+    "followers": "per run: each follower's metrics, by name",
+    "ido_coverage_min": "summary: the smallest ido_coverage over the followers and axes; null where the vehicles "
+                        "send no true disturbance",
+    "final_slot_error_max_m": "summary: the largest final_slot_error_m over the followers",
+    "min_barrier_at": "summary: the time_s and the pair (vehicle-obstacle or vehicle-vehicle) of min_barrier_m",
+    "barrier_measured_on": "summary: what min_barrier_m was measured on: 'plant substeps' (lockstep) or 'control "
+                           "samples' (a real link)",
+    "departure_max_g": "summary: the largest distance between applied and commanded input (departure_steps), g",
+    "relaxed_by_cause": "summary: relaxed_steps counted by the kind of row that gave (obstacle, pair, untrusted, "
+                        "speed, solver)",
+    "widened_steps": "summary: steps on which the robust filter opened its input box beyond its first size and "
+                     "solved there (still a guarantee)",
 }
 
 
