@@ -1,4 +1,4 @@
-"""Shared fixtures: the shipped missions, and flights of them cached per test session."""
+"""Shared fixtures: the shipped missions, flights of them cached per test session, and a Dask client."""
 
 from __future__ import annotations
 
@@ -74,3 +74,11 @@ def trap_flights():
     mission = load_mission(MISSIONS / "apf-trap.yaml")
     records = fly_all(mission, [assemble.Configuration("cbf", "ido"), assemble.Configuration("apf", "ido")])
     return records, metrics_document(mission, records)
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A Dask client on an in-process cluster (one worker, two threads), per test module."""
+    from distributed import Client
+    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as c:
+        yield c

@@ -118,13 +118,6 @@ def test_flights_that_cannot_share_a_batch_have_other_keys_or_none(tmp_path):
     assert batch_key(base, assemble.Configuration("apf", "ido")) is None
 
 
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client
-    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as c:
-        yield c
-
-
 def test_a_sweep_gives_the_same_rows_whatever_the_batches(tmp_path, client):
     campaign = load_campaign(write_campaign(tmp_path, flights=6))
     outs = {}

@@ -22,13 +22,6 @@ def synthetic_flight(data: dict, avoidance: str, observer: str) -> dict:
     return row
 
 
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client
-    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as c:
-        yield c
-
-
 def test_a_flight_that_raises_is_a_row_with_its_error_and_the_sweep_goes_on(tmp_path, client):
     campaign = load_campaign(write_campaign(tmp_path, flights=12))
     out = Sweep(campaign, Store(tmp_path / "out", campaign, False), 12, client, fly=synthetic_flight).run()
