@@ -35,6 +35,8 @@ import numpy as np
 GRAVITY = 9.81
 
 
+# gcs.control.model.InputLimits has the same fields: plant_sim may not import gcs, nor gcs.control mission
+# (docs/development.md, "The import rules"), so the vehicle's limits and the controller's are each defined here.
 @dataclass(frozen=True)
 class VehicleLimits:
     """Actuator limits of one aircraft; ``inf`` means unlimited (SI, radians)."""

@@ -23,6 +23,7 @@ from mission import Mission
 from ..flight import assemble
 from .fleet import fleet_mission, scatter_state
 from .naive import BENCH_TIME_S, NaiveStep
+from .timing import over_grid
 
 NAIVE_SAMPLE = 100
 """Above this many vehicles the naive baseline solves a sample of this many and scales by N / sample."""
@@ -101,10 +102,4 @@ def measure(n: int, m: int, repeats: int = 30, naive_count: int | None = None,
 def measure_all(vehicles, obstacles, repeats: int = 30,
                 progress: Callable[[str], None] | None = None) -> list[dict]:
     """:func:`measure` for every (N, M)."""
-    out = []
-    for m in obstacles:
-        for n in vehicles:
-            if progress is not None:
-                progress(f"control step N={n} M={m}")
-            out.append(measure(n, m, repeats))
-    return out
+    return over_grid(measure, "control step", vehicles, obstacles, repeats, progress)

@@ -28,6 +28,7 @@ from ..flight import assemble
 from ..flight.embedded import DirectTransport, lockstep_pair, lockstep_transport
 from ..flight.runner import fly
 from .fleet import PAPER
+from .timing import time_calls
 
 SWARM = PAPER.parent / "swarm-100.yaml"
 """The 100-vehicle mission (shipped with the package, like paper.yaml)."""
@@ -67,15 +68,9 @@ class _Timers:
         self.seconds: dict[str, float] = defaultdict(float)
 
     def wrap(self, owner, method: str, name: str) -> None:
-        inner = getattr(owner, method)
-
-        def timed(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                self.seconds[name] += time.perf_counter() - start
-        setattr(owner, method, timed)  # on the instance: the class and other instances are untouched
+        def add(seconds: float) -> None:
+            self.seconds[name] += seconds
+        time_calls(owner, method, add)
 
 
 def profile(mission: Mission, config: assemble.Configuration = CONFIG, plant: str = "point-mass") -> dict:

@@ -36,6 +36,7 @@ from ..flight import assemble
 from ..flight.embedded import DirectTransport
 from .fleet import fleet_mission
 from .naive import BENCH_TIME_S
+from .timing import over_grid, time_calls
 
 START_S = BENCH_TIME_S
 """How far into the paper's reference the flight starts, s."""
@@ -55,15 +56,7 @@ class _Timed:
 
     def __init__(self, owner, name: str):
         self.seconds: list[float] = []
-        inner = getattr(owner, name)
-
-        def timed(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                self.seconds.append(time.perf_counter() - start)
-        setattr(owner, name, timed)
+        time_calls(owner, name, self.seconds.append)
 
 
 class _SolveCounter:
@@ -248,10 +241,4 @@ def targets(rows: list[dict]) -> list[dict]:
 def measure_all(vehicles, obstacles, repeats: int = 40,
                 progress: Callable[[str], None] | None = None) -> list[dict]:
     """:func:`measure` for every (N, M)."""
-    out = []
-    for m in obstacles:
-        for n in vehicles:
-            if progress is not None:
-                progress(f"robust filter beside the velocity filter N={n} M={m}")
-            out.append(measure(n, m, repeats))
-    return out
+    return over_grid(measure, "robust filter beside the velocity filter", vehicles, obstacles, repeats, progress)

@@ -242,6 +242,8 @@ def equivalent_input(accel: np.ndarray, chi: np.ndarray, gamma: np.ndarray, g: f
                     axis=-1)
 
 
+# plant_sim.dynamics.VehicleLimits has the same fields: plant_sim may not import gcs, nor gcs.control mission
+# (docs/development.md, "The import rules"), so the vehicle's limits and the controller's are each defined here.
 @dataclass(frozen=True)
 class InputLimits:
     """Physical input limits of one fixed-wing vehicle; ``inf`` means unlimited.

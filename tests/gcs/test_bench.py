@@ -339,3 +339,26 @@ def test_campaign_throughput_compares_a_batch_with_the_same_flights_alone(tmp_pa
     assert doc["batch_over_alone"] == doc["batch_flight_s_per_wall_s"] / doc["alone_flight_s_per_wall_s"]
     from gcs.bench.command import _campaign_table
     assert "Campaign throughput" in str(_campaign_table(doc).title)
+
+
+def test_time_calls_times_each_call_on_the_instance_only_and_when_it_raises():
+    from gcs.bench.timing import over_grid, time_calls
+
+    class Thing:
+        def work(self, x):
+            if x < 0:
+                raise ValueError(x)
+            return 2 * x
+
+    thing, other, seconds = Thing(), Thing(), []
+    time_calls(thing, "work", seconds.append)
+    assert thing.work(3) == 6
+    with pytest.raises(ValueError):
+        thing.work(-1)
+    assert other.work(1) == 2 and "work" not in vars(other)  # the class and other instances are untouched
+    assert len(seconds) == 2 and all(s >= 0 for s in seconds)
+    said = []
+    rows = over_grid(lambda n, m, r: {"n": n, "m": m, "r": r}, "part", [4, 10], [5, 20], 3, said.append)
+    assert rows == [{"n": 4, "m": 5, "r": 3}, {"n": 10, "m": 5, "r": 3}, {"n": 4, "m": 20, "r": 3},
+                    {"n": 10, "m": 20, "r": 3}]
+    assert said == ["part N=4 M=5", "part N=10 M=5", "part N=4 M=20", "part N=10 M=20"]
