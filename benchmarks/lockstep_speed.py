@@ -1,24 +1,21 @@
-"""Real-time factor of the lockstep paper mission, and the wall time of `gcs compare` (four runs).
+"""Real-time factor of the lockstep paper mission for the cbf and apf configurations, with and without the wire.
 
     python benchmarks/lockstep_speed.py [--repeats 5]
 
-Each figure is the median over the repeats; the spread is min..max.  Every
-flight goes over MAVLink; the baseline, interleaved with it in this process,
-drives the same plant directly (gcs.flight.embedded.DirectTransport; gcs.bench.lockstep), so the difference is
-what the wire costs.
+Each figure is the median over the repeats.  Every flight goes over MAVLink;
+the baseline, interleaved with it in this process, drives the same plant
+directly (gcs.flight.embedded.DirectTransport; gcs.bench.lockstep), so the
+difference is what the wire costs.  `gcs bench --only lockstep` measures the
+default configuration; `gcs bench --only compare` times `gcs compare`.
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import sys
-import tempfile
-import time
 from pathlib import Path
 
-from gcs import cli
 from gcs.bench.lockstep import realtime_factor
 from gcs.flight import assemble
 from mission import load_mission
@@ -38,14 +35,6 @@ def main(argv=None) -> int:
         r = realtime_factor(mission, args.repeats, cfg)
         print(f"{cfg.name}: {r['mavlink_median_s']:.3f} s wall, real-time factor {r['mavlink_realtime_factor']:.1f}x; "
               f"without the wire {r['direct_median_s']:.3f} s ({r['direct_realtime_factor']:.1f}x)")
-    walls = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for k in range(args.repeats):
-            start = time.perf_counter()
-            assert cli.main(["compare", str(PAPER), "--out", f"{tmp}/r{k}"]) == 0
-            walls.append(time.perf_counter() - start)
-    print(f"gcs compare (4 runs + report): {statistics.median(walls):.2f} s wall "
-          f"(min {min(walls):.2f}, max {max(walls):.2f})")
     return 0
 
 

@@ -7,6 +7,8 @@
 - :mod:`.realtime`: ``plant-sim`` in a subprocess flown over UDP: ticks on time and tick latency, beside
   :mod:`.empty_loop`, the empty loop at the control rate;
 - :mod:`.campaign`: campaign throughput, a batch of flights against the same flights alone;
+- :mod:`.compare`: ``gcs compare``'s wall time, in a fresh interpreter, against ``gcs check``;
+- :mod:`.emulator`: the emulator's 1 kHz step against the dynamics alone;
 - :mod:`.fleet`: the synthetic fleets they fly;
 - :mod:`.timing`: a method's calls timed on one instance, and a measurement over the (N, M) grid;
 - :mod:`.command`: the command line and its table.

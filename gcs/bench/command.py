@@ -1,4 +1,4 @@
-"""``gcs bench``: the control step (the velocity filter and the robust filter on u), lockstep speed, wire throughput, real time over UDP and campaign throughput, measured.
+"""``gcs bench``: the control step (the velocity filter and the robust filter on u), lockstep speed, wire throughput, real time over UDP, campaign throughput, ``gcs compare``'s wall time and the emulator's 1 kHz step, measured.
 
 Each figure is a median over repeats, and each comparison a ratio of
 medians against a baseline measured in the same process, interleaved with
@@ -26,10 +26,10 @@ from rich.table import Table
 from mission import load_mission
 
 from ..flight.batch import BATCH_SIZE
-from . import campaign, control_step, lockstep, realtime, robust_step, wire
+from . import campaign, compare, control_step, emulator, lockstep, realtime, robust_step, wire
 from .fleet import PAPER, fleet_mission
 
-PARTS = ("control", "lockstep", "wire", "realtime", "campaign")
+PARTS = ("control", "lockstep", "wire", "realtime", "campaign", "compare", "emulator")
 DEFAULT_VEHICLES = (4, 10, 100, 1000)
 DEFAULT_OBSTACLES = (5, 20, 100)
 UDP_VEHICLES = 50
@@ -69,8 +69,8 @@ def _seconds(text: str) -> float:
 
 def add_parser(sub) -> argparse.ArgumentParser:
     """The ``bench`` subcommand of ``gcs``."""
-    b = sub.add_parser("bench", help="measure the control step, lockstep speed, wire throughput, real time and "
-                                     "campaign throughput",
+    b = sub.add_parser("bench", help="measure the control step, lockstep speed, wire throughput, real time, "
+                                     "campaign throughput, gcs compare's wall time and the emulator's step",
                        description=__doc__.splitlines()[0])
     b.add_argument("--vehicles", type=_count(1, "vehicles"), nargs="+", default=list(DEFAULT_VEHICLES), metavar="N",
                    help="control step: fleet sizes (default 4 10 100 1000)")
@@ -79,7 +79,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     b.add_argument("--only", type=_parts, default=PARTS, metavar="PART[,PART]",
                    help=f"measure only these of {', '.join(PARTS)} (default all)")
     b.add_argument("--quick", action="store_true",
-                   help="fewer repeats and a 10 s real-time flight: a smoke test, not figures to quote")
+                   help="fewer repeats, a 10 s real-time flight, gcs compare on a 1 s paper mission and the emulator "
+                        "at 100 vehicles: a smoke test, not figures to quote")
     b.add_argument("--repeats", type=_count(3, "repeats"), default=None, metavar="R",
                    help="control steps timed per (N, M) (default 40; 10 with --quick)")
     b.add_argument("--duration", type=_seconds, default=None, metavar="S",
@@ -142,6 +143,11 @@ def measure(args, say: Callable[[str], None]) -> dict:
     if "campaign" in args.only:
         doc["campaign"] = campaign.measure(args.batch or (8 if quick else BATCH_SIZE), 1 if quick else 2, 1 if quick else 3,
                                            say)
+    if "compare" in args.only:
+        doc["compare"] = compare.measure(1 if quick else 3, duration_s=1.0 if quick else None, progress=say)
+    if "emulator" in args.only:
+        doc["emulator"] = emulator.measure_all((100,) if quick else emulator.SIZES, 3 if quick else 5,
+                                               0.2 if quick else 1.0, say)
     return doc
 
 
@@ -288,6 +294,30 @@ def _campaign_table(d: dict) -> Table:
                   "(benchmarks/campaign.py times whole sweeps)")
 
 
+def _compare_table(d: dict) -> Table:
+    rows = [["gcs compare", f"{d['median_s']:.2f}", f"{d['min_s']:.2f}..{d['max_s']:.2f}"],
+            ["gcs check (baseline)", f"{d['check_median_s']:.2f}", f"{min(d['check_wall_s']):.2f}.."
+                                                                   f"{max(d['check_wall_s']):.2f}"],
+            ["compare / check", f"{d['compare_over_check']:.1f}x", f"target <= {d['target_s']:g} s"]]
+    return _table(f"gcs compare {d['mission']}: {len(d['configurations'])} configurations, {d['flown_s']:g} s each",
+                  ["", "wall s, median", "min..max"], rows,
+                  f"{d['repeats']} interleaved repeats, each command in a fresh interpreter; check: start-up, "
+                  "imports and the mission checked, no flight" + ("; a shortened mission" if d["shortened"] else ""))
+
+
+def _emulator_table(rows: list[dict]) -> Table:
+    return _table("Emulator step at 1 kHz (all vehicles in OFFBOARD, telemetry at default rates)",
+                  ["N", "step us", "min..max", "dynamics us", "rest us", "ratio", "packets"],
+                  [[str(r["vehicles"]), f"{r['emulator_median_us']:.0f}",
+                    f"{r['emulator_min_us']:.0f}..{r['emulator_max_us']:.0f}", f"{r['dynamics_median_us']:.0f}",
+                    f"{r['endpoints_and_telemetry_us']:.0f}", f"{r['emulator_over_dynamics']:.1f}x",
+                    f"{r['packets_per_step']:.1f}"] for r in rows],
+                  "medians over blocks of 1 ms steps; dynamics: FixedWingFleet.advance alone, interleaved; rest: "
+                  "the MAVLink endpoints, failsafe and telemetry; ratio: step / dynamics; packets per step; "
+                  f"target: a step within {emulator.STEP_S * 1e6:.0f} us at N = {emulator.TARGET_VEHICLES}",
+                  compact=True)
+
+
 def tables(doc: dict) -> list[Table]:
     """The rich tables of a ``gcs bench`` document."""
     m = doc["machine"]
@@ -307,4 +337,8 @@ def tables(doc: dict) -> list[Table]:
         out.append(_realtime_table(doc["realtime"]))
     if "campaign" in doc:
         out.append(_campaign_table(doc["campaign"]))
+    if "compare" in doc:
+        out.append(_compare_table(doc["compare"]))
+    if "emulator" in doc:
+        out.append(_emulator_table(doc["emulator"]))
     return out

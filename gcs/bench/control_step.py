@@ -23,7 +23,7 @@ from mission import Mission
 from ..flight import assemble
 from .fleet import fleet_mission, scatter_state
 from .naive import BENCH_TIME_S, NaiveStep
-from .timing import over_grid
+from .timing import over_grid, time_calls
 
 NAIVE_SAMPLE = 100
 """Above this many vehicles the naive baseline solves a sample of this many and scales by N / sample."""
@@ -43,15 +43,7 @@ class OurStep:
         self.rows: list[int] = []
         self.safety_s: list[float] = []
         """Seconds of the safety filter alone in each step (the part the naive baseline does)."""
-        inner = self.ctrl.safety.filter
-
-        def timed(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                self.safety_s.append(time.perf_counter() - start)
-        self.ctrl.safety.filter = timed  # on the instance only
+        time_calls(self.ctrl.safety, "filter", self.safety_s.append)
         self.time_once()  # warm up: the first factorisations and the OSQP setup
         self.rows.clear()
         self.safety_s.clear()

@@ -37,7 +37,8 @@ from .transport import Telemetry
 
 DEFAULT_PLANT = "point-mass"
 """The embedded emulator's dynamics unless ``--plant`` says otherwise; :data:`PLANTS` are the choices."""
-__all__ = ["DEFAULT_PLANT", "PLANTS", "BatchTransport", "check_plant", "lockstep_pair", "lockstep_transport"]
+__all__ = ["DEFAULT_PLANT", "PLANTS", "BatchTransport", "check_plant", "emulator_and_dynamics", "lockstep_pair",
+           "lockstep_transport"]
 
 
 def check_plant(mission: Mission, file: str, plant: str) -> None:
@@ -84,6 +85,13 @@ def lockstep_pair(mission: Mission, tlog_path: Path | None = None, signing_key: 
     transport = MavlinkTransport(mission, link, step_plant=lambda dt: emulator.advance(dt), sim_clock=clock, tlog=tlog)
     transport.substep_positions = _tracer(emulator.fleet)
     return transport, emulator
+
+
+def emulator_and_dynamics(mission: Mission, sysids: list[int] | None = None) -> tuple[Emulator, FixedWingFleet]:
+    """The mission's emulated vehicles with no link (their packets taken with ``outgoing``, fed with
+    ``receive``), and a fleet of the same dynamics alone, apart from them: what ``gcs bench``'s emulator part
+    times, and its baseline.  ``sysids``: the vehicles' system ids (default the mission's)."""
+    return Emulator(mission, sysids=sysids), fleet_from_mission(mission)
 
 
 def noisy(mission: Mission) -> bool:

@@ -26,10 +26,20 @@ def _positive(*values):
         assert math.isfinite(v) and v > 0, v
 
 
-def test_bench_json_control_and_wire(capsys):
-    doc = json.loads(_bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control,wire", "--quick",
-                            "--udp-vehicles", "10", "--json"))
-    assert set(doc) == {"machine", "quick", "control_step", "robust_filter", "robust_targets", "wire"}
+def test_bench_json_control_wire_compare_and_emulator(capsys, monkeypatch):
+    """The quick document's parts are well formed."""
+    from gcs.bench import compare
+
+    commands = []
+
+    def gcs(*args):  # gcs compare's subprocesses (test_compare_runs_gcs_in_a_fresh_interpreter runs them)
+        commands.append(args)
+        return 2.0 if args[0] == "compare" else 0.5
+    monkeypatch.setattr(compare, "_gcs", gcs)
+    doc = json.loads(_bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control,wire,compare,emulator",
+                            "--quick", "--udp-vehicles", "10", "--json"))
+    assert set(doc) == {"machine", "quick", "control_step", "robust_filter", "robust_targets", "wire", "compare",
+                        "emulator"}
     assert doc["machine"]["cpus"] >= 1 and doc["machine"]["python"]
     [row] = doc["control_step"]
     assert (row["vehicles"], row["obstacles"], row["naive_vehicles_solved"], row["naive_scaled_by"]) == (4, 5, 4, 1)
@@ -66,6 +76,36 @@ def test_bench_json_control_and_wire(capsys):
             _positive(ours, raw)
             np.testing.assert_allclose(w[f"{op}_pymavlink_over_ours"], raw / ours, rtol=1e-12)
             np.testing.assert_allclose(w[f"{op}_ours_per_s"], 1e6 / ours, rtol=1e-12)
+    c = doc["compare"]  # one repeat on paper.yaml cut to 1 s: gcs check, then gcs compare into a fresh folder
+    assert (c["mission"], c["flown_s"], c["shortened"], c["repeats"], len(c["configurations"])) == (
+        "paper.yaml", 1.0, True, 1, 5)
+    assert [a[0] for a in commands] == ["check", "compare"] and commands[1][2] == "--out"
+    assert (c["median_s"], c["check_median_s"], c["compare_over_check"]) == (2.0, 0.5, 4.0)
+    [e] = doc["emulator"]  # 100 vehicles, 3 blocks of 200 steps
+    assert (e["vehicles"], e["repeats"], e["steps_per_block"]) == (100, 3, 200)
+    _positive(e["emulator_median_us"], e["dynamics_median_us"], e["packets_per_step"])
+    assert e["emulator_min_us"] <= e["emulator_median_us"] <= e["emulator_max_us"]
+    assert e["emulator_over_dynamics"] == pytest.approx(e["emulator_median_us"] / e["dynamics_median_us"])
+    assert e["endpoints_and_telemetry_us"] == pytest.approx(e["emulator_median_us"] - e["dynamics_median_us"])
+
+    from rich.console import Console
+
+    from gcs.bench.command import tables
+
+    console = Console(width=100, record=True)
+    for table in tables(doc):  # and gcs bench's own tables, without --json
+        console.print(table)
+    out = console.export_text()
+    assert "gcs compare paper.yaml: 5 configurations, 1 s each" in out and "Emulator step at 1 kHz" in out
+
+
+def test_compare_runs_gcs_in_a_fresh_interpreter_and_reports_its_failure(tmp_path):
+    from gcs.bench import compare
+    from gcs.bench.fleet import PAPER
+
+    _positive(compare._gcs("check", str(PAPER)))
+    with pytest.raises(RuntimeError, match=r"gcs check .*missing\.yaml exited with 1: .*missing\.yaml"):
+        compare._gcs("check", str(tmp_path / "missing.yaml"))
 
 
 def robust_step_rows_per_vehicle() -> int:
@@ -91,7 +131,8 @@ def test_bench_prints_the_tables(capsys):
     (["--vehicles", "0"], "the number of vehicles must be at least 1"),
     (["--vehicles", "x"], "'x' is not a whole number of vehicles"),
     (["--obstacles", "-1"], "the number of obstacles must be at least 0"),
-    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime, campaign"),
+    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime, campaign, "
+                                 "compare, emulator"),
     (["--duration", "0"], "the duration must be more than 0"),
     (["--udp-vehicles", "300"], "the number of vehicles must be from 1 to 255"),
     (["--repeats", "1"], "the number of repeats must be at least 3"),
