@@ -107,6 +107,36 @@ def test_a_missed_target_reads_not_met():
     assert met.endswith("| met |")
 
 
+def test_merge_takes_another_documents_parts_and_the_page_names_their_machine(tmp_path):
+    import json
+
+    from tools import performance_table
+
+    doc = json.loads(performance_table.BENCH.read_text(encoding="utf-8"))
+    machine = {**doc["machine"], "cpu": "Other CPU", "load_average_1min": 3.25}
+    emulator = [{"vehicles": 1000, "repeats": 5, "steps_per_block": 1000, "step_us": 1000.0,
+                 "emulator_median_us": 1200.0, "emulator_min_us": 1100.0, "emulator_max_us": 1500.0,
+                 "dynamics_median_us": 400.0, "endpoints_and_telemetry_us": 800.0, "emulator_over_dynamics": 3.0,
+                 "packets_per_step": 137.0}]
+    merged = performance_table.merge(doc, {"machine": machine, "quick": False, "emulator": emulator})
+    assert merged["emulator"] == emulator and merged["control_step"] == doc["control_step"]
+    assert merged["merged"]["emulator"] == {"machine": machine, "quick": False}
+    text = performance_table.tables(merged)
+    assert "Measured apart by `gcs bench --only emulator` (`emulator`): 2 CPUs of `Other CPU`" in text
+    assert "load average 3.2 at the start" in text.split("Measured apart", 1)[1]
+    row = next(line for line in text.splitlines() if line.startswith("| emulator: 1000 vehicles"))
+    assert "1200 us per 1000 us step (1100..1500, 5 blocks)" in row and row.endswith("| **not met** |")
+    bench, page = tmp_path / "bench.json", tmp_path / "page.md"
+    bench.write_text(json.dumps(doc), encoding="utf-8")
+    page.write_text("head\n<!-- bench:begin -->\n<!-- bench:end -->\ntail\n", encoding="utf-8")
+    parts = tmp_path / "parts.json"
+    parts.write_text(json.dumps({"machine": machine, "emulator": emulator}), encoding="utf-8")
+    assert performance_table.main([str(bench), "--page", str(page), "--merge", str(parts)]) == 0
+    assert json.loads(bench.read_text(encoding="utf-8"))["emulator"] == emulator and "Other CPU" in page.read_text()
+    parts.write_text(json.dumps({"machine": machine}), encoding="utf-8")
+    assert performance_table.main([str(bench), "--page", str(page), "--merge", str(parts)]) == 1  # no part
+
+
 def _layout() -> dict[str, str]:
     """docs/development.md's layout block: each folder's text by its path (``gcs/control``, ``plant_sim``)."""
     page = (docs_reference.ROOT / "docs" / "development.md").read_text(encoding="utf-8")

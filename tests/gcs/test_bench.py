@@ -27,7 +27,7 @@ def _positive(*values):
 
 
 def test_bench_json_control_wire_compare_and_emulator(capsys, monkeypatch):
-    """The quick document's parts are well formed."""
+    """The quick document's parts are well formed, and tools/performance_table.py renders every one of them."""
     from gcs.bench import compare
 
     commands = []
@@ -88,6 +88,22 @@ def test_bench_json_control_wire_compare_and_emulator(capsys, monkeypatch):
     assert e["emulator_over_dynamics"] == pytest.approx(e["emulator_median_us"] / e["dynamics_median_us"])
     assert e["endpoints_and_telemetry_us"] == pytest.approx(e["emulator_median_us"] - e["dynamics_median_us"])
 
+    from tools import performance_table
+
+    text = performance_table.tables(doc)
+    for part, heading in performance_table.SECTIONS.items():  # each measured part has its section, no other
+        assert (heading in text) == (part in doc), part
+    targets = text.split("### The targets", 1)[1].split("\n### ", 1)[0]
+    rows = [line for line in targets.splitlines() if line.startswith("| ") and not line.startswith("| target")]
+    assert len(rows) == 12  # every target, measured or not: the robust filter's at N = 1000 as one row here
+    unmeasured = [r.split(" | ")[0] for r in rows if r.endswith("| not measured |")]
+    # at N = 100 and 1000 and the growth to 1000 (the control step, the robust filter), lockstep, real time x 2,
+    # the campaign, the emulator at N = 1000: the parts and sizes this document has not
+    assert len(unmeasured) == 10, unmeasured
+    assert any(r.startswith("| >= 10x the naive baseline") and "N = 4: " in r for r in rows)
+    assert any(r.startswith("| `gcs compare") and "2.00 s" in r and r.endswith("| not judged: a shortened mission |")
+               for r in rows)
+    assert "| 100 | " in text.split("### The emulator", 1)[1]
     from rich.console import Console
 
     from gcs.bench.command import tables
