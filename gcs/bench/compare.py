@@ -23,7 +23,6 @@ import yaml
 
 from mission import load_mission
 
-from ..flight.flights import COMPARISON
 from .fleet import PAPER
 
 TARGET_S = 10.0
@@ -51,6 +50,8 @@ def _gcs(*args: str) -> float:
 def measure(repeats: int, path: Path = PAPER, duration_s: float | None = None,
             progress: Callable[[str], None] = lambda text: None) -> dict:
     """``gcs compare`` on ``path`` (cut to ``duration_s`` when given) ``repeats`` times beside ``gcs check``."""
+    from ..flight.flights import COMPARISON  # the results' plotting only when this part runs
+
     mission = load_mission(path)
     with tempfile.TemporaryDirectory(prefix="gcs-bench-compare-") as tmp:
         flown = mission.run.duration_s
