@@ -1,7 +1,7 @@
 """Point-mass fixed-wing dynamics (5) for N vehicles, with the disturbance exosystem (8).
 
 The aircraft is integrated in Cartesian form, which is regular at V = 0 and
-identical to (5) for V > 0 (NOTES.md)::
+identical to (5) for V > 0 (docs/scheme.md, "The model (5)-(7)")::
 
     dl/dt = v
     dv/dt = [0, 0, -g] - k |v| v + g (u_x e_V + u_y e_chi + u_z e_gamma) + C delta
@@ -35,6 +35,8 @@ import numpy as np
 GRAVITY = 9.81
 
 
+# gcs.control.model.InputLimits has the same fields: plant_sim may not import gcs, nor gcs.control mission
+# (docs/development.md, "The import rules"), so the vehicle's limits and the controller's are each defined here.
 @dataclass(frozen=True)
 class VehicleLimits:
     """Actuator limits of one aircraft; ``inf`` means unlimited (SI, radians)."""

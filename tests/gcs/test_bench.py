@@ -26,10 +26,20 @@ def _positive(*values):
         assert math.isfinite(v) and v > 0, v
 
 
-def test_bench_json_control_and_wire(capsys):
-    doc = json.loads(_bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control,wire", "--quick",
-                            "--udp-vehicles", "10", "--json"))
-    assert set(doc) == {"machine", "quick", "control_step", "robust_filter", "robust_targets", "wire"}
+def test_bench_json_control_wire_compare_and_emulator(capsys, monkeypatch):
+    """The quick document's parts are well formed, and tools/performance_table.py renders every one of them."""
+    from gcs.bench import compare
+
+    commands = []
+
+    def gcs(*args):  # gcs compare's subprocesses (test_compare_runs_gcs_in_a_fresh_interpreter runs them)
+        commands.append(args)
+        return 2.0 if args[0] == "compare" else 0.5
+    monkeypatch.setattr(compare, "_gcs", gcs)
+    doc = json.loads(_bench(capsys, "--vehicles", "4", "--obstacles", "5", "--only", "control,wire,compare,emulator",
+                            "--quick", "--udp-vehicles", "10", "--json"))
+    assert set(doc) == {"machine", "quick", "control_step", "robust_filter", "robust_targets", "wire", "compare",
+                        "emulator"}
     assert doc["machine"]["cpus"] >= 1 and doc["machine"]["python"]
     [row] = doc["control_step"]
     assert (row["vehicles"], row["obstacles"], row["naive_vehicles_solved"], row["naive_scaled_by"]) == (4, 5, 4, 1)
@@ -66,6 +76,52 @@ def test_bench_json_control_and_wire(capsys):
             _positive(ours, raw)
             np.testing.assert_allclose(w[f"{op}_pymavlink_over_ours"], raw / ours, rtol=1e-12)
             np.testing.assert_allclose(w[f"{op}_ours_per_s"], 1e6 / ours, rtol=1e-12)
+    c = doc["compare"]  # one repeat on paper.yaml cut to 1 s: gcs check, then gcs compare into a fresh folder
+    assert (c["mission"], c["flown_s"], c["shortened"], c["repeats"], len(c["configurations"])) == (
+        "paper.yaml", 1.0, True, 1, 5)
+    assert [a[0] for a in commands] == ["check", "compare"] and commands[1][2] == "--out"
+    assert (c["median_s"], c["check_median_s"], c["compare_over_check"]) == (2.0, 0.5, 4.0)
+    [e] = doc["emulator"]  # 100 vehicles, 3 blocks of 200 steps
+    assert (e["vehicles"], e["repeats"], e["steps_per_block"]) == (100, 3, 200)
+    _positive(e["emulator_median_us"], e["dynamics_median_us"], e["packets_per_step"])
+    assert e["emulator_min_us"] <= e["emulator_median_us"] <= e["emulator_max_us"]
+    assert e["emulator_over_dynamics"] == pytest.approx(e["emulator_median_us"] / e["dynamics_median_us"])
+    assert e["endpoints_and_telemetry_us"] == pytest.approx(e["emulator_median_us"] - e["dynamics_median_us"])
+
+    from tools import performance_table
+
+    text = performance_table.tables(doc)
+    for part, heading in performance_table.SECTIONS.items():  # each measured part has its section, no other
+        assert (heading in text) == (part in doc), part
+    targets = text.split("### The targets", 1)[1].split("\n### ", 1)[0]
+    rows = [line for line in targets.splitlines() if line.startswith("| ") and not line.startswith("| target")]
+    assert len(rows) == 12  # every target, measured or not: the robust filter's at N = 1000 as one row here
+    unmeasured = [r.split(" | ")[0] for r in rows if r.endswith("| not measured |")]
+    # at N = 100 and 1000 and the growth to 1000 (the control step, the robust filter), lockstep, real time x 2,
+    # the campaign, the emulator at N = 1000: the parts and sizes this document has not
+    assert len(unmeasured) == 10, unmeasured
+    assert any(r.startswith("| >= 10x the naive baseline") and "N = 4: " in r for r in rows)
+    assert any(r.startswith("| `gcs compare") and "2.00 s" in r and r.endswith("| not judged: a shortened mission |")
+               for r in rows)
+    assert "| 100 | " in text.split("### The emulator", 1)[1]
+    from rich.console import Console
+
+    from gcs.bench.command import tables
+
+    console = Console(width=100, record=True)
+    for table in tables(doc):  # and gcs bench's own tables, without --json
+        console.print(table)
+    out = console.export_text()
+    assert "gcs compare paper.yaml: 5 configurations, 1 s each" in out and "Emulator step at 1 kHz" in out
+
+
+def test_compare_runs_gcs_in_a_fresh_interpreter_and_reports_its_failure(tmp_path):
+    from gcs.bench import compare
+    from gcs.bench.fleet import PAPER
+
+    _positive(compare._gcs("check", str(PAPER)))
+    with pytest.raises(RuntimeError, match=r"gcs check .*missing\.yaml exited with 1: .*missing\.yaml"):
+        compare._gcs("check", str(tmp_path / "missing.yaml"))
 
 
 def robust_step_rows_per_vehicle() -> int:
@@ -91,7 +147,8 @@ def test_bench_prints_the_tables(capsys):
     (["--vehicles", "0"], "the number of vehicles must be at least 1"),
     (["--vehicles", "x"], "'x' is not a whole number of vehicles"),
     (["--obstacles", "-1"], "the number of obstacles must be at least 0"),
-    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime, campaign"),
+    (["--only", "control,fast"], "expected a comma-separated list of control, lockstep, wire, realtime, campaign, "
+                                 "compare, emulator"),
     (["--duration", "0"], "the duration must be more than 0"),
     (["--udp-vehicles", "300"], "the number of vehicles must be from 1 to 255"),
     (["--repeats", "1"], "the number of repeats must be at least 3"),
@@ -339,3 +396,26 @@ def test_campaign_throughput_compares_a_batch_with_the_same_flights_alone(tmp_pa
     assert doc["batch_over_alone"] == doc["batch_flight_s_per_wall_s"] / doc["alone_flight_s_per_wall_s"]
     from gcs.bench.command import _campaign_table
     assert "Campaign throughput" in str(_campaign_table(doc).title)
+
+
+def test_time_calls_times_each_call_on_the_instance_only_and_when_it_raises():
+    from gcs.bench.timing import over_grid, time_calls
+
+    class Thing:
+        def work(self, x):
+            if x < 0:
+                raise ValueError(x)
+            return 2 * x
+
+    thing, other, seconds = Thing(), Thing(), []
+    time_calls(thing, "work", seconds.append)
+    assert thing.work(3) == 6
+    with pytest.raises(ValueError):
+        thing.work(-1)
+    assert other.work(1) == 2 and "work" not in vars(other)  # the class and other instances are untouched
+    assert len(seconds) == 2 and all(s >= 0 for s in seconds)
+    said = []
+    rows = over_grid(lambda n, m, r: {"n": n, "m": m, "r": r}, "part", [4, 10], [5, 20], 3, said.append)
+    assert rows == [{"n": 4, "m": 5, "r": 3}, {"n": 10, "m": 5, "r": 3}, {"n": 4, "m": 20, "r": 3},
+                    {"n": 10, "m": 20, "r": 3}]
+    assert said == ["part N=4 M=5", "part N=10 M=5", "part N=4 M=20", "part N=10 M=20"]
