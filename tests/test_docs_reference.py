@@ -79,8 +79,7 @@ def test_every_command_line_argument_has_help_text():
 
     arguments = _arguments(gcs_cli.parser(), []) + _arguments(plant_cli.parser(), [])
     assert ("gcs run", "--observer") in {(prog, name) for prog, name, _ in arguments}
-    # `gcs replay`'s parser is built by gcs/ui/command.py (add_replay_parser), outside this check
-    bare = [(prog, name) for prog, name, text in arguments if not text and prog != "gcs replay"]
+    bare = [(prog, name) for prog, name, text in arguments if not text]
     assert bare == [], f"arguments without help=: {bare}"
 
 

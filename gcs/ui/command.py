@@ -132,7 +132,8 @@ def add_replay_parser(sub) -> None:
                        description="Serve the live page over a recorded flight, at any speed, with pause and seek. "
                                    "Reads a tlog of gcs or of any MAVLink vehicle that sends LOCAL_POSITION_NED or "
                                    "GLOBAL_POSITION_INT.  Runs until Ctrl-C.")
-    r.add_argument("tlog", metavar="RUN.tlog")
+    r.add_argument("tlog", metavar="RUN.tlog",
+                   help="the telemetry log to replay: a run's RUN.tlog, or any MAVLink tlog (MAVProxy's, QGC's)")
     r.add_argument("--ui", type=_bind, metavar="[HOST:]PORT", required=True,
                    help="where to serve the page (127.0.0.1 unless HOST is given; any other bind needs the token "
                         "printed in the URL)")
