@@ -280,8 +280,8 @@ PIXELS = """(rgb) => {  // pixels of the 3-D view within a small distance of the
     if (d[i + 3] > 0 && Math.abs(d[i] - rgb[0]) + Math.abs(d[i + 1] - rgb[1]) + Math.abs(d[i + 2] - rgb[2]) < 40) n++;
   return n;
 }"""
-FIRST_RUN, SECOND_RUN = (30, 136, 229), (229, 57, 53)
-"""view3d.js's colours of the first two runs (the second is also the barrier rings')."""
+FIRST_RUN, SECOND_RUN, BARRIER = (30, 136, 229), (67, 160, 71), (229, 57, 53)
+"""view3d.js's colours of the first two runs, and of the barrier rings, which no run shares."""
 
 
 def test_report_html_toggles_one_run_of_two(browser, tmp_path):
@@ -299,6 +299,7 @@ def test_report_html_toggles_one_run_of_two(browser, tmp_path):
         assert [boxes.nth(i).get_attribute("data-run") for i in range(boxes.count())] == ["cbf_ido", "apf_ido"]
         look = lambda: [page.evaluate(PIXELS, list(rgb)) for rgb in (FIRST_RUN, SECOND_RUN)]  # noqa: E731
         both = look()
+        rings = page.evaluate(PIXELS, list(BARRIER))
         boxes.nth(0).uncheck()
         second_only = look()
         boxes.nth(1).uncheck()
@@ -309,10 +310,9 @@ def test_report_html_toggles_one_run_of_two(browser, tmp_path):
         page.close()
     # the first run's colour only while it is shown (the second, drawn over it, hides most of it when both are)
     assert neither[0] == 0 and second_only[0] == 0 and both[0] > 0 and first_only[0] > 0
-    # the second run alone is still drawn, about as many pixels as the first alone; without it its colour is only
-    # the barrier rings'
-    assert second_only[1] - neither[1] > 0.5 * first_only[0]
-    assert first_only[1] <= neither[1] < second_only[1]
+    # the second run alone is still drawn, about as many pixels as the first alone; without it its colour is gone
+    assert second_only[1] > 0.5 * first_only[0] and neither == [0, 0] and first_only[1] == 0
+    assert rings > 0  # the barrier rings are drawn, in a colour of their own
 
 
 def test_replay_shows_the_recorded_flight_with_pause_and_seek(watched, browser, tmp_path):
@@ -402,6 +402,11 @@ def test_the_table_highlights_stall_barrier_relaxed_stale_and_lost(crafted_page)
     assert classes == ["", "", "", "stale lost"]
     assert cell(4, "name")[2] == "rgb(255, 205, 210)"  # pink: lost (orange when only stale)
     assert cell(3, "name")[2] == white
+    # on the map a stale vehicle is hollow, outlined in its own colour; the others filled with theirs
+    markers = crafted_page.evaluate("[...document.querySelectorAll('#top g.vehicle path')].map(p => "
+                                    "[p.getAttribute('fill'), p.getAttribute('stroke')])")
+    colours = ["#1e88e5", "#43a047", "#fb8c00", "#8e24aa"]
+    assert markers == [[c, "#000"] for c in colours[:3]] + [["#fff", colours[3]]]
 
 
 def test_the_top_view_zooms_with_the_wheel_and_pans_with_a_drag(crafted_page):

@@ -65,7 +65,10 @@ function drawTop() {
     const [x, y] = toScreen(v.pos);
     const g = el("g", { class: "vehicle", "data-id": v.id, "data-x": v.pos[0], "data-y": v.pos[1],
                         transform: `translate(${x},${y}) rotate(${(v.heading || 0) * 180 / Math.PI})` }, svg);
-    el("path", { d: "M0,-10 L6,7 L0,3 L-6,7 Z", fill: v.stale ? "#ff9800" : color(i), stroke: "#000", "stroke-width": 0.7 }, g);
+    // a stale link's vehicle is drawn hollow, outlined in its colour: where it was last heard of
+    el("path", Object.assign({ d: "M0,-10 L6,7 L0,3 L-6,7 Z", class: v.stale ? "marker stale" : "marker" },
+      v.stale ? { fill: "#fff", stroke: color(i), "stroke-width": 1.6, "stroke-dasharray": "2 1.5" }
+              : { fill: color(i), stroke: "#000", "stroke-width": 0.7 }), g);
     el("text", { x: x + 9, y: y - 6, class: "label" }, svg).textContent = v.name;
   });
 }
@@ -93,7 +96,8 @@ function drawSide() {
   el("polyline", { points: scene.leader_path.map(p => `${sx(along(p))},${sz(p[2])}`).join(" "), class: "path" }, svg);
   state.vehicles.forEach((v, i) => {
     if (v.pos[0] === null) return;
-    el("circle", { cx: sx(along(v.pos)), cy: sz(v.pos[2]), r: 4, fill: v.stale ? "#ff9800" : color(i), class: "side-vehicle" }, svg);
+    el("circle", Object.assign({ cx: sx(along(v.pos)), cy: sz(v.pos[2]), r: 4, class: "side-vehicle" },
+      v.stale ? { fill: "#fff", stroke: color(i), "stroke-width": 1.6 } : { fill: color(i) }), svg);
   });
 }
 

@@ -4,7 +4,8 @@
   const data = JSON.parse(document.getElementById("data3d").textContent);
   const canvas = document.getElementById("view3d");
   const ctx = canvas.getContext("2d");
-  const COLORS = ["#1e88e5", "#e53935", "#43a047", "#fb8c00", "#8e24aa", "#00897b", "#6d4c41", "#3949ab"];
+  // the runs' colours; red is the barrier rings' alone
+  const COLORS = ["#1e88e5", "#43a047", "#fb8c00", "#8e24aa", "#00897b", "#6d4c41", "#3949ab", "#c0ca33"];
   const runs = Object.keys(data.runs);
   const shown = new Set(runs);
   let azimuth = -0.7, elevation = 0.45, zoom = 1;
