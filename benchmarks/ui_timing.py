@@ -18,7 +18,6 @@ import json
 import os
 import platform
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -26,17 +25,16 @@ import threading
 import time
 from pathlib import Path
 
+from gcs.ui.chromium import FLAGS, executable
+
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "mission" / "paper.yaml"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-"""As tests/ui/conftest.py: without these chromium hangs on look-ups on a machine without a network."""
 START_TIMEOUT_S = 60.0
 
 
 def chromium() -> str:
-    path = os.environ.get("GCS_CHROMIUM") or shutil.which("chromium")
-    if not path or not Path(path).exists():
+    path = executable()
+    if not Path(path).exists():
         sys.exit("ui_timing: no chromium (apt-get install chromium, or GCS_CHROMIUM=PATH)")
     return path
 

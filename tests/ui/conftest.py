@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 import threading
@@ -18,10 +17,9 @@ from pathlib import Path
 
 import pytest
 
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-"""Without these chromium hangs on look-ups on a machine without a network."""
+from gcs.ui.chromium import FLAGS
+from gcs.ui.chromium import executable as chromium_executable
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -41,7 +39,7 @@ def pytest_collection_modifyitems(items):
 @pytest.fixture(scope="module")
 def chromium() -> str:
     """The path of the chromium to drive, once it and Playwright are known to be there (skip or fail if not)."""
-    path = os.environ.get("GCS_CHROMIUM") or shutil.which("chromium") or CHROMIUM
+    path = chromium_executable()
     if not Path(path).exists():
         _missing(f"no browser: {path} is missing (apt-get install chromium, or GCS_CHROMIUM=PATH)")
     try:
