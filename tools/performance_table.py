@@ -376,20 +376,9 @@ def tables(doc: dict) -> str:
     lines += _campaign_target(doc)
     lines += _compare_target(doc)
     lines += _emulator_target(doc)
-    if doc.get("control_step"):
-        lines += ["", "### The control step, every N and M", ""] + _control_grid(doc["control_step"])
-    if doc.get("robust_filter"):
-        lines += ["", "### The robust filter beside the velocity filter", ""] + _robust_grid(doc["robust_filter"])
-    if doc.get("lockstep"):
-        lines += ["", "### Lockstep", ""] + _lockstep_grid(doc["lockstep"])
-    if doc.get("wire"):
-        lines += ["", "### The wire", ""] + _wire_grid(doc["wire"])
-    if doc.get("realtime"):
-        lines += ["", "### Real time", ""] + _realtime_grid(doc["realtime"])
-    if doc.get("compare"):
-        lines += ["", "### gcs compare", ""] + _compare_grid(doc["compare"])
-    if doc.get("emulator"):
-        lines += ["", "### The emulator", ""] + _emulator_grid(doc["emulator"])
+    for part, heading in SECTIONS.items():
+        if doc.get(part):
+            lines += ["", heading, ""] + GRIDS[part](doc[part])
     return "\n".join(lines) + "\n"
 
 
@@ -397,7 +386,10 @@ SECTIONS = {"control_step": "### The control step, every N and M",
             "robust_filter": "### The robust filter beside the velocity filter", "lockstep": "### Lockstep",
             "wire": "### The wire", "realtime": "### Real time", "compare": "### gcs compare",
             "emulator": "### The emulator"}
-"""The section :func:`tables` writes for each part of a document that has one."""
+"""The section :func:`tables` writes for each part of a document that has one, in this order."""
+GRIDS = {"control_step": _control_grid, "robust_filter": _robust_grid, "lockstep": _lockstep_grid,
+         "wire": _wire_grid, "realtime": _realtime_grid, "compare": _compare_grid, "emulator": _emulator_grid}
+"""The table of each section's part."""
 
 
 def merge(doc: dict, other: dict) -> dict:
