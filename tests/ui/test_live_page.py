@@ -43,6 +43,16 @@ SAMPLE_JS = """() => ({
 })"""
 
 
+def _listened(browser):
+    """A new page, the URLs it requests and its console errors and uncaught exceptions, as they come."""
+    page = browser.new_page()
+    requests, errors = [], []
+    page.on("request", lambda r: requests.append(r.url))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    return page, requests, errors
+
+
 def _post(url: str, body: dict) -> int:
     req = urllib.request.Request(url, data=json.dumps(body).encode(), headers={"Content-Type": "application/json"})
     try:
@@ -59,11 +69,7 @@ def watched(browser, tmp_path_factory):
     path = mission_variant(tmp, "paper.yaml", run={"duration_s": FLIGHT_S})
     gcs = Gcs("run", str(path), "--avoidance", "cbf", "--out", str(tmp / "out"), "--ui", "127.0.0.1:0",
               "--pace", "1", "--outage", f"{SILENCED}:{OUTAGE_START_S}:{OUTAGE_S}", cwd=tmp)
-    page = browser.new_page()
-    requests, errors = [], []
-    page.on("request", lambda r: requests.append(r.url))
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: errors.append(str(e)))
+    page, requests, errors = _listened(browser)
     try:
         url = gcs.url()
         refused = _post(url + "api/hold", {"vehicle": "all"})
@@ -240,11 +246,7 @@ def test_hold_one_then_hold_all(browser, tmp_path):
 def test_report_html_is_self_contained_and_interactive(watched, browser):
     """report.html opens offline: no request but its own file, no console error; the 3-D view rotates and toggles."""
     report = watched["out"] / "report.html"
-    page = browser.new_page()
-    requests, errors = [], []
-    page.on("request", lambda r: requests.append(r.url))
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: errors.append(str(e)))
+    page, requests, errors = _listened(browser)
     try:
         page.goto(report.as_uri())
         page.wait_for_load_state("load")
