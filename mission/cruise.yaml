@@ -106,8 +106,13 @@ safety:
   margin_m: 1.5                 # a margin for the task: GPS-grade position error plus the wingspan
   min_separation_m: 5.0
   cbf:
-    class_k_gain_per_s: 1.0
-    activation_range_m: 40.0
+    # An aircraft that cannot brake must turn or climb away, and it needs room: at 18 m/s a 45-degree turn
+    # has a 33 m radius and the attitude lag adds 7 m.  With h = d^2 - D^2 the row h' >= -alpha h binds
+    # about 2 V / alpha ahead, 72 m at alpha 0.5 (28 m at 1.0: the robust filter then found no input on
+    # 64 steps at obstacle 5).  Its forward-speed row keeps the safe velocity at V_min along the flight
+    # direction, so it turns instead of slowing below stall.
+    class_k_gain_per_s: 0.5
+    activation_range_m: 80.0    # beyond the 62 m gap at which a row starts to bind
   robust:
     # Gains for an aircraft that cannot brake: psi1 = h' + a2 h >= 0 becomes active about 2 V / a2 from an
     # obstacle it flies at (36 m at 18 m/s), farther than its 33 m turn radius at 45 degrees of bank needs to

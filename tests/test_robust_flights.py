@@ -230,12 +230,13 @@ def test_the_report_counts_the_steps_the_lag_kept_the_input_from_the_command(tmp
 
 @pytest.mark.slow
 def test_cruise_with_the_robust_filter():
-    """The cruise mission at its real input limits (bank, load factor, thrust, stall): no collision, no sample
-    below stall, and a barrier crossed only where the report names the infeasible step that let it."""
+    """The cruise mission at its real input limits (bank, load factor, thrust, stall): the robust filter finds an
+    input on every step (the velocity CBF turns the aircraft away early instead of slowing it below what it
+    flies), no barrier is crossed at any substep, no collision and no sample below stall."""
     rec, metrics = flown(MISSIONS / "cruise.yaml")
     s = metrics["summary"]
     assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
-    assert crossings_reported(rec)
+    assert s["relaxed_steps"] == 0 and crossings_reported(rec)
     assert s["min_barrier_m"] >= 0.0  # with its 1.5 m margin
     assert saturation_only_where_infeasible(rec)
 

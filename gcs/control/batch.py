@@ -165,8 +165,10 @@ class GroupedCBF(CBFSafetyFilter):
         self.members = members
         self.starts = group_starts(counts)
         self.obstacle_starts = group_starts([len(m.centers) for m in members])
+        floors = [np.zeros(c) if m.min_speed is None else m.min_speed for m, c in zip(members, counts)]
         super().__init__(np.concatenate([m.centers for m in members]),
-                         np.concatenate([m.barrier_radii - config.margin_m for m in members]), config)
+                         np.concatenate([m.barrier_radii - config.margin_m for m in members]), config,
+                         np.concatenate(floors))
         self._tree = None
         self.group = groups_of(counts)
         self._cand_pairs = _intra_pairs(self.starts)
@@ -185,7 +187,7 @@ class GroupedCBF(CBFSafetyFilter):
         return self._active_pairs(position, i, j)
 
     def filter(self, position: np.ndarray, nominal_velocity: np.ndarray,
-               moving: MovingObstacles | None = None) -> GroupedSafetyResult:
+               moving: MovingObstacles | None = None, velocity: np.ndarray | None = None) -> GroupedSafetyResult:
         """Each flight's safe velocity s_c, as its own filter would give it (:meth:`CBFSafetyFilter.filter`).
 
         The CBF-QP of corrected (41) with the pair rows, docs/scheme.md (S7), its rows built for the batch at
@@ -206,6 +208,8 @@ class GroupedCBF(CBFSafetyFilter):
             The formation law's virtual velocity s'_d of (33), m/s.
         moving : MovingObstacles, optional
             Must be None or empty: a ``ValueError`` otherwise (flights with link faults fly alone).
+        velocity : ndarray, shape (N, 3), optional
+            The vehicles' velocities, for the forward-speed rows of flights with a speed floor, m/s.
 
         Returns
         -------
@@ -221,51 +225,46 @@ class GroupedCBF(CBFSafetyFilter):
         nominal = np.asarray(nominal_velocity, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(axis=1) & np.isfinite(nominal).all(axis=1))
         if bad.any():  # rare: each flight by itself
-            return self._each(position, nominal)
-        rows = self.constraints(position, structure=False)  # each flight's QP gets its own structure
-        k_obs = len(rows.vehicles)
+            return self._each(position, nominal, velocity)
+        # each flight's QP gets its own structure
+        rows = self.constraints(position, structure=False, velocity=velocity)
+        k_obs, k_bar = len(rows.vehicles), rows.barrier_count
         v_cut = np.searchsorted(rows.vehicles, self.starts)
         p_cut = np.searchsorted(rows.pairs[:, 0], self.starts) if len(rows.pairs) else np.zeros_like(self.starts)
-        # each row in its flight's own indices, and the CSC data of every row, row by row
+        s_cut = np.searchsorted(rows.speed_vehicles, self.starts)
+        # each row in its flight's own indices, row by row
         veh = rows.vehicles - self.starts[self.group[rows.vehicles]]
         obs = rows.obstacles - self.obstacle_starts[self.group[rows.vehicles]]
         pairs = rows.pairs - self.starts[self.group[rows.pairs[:, 0]]][:, None]
-        obs_data = 2 * rows.diff_obstacle
-        pair_data = np.hstack([2 * rows.diff_pair, -2 * rows.diff_pair])
-        lower_o, lower_p = rows.lower[:k_obs], rows.lower[k_obs:]
-        velocity = np.empty((n, 3))
+        speed = rows.speed_vehicles - self.starts[self.group[rows.speed_vehicles]]
+        lower_o, lower_p, lower_s = rows.lower[:k_obs], rows.lower[k_obs:k_bar], rows.lower[k_bar:]
+        safe = np.empty((n, 3))
         results = []
         clean = np.zeros(0, bool)
         for b, member in enumerate(self.members):
             a, e = self.starts[b], self.starts[b + 1]
-            v0, v1, p0, p1 = v_cut[b], v_cut[b + 1], p_cut[b], p_cut[b + 1]
+            o, p, q = slice(v_cut[b], v_cut[b + 1]), slice(p_cut[b], p_cut[b + 1]), slice(s_cut[b], s_cut[b + 1])
             nb = e - a
-            veh_b, obs_b, pairs_b = veh[v0:v1], obs[v0:v1], pairs[p0:p1]
-            key = (nb, veh_b.tobytes(), obs_b.tobytes(), pairs_b.tobytes())
-            if key != member._structure_key:
-                member._structure = _csc_structure(nb, veh_b, pairs_b)
-                member._structure_key = key
-            perm, indices, indptr = member._structure
-            data = np.concatenate([obs_data[v0:v1].ravel(), pair_data[p0:p1].ravel()])[perm]
-            sub = Rows(n=nb, vehicles=veh_b, obstacles=obs_b, pairs=pairs_b, diff_obstacle=rows.diff_obstacle[v0:v1],
-                       diff_pair=rows.diff_pair[p0:p1], lower=np.concatenate([lower_o[v0:v1], lower_p[p0:p1]]),
-                       data=data, indices=indices, indptr=indptr, key=key)
-            x, status, slack, run_time = member.decide(sub, nominal[a:e].ravel(), clean)
-            velocity[a:e] = x.reshape(nb, 3)
-            results.append(SafetyResult(velocity[a:e], None, sub.count, status, slack, run_time))
+            sub = Rows(n=nb, vehicles=veh[o], obstacles=obs[o], pairs=pairs[p], diff_obstacle=rows.diff_obstacle[o],
+                       diff_pair=rows.diff_pair[p], lower=np.concatenate([lower_o[o], lower_p[p], lower_s[q]]),
+                       data=None, indices=None, indptr=None, key=(), speed_vehicles=speed[q],
+                       speed_direction=rows.speed_direction[q])
+            x, status, slack, run_time = member.decide(member._with_structure(sub), nominal[a:e].ravel(), clean)
+            safe[a:e] = x.reshape(nb, 3)
+            results.append(SafetyResult(safe[a:e], None, sub.count, status, slack, run_time))
         active = np.zeros(n, int)
         if rows.count:  # the rows each answer holds with equality, as CBFSafetyFilter.solve_rows counts them
-            tight = rows.values(velocity) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
+            tight = rows.values(safe) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
             np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
-            np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
+            np.add.at(active, rows.pairs[tight[k_obs:k_bar]].ravel(), 1)
         for b, res in enumerate(results):
             res.active = active[self.starts[b]:self.starts[b + 1]]
             res.velocity = res.velocity.copy()
-        return self._combined(velocity, active, results)
+        return self._combined(safe, active, results)
 
-    def _each(self, position, nominal) -> GroupedSafetyResult:
-        results = [m.filter(position[a:e], nominal[a:e]) for m, a, e in
-                   zip(self.members, self.starts[:-1], self.starts[1:])]
+    def _each(self, position, nominal, velocity=None) -> GroupedSafetyResult:
+        results = [m.filter(position[a:e], nominal[a:e], velocity=None if velocity is None else velocity[a:e])
+                   for m, a, e in zip(self.members, self.starts[:-1], self.starts[1:])]
         return self._combined(np.concatenate([r.velocity for r in results]),
                               np.concatenate([r.active for r in results]), results)
 

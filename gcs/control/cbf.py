@@ -51,7 +51,7 @@ quarantined (no rows, last safe velocity) and the step counts as a fallback.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import chain
 
 import numpy as np
@@ -63,6 +63,10 @@ OBSTACLE_SLACK_WEIGHT = 1e6
 """Penalty on an obstacle row's slack in the relaxed problem."""
 PAIR_SLACK_WEIGHT = 1e4
 """Penalty on a vehicle-pair row's slack: pairs give way before obstacles."""
+SPEED_SLACK_WEIGHT = 1e2
+"""Penalty on a forward-speed row's slack: it gives way first, before any barrier."""
+SPEED_ROW_MIN_MPS = 1.0
+"""A forward-speed row is built only for a vehicle flying at least this fast: below it its direction is noise."""
 BRUTE_FORCE_PAIRS = 4096
 """Below this many candidate pairs, distances are computed directly; above, a k-d tree culls them."""
 OBSTACLE_SKIN_M = 4.0
@@ -273,7 +277,8 @@ class SafetyResult:
     velocity: np.ndarray
     """Safe virtual velocity s_c, shape (N, 3)."""
     active: np.ndarray
-    """Number of active rows touching each vehicle, shape (N,)."""
+    """Number of active barrier rows (obstacle, moving-obstacle and pair rows) touching each vehicle, shape (N,);
+    the forward-speed rows are not counted."""
     rows: int
     """Rows in the QP (after culling)."""
     status: str
@@ -306,6 +311,21 @@ class Rows:
     """Identifies the sparsity pattern: equal keys, equal patterns."""
     moving: int = 0
     """The last ``moving`` single-vehicle rows are moving-obstacle rows (obstacle index -1 - U)."""
+    speed_vehicles: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    """Vehicle of each forward-speed row (after the pair rows): ``v_hat_i^T s_i >= V_min,i``."""
+    speed_direction: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """The unit vector v_hat_i of each forward-speed row: the vehicle's flight direction."""
+
+    @property
+    def barrier_count(self) -> int:
+        """Number of barrier rows: the obstacle, moving-obstacle and pair rows of docs/scheme.md (S7), which come
+        before the forward-speed rows (S7b).
+
+        Returns
+        -------
+        int
+        """
+        return len(self.vehicles) + len(self.pairs)
 
     @property
     def count(self) -> int:
@@ -337,9 +357,12 @@ class Rows:
         Returns
         -------
         ndarray, shape (count,)
-            ``OBSTACLE_SLACK_WEIGHT`` on fixed-obstacle rows, ``PAIR_SLACK_WEIGHT`` on the others.
+            ``OBSTACLE_SLACK_WEIGHT`` on fixed-obstacle rows, ``SPEED_SLACK_WEIGHT`` on forward-speed rows,
+            ``PAIR_SLACK_WEIGHT`` on the others.
         """
-        return np.where(self.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
+        weight = np.where(self.is_obstacle, OBSTACLE_SLACK_WEIGHT, PAIR_SLACK_WEIGHT)
+        weight[self.barrier_count:] = SPEED_SLACK_WEIGHT
+        return weight
 
     def matrix(self) -> sp.csc_matrix:
         """The constraint matrix A of ``A s >= l``: the rows of docs/scheme.md (S7), corrected (41) with pairs.
@@ -355,7 +378,8 @@ class Rows:
         """``A s`` without forming A: ``2 (l_i - c)^T s_i`` per single-vehicle row, ``2 (l_i - l_j)^T (s_i - s_j)`` per pair.
 
         The left-hand sides of docs/scheme.md (S7), corrected (41) with pairs; a moving obstacle's row
-        is ``2 (l_i - p_j)^T s_i``, docs/link-faults.md (F3).
+        is ``2 (l_i - p_j)^T s_i``, docs/link-faults.md (F3); a forward-speed row's ``v_hat_i^T s_i``,
+        docs/scheme.md (S7b).
 
         Parameters
         ----------
@@ -370,20 +394,38 @@ class Rows:
         s = velocity.reshape(self.n, 3)
         obs = 2 * np.einsum("ij,ij->i", self.diff_obstacle, s[self.vehicles])
         rel = s[self.pairs[:, 0]] - s[self.pairs[:, 1]]
-        return np.concatenate([obs, 2 * np.einsum("ij,ij->i", self.diff_pair, rel)])
+        speed = np.einsum("ij,ij->i", self.speed_direction, s[self.speed_vehicles])
+        return np.concatenate([obs, 2 * np.einsum("ij,ij->i", self.diff_pair, rel), speed])
+
+    def row_data(self) -> np.ndarray:
+        """A's nonzeros row by row (row-major): ``2 (l_i - c)`` of each single-vehicle row, ``2 (l_i - l_j)``
+        and its negative of each pair row (docs/scheme.md (S7)), ``v_hat_i`` of each forward-speed row (S7b).
+
+        Returns
+        -------
+        ndarray, shape (3 single-vehicle rows + 6 pair rows + 3 speed rows,)
+            m for the barrier rows, unitless for the speed rows.
+        """
+        return np.concatenate([(2 * self.diff_obstacle).ravel(),
+                               np.hstack([2 * self.diff_pair, -2 * self.diff_pair]).ravel(),
+                               self.speed_direction.ravel()])
 
 
-def _csc_structure(n: int, veh: np.ndarray, pairs: np.ndarray):
-    """CSC indices of the rows and the permutation from row-major data order to CSC order."""
+def _csc_structure(n: int, veh: np.ndarray, pairs: np.ndarray, speed: np.ndarray | None = None):
+    """CSC indices of the rows (single-vehicle rows, pair rows, then forward-speed rows) and the permutation
+    from row-major data order to CSC order."""
     three = np.arange(3)
-    k_obs, k_pair = len(veh), len(pairs)
+    speed = np.zeros(0, int) if speed is None else speed
+    k_obs, k_pair, k_speed = len(veh), len(pairs), len(speed)
     indices = np.concatenate([
         (3 * veh[:, None] + three).ravel(),
         np.hstack([3 * pairs[:, :1] + three, 3 * pairs[:, 1:] + three]).ravel(),
+        (3 * speed[:, None] + three).ravel(),
     ])
-    indptr = np.concatenate([[0], 3 * np.arange(1, k_obs + 1), 3 * k_obs + 6 * np.arange(1, k_pair + 1)])
+    indptr = np.concatenate([[0], 3 * np.arange(1, k_obs + 1), 3 * k_obs + 6 * np.arange(1, k_pair + 1),
+                             3 * k_obs + 6 * k_pair + 3 * np.arange(1, k_speed + 1)])
     order = sp.csr_matrix((np.arange(1, len(indices) + 1, dtype=float), indices, indptr),
-                          shape=(k_obs + k_pair, 3 * n)).tocsc()
+                          shape=(k_obs + k_pair + k_speed, 3 * n)).tocsc()
     return order.data.astype(int) - 1, order.indices, order.indptr
 
 
@@ -397,10 +439,15 @@ class CBFSafetyFilter:
     radii : array_like, shape (M,)
         Obstacle radii, m.
     config : CBFConfig
+    min_speed : array_like, shape (N,), optional
+        Per vehicle, the forward speed V_min its safe velocity keeps along its flight direction where it has a
+        barrier row (a vehicle that cannot fly slower: its stall speed plus margin), m/s; 0 or None: none.
     """
 
-    def __init__(self, centers: np.ndarray, radii: np.ndarray, config: CBFConfig):
+    def __init__(self, centers: np.ndarray, radii: np.ndarray, config: CBFConfig, min_speed=None):
         self.config = config
+        self.min_speed = None if min_speed is None or not np.any(np.asarray(min_speed) > 0) else \
+            np.asarray(min_speed, dtype=float).reshape(-1)
         self.centers = np.asarray(centers, dtype=float).reshape(-1, 3)
         self.barrier_radii = np.asarray(radii, dtype=float).reshape(-1) + config.margin_m
         self.pair_distance = config.min_separation_m + config.margin_m
@@ -501,7 +548,7 @@ class CBFSafetyFilter:
         return veh, obs
 
     def constraints(self, position: np.ndarray, moving: MovingObstacles | None = None,
-                    structure: bool = True) -> Rows:
+                    structure: bool = True, velocity: np.ndarray | None = None) -> Rows:
         """The QP's rows ``A s >= l`` at these positions, with the untrusted vehicles as moving obstacles.
 
         Obstacle rows are (38)-(40) with the condition of corrected (41),
@@ -520,12 +567,15 @@ class CBFSafetyFilter:
             The untrusted vehicles; no pair row joins a trusted and an untrusted vehicle.
         structure : bool
             Whether to order A's nonzeros for OSQP (a batch orders each flight's own instead).
+        velocity : ndarray, shape (N, 3), optional
+            The vehicles' velocities, m/s: with ``min_speed``, each vehicle in a barrier row gets the
+            forward-speed row ``v_hat_i^T s_i >= V_min,i`` (docs/scheme.md (S7b)); None: no such rows.
 
         Returns
         -------
         Rows
-            Obstacle rows, then moving-obstacle rows, then pair rows; coefficients in m,
-            lower bounds in m^2/s.
+            Obstacle rows, then moving-obstacle rows, then pair rows (coefficients in m, lower bounds in
+            m^2/s), then forward-speed rows (unit coefficients, lower bounds in m/s).
         """
         n = len(position)
         veh, obs = self._obstacle_rows(position)
@@ -551,19 +601,36 @@ class CBFSafetyFilter:
         h = np.concatenate([h_o, np.einsum("ij,ij->i", diff_p, diff_p) - self.pair_distance**2])
         lower = -self.config.class_k_gain * h
         lower[:len(extra)] += extra
+        speed_veh, direction, floor = self._speed_rows(n, veh, pairs, velocity)
         rows = Rows(n=n, vehicles=veh, obstacles=obs, pairs=pairs, diff_obstacle=diff_o, diff_pair=diff_p,
-                    lower=lower, data=None, indices=None, indptr=None, key=(), moving=k_moving)
+                    lower=np.concatenate([lower, floor]), data=None, indices=None, indptr=None, key=(),
+                    moving=k_moving, speed_vehicles=speed_veh, speed_direction=direction)
         return self._with_structure(rows) if structure else rows
+
+    def _speed_rows(self, n: int, veh: np.ndarray, pairs: np.ndarray, velocity: np.ndarray | None):
+        """The forward-speed rows ``v_hat_i^T s_i >= V_min,i`` (docs/scheme.md (S7b)): (vehicles, v_hat, V_min).
+
+        One per vehicle with a speed floor that is in a barrier row and flies at least SPEED_ROW_MIN_MPS.  A
+        vehicle in no barrier row keeps its nominal, which no row then changes.
+        """
+        if self.min_speed is None or velocity is None or len(self.min_speed) != n:
+            return np.zeros(0, int), np.zeros((0, 3)), np.zeros(0)
+        barred = np.zeros(n, bool)
+        barred[veh] = True
+        barred[pairs.ravel()] = True
+        speed = np.sqrt(np.einsum("ij,ij->i", velocity, velocity))
+        which = np.flatnonzero(barred & (self.min_speed > 0) & (speed >= SPEED_ROW_MIN_MPS))
+        return which, velocity[which] / speed[which, None], self.min_speed[which]
 
     def _with_structure(self, rows: Rows) -> Rows:
         """``rows`` with A's nonzeros in CSC order (the structure cached while the rows' pattern stands)."""
-        key = (rows.n, rows.vehicles.tobytes(), rows.obstacles.tobytes(), rows.pairs.tobytes())
+        key = (rows.n, rows.vehicles.tobytes(), rows.obstacles.tobytes(), rows.pairs.tobytes(),
+               rows.speed_vehicles.tobytes())
         if key != self._structure_key:
-            self._structure = _csc_structure(rows.n, rows.vehicles, rows.pairs)
+            self._structure = _csc_structure(rows.n, rows.vehicles, rows.pairs, rows.speed_vehicles)
             self._structure_key = key
         perm, rows.indices, rows.indptr = self._structure
-        rows.data = np.concatenate([(2 * rows.diff_obstacle).ravel(),
-                                    np.hstack([2 * rows.diff_pair, -2 * rows.diff_pair]).ravel()])[perm]
+        rows.data = rows.row_data()[perm]
         rows.key = key
         return rows
 
@@ -644,7 +711,7 @@ class CBFSafetyFilter:
             return (None, 0.0) if solve == self._solve_plain else (None, 0.0, 0.0)
 
     def filter(self, position: np.ndarray, nominal_velocity: np.ndarray,
-               moving: MovingObstacles | None = None) -> SafetyResult:
+               moving: MovingObstacles | None = None, velocity: np.ndarray | None = None) -> SafetyResult:
         """Safe virtual velocity s_c of corrected (41) nearest to ``nominal_velocity``.
 
         ``min sum_i |s_i - s'_d,i|^2`` subject to the rows of :meth:`constraints`
@@ -662,6 +729,9 @@ class CBFSafetyFilter:
             The formation law's virtual velocity s'_d of (33), m/s.
         moving : MovingObstacles, optional
             The untrusted vehicles, which become moving obstacles for the others.
+        velocity : ndarray, shape (N, 3), optional
+            The vehicles' velocities, for the forward-speed rows of a filter with ``min_speed``
+            (:meth:`constraints`), m/s.
 
         Returns
         -------
@@ -677,7 +747,10 @@ class CBFSafetyFilter:
         if bad.any():
             position, nominal = self._quarantine(position, nominal, bad)
         moving = self._usable(moving, bad)
-        return self.solve_rows(self.constraints(position, moving), nominal.ravel(), bad)
+        if velocity is not None:
+            velocity = np.where(bad[:, None], 0.0, np.asarray(velocity, dtype=float))  # no row for them
+            velocity = np.where(np.isfinite(velocity), velocity, 0.0)
+        return self.solve_rows(self.constraints(position, moving, velocity=velocity), nominal.ravel(), bad)
 
     def solve_rows(self, rows: Rows, nominal: np.ndarray, bad: np.ndarray) -> SafetyResult:
         """The QP of :meth:`filter` on rows already built: s_c nearest to ``nominal`` (3 N,), with its status.
@@ -711,7 +784,7 @@ class CBFSafetyFilter:
         tight = rows.values(x) - rows.lower <= 1e-5 * np.maximum(1.0, np.abs(rows.lower))
         k_obs = len(rows.vehicles)
         np.add.at(active, rows.vehicles[tight[:k_obs]], 1)
-        np.add.at(active, rows.pairs[tight[k_obs:]].ravel(), 1)
+        np.add.at(active, rows.pairs[tight[k_obs:rows.barrier_count]].ravel(), 1)
         return SafetyResult(x.reshape(n, 3), active, rows.count, status, slack, run_time)
 
     def decide(self, rows: Rows, nominal: np.ndarray, bad: np.ndarray) -> tuple[np.ndarray, str, float, float]:

@@ -650,8 +650,7 @@ class FormationController:
         if isinstance(self.safety, PotentialFieldFilter):
             safe, diag = self.safety.filter(position, virtual), None
         else:
-            diag = self.safety.filter(position, virtual) if moving is None else self.safety.filter(
-                position, virtual, moving)
+            diag = self.safety.filter(position, virtual, moving, velocity=velocity)
             safe = diag.velocity
         filtered, filtered_rate = self._command_filter(safe, dt)
         accel = filtered_rate + self._feedback(position, velocity, ref.position, filtered) - d_hat

@@ -171,7 +171,8 @@ def safety_filter(mission: Mission, config: Configuration):
     if config.avoidance in ("cbf", "robust"):
         safety = CBFSafetyFilter(centers, radii, CBFConfig(
             class_k_gain=s.cbf.class_k_gain_per_s, margin_m=s.margin_m, min_separation_m=s.min_separation_m,
-            activation_range_m=s.cbf.activation_range_m, pair_activation_range_m=s.cbf.pair_activation_range_m))
+            activation_range_m=s.cbf.activation_range_m, pair_activation_range_m=s.cbf.pair_activation_range_m),
+            min_speed=speed_floors(mission))
     elif config.avoidance == "apf":
         safety = PotentialFieldFilter(centers, radii, APFConfig(
             obstacle_gain=s.apf.obstacle_gain, influence_m=s.apf.influence_m, vehicle_gain=s.apf.vehicle_gain,
@@ -179,6 +180,13 @@ def safety_filter(mission: Mission, config: Configuration):
     else:
         raise ValueError(f"avoidance must be one of {AVOIDANCE}, got {config.avoidance!r}")
     return safety
+
+
+def speed_floors(mission: Mission) -> np.ndarray:
+    """Per vehicle, the speed it keeps: its stall speed plus ``safety.robust.stall_margin_mps``, or 0 for a
+    vehicle without a stall speed; m/s."""
+    stall = np.array([mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles], dtype=float)
+    return np.where(stall > 0, stall + mission.safety.robust.stall_margin_mps, 0.0)
 
 
 def robust_filter(mission: Mission) -> RobustBarrierFilter:

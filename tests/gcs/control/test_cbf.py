@@ -355,3 +355,72 @@ class TestNeighbourLists:
         nan = p.copy()
         nan[0, 0] = np.nan
         assert not pairs.holds(nan) and not obstacles.holds(nan) and not pairs.holds(p[:10])
+
+
+class TestForwardSpeedRows:
+    """A vehicle that cannot fly slower than V_min (a stall speed) keeps ``v_hat^T s >= V_min`` wherever it has a
+    barrier row, so the QP turns it away instead of slowing it below what it can fly."""
+
+    @staticmethod
+    def head_on(min_speed):
+        config = CBFConfig(class_k_gain=0.5, margin_m=1.0, activation_range_m=80.0)
+        centers, radii = np.array([[60.0, 0.0, 0.0]]), np.array([10.0])
+        position = np.array([[20.0, -3.0, 0.0]])  # 3 m off the obstacle's axis, 29 m from its barrier
+        velocity = np.array([[18.0, 0.0, 0.0]])
+        safety = CBFSafetyFilter(centers, radii, config, min_speed=min_speed)
+        return safety.filter(position, velocity.copy(), velocity=velocity), position, centers, radii, config
+
+    def test_without_the_row_the_answer_slows_below_what_the_aircraft_flies(self):
+        res, *_ = self.head_on(None)
+        assert res.status == "solved" and res.velocity[0, 0] < 12.0
+
+    def test_with_it_the_answer_turns_away_at_full_speed_and_keeps_the_barrier_row(self):
+        res, position, centers, radii, config = self.head_on(np.array([12.0]))
+        s = res.velocity[0]
+        assert res.status == "solved" and s[0] >= 12.0 - 1e-6
+        assert s[1] < -1.0  # away from the obstacle, on the side the vehicle is already on
+        diff = position[0] - centers[0]
+        h = diff @ diff - (radii[0] + config.margin_m) ** 2
+        assert 2 * diff @ s >= -config.class_k_gain * h - 1e-6
+
+    def test_a_vehicle_without_barrier_rows_keeps_its_nominal(self):
+        safety = CBFSafetyFilter(np.array([[500.0, 0.0, 0.0]]), np.array([5.0]), CBFConfig(),
+                                 min_speed=np.array([12.0]))
+        nominal = np.array([[8.0, 0.0, 0.0]])  # slower than V_min, but no barrier near
+        res = safety.filter(np.zeros((1, 3)), nominal, velocity=np.array([[15.0, 0.0, 0.0]]))
+        assert res.rows == 0 and np.array_equal(res.velocity, nominal)
+
+    def test_the_speed_row_gives_way_before_the_obstacle_row(self):
+        # dead ahead and close: no velocity both keeps 12 m/s forward and satisfies the barrier row
+        config = CBFConfig(class_k_gain=0.5, margin_m=1.0, activation_range_m=80.0)
+        centers, radii = np.array([[20.0, 0.0, 0.0]]), np.array([10.0])
+        position, velocity = np.zeros((1, 3)), np.array([[18.0, 0.0, 0.0]])
+        res = CBFSafetyFilter(centers, radii, config, min_speed=np.array([12.0])).filter(
+            position, velocity.copy(), velocity=velocity)
+        s, diff = res.velocity[0], position[0] - centers[0]
+        h = diff @ diff - (radii[0] + config.margin_m) ** 2
+        assert res.status == "relaxed"
+        assert 2 * diff @ s >= -config.class_k_gain * h - 1e-3 * abs(h)  # the barrier row held
+        assert s[0] < 12.0  # the speed row gave way
+
+    def test_a_batch_gives_each_flight_its_answer_alone(self):
+        from gcs.control.batch import GroupedCBF
+        config = CBFConfig(class_k_gain=0.5, margin_m=1.0, activation_range_m=80.0, pair_activation_range_m=10.0)
+        rng = np.random.default_rng(3)
+        flights = []
+        for _ in range(3):
+            centers = rng.uniform(-40, 40, (4, 3))
+            position = rng.uniform(-60, 60, (5, 3))
+            velocity = rng.normal(0, 10, (5, 3))
+            floors = np.array([12.0, 0.0, 12.0, 12.0, 11.0])
+            flights.append((centers, rng.uniform(3, 8, 4), position, velocity, floors))
+        alone = [CBFSafetyFilter(c, r, config, min_speed=f).filter(p, v.copy(), velocity=v)
+                 for c, r, p, v, f in flights]
+        assert sum(len(a.velocity) for a in alone) == 15
+        grouped = GroupedCBF([CBFSafetyFilter(c, r, config, min_speed=f) for c, r, _, _, f in flights], [5, 5, 5])
+        position = np.concatenate([f[2] for f in flights])
+        velocity = np.concatenate([f[3] for f in flights])
+        res = grouped.filter(position, velocity.copy(), velocity=velocity)
+        np.testing.assert_array_equal(res.velocity, np.concatenate([a.velocity for a in alone]))
+        assert [g.rows for g in res.groups] == [a.rows for a in alone]
+        assert len(grouped.constraints(position, structure=False, velocity=velocity).speed_vehicles) >= 3

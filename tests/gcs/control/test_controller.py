@@ -61,7 +61,7 @@ class ScriptedSafety:
         self.signal = signal
         self.t = 0.0
 
-    def filter(self, position, nominal):
+    def filter(self, position, nominal, moving=None, velocity=None):
         return _Result(self.signal(self.t))
 
 
