@@ -9,7 +9,12 @@ any obstacle at all)::
            2 (l_i - l_j)^T (s_i - s_j)  >= -alpha h_ij,  h_ij = |l_i - l_j|^2 - D_s^2
 
 One row per (vehicle, nearby obstacle), eq. (38)-(40), and one per nearby
-vehicle pair, which the paper claims but never writes.
+vehicle pair, which the paper claims but never writes.  A vehicle that cannot
+fly slower than V_min (a stall speed) and is in a barrier row also keeps its
+forward speed along its flight direction, ``v_hat_i^T s_i >= V_min,i``
+(docs/scheme.md (S7b)): the least change that meets an obstacle row is
+otherwise a slower velocity, which an aircraft flying at the obstacle cannot
+fly; with the row the QP turns it away.
 
 Vehicles the filter cannot trust (a state older than ``safety.stale_after_s``,
 or a vehicle the link lost) do not share pair rows: a joint row assumes both
