@@ -65,7 +65,7 @@ on psi(0) and phi(0) to eps.
 Input limits are rows of the same QP, so that what leaves it is flyable as it
 is: the thrust range; the bank sector ``|mu| <= mu_max`` as two half-planes in
 (u_y, u_z) (the upper sector for positive lift; the lower one, negative lift,
-where the vehicle may push over and the nominal asks for it); the load factor
+where the vehicle may push over and the input box is centred in it); the load factor
 ``n <= n_max`` as the inscribed polygon of its arc; ``u_z >= n_min`` where the
 lift has a positive floor.  Vehicles without limits (the paper's idealised
 point mass) get a box ``|u_k| <= ideal_input_bound_g``, which the sampled-data
@@ -254,9 +254,10 @@ class RobustBarrierFilter:
         """The last input returned, (N, 3): OSQP's warm start when the problem is set up again."""
 
     # -- the input set ---------------------------------------------------------
-    def _input_rows(self, nominal: np.ndarray, centre: np.ndarray, box: float):
+    def _input_rows(self, centre: np.ndarray, box: float):
         """Per-vehicle rows ``l <= C u_i <= r`` (N, INPUT_ROWS, 3), lower and upper (N, INPUT_ROWS), the lower
-        wedge choice (N,) and the vertices of each vehicle's input set (N, V, 3)."""
+        wedge choice (N,) and the vertices of each vehicle's input set (N, V, 3), with the box ``|u - centre|
+        <= box`` per axis."""
         lim, n = self.limits, len(self.mass)
         mg = self.mass * self.g
         coef = np.zeros((n, INPUT_ROWS, 3))
@@ -269,7 +270,10 @@ class RobustBarrierFilter:
         lo[:, 0], hi[:, 0] = t_lo, t_hi
         n_max = np.where(np.isfinite(lim.load_factor_max), lim.load_factor_max, ideal * np.sqrt(2.0))
         n_min = lim.load_factor_min
-        down = (n_min < 0) & (nominal[:, 2] < 0)  # the pushed-over sector: negative lift, |mu| <= mu_max
+        # the pushed-over sector (negative lift, |mu| <= mu_max) where the box's centre lies in it: the sector of
+        # the nominal's own sign can miss the box around its nearest flyable input (a nominal with u_z just below
+        # 0 and a large u_y projects into the upper sector), and the rows then have no point at all
+        down = (n_min < 0) & (centre[:, 2] < 0)
         sign = np.where(down, -1.0, 1.0)
         radius = np.where(down, np.minimum(-n_min, n_max), n_max)
         mu = np.minimum(lim.bank_max, np.pi / 2)
@@ -295,7 +299,7 @@ class RobustBarrierFilter:
             lo[i, 1:k + 1], hi[i, 1:k + 1] = -BIG, BIG
             coef[i, 1, 1], lo[i, 1], hi[i, 1] = 1.0, -ideal, ideal
             coef[i, 2, 2], lo[i, 2], hi[i, 2] = 1.0, -ideal, ideal
-        # the box around the nominal
+        # the box around its centre
         for axis in range(3):
             coef[:, k + 1 + axis, axis] = 1.0
             if np.isfinite(box):
@@ -650,7 +654,7 @@ class RobustBarrierFilter:
     def _rows(self, position, velocity, nominal, centre, rot, drift, box, d_abs, rate_bound, horizon, du, moving):
         """The QP's rows in row-major form, before :meth:`_assemble` orders them for OSQP."""
         n = len(position)
-        coef, lo, hi, down, vertices = self._input_rows(nominal, centre, du)
+        coef, lo, hi, down, vertices = self._input_rows(centre, du)
         a_bound, jerk, jump = self._accel_bounds(velocity, rot, drift, vertices, centre, du, d_abs, rate_bound,
                                                  horizon)
         trusted = np.ones(n, bool)
@@ -755,8 +759,9 @@ class RobustBarrierFilter:
         return u
 
     def _u_max(self, nominal) -> np.ndarray:
-        """Largest |u| of each vehicle's input set, (N,)."""
-        _, _, _, _, vertices = self._input_rows(nominal, nominal, np.inf)
+        """Largest |u| of each vehicle's input set, (N,): over the upper sector, which holds the lower one's
+        radius min(-n_min, n_max) too (a box centred at u_z = 0 picks it)."""
+        _, _, _, _, vertices = self._input_rows(np.zeros_like(nominal), np.inf)
         return np.linalg.norm(vertices, axis=2).max(axis=1)
 
     def _moving_candidates(self, position, moving, trusted):

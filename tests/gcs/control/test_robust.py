@@ -297,3 +297,25 @@ def test_speed_barrier_invariant_holds_over_each_hold():
 def test_speed_rows_without_their_tightening_break_the_invariant():
     """Negative control: the same holds with the speed rows kept at the samples only leave the invariant."""
     assert speed_invariant_over_holds(untightened=True) < -1.0
+
+
+def test_a_nominal_just_below_zero_lift_gets_the_sector_of_its_flyable_input():
+    """An aircraft that may push over (load factor down to -1) whose nominal asks for a hard turn with a lift a
+    hair below zero: its nearest flyable input is at the upper sector's bank limit, and the QP's input rows are
+    that sector's, so the first try solves it there.  Rows of the lower sector (the nominal's own sign) have no
+    point in the box around that input: alone, the filter then answered from a wider box, pushed over, far from
+    the nominal; in a fleet with barrier rows every try failed, the relaxed one too, and it fell back to an input
+    with no barrier claim."""
+    lim = model.InputLimits(thrust_max_n=0.7 * G, reverse_thrust=False, bank_max_rad=np.radians(45),
+                            load_factor_min=-1.0, load_factor_max=3.0, stall_speed_mps=11.0)
+    filt = RobustBarrierFilter(np.zeros((0, 3)), np.zeros(0), RobustConfig(), model.FleetLimits.of([lim]),
+                               np.ones(1), np.full(1, 11.0), G, 1.0, 0.0038, ["V0"], [])
+    p, v = np.zeros((1, 3)), np.array([[20.0, 0.0, 0.0]])
+    chi, gamma, rot = frame(v)
+    nominal = np.array([[3.90, 4.74, -0.0074]])
+    res = filt.filter(p, v, nominal, rot, model.drift(v, G, 0.0038), (np.full((1, 3), -0.5), np.full((1, 3), 0.5)),
+                      np.zeros(1), 0.02)
+    assert res.status == "solved", (res.status, res.causes)
+    np.testing.assert_allclose(model.project_input(res.input, np.ones(1), [lim], G), res.input, atol=1e-6)
+    flyable = model.project_input(nominal, np.ones(1), [lim], G)
+    assert res.input[0, 2] > 0 and np.abs(res.input - flyable).max() <= RobustConfig().nominal_box_g + 1e-9
