@@ -147,9 +147,13 @@ HEADER = """\
 # Safety.  The obstacle barrier leaks on a second-order plant (docs/scheme.md); 6 m of
 # margin absorbs it at these limits (cruise.yaml found 3 m too little).  The
 # pair barrier is min_separation + margin = {pair:g} m against the 20 m spacing.
-# A velocity barrier with class-K gain alpha starts bending an approach at
-# speed V about V / alpha (20 m) from the barrier and sooner off-axis, so the
-# obstacle rows reach well beyond that (activation_range_m, 60 m).  Neighbours
+# An aircraft cannot brake: it must turn away, on a 41 m radius.  A velocity
+# barrier with class-K gain alpha (h = d^2 - D^2) starts bending an approach at
+# speed V about 2 V / alpha from the barrier, 44 m at alpha 0.9, past that
+# radius (at 1.0, 40 m, the robust filter found no input on 19 steps at
+# Obstacle5; at 0.5 the formation took 10 s to close up after the field), and
+# its forward-speed rows make it turn rather than slow below stall; the
+# obstacle rows reach beyond that (activation_range_m, 70 m).  Neighbours
 # close slowly (all fly at 20 m/s), so pair rows exist only within 8 m of the
 # pair barrier, 17 m apart: none in formation, a few where a vehicle sidesteps,
 # never the 4950 pairs (a 20 m pair range would put every neighbour in the QP).
@@ -204,7 +208,7 @@ def mission_yaml() -> str:
 
 
 PAIR_SEPARATION = 3.0
-TUNING = dict(position_gain="[1.5, 1.5, 2]", velocity_gain="[3.5, 3.5, 4]", alpha="1.0", obstacle_range="60.0",
+TUNING = dict(position_gain="[1.5, 1.5, 2]", velocity_gain="[3.5, 3.5, 4]", alpha="0.9", obstacle_range="70.0",
               pair_range="8.0")
 
 BODY = """\
@@ -239,7 +243,7 @@ safety:
   min_separation_m: {separation}
   cbf:
     class_k_gain_per_s: {alpha}
-    activation_range_m: {obstacle_range}    # > V / alpha: rows exist before they bend an approach
+    activation_range_m: {obstacle_range}    # > 2 V / alpha: rows exist before they bend an approach
     pair_activation_range_m: {pair_range}  # pair rows within {pair_range} m of the pair barrier
   apf:
     obstacle_gain: 400.0
