@@ -47,7 +47,8 @@ def verdict(s: dict) -> dict:
 
 @pytest.mark.slow
 def test_on_the_point_mass_the_robust_filter_holds(tmp_path):
-    assert verdict(fly(tmp_path / "point-mass", "point-mass")) == {}
+    s = fly(tmp_path / "point-mass", "point-mass")
+    assert verdict(s) == {} and s["relaxed_steps"] == 0  # and its QP is feasible on every step
 
 
 @pytest.mark.slow

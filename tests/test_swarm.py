@@ -102,21 +102,40 @@ def test_obstacle_field_lies_on_the_path_and_leaves_room_to_sidestep(swarm):
             assert 2 * math.sqrt(sidestep * turn_radius) < x1 - x0, (i, x0, x1)
 
 
-@pytest.fixture(scope="module")
-def flown(tmp_path_factory):
-    """`gcs run` of the swarm, its approach shortened by SKIP_M; (results folder, metrics, mission)."""
-    tmp = tmp_path_factory.mktemp("swarm")
+def shortened(tmp, **edits):
+    """The swarm mission with its approach shortened by SKIP_M and TAIL_S after the field, with ``edits``
+    (mission_variant's) on top; its path."""
     data = yaml.safe_load(SWARM.read_text())
     ref = data["leader"]["reference"]
     shift = lambda p: [p[0] + SKIP_M, *p[1:]]  # noqa: E731
     last = max(o["center_m"][0] for o in data["obstacles"])
     passed = (last + 20.0 - ref["start_m"][0] - SKIP_M) / ref["velocity_mps"][0]  # one spacing past it
-    path = mission_variant(tmp, "swarm-100.yaml", run={"duration_s": math.ceil(passed + TAIL_S)},
+    return mission_variant(tmp, "swarm-100.yaml", run={"duration_s": math.ceil(passed + TAIL_S)},
                            leader={"reference": {**ref, "start_m": shift(ref["start_m"])}},
-                           vehicles=[{**v, "position_m": shift(v["position_m"])} for v in data["vehicles"]])
+                           vehicles=[{**v, "position_m": shift(v["position_m"])} for v in data["vehicles"]], **edits)
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    """`gcs run --avoidance cbf` of the shortened swarm; (results folder, metrics, mission)."""
+    tmp = tmp_path_factory.mktemp("swarm")
+    path = shortened(tmp)
     out = tmp / "run"
     assert cli.main(["run", "--avoidance", "cbf", str(path), "--out", str(out)]) == 0
     return out, json.loads((out / "metrics.json").read_text()), load_mission(path)
+
+
+@pytest.mark.slow
+def test_the_robust_filter_finds_an_input_on_every_step(tmp_path):
+    """`gcs run` (the robust filter) of the shortened swarm: its QP is feasible on every step, no barrier is
+    crossed at any plant substep, no collision and no sample below stall.  The velocity CBF acts early enough
+    (alpha 0.9/s, about 44 m ahead at 20 m/s, past the 41 m turn radius) for aircraft that cannot brake."""
+    path = shortened(tmp_path)
+    out = tmp_path / "run"
+    assert cli.main(["run", str(path), "--out", str(out)]) == 0
+    s = json.loads((out / "metrics.json").read_text())["runs"]["robust_ido"]["summary"]
+    assert s["relaxed_steps"] == 0 and s["min_barrier_m"] >= 0.0
+    assert s["collisions"] == 0 and s["samples_below_stall"] == 0
 
 
 def test_swarm_flies_the_field_without_collision(flown):
