@@ -411,8 +411,9 @@ def page_figures() -> list[str]:
             f"closest pair {_closest_at(both)}, smallest barrier value {_barrier(both)} m, "
             f"{_summary(both)['relaxed_steps']} steps relaxed (`untrusted`)",
             f"(the CBF's rows for untrusted vehicles stay): {_closest_at(off_up)}; cut both ways {_closest_at(off_both)}",
-            f"a vehicle that flies none of it): {_closest(trusted)} m, {summary['relaxed_steps']} relaxed steps "
-            f"(`pair`, and {summary['relaxed_by_cause'].get('solver', 0)} where even the relaxed problem failed)",
+            f"a vehicle that flies none of it): {_closest(trusted)} m, {summary['relaxed_steps']} relaxed steps (`pair`"
+            + (f", and {failed} where even the relaxed problem failed)" if (failed := summary['relaxed_by_cause'].get(
+                'solver', 0)) else ")"),
             f"the head-on pair comes to {_closest(flight(head_on_paper_gains))} m with the pair rows on "
             f"({_closest(flown_without(head_on_paper_gains, 'cbf', pair))} m without)",
             f"the vehicle behind comes to {_closest(flight(weak_leader_convoy))} m with the pair rows on "

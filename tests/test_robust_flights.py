@@ -93,12 +93,15 @@ def at_10_hz_with_telemetry_noise(data):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper.yaml", "apf-trap.yaml", "slot-in-obstacle.yaml", "cruise.yaml"])
+@pytest.mark.parametrize("name", ["paper.yaml", "apf-trap.yaml", "slot-in-obstacle.yaml", "cruise.yaml",
+                                  "cruise-6dof.yaml"])
 def test_shipped_missions_at_10_hz_with_telemetry_noise(tmp_path, name):
-    """Every shipped formation mission at 10 Hz with telemetry noise: no collision, no sample below stall, IDO
-    coverage 100 %, and a barrier crossed only where the report names the infeasible step that let it."""
+    """Every shipped formation mission at 10 Hz with telemetry noise (but swarm-100, whose 10 Hz flight takes
+    minutes): no barrier crossed at any plant substep, no collision, no sample below stall, IDO coverage
+    100 %, and every infeasible step reported."""
     rec, metrics = flown(variant(tmp_path, name, at_10_hz_with_telemetry_noise))
     s = metrics["summary"]
+    assert s["min_barrier_m"] >= 0.0
     assert s["collisions"] == 0 and s["samples_below_stall"] == 0 and reported(rec, metrics)
     assert s["ido_coverage_min"] == 1.0 and crossings_reported(rec)
     assert saturation_only_where_infeasible(rec)
