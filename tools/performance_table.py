@@ -246,9 +246,15 @@ def _machine(doc: dict) -> str:
             + ("; `--quick`: a smoke test, not figures to quote" if doc.get("quick") else "") + ".")
     for parts, merged in _merged_groups(doc):
         names = ", ".join(f"`{p}`" for p in parts)
-        text += (f"  Measured apart by `gcs bench --only {','.join(parts)}` ({names}): {_on(merged['machine'])}"
+        only = ",".join(dict.fromkeys(ONLY_PART.get(p, p) for p in parts))
+        text += (f"  Measured apart by `gcs bench --only {only}` ({names}): {_on(merged['machine'])}"
                  + ("; `--quick`" if merged.get("quick") else "") + ".")
     return text
+
+
+ONLY_PART = {"control_step": "control", "robust_filter": "control", "robust_targets": "control",
+             "lockstep_jsbsim": "lockstep"}
+"""The ``gcs bench --only`` part that writes each key of the document, where the two names differ."""
 
 
 def _merged_groups(doc: dict) -> list[tuple[list[str], dict]]:

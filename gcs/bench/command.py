@@ -128,7 +128,7 @@ def measure(args, say: Callable[[str], None]) -> dict:
         doc["robust_filter"] = robust_step.measure_all(args.vehicles, args.obstacles, repeats, say)
         doc["robust_targets"] = robust_step.targets(doc["robust_filter"])
     if "lockstep" in args.only:
-        doc["lockstep"] = lockstep.measure(1 if quick else 5, 1, say)
+        doc["lockstep"] = lockstep.measure(1 if quick else 5, 1 if quick else 3, say)  # one swarm flight varies by 25 %
         say(f"lockstep on JSBSim: {lockstep.SIX_DOF.name}, {lockstep.JSBSIM_SECONDS:g} s")
         doc["lockstep_jsbsim"] = lockstep.jsbsim_factor(1 if quick else 3, 5.0 if quick else lockstep.JSBSIM_SECONDS)
     if "wire" in args.only:
