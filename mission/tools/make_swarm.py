@@ -150,8 +150,8 @@ HEADER = """\
 # An aircraft cannot brake: it must turn away, on a 41 m radius.  A velocity
 # barrier with class-K gain alpha (h = d^2 - D^2) starts bending an approach at
 # speed V about 2 V / alpha from the barrier, 44 m at alpha 0.9, past that
-# radius (at 1.0, 40 m, the robust filter found no input on 19 steps at
-# Obstacle5; at 0.5 the formation took 10 s to close up after the field), and
+# radius (at 1.0, 40 m, the robust filter finds no input on 19 steps at
+# Obstacle5; at 0.5 the formation takes 10 s to close up after the field), and
 # its forward-speed rows make it turn rather than slow below stall; the
 # obstacle rows reach beyond that (activation_range_m, 70 m).  Neighbours
 # close slowly (all fly at 20 m/s), so pair rows exist only within 8 m of the
