@@ -109,7 +109,7 @@ safety:
     # An aircraft that cannot brake must turn or climb away, and it needs room: at 18 m/s a 45-degree turn
     # has a 33 m radius and the attitude lag adds 7 m.  With h = d^2 - D^2 the row h' >= -alpha h binds
     # about 2 V / alpha ahead, 72 m at alpha 0.5 (28 m at 1.0: the robust filter then finds no input on
-    # 64 steps at obstacle 5).  Its forward-speed row keeps the safe velocity at V_min along the flight
+    # 64 steps at obstacle 5).  Its forward-speed row keeps the safe velocity at V_min or more along the flight
     # direction, so it turns instead of slowing below stall.
     class_k_gain_per_s: 0.5
     activation_range_m: 80.0    # beyond the 62 m gap at which a row starts to bind
