@@ -28,6 +28,26 @@ GRAVITY = 9.81
 """Standard gravitational acceleration used by default, m/s^2."""
 
 
+def speed_floor(stall_speed, margin: float) -> np.ndarray:
+    """The speed V_min a vehicle keeps: its stall speed plus ``margin``, or 0 for a vehicle without a stall speed;
+    m/s.  The robust filter's speed barrier (docs/robust-filter.md) and the forward-speed rows (S7b) beside the
+    velocity CBF's rows of docs/scheme.md (S7) keep this one floor.
+
+    Parameters
+    ----------
+    stall_speed : array_like, shape (N,)
+        m/s; 0: none.
+    margin : float
+        m/s.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    stall = np.asarray(stall_speed, dtype=float)
+    return np.where(stall > 0, stall + margin, 0.0)
+
+
 def gravity_vector(g: float = GRAVITY) -> np.ndarray:
     """Drift term F of (6): ``[0, 0, -g]``.
 

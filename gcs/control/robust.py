@@ -120,7 +120,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from .cbf import MovingObstacles, _ball_neighbours, _csc_structure, new_solver, solve, update
-from .model import FleetLimits, project_input
+from .model import FleetLimits, project_input, speed_floor
 
 OBSTACLE_SLACK_WEIGHT = 1e3
 """Penalty on an obstacle row's slack in the relaxed problem (rows are scaled to unit coefficients, so a
@@ -238,7 +238,7 @@ class RobustBarrierFilter:
         self.g, self.v_floor = float(g), float(v_floor)
         self.drag = np.broadcast_to(np.asarray(drag, dtype=float), (n,)).copy()
         stall = np.broadcast_to(np.asarray(stall_speed, dtype=float), (n,))
-        self.v_min = np.where(stall > 0, stall + config.stall_margin_mps, 0.0)
+        self.v_min = speed_floor(stall, config.stall_margin_mps)
         self.names, self.obstacle_names = list(names), list(obstacle_names)
         self._ideal = ~np.isfinite(limits.thrust_max) & ~np.isfinite(limits.bank_max) \
             & ~np.isfinite(limits.load_factor_max)

@@ -185,8 +185,8 @@ def safety_filter(mission: Mission, config: Configuration):
 def speed_floors(mission: Mission) -> np.ndarray:
     """Per vehicle, the speed it keeps: its stall speed plus ``safety.robust.stall_margin_mps``, or 0 for a
     vehicle without a stall speed; m/s."""
-    stall = np.array([mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles], dtype=float)
-    return np.where(stall > 0, stall + mission.safety.robust.stall_margin_mps, 0.0)
+    return model.speed_floor([mission.limits_si(v)["stall_speed_mps"] for v in mission.vehicles],
+                             mission.safety.robust.stall_margin_mps)
 
 
 def robust_filter(mission: Mission) -> RobustBarrierFilter:
