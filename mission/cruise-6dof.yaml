@@ -109,6 +109,10 @@ safety:
     vehicle_gain: 107.0
     influence_m: 28.0
     max_push_mps: 40.0
+  robust:
+    # the filter keeps each answer within what PX4's attitude lag reaches in a period and its barriers for the
+    # ramp flown to it, so the guarantee covers the input applied, not the command (docs/robust-filter.md)
+    autopilot_lag: true
 
 obstacles:                      # cruise.yaml's: centres x(25/18)^2, radii x25/18
   - {name: Obstacle1, center_m: [231.5, 385.8, 31.6], radius_m: 19.4}

@@ -479,6 +479,13 @@ class RobustSpec(Strict):
     """|d'| the filter assumes without an IDO, m/s^3."""
     position_noise_m: NonNegative = 0.0
     """Bound on the telemetry's position error per axis, m; the velocity's is observer.ido.velocity_noise_mps."""
+    autopilot_lag: bool = False
+    """px4 profile: keep each answer within what the autopilot's attitude lag reaches in one period, and keep
+    the barriers for the ramp it flies from the attitude reached to the answer (docs/robust-filter.md, "An
+    autopilot's lag").  False: the answer is taken as applied from its arrival, which the lag breaks."""
+    lag_tolerance_g: Positive = 0.05
+    """With autopilot_lag: how far the applied input may stray from that ramp, g (the lag prediction's misses;
+    summary.departure_steps counts the steps beyond it)."""
 
 
 class APFSpec(Strict):
@@ -714,8 +721,12 @@ class Mission(Strict):
         if not self.px4_profile:
             key = "vehicle_defaults.aircraft" if d.aircraft is not None else next(
                 (f"vehicles[{k}].aircraft" for k, v in enumerate(self.vehicles) if v.aircraft is not None), None)
-            return [] if key is None else [(key, "an aircraft model is flown by the px4 set-point profile; set "
-                                                 "vehicle_defaults.setpoint_profile: px4")]
+            out = [] if key is None else [(key, "an aircraft model is flown by the px4 set-point profile; set "
+                                                "vehicle_defaults.setpoint_profile: px4")]
+            if self.safety.robust.autopilot_lag:
+                out.append(("safety.robust.autopilot_lag", "the autopilot's lag is the px4 set-point profile's; "
+                                                           "set vehicle_defaults.setpoint_profile: px4"))
+            return out
         out = []
         for k, v in enumerate(self.vehicles):
             model = self.aircraft(v)

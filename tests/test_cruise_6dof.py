@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import yaml
 
 from gcs import cli
 from mission import load_mission
@@ -64,3 +65,18 @@ def test_on_jsbsim_the_robust_filter_holds(on_jsbsim):
 def test_on_jsbsim_all_but_the_ido_coverage_holds(on_jsbsim):
     """The same flight: collisions, barrier, separation, convergence, re-convergence and stall all pass."""
     assert set(verdict(on_jsbsim)) <= {"ido_coverage_min"}, verdict(on_jsbsim)
+
+
+@pytest.mark.slow
+def test_the_filter_covers_the_ramp_the_autopilot_flies(tmp_path):
+    """With ``safety.robust.autopilot_lag`` (the mission's) the input applied stays on the ramp the filter kept on
+    all but the first step, before the first reach is known; taking its answer as applied, it strays on hundreds."""
+    s = fly(tmp_path / "lag", "point-mass")
+    assert s["relaxed_steps"] == 0 and s["departure_steps"] <= 1, s
+    data = yaml.safe_load(SIX_DOF.read_text())
+    data["safety"]["robust"]["autopilot_lag"] = False
+    held = tmp_path / "held.yaml"
+    held.write_text(yaml.safe_dump(data))
+    assert cli.main(["run", str(held), "--out", str(tmp_path / "held")]) == 0
+    taken = json.loads((tmp_path / "held" / "metrics.json").read_text())["runs"]["robust_ido"]["summary"]
+    assert taken["departure_steps"] > 100, taken

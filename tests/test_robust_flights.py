@@ -48,7 +48,8 @@ def reported(rec, metrics) -> bool:
     return len(events) == summary["relaxed_steps"]
 
 
-GAVE_WAY = re.compile(r"^t=([0-9.]+)s: robust filter (?:relaxed|fallback): infeasible, gave way on (.*)$")
+GAVE_WAY = re.compile(r"^t=([0-9.]+)s: robust filter (?:relaxed|fallback): infeasible(?: where the autopilot's ramp "
+                      r"starts)?, gave way on (.*)$")
 
 
 def crossings_reported(rec) -> bool:

@@ -30,9 +30,9 @@ HEADLINE = {
     "margin_used_m": "how much of the safety margin the flight used, m (NaN where the run does not report it)",
     "saturated_steps": "steps on which an input limit cut the command (NaN where the run does not report it)",
     "relaxed_steps": "steps on which the CBF-QP was relaxed (NaN where the run does not report it)",
-    "departure_steps": "steps on which the input applied strayed from the command beyond the stated model error "
-                       "(an autopilot's lag): the robust filter's guarantee is not underpinned there (NaN where the "
-                       "run does not report it)",
+    "departure_steps": "steps on which the input applied strayed from what the robust filter took it to be beyond "
+                       "the stated model error (an autopilot's lag): its guarantee is not underpinned there (NaN "
+                       "where the run does not report it)",
 }
 """The headline metrics of a flight, each a float column of ``flights.parquet``, and what it means."""
 

@@ -345,7 +345,8 @@ class GroupedRobust(RobustBarrierFilter):
         return np.stack([i[close], j[close]], axis=1)
 
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
-               moving: MovingObstacles | None = None, skip: int = 0, at_sample=False) -> GroupedRobustResult:
+               moving: MovingObstacles | None = None, skip: int = 0, at_sample=False,
+               lag=None) -> GroupedRobustResult:
         """Each flight's filtered input, as its own filter would give it (:meth:`RobustBarrierFilter.filter`).
 
         The first try's rows are built for the batch at once; each group's QP is assembled as its filter's
@@ -387,6 +388,9 @@ class GroupedRobust(RobustBarrierFilter):
         at_sample : bool or ndarray of bool, shape (N,)
             Whether each vehicle's command takes effect at the state given, as :meth:`RobustBarrierFilter.filter`
             takes it.
+        lag : tuple of (Reach, ndarray), optional
+            An autopilot's lag, as :meth:`RobustBarrierFilter.filter` takes it: each flight then flies its own
+            filter with its slice of it.
 
         Returns
         -------
@@ -402,10 +406,11 @@ class GroupedRobust(RobustBarrierFilter):
         at_sample = np.broadcast_to(np.asarray(at_sample, dtype=bool), (n,))
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(1) & np.isfinite(velocity).all(1) & np.isfinite(nominal).all(1))
-        if bad.any():  # rare: each flight by itself
+        if bad.any() or lag is not None:  # rare, or an autopilot's lag: each flight by itself
             return self._combined([m.filter(position[a:e], velocity[a:e], nominal[a:e], rot[a:e], drift[a:e],
                                             (box[0][a:e], box[1][a:e]), rate_bound[a:e], horizon[a:e], None,
-                                            at_sample=at_sample[a:e])
+                                            at_sample=at_sample[a:e],
+                                            lag=None if lag is None else (lag[0].of(slice(a, e)), lag[1][a:e]))
                                    for m, a, e in zip(self.members, self.starts[:-1], self.starts[1:])])
         lo, hi = box
         ev = np.sqrt(3.0) * self.config.velocity_noise_mps

@@ -119,9 +119,11 @@ class ControlOutput:
     guard: RobustResult | None = None
     """The robust filter's diagnostics, if it ran."""
     departure: np.ndarray | None = None
-    """(N,) how far the input the vehicle applies strays from the command within the period, |u| in g: the
-    larger of its start's and its end's distance (an autopilot's lag ramps it from one to the other);
-    set by :meth:`FormationController.commit`."""
+    """(N,) how far the input the vehicle applies strays from what the robust filter took it to be within the
+    period, |u| in g: from the command, the larger of its start's and its end's distance (an autopilot's lag ramps
+    it from one to the other); with ``autopilot_lag``, from the ramp the filter kept (its start from the input
+    taken at the window's start, its end from the command) beyond ``lag_tolerance_g``; set by
+    :meth:`FormationController.commit`."""
 
 
 class FormationController:
@@ -259,6 +261,9 @@ class FormationController:
         self._held = None if held is None else (model.deallocate(held[0], self.mass, self.g), held[1])
         self._pending: list[tuple[np.ndarray, tuple, float, float, np.ndarray]] = []  # ..., u at its ramp's end
         self._held_end = None  # where the held input's ramp ends this step (None: it is held)
+        if held is None or not hasattr(self, "_reach"):  # a lagging autopilot's reach from the last commit on
+            self._reach: model.Reach | None = None
+            self._reach_start: np.ndarray | None = None
         self._uncommitted = None  # the last command, until commit() says what the vehicle applies
         self._last_bank = None  # the last command's bank, for a command of zero lift
         self._last_output: ControlOutput | None = None  # the last step's, which commit() completes
@@ -669,7 +674,7 @@ class FormationController:
             # lockstep, the state as sampled: the command takes effect at that state
             at_sample = (self._last_delay == (0.0, 0.0)) & (age < 1e-6) & (velocity is measured_velocity)
             guard = self.guard.filter(position, velocity, u, model.wind_axes(chi, gamma), drift, box, rate,
-                                      horizon, moving, at_sample=at_sample)
+                                      horizon, moving, at_sample=at_sample, lag=self._lag_rows())
             u = guard.input
         # zero lift keeps the last command's bank: the roll set-point does not swing with rounding noise
         command, sat = model.saturate(model.allocate(u, self.mass, self.g, self.negative_lift, self._last_bank),
@@ -687,6 +692,13 @@ class FormationController:
         )
         return self._last_output
 
+    def _lag_rows(self) -> tuple[model.Reach, np.ndarray] | None:
+        """The autopilot's lag for the robust filter (``RobustBarrierFilter.filter(lag=)``): the box of inputs the
+        vehicles can reach by the period's end and the input they apply at its start (where the last period's
+        ramp ended); None without a lagging autopilot or before its first period."""
+        if self._reach is None or not self.guard.config.autopilot_lag:
+            return None
+        return self._reach, self._reach_start
     def commit(self, applied: Allocation, delay: tuple[float, float] | None = None) -> None:
         """Record the input the vehicle will actually apply (after the wire's quantisation).
 
@@ -714,8 +726,15 @@ class FormationController:
         self._pending.append((u, self._frame, self._t + lo, self._t + hi, end))
         if self._uncommitted is not None and self._last_output is not None:
             asked = model.deallocate(self._uncommitted, self.mass, self.g)
-            self._last_output.departure = np.maximum(np.linalg.norm(u - asked, axis=1),
-                                                     np.linalg.norm(end - asked, axis=1))
+            guard = self._last_output.guard
+            if guard is not None and guard.lag_start is not None:  # the filter kept the ramp from there to u
+                off = np.maximum(np.linalg.norm(u - guard.lag_start, axis=1), np.linalg.norm(end - asked, axis=1))
+                self._last_output.departure = np.maximum(0.0, off - self.guard.config.lag_tolerance_g)
+            else:  # it took its answer as held
+                self._last_output.departure = np.maximum(np.linalg.norm(u - asked, axis=1),
+                                                         np.linalg.norm(end - asked, axis=1))
+        if applied.reach is not None and applied.ramp_to is not None:
+            self._reach, self._reach_start = applied.reach, end
         self._uncommitted = None
         if self.faults.input_hold_s is not None:
             if not self._history:  # what the vehicles held before: in effect until this one may have arrived

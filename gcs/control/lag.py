@@ -164,6 +164,24 @@ class AttitudeLag:
         """
         return np.abs(self.state - set_point) * (1.0 - self.decay)
 
+    def reach(self) -> tuple[np.ndarray, np.ndarray]:
+        """The states the coming period can end at, whatever set-point is sent: the lead's range, advanced.
+
+        The set-point :meth:`lead` sends lies in ``[clip(x0 - r_down tau), clip(x0 + r_up tau)]``, clipped to
+        the set-point limits, and the state at the period's end is ``x0 + (s - x0) (1 - exp(-T / tau))``,
+        monotonic in s: its ends at the range's ends.  docs/setpoint-contract.md (P6).
+
+        Returns
+        -------
+        lower, upper : ndarray, shape (N, 3) each
+            Bounds on (roll rad, pitch rad, throttle) at the end of the period.
+        """
+        m, x0 = self.model, self.state
+        grow = 1.0 - self.decay
+        low = np.clip(x0 - m.rate_down * m.time_constant_s, m.low, m.high)
+        high = np.clip(x0 + m.rate_up * m.time_constant_s, m.low, m.high)
+        return x0 + (low - x0) * grow, x0 + (high - x0) * grow
+
     def advance(self, set_point: np.ndarray) -> np.ndarray:
         """The state at the end of the period under ``set_point``: ``s + (x0 - s) exp(-T / tau)``.
 

@@ -313,6 +313,48 @@ class Allocation:
     ramp_to: Allocation | None = None
     """An applied input that is not held but moves over the control period from this one to ``ramp_to``
     (the autopilot's attitude lag, :mod:`gcs.control.lag`); None: held."""
+    reach: Reach | None = None
+    """With ``ramp_to``: the inputs the vehicle can reach by the end of the next period from ``ramp_to``,
+    whatever set-point is sent then; None: any input."""
+
+
+@dataclass(frozen=True)
+class Reach:
+    """The equivalent inputs u (g) N vehicles can reach by the end of a control period under an autopilot's lag.
+
+    ``rows_lower <= rows u <= rows_upper`` is the attitude's reach linearised about its start (the inverse of
+    the attitude -> u Jacobian; the box itself where that is singular); every u reached, and the start, lie
+    in the box ``[lower, upper]``.
+    """
+
+    lower: np.ndarray
+    """(N, 3) g."""
+    upper: np.ndarray
+    """(N, 3) g."""
+    rows: np.ndarray
+    """(N, 3, 3)."""
+    rows_lower: np.ndarray
+    """(N, 3)."""
+    rows_upper: np.ndarray
+    """(N, 3)."""
+    apart: np.ndarray
+    """(N, 3) bool: the axes of u whose ramp keeps a pace of its own (a time constant unlike the others')."""
+
+    def of(self, rows: slice) -> Reach:
+        """The reach of some of the vehicles, docs/setpoint-contract.md (P6).
+
+        Parameters
+        ----------
+        rows : slice
+            The vehicles.
+
+        Returns
+        -------
+        Reach
+            Theirs.
+        """
+        return Reach(self.lower[rows], self.upper[rows], self.rows[rows], self.rows_lower[rows],
+                     self.rows_upper[rows], self.apart[rows])
 
 
 ZERO_LIFT_G = 1e-5

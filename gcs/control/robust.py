@@ -101,6 +101,15 @@ is reported with its cause (the rows that gave, by kind and name).  If even
 that fails, the nearest flyable input to the nominal is returned
 (:func:`gcs.control.model.project_input`) and the step counts as a fallback.
 
+An autopilot's lag (``RobustConfig.autopilot_lag``, docs/robust-filter.md (R8), (R9)).  A PX4 aircraft
+applies, over the window, the lag's ramp from the input u_f of the attitude it has to the answer u_a, not the
+answer itself.  psi is affine in the acceleration, so along the ramp it is a mixture of psi at u_f and at u_a
+(each on the true path; the mix adds ``H (4 Vb + 2 c1 Rb) g |u_a - u_f|`` to eps, and where the throttle keeps a
+time constant of its own its share is bounded apart by ``|coef_x| far_x``).  The rows are those at u_a; the same
+rows at u_f do not depend on the answer and are checked (a step whose ramp starts past one is relaxed with the
+cause ``lag``).  The answer is kept within the attitude's reach in one period (rows ``J^-1 u`` in place of the
+input box), and Ab, Jb are taken over the reach's box, which holds every input the window applies.
+
 Culling.  A row stays out of the QP while ``psi1 = h' + a2 h`` provably stays
 non-negative over the whole window for any input (``|psi1'| <= 2 Vb^2 + 2 Rb
 (Ab + a2 Vb)``): then ``h >= 0`` holds there anyway, and when the row enters
@@ -120,7 +129,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from .cbf import MovingObstacles, _ball_neighbours, _csc_structure, new_solver, solve, update
-from .model import FleetLimits, project_input, speed_floor
+from .model import FleetLimits, Reach, project_input, speed_floor
 
 OBSTACLE_SLACK_WEIGHT = 1e3
 """Penalty on an obstacle row's slack in the relaxed problem (rows are scaled to unit coefficients, so a
@@ -164,6 +173,12 @@ class RobustConfig:
     """Bound on the telemetry's velocity error per axis, m/s."""
     position_noise_m: float = 0.0
     """Bound on the telemetry's position error per axis, m."""
+    autopilot_lag: bool = False
+    """Keep the answer within what a lagging autopilot reaches in a period, and the rows for the ramp to it
+    (module docstring, "An autopilot's lag"); False: the answer taken as applied as it is."""
+    lag_tolerance_g: float = 0.05
+    """With ``autopilot_lag``: how far the input the vehicle applies may stray from the ramp between the input
+    it starts the window at and the answer, g."""
     tolerance: float = 1e-7
 
     @property
@@ -207,6 +222,10 @@ class RobustResult:
     """eps of each barrier row (both ends share it), for diagnostics."""
     barrier_margin: np.ndarray | None = None
     """Per vehicle: the smallest ``psi(0) - eps`` of its barrier rows at the answer (inf without rows)."""
+    lag_start: np.ndarray | None = None
+    """With an autopilot's lag: the input each vehicle was taken to apply at the window's start, (N, 3), g; the
+    rows hold for the ramp from it to the answer, within ``lag_tolerance_g`` (module docstring, "An
+    autopilot's lag").  None: the answer taken as held."""
 
 
 class RobustBarrierFilter:
@@ -250,6 +269,15 @@ class RobustBarrierFilter:
         self._at_sample = np.zeros(0, bool)
         self._structure_key = None
         self._structure = None
+        self._lag: Reach | None = None
+        """The autopilot's lag: the inputs each vehicle can reach by the period's end."""
+        self._lag_start: np.ndarray | None = None
+        """The input each vehicle applies at the window's start, (N, 3), g."""
+        self._lag_far: np.ndarray | None = None
+        """Per axis, the farthest the box reaches from that start, (N, 3), g."""
+        self._lag_apart: np.ndarray | None = None
+        """1 for the axes of u whose ramp does not keep pace with the others' (a time constant of its own), else 0,
+        (N, 3)."""
         self.previous: np.ndarray | None = None
         """The last input returned, (N, 3): OSQP's warm start when the problem is set up again."""
 
@@ -304,6 +332,9 @@ class RobustBarrierFilter:
             coef[:, k + 1 + axis, axis] = 1.0
             if np.isfinite(box):
                 lo[:, k + 1 + axis], hi[:, k + 1 + axis] = centre[:, axis] - box, centre[:, axis] + box
+        if self._lag is not None:  # what the autopilot can reach by the period's end, in place of the box
+            coef[:, k + 1:k + 4] = self._lag.rows
+            lo[:, k + 1:k + 4], hi[:, k + 1:k + 4] = self._lag.rows_lower, self._lag.rows_upper
         vertices = self._vertices(t_lo, t_hi, sign, radius, mu, n_min, down)
         return coef, lo, hi, down, vertices
 
@@ -334,7 +365,12 @@ class RobustBarrierFilter:
         f_wind = np.einsum("nji,nj->ni", rot, drift) / g  # R^T F / g
         reach = np.linalg.norm(vertices + f_wind[:, None, :], axis=2).max(axis=1)
         u_abs = np.linalg.norm(vertices, axis=2).max(axis=1)
-        if np.isfinite(box):
+        if self._lag is not None:  # the input applied, not only the answer, stays in the reachable box
+            mid = 0.5 * (self._lag.lower + self._lag.upper)
+            half = 0.5 * np.linalg.norm(self._lag.upper - self._lag.lower, axis=1)
+            reach = np.minimum(reach, np.linalg.norm(mid + f_wind, axis=1) + half)
+            u_abs = np.minimum(u_abs, np.linalg.norm(mid, axis=1) + half)
+        elif np.isfinite(box):
             reach = np.minimum(reach, np.linalg.norm(nominal + f_wind, axis=1) + np.sqrt(3.0) * box)
             u_abs = np.minimum(u_abs, np.linalg.norm(nominal, axis=1) + np.sqrt(3.0) * box)
         speed = np.linalg.norm(velocity, axis=1)
@@ -354,6 +390,8 @@ class RobustBarrierFilter:
         turn_rate = np.where(follows, a_bound / np.maximum(v_low, self.v_floor), 0.0)
         jerk = g * u_abs * turn_rate + 2 * self.drag * v_high * a_bound + rate_bound
         jump = np.where(unknown, 2 * g * u_abs, 0.0)
+        if self._lag is not None:  # the applied input strays from the lag's ramp by at most the tolerance
+            jump = jump + g * self.config.lag_tolerance_g
         return a_bound, jerk, jump
 
     # -- rows ------------------------------------------------------------------
@@ -432,29 +470,35 @@ class RobustBarrierFilter:
         slope = 2 * speed + (drop1 - drop0)
         return 0.5 * (slope + np.sqrt(slope * slope + 4 * a2 * (a2 * radius**2 + drop0))) / a2 + 1e-6
 
-    def _eps(self, a_bound, w, r, jerk, jump, horizon) -> np.ndarray:
-        """The sampled-data tightening eps of rows with window bounds Ab, |w|, |r|, Jb and a jump."""
+    def _eps(self, a_bound, w, r, jerk, jump, horizon, mix=None) -> np.ndarray:
+        """The sampled-data tightening eps of rows with window bounds Ab, |w|, |r|, Jb and a jump; ``mix``: the
+        lag's ramp, ``|a - a_u| <= mix`` between the applied input and either end (``H (4 Vb + 2 c1 Rb) mix``)."""
         cfg, h = self.config, horizon
         vb = w + h * a_bound
         rb = r + h * w + 0.5 * h * h * a_bound
         phi = (6 * a_bound**2 + (6 * vb + 2 * cfg.c1 * rb) * jerk + 6 * cfg.c1 * vb * a_bound
                + 2 * cfg.c0 * vb**2 + 2 * cfg.c0 * rb * a_bound)
         eps = 0.5 * h * h * phi + 2 * h * rb * jerk + 2 * rb * jump * (1 + h * cfg.c1) + 6 * h * vb * jump
+        if mix is not None:
+            eps = eps + h * (4 * vb + 2 * cfg.c1 * rb) * mix
         ev, ep = np.sqrt(3.0) * cfg.velocity_noise_mps, np.sqrt(3.0) * cfg.position_noise_m
         if ev or ep:  # psi(0) and H phi(0) at the true state differ from the measured by at most this
             eps = eps + ev * (4 * vb + 2 * cfg.c1 * rb + h * (6 * a_bound + 4 * cfg.c1 * vb + 2 * cfg.c0 * rb)) \
                 + ep * (2 * a_bound + 2 * cfg.c1 * vb + 2 * cfg.c0 * rb + h * (2 * cfg.c1 * a_bound + 2 * cfg.c0 * vb))
         return eps
 
-    def _window_eps(self, a_bound, w, r, jerk, jump, horizon) -> np.ndarray:
+    def _window_eps(self, a_bound, w, r, jerk, jump, horizon, mix=None) -> np.ndarray:
         """Tightening of the window rows: ``psi1(s) >= psi1(0) + s psi1'(0) - s^2 Phi1 / 2 - 2 s Rb jump`` with
-        ``|psi1''| <= Phi1 = 6 Vb Ab + 2 Rb Jb + a2 (2 Vb^2 + 2 Rb Ab)``, and the noise's effect on both terms."""
+        ``|psi1''| <= Phi1 = 6 Vb Ab + 2 Rb Jb + a2 (2 Vb^2 + 2 Rb Ab)``, and the noise's effect on both terms;
+        ``mix`` as in :meth:`_eps` (``H^2 (4 Vb + 2 a2 Rb) mix / 2``)."""
         cfg, h = self.config, horizon
         a2 = cfg.position_gain
         vb = w + h * a_bound
         rb = r + h * w + 0.5 * h * h * a_bound
         phi = 6 * vb * a_bound + 2 * rb * jerk + a2 * (2 * vb * vb + 2 * rb * a_bound)
         eps = 0.5 * h * h * phi + 2 * h * rb * jump
+        if mix is not None:
+            eps = eps + 0.5 * h * h * (4 * vb + 2 * a2 * rb) * mix
         ev, ep = np.sqrt(3.0) * cfg.velocity_noise_mps, np.sqrt(3.0) * cfg.position_noise_m
         if ev or ep:
             eps = eps + ev * (2 * rb + h * (4 * vb + 2 * a2 * rb)) + ep * (2 * vb + 2 * a2 * rb + h * (2 * a_bound
@@ -483,13 +527,20 @@ class RobustBarrierFilter:
         dh = 2 * rw - 2 * radius * grow_rate
         ddh_free = 2 * ww - 2 * grow_rate**2
         hc = h[:, None] if np.ndim(h) else h  # each row's window, against the (rows, 3) vectors
+        far_i = far_j = mix = None
+        if self._lag_far is not None:  # the lag's ramp: the rows at the answer, the start checked (_lag_misses)
+            far_i = self._lag_far[first] * self._lag_apart[first]
+            mix = self.g * np.linalg.norm(self._lag_far[first], axis=1)
+            if rot_j is not None:
+                far_j = self._lag_far[second] * self._lag_apart[second]
+                mix = mix + self.g * np.linalg.norm(self._lag_far[second], axis=1)
         if self._window:
-            eps = self._window_eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h)
+            eps = self._window_eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h, mix)
             a2 = cfg.position_gain
             row = (2 * hc * r, dh + a2 * barrier + h * (ddh_free + a2 * dh))  # psi1(0) + H psi1'(0) >= eps
             pairs = (row, row)
         else:
-            eps = self._eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h)
+            eps = self._eps(a_bound, np.sqrt(ww) + grow_rate, dist, jerk, jump, h, mix)
             pairs = (
                 (2 * r, ddh_free + c1 * dh + c0 * barrier),  # psi(0) >= eps
                 (2 * (1 + c1 * hc) * r + 6 * hc * w,  # psi(0) + H phi(0) >= eps
@@ -503,6 +554,10 @@ class RobustBarrierFilter:
             known = np.einsum("ij,ij->i", weight, drift_rel) + self._worst(weight, *box_i)
             if box_j is not None:
                 known = known + self._worst(-weight, *box_j)
+            if far_i is not None:  # axes that ramp apart from the others leave the segment by up to their reach
+                known = known - np.einsum("ij,ij->i", np.abs(coef_i), far_i)
+                if far_j is not None:
+                    known = known - np.einsum("ij,ij->i", np.abs(coef_j), far_j)
             rows.append((coef_i, coef_j, eps - const - known))
         return rows, eps
 
@@ -522,6 +577,8 @@ class RobustBarrierFilter:
         v_low = np.maximum(speed - h * a_bound, self.v_floor)
         tangential = 2 * self.drag * vb * a_bound + (g + d_abs) * a_bound / v_low + rate_bound
         eps = vb * tangential * h * (2 + av * h) + 2 * vb * jump * (1 + h * av)
+        if self._lag_far is not None:  # the lag's ramp: |a - a_u| <= g |far| between the input applied and either end
+            eps = eps + h * (2 * av * vb + 2 * a_bound) * g * np.linalg.norm(self._lag_far, axis=1)
         ev = np.sqrt(3.0) * cfg.velocity_noise_mps
         if ev:
             eps = eps + ev * (2 * a_bound + 2 * av * vb) * (1 + h * av)
@@ -541,7 +598,8 @@ class RobustBarrierFilter:
 
     # -- the step --------------------------------------------------------------
     def filter(self, position, velocity, nominal, rot, drift, box, rate_bound, horizon: float,
-               moving: MovingObstacles | None = None, skip: int = 0, at_sample=False) -> RobustResult:
+               moving: MovingObstacles | None = None, skip: int = 0, at_sample=False,
+               lag: tuple[Reach, np.ndarray] | None = None) -> RobustResult:
         """The input nearest to ``nominal`` that keeps every barrier over the coming ``horizon``.
 
         The barriers are the h of (38) for obstacles and ``|p_i - p_j|^2 - D^2`` for
@@ -581,6 +639,11 @@ class RobustBarrierFilter:
             Whether each vehicle's command takes effect at the state given (lockstep, the state as sampled):
             the vehicle takes its wind axes' rule (commanded or the velocity's) from its speed then, which is
             then known up to the telemetry noise.  False: from a speed anywhere in the window's range.
+        lag : tuple of (Reach, ndarray of shape (N, 3)), optional
+            An autopilot's lag (module docstring, "An autopilot's lag"): the inputs each vehicle can reach by
+            the end of the period, and the input it applies at the window's start, g.  The answer is kept
+            within that reach, and the rows hold for the ramp from that start to the answer.  None: the answer
+            is applied as it is.
 
         Returns
         -------
@@ -591,6 +654,7 @@ class RobustBarrierFilter:
         n = len(position)
         horizon = np.broadcast_to(np.asarray(horizon, dtype=float), (n,))
         self._at_sample = np.broadcast_to(np.asarray(at_sample, dtype=bool), (n,))
+        self.set_lag(lag)
         nominal = np.asarray(nominal, dtype=float).reshape(n, 3)
         bad = ~(np.isfinite(position).all(1) & np.isfinite(velocity).all(1) & np.isfinite(nominal).all(1))
         if bad.any():  # the last resort: flyable, no barrier claim
@@ -609,11 +673,11 @@ class RobustBarrierFilter:
         run_time = 0.0
         centre = self._flyable(nominal)  # a box around it meets the input set
         du = self.config.nominal_box_g
-        tries = [(centre, du)]
-        if self.previous is not None and self.previous.shape == nominal.shape:
+        tries = [(centre, du)]  # with an autopilot's lag its reach takes every box's place: that one try
+        if self._lag is None and self.previous is not None and self.previous.shape == nominal.shape:
             # where a barrier binds, the input it needs is near the last one: boxes around that come next
             tries += [(self.previous, du * k) for k in BOX_GROWTH]
-        else:
+        elif self._lag is None:
             tries += [(centre, du * k) for k in BOX_GROWTH[1:]]
         for window in (False, True):
             self._window = window
@@ -628,9 +692,11 @@ class RobustBarrierFilter:
                     u = x.reshape(n, 3)
                     self.previous = u.copy()
                     self._window = False
-                    return RobustResult(u, "solved" if k == 0 and not window else "widened", qp["barrier_count"],
-                                        solve_time_s=run_time, tightening=qp["eps"],
-                                        barrier_margin=self._margins(qp, x))
+                    misses = self._lag_misses(qp)
+                    status = "relaxed" if misses else "solved" if k == 0 and not window else "widened"
+                    return RobustResult(u, status, qp["barrier_count"], misses, solve_time_s=run_time,
+                                        tightening=qp["eps"], barrier_margin=self._margins(qp, x),
+                                        lag_start=self._lag_start)
         # the least violation: window rows, in a box around the nominal's flyable projection
         middle, du = centre, 3 * self.config.nominal_box_g
         last = self._build(position, velocity, nominal, middle, rot, drift, box, d_abs, rate_bound, horizon, du,
@@ -641,11 +707,28 @@ class RobustBarrierFilter:
         if x is not None:
             u = x.reshape(n, 3)
             self.previous = u.copy()
-            return RobustResult(u, "relaxed", last["barrier_count"], self._causes(last, slack), float(slack.max()),
-                                run_time, last["eps"], self._margins(last, x))
+            causes = sorted(set(self._causes(last, slack) + self._lag_misses(last)))
+            return RobustResult(u, "relaxed", last["barrier_count"], causes, float(slack.max()), run_time,
+                                last["eps"], self._margins(last, x), self._lag_start)
         u = centre
         self.previous = u
         return RobustResult(u, "fallback", last["barrier_count"], ["solver failed"], 0.0, run_time, last["eps"])
+
+    def set_lag(self, lag: tuple[Reach, np.ndarray] | None) -> None:
+        """The autopilot's lag of :meth:`filter` for the rows that follow, docs/robust-filter.md (R8), (R9).
+
+        Parameters
+        ----------
+        lag : tuple of (Reach, ndarray of shape (N, 3)), or None
+            The inputs reachable by the period's end, and the input at the window's start, g; None: none.
+        """
+        if lag is None:
+            self._lag = self._lag_start = self._lag_far = self._lag_apart = None
+            return
+        reach, start = lag
+        self._lag, self._lag_start = reach, np.asarray(start, dtype=float)
+        self._lag_apart = reach.apart.astype(float)
+        self._lag_far = np.maximum(np.abs(reach.lower - start), np.abs(reach.upper - start))
 
     def _build(self, position, velocity, nominal, centre, rot, drift, box, d_abs, rate_bound, horizon, du, moving):
         return self._assemble(self._rows(position, velocity, nominal, centre, rot, drift, box, d_abs, rate_bound,
@@ -863,6 +946,15 @@ class RobustBarrierFilter:
             elif kind == 2:
                 out.append(f"untrusted {self.names[i]}-{self.names[other]}")
         return sorted(set(out))
+
+    def _lag_misses(self, qp) -> list[str]:
+        """With an autopilot's lag: the barrier and speed rows of (R8) that the input applied at the window's
+        start already breaks, as 'lag kind name' (the ramp's start is not the QP's to choose)."""
+        if self._lag_start is None:
+            return []
+        short = qp["lower"] - self._matrix(qp) @ self._lag_start.ravel()
+        slack = np.where((qp["kind"] >= 0) | qp["speed"], short, 0.0)  # the input rows bound the answer only
+        return [f"lag {c}" for c in self._causes(qp, slack)]
 
     def _margins(self, qp, x) -> np.ndarray:
         """Per vehicle, the smallest ``row value - lower`` over its barrier rows at the answer (inf without)."""

@@ -198,7 +198,8 @@ def robust_filter(mission: Mission) -> RobustBarrierFilter:
         margin_m=s.margin_m, min_separation_m=s.min_separation_m, stall_margin_mps=r.stall_margin_mps,
         max_speed_mps=np.inf if r.max_speed_mps is None else r.max_speed_mps,
         nominal_box_g=r.nominal_box_g, ideal_input_bound_g=r.ideal_input_bound_g,
-        velocity_noise_mps=max(mission.observer.ido.velocity_noise_mps), position_noise_m=r.position_noise_m)
+        velocity_noise_mps=max(mission.observer.ido.velocity_noise_mps), position_noise_m=r.position_noise_m,
+        autopilot_lag=r.autopilot_lag, lag_tolerance_g=r.lag_tolerance_g)
     centers = np.array([o.center_m for o in mission.obstacles], dtype=float).reshape(-1, 3)
     radii = np.array([o.radius_m for o in mission.obstacles], dtype=float)
     return RobustBarrierFilter(

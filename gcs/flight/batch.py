@@ -34,7 +34,7 @@ from ..control.formation import FormationLaw
 from ..control.graph import TopologyError
 from . import assemble
 from .embedded import BatchTransport
-from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder, one_blas_thread
+from .runner import GUARD_STATUS, QP_STATUS, Record, _Recorder, guard_event, one_blas_thread
 
 BATCH_SIZE = 128
 """Flights per batch (at most).  Each flight's QPs are solved one by one and the rest of a control step is
@@ -228,10 +228,7 @@ def _fly_batch(missions: list[Mission], config: assemble.Configuration) -> list[
             if out.guard is not None:
                 for b, g in enumerate(out.guard.groups):
                     if g.status in ("relaxed", "fallback"):
-                        what = ", ".join(g.causes) or "no row named"
-                        events[b].append((tel.time, f"robust filter {g.status}: infeasible, gave way on {what}"
-                                          + (f" (largest slack {g.max_slack:.3g} g)" if g.status == "relaxed"
-                                             else "")))
+                        events[b].append((tel.time, guard_event(g)))
     except KeyboardInterrupt:
         if rec.k == 0:
             raise

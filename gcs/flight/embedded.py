@@ -134,8 +134,8 @@ class DirectTransport:
         self.fleet = fleet_from_mission(mission)
         self.substep = mission.run.plant_substep_s
         self.substep_positions = _tracer(self.fleet)
-        self.px4 = setpoint.Px4Encoder(setpoint.Px4Scales.of(mission), 1.0 / mission.run.control_rate_hz) \
-            if mission.px4_profile else None
+        self.px4 = setpoint.Px4Encoder(setpoint.Px4Scales.of(mission), 1.0 / mission.run.control_rate_hz,
+                                       mission.safety.robust.autopilot_lag) if mission.px4_profile else None
 
     def read_states(self) -> Telemetry:
         f = self.fleet
@@ -224,7 +224,8 @@ class BatchTransport:
             scales = setpoint.Px4Scales(mass=np.concatenate([x.mass for x in each]),
                                         aircraft={k: np.concatenate([x.aircraft[k] for x in each]) for k in each[0].aircraft},
                                         drag_per_m=each[0].drag_per_m, v_floor=each[0].v_floor, g=each[0].g)
-            self.px4 = setpoint.Px4Encoder(scales, 1.0 / missions[0].run.control_rate_hz)
+            self.px4 = setpoint.Px4Encoder(scales, 1.0 / missions[0].run.control_rate_hz,
+                                           missions[0].safety.robust.autopilot_lag)
         fleet = make(
             mass=np.concatenate([f.mass for f in fleets]), limits=sum((f.limits for f in fleets), []),
             position=np.concatenate([f.position for f in fleets]), velocity=np.concatenate([f.velocity for f in fleets]),

@@ -156,7 +156,8 @@ class Record:
     saturation_acted: np.ndarray | None = None
     """(K, N) bool: the projection onto the flyable inputs changed the command (after any robust filter)."""
     departure: np.ndarray | None = None
-    """(K, N) how far the input applied within the period strayed from the command, g (ControlOutput.departure)."""
+    """(K, N) how far the input applied within the period strayed from what the robust filter took it to be, g
+    (ControlOutput.departure)."""
     substep_time: np.ndarray | None = None
     """(S,) times of the plant's integration substeps, where the transport reports them (lockstep)."""
     substep_position: np.ndarray | None = None
@@ -286,6 +287,15 @@ class _Recorder:
                       substep_time=sub_t, substep_position=sub_p, **arrays)
 
 
+def guard_event(guard) -> str:
+    """The event of a robust filter step that was relaxed or fell back (``RobustResult``)."""
+    what = ", ".join(guard.causes) or "no row named"
+    if guard.status == "relaxed" and not guard.max_slack:  # feasible, but the autopilot's ramp starts past a row
+        return f"robust filter relaxed: infeasible where the autopilot's ramp starts, gave way on {what}"
+    return (f"robust filter {guard.status}: infeasible, gave way on {what}"
+            + (f" (largest slack {guard.max_slack:.3g} g)" if guard.status == "relaxed" else ""))
+
+
 def one_blas_thread() -> threadpoolctl.threadpool_limits:
     """A context in which numpy's and scipy's BLAS run on one thread.
 
@@ -373,10 +383,7 @@ def _fly(mission, config, transport, progress, sink, on_start) -> Record:
             if out.safety is not None and out.safety.status in ("relaxed", "fallback"):
                 events.append((tel.time, f"safety QP {out.safety.status} (max slack {out.safety.max_slack:.3g})"))
             if out.guard is not None and out.guard.status in ("relaxed", "fallback"):
-                what = ", ".join(out.guard.causes) or "no row named"
-                events.append((tel.time, f"robust filter {out.guard.status}: infeasible, gave way on {what}"
-                               + (f" (largest slack {out.guard.max_slack:.3g} g)" if out.guard.status == "relaxed"
-                                  else "")))
+                events.append((tel.time, guard_event(out.guard)))
             if progress is not None and k % 50 == 0:
                 progress(k / steps)
     except KeyboardInterrupt:

@@ -23,6 +23,7 @@ not used.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +33,7 @@ import mavwire
 from mission import Mission
 
 from ..control.lag import AttitudeLag, LagModel
-from ..control.model import Allocation, acceleration, deallocate, drift
+from ..control.model import Allocation, Reach, acceleration, deallocate, drift
 from . import frames
 from .frames import clip
 
@@ -289,6 +290,12 @@ def flown(roll, pitch, throttle, course, flight_path_angle, speed, scales: Px4Sc
                       lift=c_l * scales.dynamic_pressure_area(speed), bank=mu)
 
 
+REACH_STEP = 1e-5
+"""Step of the central differences of u in the attitude (rad, and throttle), :meth:`Px4Encoder._reach`."""
+REACH_MIN_DET = 1e-9
+"""Below this |det| the attitude -> u Jacobian counts as singular (no lift to bank), and the reach is the box."""
+
+
 class Px4Encoder:
     """The px4 profile with the autopilot's lag: lead set-points, and the input the vehicles will apply.
 
@@ -302,9 +309,13 @@ class Px4Encoder:
     emulated vehicles start from.
     """
 
-    def __init__(self, scales: Px4Scales, period_s: float):
+    def __init__(self, scales: Px4Scales, period_s: float, autopilot_lag: bool = False):
         self.scales = scales
         self.lag = AttitudeLag(LagModel.of(scales.aircraft), period_s)
+        self.autopilot_lag = autopilot_lag
+        """``safety.robust.autopilot_lag``: each lead aims at the command on the path the period ends on, and
+        the input returned carries its :class:`Reach` for the robust filter."""
+        self._corner_scales: Px4Scales | None = None
 
     def _trim(self, course, flight_path_angle, speed) -> np.ndarray:
         s, gamma = self.scales, np.asarray(flight_path_angle, dtype=float)
@@ -322,7 +333,14 @@ class Px4Encoder:
         disturbance turns the path, and so the angle of attack of a held pitch); None: none."""
         if self.lag.state is None:
             self.lag.reset(self._trim(course, flight_path_angle, speed))
-        wanted = encode_px4(command, course, flight_path_angle, speed, self.scales)
+        first = flown(*self.lag.state.T, course, flight_path_angle, speed, self.scales)
+        along = (course, flight_path_angle, speed)
+        if self.autopilot_lag:  # the attitude that flies the command on the path the period ends on (a held
+            # pitch's angle of attack follows the path's turn), predicted under the mean of first and command
+            toward = Allocation(*((a + b) / 2 for a, b in ((first.thrust, command.thrust),
+                                                              (first.lift, command.lift), (first.bank, command.bank))))
+            along = self._predicted_path(toward, course, flight_path_angle, speed, disturbance)
+        wanted = encode_px4(command, *along, self.scales)
         w, x, y, z = wanted.quaternion.astype(float).T
         yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         lead = self.lag.lead(np.column_stack([*roll_pitch(wanted.quaternion), wanted.thrust.astype(float)]))
@@ -331,16 +349,54 @@ class Px4Encoder:
                        body_pitch_rate=np.zeros(len(lead), dtype=f32), thrust=lead[:, 2].astype(f32),
                        type_mask=PX4_TYPE_MASK)
         wire = np.column_stack([*roll_pitch(sp.quaternion), sp.thrust.astype(float)])  # as the vehicle reads it
-        start = self.lag.state
         end = self.lag.advance(wire)
-        first = flown(*start.T, course, flight_path_angle, speed, self.scales)
         last = flown(*end.T, *self._predicted_path(first, course, flight_path_angle, speed, disturbance),
                      self.scales)
         mean = Allocation(*((a + b) / 2 for a, b in ((first.thrust, last.thrust), (first.lift, last.lift),
                                                         (first.bank, last.bank))))
-        last = flown(*end.T, *self._predicted_path(mean, course, flight_path_angle, speed, disturbance),
-                     self.scales)
-        return sp, Allocation(first.thrust, first.lift, first.bank, ramp_to=last)
+        path = self._predicted_path(mean, course, flight_path_angle, speed, disturbance)
+        last = flown(*end.T, *path, self.scales)
+        return sp, Allocation(first.thrust, first.lift, first.bank, ramp_to=last,
+                              reach=self._reach(path) if self.autopilot_lag else None)
+
+    def _reach(self, path) -> Reach:
+        """``Allocation.reach``: what u the vehicles can reach by the end of the next period, from the state
+        the lag predicts at its start, along the path predicted for then: the corners of
+        :meth:`AttitudeLag.reach` and its start flown (the box), and the Jacobian of u in the attitude there,
+        by central differences (the rows)."""
+        lower, upper = self.lag.reach()
+        x0, n = self.lag.state, len(lower)
+        step = REACH_STEP * np.eye(3)
+        points = [np.where(np.array([k >> a & 1 for a in range(3)], bool), upper, lower) for k in range(8)]
+        points += [x0] + [x0 + d for d in step] + [x0 - d for d in step]  # 15 of (N, 3)
+        count = len(points)
+        if self._corner_scales is None or len(self._corner_scales.mass) != count * n:  # one flown() for them all
+            s = self.scales
+            self._corner_scales = dataclasses.replace(s, mass=np.tile(s.mass, count),
+                                                      aircraft={k: np.tile(v, count) for k, v in s.aircraft.items()})
+        s = self._corner_scales
+        along = [np.tile(np.asarray(x, dtype=float), count) for x in path]
+        flies = flown(*np.concatenate(points).T, *along, s)
+        u = deallocate(flies, s.mass, s.g).reshape(count, n, 3)
+        box_lo, box_hi = u[:9].min(axis=0), u[:9].max(axis=0)
+        jac = np.stack([(u[9 + k] - u[12 + k]) / (2 * REACH_STEP) for k in range(3)], axis=2)  # (N, u, x)
+        det = np.linalg.det(jac)
+        ok = np.abs(det) > REACH_MIN_DET
+        rows = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        rows_lo, rows_hi = box_lo.copy(), box_hi.copy()
+        if ok.any():
+            inv = np.linalg.inv(jac[ok])
+            rows[ok] = inv
+            centre = np.einsum("nij,nj->ni", inv, u[8][ok])
+            rows_lo[ok], rows_hi[ok] = centre + (lower - x0)[ok], centre + (upper - x0)[ok]
+            # the box holds the rows' corners too (the linearised corners), so every answer lies in it
+            linear = u[8][ok] + np.einsum("nij,knj->kni", jac[ok], np.stack(points[:8])[:, ok] - x0[ok])
+            box_lo[ok] = np.minimum(box_lo[ok], linear.min(axis=0))
+            box_hi[ok] = np.maximum(box_hi[ok], linear.max(axis=0))
+        tau = self.lag.model.time_constant_s  # roll, pitch, throttle -> u_x the throttle's, u_y and u_z both
+        apart = np.column_stack([(tau[:, 2] != tau[:, 0]) | (tau[:, 2] != tau[:, 1]),
+                                 tau[:, 0] != tau[:, 1], tau[:, 0] != tau[:, 1]])
+        return Reach(np.minimum(box_lo, u[8]), np.maximum(box_hi, u[8]), rows, rows_lo, rows_hi, apart)
 
     def _predicted_path(self, applied: Allocation, course, flight_path_angle, speed, disturbance=None):
         """(chi, gamma, V) at the period's end under ``applied`` and the estimated disturbance: the held pitch's

@@ -81,7 +81,8 @@ class MavlinkTransport:
         self._step_plant, self._sim = step_plant, sim_clock
         self.period = 1.0 / mission.run.control_rate_hz
         self.scales = setpoint.setpoint_scales(mission)
-        self.px4 = setpoint.Px4Encoder(self.scales, self.period) if mission.px4_profile else None
+        self.px4 = setpoint.Px4Encoder(self.scales, self.period, mission.safety.robust.autopilot_lag) \
+            if mission.px4_profile else None
         """The px4 profile's encoder, which knows the autopilot's lag; None for the ideal profile."""
         self.sysids = list(link.order)
         self._origin = link.clock()

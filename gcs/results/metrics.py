@@ -19,12 +19,12 @@ DEFINITIONS = {
                        "vehicle's command; with the robust filter, whose answer is flyable as it is, only steps it "
                        "could not solve",
     "departure_steps": "summary: control steps on which the input some vehicle applied within the period strayed "
-                       "from the command by more than the stated model error covers (g |u_applied - u_command| > "
-                       "min(observer.ido.model_error_mps2) + 1e-3 m/s^2): a lagging autopilot ramps the applied "
-                       "input from the attitude it has to the one commanded, and its rate limits can keep it short; "
-                       "the robust filter's guarantee assumes its command in effect over the window, so on these "
-                       "steps the guarantee is not underpinned (docs/robust-filter.md); departure_max_g: the largest "
-                       "such distance, g",
+                       "from what the robust filter took it to be by more than the stated model error covers (g "
+                       "times the distance > min(observer.ido.model_error_mps2) + 1e-3 m/s^2): a lagging autopilot "
+                       "ramps the applied input from the attitude it has to the one commanded, and its rate limits "
+                       "can keep it short; the filter takes its command as applied over the window, or with "
+                       "safety.robust.autopilot_lag that ramp within lag_tolerance_g, so on these steps the guarantee "
+                       "is not underpinned (docs/robust-filter.md); departure_max_g: the largest such distance, g",
     "relaxed_steps": "summary: steps on which the robust filter's QP was infeasible and was solved with slack "
                      "(relaxed) or fell back to the nearest flyable input (fallback); relaxed_by_cause counts them by "
                      "the kind of row that gave (obstacle, pair, untrusted, speed, solver); widened_steps: steps that "

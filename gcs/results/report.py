@@ -569,10 +569,9 @@ def _safety_lines(runs: dict) -> list[str]:
             else:
                 text += "; the QP was feasible on every step"
             if s.get("departure_steps"):
-                text += (f"; on {s['departure_steps']} steps the input applied strayed from the command by more "
-                         f"than the stated model error (up to {s['departure_max_g']:.3g} g: the autopilot's lag): "
-                         "there the guarantee, which takes the command in effect over the window, is not "
-                         "underpinned")
+                text += (f"; on {s['departure_steps']} steps the input applied strayed from what the filter took "
+                         f"it to be by more than the stated model error (up to {s['departure_max_g']:.3g} g: the "
+                         "autopilot's lag): there the guarantee is not underpinned")
             text += f"; disturbance taken as {s['disturbance_bound']}"
         elif value < 0:
             text += f": {s['margin_used_m']:.3f} m inside the barrier, with no guarantee (the paper's chain)"

@@ -224,3 +224,37 @@ def test_the_residual_of_the_lag_prediction_is_within_the_stated_model_error():
     assert peak > 0.5, peak  # the disturbance is there, and turns the path
     assert np.all(worst <= stated), worst
     assert np.all(worst >= 0.2 * stated)  # the bound is not vacuous: the residual reaches a fair part of it
+
+
+def test_a_command_within_the_reach_is_where_the_ramp_ends():
+    """With safety.robust.autopilot_lag (cruise-6dof.yaml): a command drawn within the reach the last period
+    returned (``Allocation.reach``) is where the next ramp ends, within ``safety.robust.lag_tolerance_g``, and the
+    ramp starts where the last one ended; both ends lie in the reach's box.  The vehicle flies the ramp (the lag
+    prediction is exact on this plant: test_the_lag_prediction_matches_the_fleet)."""
+    m = load_mission(MISSIONS / "cruise-6dof.yaml")
+    assert m.safety.robust.autopilot_lag
+    tol = m.safety.robust.lag_tolerance_g
+    f = Emulator(m).fleet
+    period = 1.0 / m.run.control_rate_hz
+    encoder = setpoint.Px4Encoder(setpoint.Px4Scales.of(m), period, autopilot_lag=True)
+    mass, g = encoder.scales.mass, m.gravity_mps2
+    rng = np.random.default_rng(5)
+    speed, chi, gamma = f.flight_path()
+    sp, applied = encoder.send(Allocation(thrust=mass * 0.5, lift=mass * g, bank=np.zeros(f.size)), chi, gamma,
+                               speed, f.delta @ f.C.T)
+    misses = []
+    for _ in range(150):
+        reach, start = applied.reach, model.deallocate(applied.ramp_to, mass, g)
+        f.set_attitude_setpoint(*setpoint.roll_pitch(sp.quaternion), sp.thrust.astype(float))
+        f.advance(period, period / 10)
+        share = rng.uniform(0.0, 1.0, (f.size, 3))
+        target = reach.rows_lower + share * (reach.rows_upper - reach.rows_lower)
+        wanted = np.linalg.solve(reach.rows, target[..., None])[..., 0]
+        speed, chi, gamma = f.flight_path()
+        sp, applied = encoder.send(model.allocate(wanted, mass, g), chi, gamma, speed, f.delta @ f.C.T)
+        first, end = model.deallocate(applied, mass, g), model.deallocate(applied.ramp_to, mass, g)
+        for u in (first, end):
+            assert np.all(u >= reach.lower - 2e-3) and np.all(u <= reach.upper + 2e-3)
+        np.testing.assert_allclose(first, start, atol=2e-3)
+        misses.append(np.linalg.norm(end - wanted, axis=1).max())
+    assert max(misses) <= tol, max(misses)

@@ -61,6 +61,26 @@ def test_the_mean_and_the_residual_bound_the_response_over_the_period():
     assert np.all(np.abs(path - g.mean(s)) <= g.residual_bound(s) + 1e-15)
 
 
+def test_the_reach_is_where_every_lead_can_end_the_period():
+    """(P6): the ends of the reach are the period's ends under the extreme leads, and any lead ends within it,
+    from inside the limits and from a state at them."""
+    rng = np.random.default_rng(3)
+    g = lag(n=3)
+    for x0 in (np.array([[0.1, -0.2, 0.4], [0.79, 0.49, 0.0], [-0.3, -0.5, 1.0]]),
+               rng.uniform([-0.8, -0.5, 0.0], [0.8, 0.5, 1.0], (3, 3))):
+        g.reset(x0)
+        lower, upper = g.reach()
+        ends = []
+        for wanted in [np.full((3, 3), -9.0), np.full((3, 3), 9.0), *rng.uniform(-2, 2, (200, 3, 3))]:
+            g.reset(x0)
+            ends.append(g.advance(g.lead(wanted)).copy())
+        ends = np.array(ends)
+        np.testing.assert_allclose(ends[0], lower, atol=1e-15)
+        np.testing.assert_allclose(ends[1], upper, atol=1e-15)
+        assert np.all(ends >= lower - 1e-15) and np.all(ends <= upper + 1e-15)
+        assert np.all(lower <= x0 + 1e-15) and np.all(x0 <= upper + 1e-15)
+
+
 @pytest.fixture(scope="module")
 def design():
     return design_ido(A, B, C, Q_VALID, [W_STAR])

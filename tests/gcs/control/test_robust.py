@@ -319,3 +319,62 @@ def test_a_nominal_just_below_zero_lift_gets_the_sector_of_its_flyable_input():
     np.testing.assert_allclose(model.project_input(res.input, np.ones(1), [lim], G), res.input, atol=1e-6)
     flyable = model.project_input(nominal, np.ones(1), [lim], G)
     assert res.input[0, 2] > 0 and np.abs(res.input - flyable).max() <= RobustConfig().nominal_box_g + 1e-9
+
+
+def _reach(start, half, apart=(True, False, False)):
+    """A reach of ``start +- half`` per axis, its rows the box itself."""
+    start = np.atleast_2d(np.asarray(start, float))
+    n = len(start)
+    return model.Reach(start - half, start + half, np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), start - half,
+                       start + half, np.broadcast_to(np.asarray(apart, bool), (n, 3)).copy())
+
+
+def _at_obstacle(gap):
+    """One vehicle at 10 m/s along x, ``gap`` m short of the barrier of OBSTACLE (radius + margin, on its axis)."""
+    centre = np.array([[30.0, 0.0, 0.0]])
+    position = centre - [[RADIUS[0] + 1.0 + gap, 0.0, 0.0]]
+    velocity = np.array([[10.0, 0.0, 0.0]])
+    _, _, rot = frame(velocity)
+    return centre, position, velocity, rot, model.drift(velocity, G)
+
+
+def test_with_the_lag_the_answer_stays_within_the_reach():
+    """(R9): far from the obstacle the nominal passes as it is; a nominal beyond the reach is brought into it."""
+    filt = make(np.zeros((0, 3)), np.zeros(0), [model.InputLimits()])
+    _, position, velocity, rot, drift = _at_obstacle(50.0)
+    start = np.array([[0.0, 0.0, 1.0]])
+    lag = (_reach(start, 0.2), start)
+    near = filt.filter(position, velocity, start + 0.1, rot, drift, BOX, np.zeros(1), 0.02, lag=lag)
+    np.testing.assert_allclose(near.input, start + 0.1, atol=1e-6)
+    far = filt.filter(position, velocity, start + [[3.0, -2.0, 1.0]], rot, drift, BOX, np.zeros(1), 0.02, lag=lag)
+    assert far.status == "solved" and np.all(np.abs(far.input - start) <= 0.2 + 1e-6), far.input
+    np.testing.assert_allclose(far.lag_start, start)
+
+
+def test_with_the_lag_a_ramp_that_starts_past_a_barrier_is_reported():
+    """(R8): the rows at the window's start do not depend on the answer.  6 m short of the barrier at 10 m/s, a
+    filter that takes its answer as applied brakes at 8 g and keeps it; one whose autopilot starts the window at
+    3 g of thrust towards the obstacle, reaching 0.5 g per period, has the step reported with the cause 'lag'."""
+    centre, position, velocity, rot, drift = _at_obstacle(6.0)
+    braking, pushing = np.array([[-8.0, 0.0, 1.0]]), np.array([[3.0, 0.0, 1.0]])
+    held = make(centre, RADIUS, [model.InputLimits()]).filter(position, velocity, braking, rot, drift, BOX,
+                                                           np.zeros(1), 0.02)
+    assert held.status == "solved" and held.causes == []
+    lagged = make(centre, RADIUS, [model.InputLimits()]).filter(position, velocity, braking, rot, drift, BOX,
+                                                             np.zeros(1), 0.02, lag=(_reach(pushing, 0.5), pushing))
+    assert lagged.status == "relaxed" and "lag obstacle V0-O0" in lagged.causes, (lagged.status, lagged.causes)
+    assert np.all(np.abs(lagged.input - pushing) <= 0.5 + 1e-6)  # no further than the autopilot reaches
+
+
+def test_the_lag_tightens_the_rows():
+    """(R8) asks more of the answer than the held rows: the mix and the thrust axis's own pace.  The same step
+    with a reach of growing size leaves a smaller margin at the nominal, and none at a wide enough reach."""
+    centre, position, velocity, rot, drift = _at_obstacle(6.0)
+    nominal = np.array([[0.0, 0.0, 1.0]])
+    margins = []
+    for half in (0.0, 0.1, 0.3):
+        filt = make(centre, RADIUS, [model.InputLimits()])
+        res = filt.filter(position, velocity, nominal, rot, drift, BOX, np.zeros(1), 0.02,
+                          lag=(_reach(nominal, half), nominal))
+        margins.append(res.barrier_margin[0])
+    assert margins[0] > margins[1] > margins[2], margins
