@@ -323,8 +323,8 @@ class Reach:
     """The equivalent inputs u (g) N vehicles can reach by the end of a control period under an autopilot's lag.
 
     ``rows_lower <= rows u <= rows_upper`` is the attitude's reach linearised about its start (the inverse of
-    the attitude -> u Jacobian; the box itself where that is singular); every u reached, and the start, lie
-    in the box ``[lower, upper]``.
+    the secant of u across the reach in each axis of the attitude; the box itself where that is singular);
+    the corners' inputs, the rows' corners and the start lie in the box ``[lower, upper]``.
     """
 
     lower: np.ndarray

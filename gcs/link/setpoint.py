@@ -290,10 +290,10 @@ def flown(roll, pitch, throttle, course, flight_path_angle, speed, scales: Px4Sc
                       lift=c_l * scales.dynamic_pressure_area(speed), bank=mu)
 
 
-REACH_STEP = 1e-5
-"""Step of the central differences of u in the attitude (rad, and throttle), :meth:`Px4Encoder._reach`."""
+REACH_MIN_WIDTH = 1e-9
+"""A reach narrower than this on an axis (rad, or throttle) is flat: :meth:`Px4Encoder._reach` takes no slope."""
 REACH_MIN_DET = 1e-9
-"""Below this |det| the attitude -> u Jacobian counts as singular (no lift to bank), and the reach is the box."""
+"""Below this |det| the attitude -> u secant counts as singular (no lift to bank), and the reach is the box."""
 
 
 class Px4Encoder:
@@ -362,13 +362,12 @@ class Px4Encoder:
     def _reach(self, path) -> Reach:
         """``Allocation.reach``: what u the vehicles can reach by the end of the next period, from the state
         the lag predicts at its start, along the path predicted for then: the corners of
-        :meth:`AttitudeLag.reach` and its start flown (the box), and the Jacobian of u in the attitude there,
-        by central differences (the rows)."""
+        :meth:`AttitudeLag.reach` and its start flown (the box), and the secant of u across the reach in each
+        axis of the attitude, from the corners (the rows)."""
         lower, upper = self.lag.reach()
         x0, n = self.lag.state, len(lower)
-        step = REACH_STEP * np.eye(3)
-        points = [np.where(np.array([k >> a & 1 for a in range(3)], bool), upper, lower) for k in range(8)]
-        points += [x0] + [x0 + d for d in step] + [x0 - d for d in step]  # 15 of (N, 3)
+        high = np.array([[k >> a & 1 for a in range(3)] for k in range(8)], bool)  # corner k: axis a at its top
+        points = [np.where(h, upper, lower) for h in high] + [x0]  # 9 of (N, 3)
         count = len(points)
         if self._corner_scales is None or len(self._corner_scales.mass) != count * n:  # one flown() for them all
             s = self.scales
@@ -378,8 +377,10 @@ class Px4Encoder:
         along = [np.tile(np.asarray(x, dtype=float), count) for x in path]
         flies = flown(*np.concatenate(points).T, *along, s)
         u = deallocate(flies, s.mass, s.g).reshape(count, n, 3)
-        box_lo, box_hi = u[:9].min(axis=0), u[:9].max(axis=0)
-        jac = np.stack([(u[9 + k] - u[12 + k]) / (2 * REACH_STEP) for k in range(3)], axis=2)  # (N, u, x)
+        box_lo, box_hi = u.min(axis=0), u.max(axis=0)
+        width = np.where(upper - lower > REACH_MIN_WIDTH, upper - lower, np.inf)  # a flat axis: no slope
+        jac = np.stack([(u[:8][high[:, k]].mean(axis=0) - u[:8][~high[:, k]].mean(axis=0)) / width[:, k:k + 1]
+                        for k in range(3)], axis=2)  # (N, u, x)
         det = np.linalg.det(jac)
         ok = np.abs(det) > REACH_MIN_DET
         rows = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
