@@ -699,6 +699,7 @@ class FormationController:
         if self._reach is None or not self.guard.config.autopilot_lag:
             return None
         return self._reach, self._reach_start
+
     def commit(self, applied: Allocation, delay: tuple[float, float] | None = None) -> None:
         """Record the input the vehicle will actually apply (after the wire's quantisation).
 

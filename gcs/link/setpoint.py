@@ -397,7 +397,7 @@ class Px4Encoder:
         tau = self.lag.model.time_constant_s  # roll, pitch, throttle -> u_x the throttle's, u_y and u_z both
         apart = np.column_stack([(tau[:, 2] != tau[:, 0]) | (tau[:, 2] != tau[:, 1]),
                                  tau[:, 0] != tau[:, 1], tau[:, 0] != tau[:, 1]])
-        return Reach(np.minimum(box_lo, u[8]), np.maximum(box_hi, u[8]), rows, rows_lo, rows_hi, apart)
+        return Reach(box_lo, box_hi, rows, rows_lo, rows_hi, apart)
 
     def _predicted_path(self, applied: Allocation, course, flight_path_angle, speed, disturbance=None):
         """(chi, gamma, V) at the period's end under ``applied`` and the estimated disturbance: the held pitch's
