@@ -49,6 +49,11 @@ _ROW_FORMAT = "%s,%.4f,%s," + ",".join(["%.6g"] * (len(TELEMETRY_COLUMNS) - 3)) 
 _CHUNK_ROWS = 4096
 
 
+def _steps(count: int) -> str:
+    """'1 step', 'n steps'."""
+    return f"{count} step" if count == 1 else f"{count} steps"
+
+
 def _csv_field(text: str) -> str:
     """One CSV field as csv.writer quotes it (a name with a comma or a quote)."""
     buf = io.StringIO()
@@ -562,14 +567,14 @@ def _safety_lines(runs: dict) -> list[str]:
         if name.startswith("robust"):
             if s.get("relaxed_steps"):
                 causes = ", ".join(f"{n} {kind}" for kind, n in s["relaxed_by_cause"].items())
-                text += (f"; the QP was infeasible on {s['relaxed_steps']} steps ({causes}), which the events "
+                text += (f"; the QP was infeasible on {_steps(s['relaxed_steps'])} ({causes}), which the events "
                          "list one by one: there the guarantee does not hold")
             elif not s.get("departure_steps"):
                 text += "; the QP was feasible on every step, so every barrier held by construction"
             else:
                 text += "; the QP was feasible on every step"
             if s.get("departure_steps"):
-                text += (f"; on {s['departure_steps']} steps the input applied strayed from what the filter took "
+                text += (f"; on {_steps(s['departure_steps'])} the input applied strayed from what the filter took "
                          f"it to be by more than the stated model error (up to {s['departure_max_g']:.3g} g: the "
                          "autopilot's lag): there the guarantee is not underpinned")
             text += f"; disturbance taken as {s['disturbance_bound']}"
