@@ -53,8 +53,8 @@ def test_on_the_point_mass_the_robust_filter_holds(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="on JSBSim the plant departs from the IDO's model by up to 1.3, 1.3, 2.1 "
-                                       "m/s^2 in the first second and 2.3, 1.8, 4.1 m/s^2 around obstacle 5, beyond "
+@pytest.mark.xfail(strict=True, reason="on JSBSim the plant departs from the IDO's model by up to 1.3, 1.2, 2.1 "
+                                       "m/s^2 in the first second and 2.0, 1.7, 4.6 m/s^2 around obstacle 5, beyond "
                                        "the stated 0.1, 0.1, 0.35: the IDO's coverage is below 100 % "
                                        "(docs/jsbsim.md)")
 def test_on_jsbsim_the_robust_filter_holds(on_jsbsim):
