@@ -290,6 +290,11 @@ def flown(roll, pitch, throttle, course, flight_path_angle, speed, scales: Px4Sc
                       lift=c_l * scales.dynamic_pressure_area(speed), bank=mu)
 
 
+def _mean(a: Allocation, b: Allocation) -> Allocation:
+    """The (T, L, mu) halfway between two inputs, each field's mean."""
+    return Allocation((a.thrust + b.thrust) / 2, (a.lift + b.lift) / 2, (a.bank + b.bank) / 2)
+
+
 REACH_MIN_WIDTH = 1e-9
 """A reach narrower than this on an axis (rad, or throttle) is flat: :meth:`Px4Encoder._reach` takes no slope."""
 REACH_MIN_DET = 1e-9
@@ -337,9 +342,7 @@ class Px4Encoder:
         along = (course, flight_path_angle, speed)
         if self.autopilot_lag:  # the attitude that flies the command on the path the period ends on (a held
             # pitch's angle of attack follows the path's turn), predicted under the mean of first and command
-            toward = Allocation(*((a + b) / 2 for a, b in ((first.thrust, command.thrust),
-                                                              (first.lift, command.lift), (first.bank, command.bank))))
-            along = self._predicted_path(toward, course, flight_path_angle, speed, disturbance)
+            along = self._predicted_path(_mean(first, command), course, flight_path_angle, speed, disturbance)
         wanted = encode_px4(command, *along, self.scales)
         w, x, y, z = wanted.quaternion.astype(float).T
         yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -352,9 +355,7 @@ class Px4Encoder:
         end = self.lag.advance(wire)
         last = flown(*end.T, *self._predicted_path(first, course, flight_path_angle, speed, disturbance),
                      self.scales)
-        mean = Allocation(*((a + b) / 2 for a, b in ((first.thrust, last.thrust), (first.lift, last.lift),
-                                                        (first.bank, last.bank))))
-        path = self._predicted_path(mean, course, flight_path_angle, speed, disturbance)
+        path = self._predicted_path(_mean(first, last), course, flight_path_angle, speed, disturbance)
         last = flown(*end.T, *path, self.scales)
         return sp, Allocation(first.thrust, first.lift, first.bank, ramp_to=last,
                               reach=self._reach(path) if self.autopilot_lag else None)
